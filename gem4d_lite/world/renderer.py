@@ -84,7 +84,15 @@ class EpisodeRenderer:
         self.parts = parts
         self.K = np.asarray(K, dtype=np.float64)
         self.width, self.height = width, height
+        missing = [p.name for p in parts if p.name not in poses]
+        if missing:
+            raise ValueError(f"no poses given for parts {missing}")
         self.poses = {p.name: np.asarray(poses[p.name], dtype=np.float64) for p in parts}
+        for name, pose in self.poses.items():
+            if pose.ndim != 3 or pose.shape[1:] != (4, 4):
+                raise ValueError(f"poses[{name!r}] must be (F, 4, 4), got {pose.shape}")
+            if not np.all(np.isfinite(pose)):
+                raise ValueError(f"poses[{name!r}] contains non-finite values")
         self.num_frames = next(iter(self.poses.values())).shape[0]
         is_static = {p.name: np.abs(self.poses[p.name] - self.poses[p.name][:1]).max() == 0.0 for p in parts}
         self.static_parts = [i for i, p in enumerate(parts) if is_static[p.name]]
@@ -169,6 +177,11 @@ class EpisodeRenderer:
     def render(self, world_T_cam: np.ndarray) -> RenderedFrames:
         """Render every frame. world_T_cam: (F, 4, 4)."""
         F, H, W = self.num_frames, self.height, self.width
+        world_T_cam = np.asarray(world_T_cam, dtype=np.float64)
+        if world_T_cam.shape != (F, 4, 4):
+            raise ValueError(f"world_T_cam must be ({F}, 4, 4), got {world_T_cam.shape}")
+        if not np.all(np.isfinite(world_T_cam)):
+            raise ValueError("world_T_cam contains non-finite values")
         pixels = H * W
         frame_index = np.repeat(np.arange(F), pixels)
         dirs_cam = np.tile(self._local_dirs, (F, 1))
@@ -186,7 +199,7 @@ class EpisodeRenderer:
                 continue
             pose = self.poses[part.name][frame_index[sel]]
             local = np.einsum("nji,nj->ni", pose[:, :3, :3], points_world[sel] - pose[:, :3, 3])
-            face = hits.face[sel] - (self._static_face_offset.get(i, 0) if i in self._static_face_offset else 0)
+            face = hits.face[sel] - self._static_face_offset.get(i, 0)
             normal_world = np.einsum("nij,nj->ni", pose[:, :3, :3], part.mesh.face_normals[face])
             facing = np.einsum("ni,ni->n", normal_world, dirs_world[sel]) > 0
             normal_world[facing] *= -1

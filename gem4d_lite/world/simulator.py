@@ -7,8 +7,9 @@ an episode is generated and when its actions are replayed), and at every sub-ste
   carried rigidly with the end effector; opening the gripper releases it, and a released
   block drops straight down onto what lies below (the bin floor or the table);
 - push: a closed, empty gripper is a disc of radius `PUSHER_RADIUS` around the EE point;
-  a block it overlaps (in height and in the plane) is moved along the line between the two
-  centers until the discs just touch (blocks are discs of radius half their side here);
+  a block it overlaps (in height and in the plane; blocks count as discs of radius half
+  their side here) slides along the pusher's direction of motion until the two discs just
+  touch, as behind a flat pusher face, so a straight push keeps the block on its line;
 - nothing else collides (fingers pass through the table, blocks through each other):
   the scripted expert keeps clear of those cases and the limits are documented, not hidden.
 """
@@ -88,12 +89,13 @@ class Simulator:
         openings = s.gripper + fractions * (float(gripper_target) - s.gripper)
         ee_poses = self.arm.ee_pose(path)
         for joints, opening, ee in zip(path, openings, ee_poses):
+            motion_xy = ee[:2, 3] - s.world_T_ee[:2, 3]
             s.joints, s.world_T_ee = joints, ee
             self._gripper_substep(opening)
             if s.held is not None:
                 s.object_poses[s.held] = ee @ s.ee_T_held
             elif s.gripper < PUSH_CLOSED_BELOW:
-                self._push(ee)
+                self._push(ee, motion_xy)
         return self.snapshot()
 
     # ------------------------------------------------------------------ contact rules
@@ -144,9 +146,14 @@ class Simulator:
                     return assets.support_height("bin")
         return 0.0
 
-    def _push(self, ee: np.ndarray) -> None:
+    def _push(self, ee: np.ndarray, motion_xy: np.ndarray) -> None:
         s = self.state
+        speed = np.linalg.norm(motion_xy)
+        if speed < 1e-12:
+            return
+        direction = motion_xy / speed
         tip_z = ee[2, 3] - 0.01
+        reach = PUSHER_RADIUS + assets.BLOCK_SIZE / 2
         for name, pose in s.object_poses.items():
             if self.kinds[name] != "block":
                 continue
@@ -154,10 +161,11 @@ class Simulator:
             if tip_z > bottom + assets.BLOCK_SIZE or tip_z + 0.06 < bottom:
                 continue
             offset = pose[:2, 3] - ee[:2, 3]
-            dist = np.linalg.norm(offset)
-            reach = PUSHER_RADIUS + assets.BLOCK_SIZE / 2
-            if dist < reach:
-                direction = offset / dist if dist > 1e-9 else np.array([1.0, 0.0])
-                pose = pose.copy()
-                pose[:2, 3] = ee[:2, 3] + reach * direction
-                s.object_poses[name] = pose
+            if np.linalg.norm(offset) >= reach:
+                continue
+            # slide the block along the pusher's motion until the discs just touch
+            along = float(direction @ offset)
+            shift = -along + np.sqrt(along**2 - offset @ offset + reach**2)
+            pose = pose.copy()
+            pose[:2, 3] += shift * direction
+            s.object_poses[name] = pose

@@ -67,19 +67,24 @@ def _center(obj_pose: np.ndarray, height: float) -> np.ndarray:
 
 def _distractors(sampler: LayoutSampler, rng: np.random.Generator, used: set[str], blocks: int, targets: int,
                  cup_p: float, bin_p: float) -> None:
-    colors = [c for c in assets.PALETTE]
+    """Add objects the instruction does not name; one that finds no free spot is left out."""
+    colors = list(assets.PALETTE)
+    wanted = []
     if rng.random() < bin_p and not sampler.layout().of_kind("bin"):
-        sampler.place("bin", "bin", name="bin")
-    for _ in range(targets):
-        free = [c for c in colors if f"{c}_target" not in used]
-        color = free[rng.integers(len(free))]
-        used.add(sampler.place("target", color).name)
-    for _ in range(blocks):
-        free = [c for c in colors if f"{c}_block" not in used]
-        color = free[rng.integers(len(free))]
-        used.add(sampler.place("block", color).name)
+        wanted.append(("bin", "bin", "bin"))
+    for kind, count in (("target", targets), ("block", blocks)):
+        for _ in range(count):
+            free = [c for c in colors if f"{c}_{kind}" not in used]
+            color = free[rng.integers(len(free))]
+            used.add(f"{color}_{kind}")
+            wanted.append((kind, color, None))
     if rng.random() < cup_p:
-        sampler.place("cup", "cup", name="cup")
+        wanted.append(("cup", "cup", "cup"))
+    for kind, color, name in wanted:
+        try:
+            sampler.place(kind, color, name=name, tries=50)
+        except RuntimeError:
+            pass
 
 
 def _pick_color(rng: np.random.Generator) -> str:
