@@ -149,11 +149,16 @@ def episode_scene(episode: Episode, vis: meshcat.Visualizer | None = None, fps: 
     return vis
 
 
-def write_scene_html(episode: Episode, path: str | Path, vis: meshcat.Visualizer | None = None) -> Path:
-    """Build the scene and write it as one self-contained HTML file (viewer JS included); returns the path."""
+def write_scene_html(episode: Episode, path: str | Path, vis: meshcat.Visualizer | None = None,
+                     play: bool = True) -> Path:
+    """Build the scene and write it as one self-contained HTML file (viewer JS included); returns the path.
+
+    With `play` the page plays the episode once on load and stays on the last frame; otherwise it
+    shows frame 0 until the animation is started from the viewer's controls.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(episode_scene(episode, vis).static_html(), encoding="utf-8")
+    path.write_text(episode_scene(episode, vis, play=play).static_html(), encoding="utf-8")
     return path
 
 

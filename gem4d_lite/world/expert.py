@@ -40,11 +40,19 @@ class ExpertPlan:
 
 
 def keyframe_indices(keyframes: list[Keyframe], num_frames: int) -> np.ndarray:
-    """Frame index of each keyframe, strictly increasing; raises if there are too few frames."""
-    idx = np.round(np.array([k.time for k in keyframes]) * (num_frames - 1)).astype(int)
-    if np.any(np.diff(idx) <= 0):
-        raise ValueError(f"{num_frames} frames are too few for {len(keyframes)} keyframes at times "
-                         f"{[k.time for k in keyframes]}")
+    """Frame index of each keyframe: the nearest frame, pushed apart so that they strictly increase.
+
+    Raises ValueError when there are fewer frames than keyframes.
+    """
+    if num_frames < len(keyframes):
+        raise ValueError(f"{num_frames} frames are too few for {len(keyframes)} keyframes; "
+                         f"use num_frames >= {len(keyframes)}")
+    idx = np.floor(np.array([k.time for k in keyframes]) * (num_frames - 1) + 0.5).astype(int)
+    for i in range(1, len(idx)):  # forward: at least one frame after the previous keyframe
+        idx[i] = max(idx[i], idx[i - 1] + 1)
+    idx[-1] = min(idx[-1], num_frames - 1)
+    for i in range(len(idx) - 2, -1, -1):  # backward: at least one frame before the next one
+        idx[i] = min(idx[i], idx[i + 1] - 1)
     return idx
 
 
