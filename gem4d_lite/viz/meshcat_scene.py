@@ -22,13 +22,17 @@ from __future__ import annotations
 
 import base64
 import re
+import warnings
 from pathlib import Path
 
-import meshcat
-import meshcat.geometry as g
 import numpy as np
 import umsgpack
-from meshcat.animation import Animation
+
+with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.eventloop.ioloop
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import meshcat
+    import meshcat.geometry as g
+    from meshcat.animation import Animation
 
 from gem4d_lite.viz.plots import frame_point_cloud, track_colors
 from gem4d_lite.world.arm import GRIPPER_LINKS, default_arm

@@ -67,12 +67,20 @@ def frame_strip(episode: Episode, tracks: bool = True, marker_size: float = 4.0)
     return fig
 
 
+def depth_range(episode: Episode, skip_instances: tuple[str, ...] = DEFAULT_SKIP_INSTANCES) -> tuple[float, float]:
+    """(min, max) depth in meters over all frames, ignoring `skip_instances` (the far walls would flatten the scale)."""
+    skip_ids = [i for i, name in enumerate(episode.instance_names) if name in skip_instances]
+    depth = episode.depth[~np.isin(episode.instance, skip_ids)]
+    depth = depth if depth.size else episode.depth.ravel()
+    return float(depth.min()), float(depth.max())
+
+
 def depth_strip(episode: Episode, cmap: str = "viridis") -> Figure:
-    """The depth maps side by side on one shared color scale, with a colorbar in meters."""
+    """The depth maps side by side on one shared color scale (`depth_range`: walls saturate), colorbar in meters."""
     fig, axes = _strip(episode.num_frames)
-    low, high = float(episode.depth.min()), float(episode.depth.max())
+    low, high = depth_range(episode)
     image = None
     for f, ax in enumerate(axes):
         image = ax.imshow(episode.depth[f], cmap=cmap, vmin=low, vmax=high, interpolation="nearest")
-    fig.colorbar(image, ax=list(axes), shrink=0.8, label="depth (m)")
+    fig.colorbar(image, ax=list(axes), shrink=0.8, label="depth (m)", extend="max")
     return fig

@@ -127,6 +127,8 @@ def _log_frame(rec: rr.RecordingStream, episode: Episode, f: int, colors: np.nda
 def log_episode(episode: Episode, path: str | Path, recording_name: str = "gem4d_lite") -> Path:
     """Write `episode` to the .rrd file `path` (see the module docstring for the entity paths).
 
+    `recording_name` is the application id the viewer shows; the recording itself is named
+    "<task> seed <seed>". A default blueprint (3D view, camera view, time series) is saved along.
     Uses its own RecordingStream (the global `rr` recording is left alone), so it can be
     called any number of times in one process; the file is complete when this returns.
     """

@@ -10,6 +10,8 @@ the rejections are recorded in `Episode.meta`. The same seed gives the same epis
 from __future__ import annotations
 
 import json
+import time
+from collections import defaultdict
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -29,6 +31,20 @@ from gem4d_lite.world.tracks import compute_tracks, sample_track_points
 
 FORMAT_VERSION = 1
 HOME_EE = np.array([0.0, 0.06, 0.24])
+STAGE_SECONDS: dict[str, float] = defaultdict(float)  # wall time per generation stage, for benchmarks
+
+
+class _stage:
+    """Adds the wall time of a `with` block to STAGE_SECONDS[name]."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __enter__(self):
+        self.start = time.perf_counter()
+
+    def __exit__(self, *exc):
+        STAGE_SECONDS[self.name] += time.perf_counter() - self.start
 
 
 @dataclass(frozen=True)
@@ -139,7 +155,8 @@ def make_episode(task: str, seed: int, config: WorldConfig | None = None, arm: T
     for attempt in range(config.max_attempts):
         rng = np.random.default_rng([int(seed), attempt])
         try:
-            layout, spec, expert_plan, states = run_expert(task_obj, rng, config, arm)
+            with _stage("layout + expert + simulation"):
+                layout, spec, expert_plan, states = run_expert(task_obj, rng, config, arm)
         except (RuntimeError, PlanningError) as err:
             rejections.append(f"attempt {attempt}: {err}")
             continue
@@ -156,17 +173,20 @@ def _record(task, seed, config, arm, layout, spec, states: list[SimState], rng, 
     joints = np.stack([s.joints for s in states])
     gripper = np.array([s.gripper for s in states])
     object_poses = {o.name: np.stack([s.object_poses[o.name] for s in states]) for o in layout.objects}
-    link_poses = arm.link_poses(joints, gripper)
-    parts, instance_names = episode_parts(layout, arm, rng)
-    identity = np.repeat(np.eye(4)[None], F, 0)
-    poses = {"room": identity, "table": identity, **object_poses,
-             **{f"link/{n}": link_poses[n] for n in arm.link_meshes}}
-    K = intrinsics_from_fov(config.width, config.height, config.fov_y_deg)
-    world_T_cam = camera_trajectory(rng, F, config.camera)
-    renderer = EpisodeRenderer(parts, poses, K, config.width, config.height)
-    frames = renderer.render(world_T_cam)
-    local, owner = sample_track_points(parts, config.num_tracks, rng)
-    tracks, visible, track_points = compute_tracks(local, owner, renderer, world_T_cam)
+    with _stage("scene parts + textures"):
+        link_poses = arm.link_poses(joints, gripper)
+        parts, instance_names = episode_parts(layout, arm, rng)
+        identity = np.repeat(np.eye(4)[None], F, 0)
+        poses = {"room": identity, "table": identity, **object_poses,
+                 **{f"link/{n}": link_poses[n] for n in arm.link_meshes}}
+        K = intrinsics_from_fov(config.width, config.height, config.fov_y_deg)
+        world_T_cam = camera_trajectory(rng, F, config.camera)
+    with _stage("rendering"):
+        renderer = EpisodeRenderer(parts, poses, K, config.width, config.height)
+        frames = renderer.render(world_T_cam)
+    with _stage("tracks"):
+        local, owner = sample_track_points(parts, config.num_tracks, rng)
+        tracks, visible, track_points = compute_tracks(local, owner, renderer, world_T_cam)
     owner_names = np.array([parts[i].name for i in owner])
     return Episode(
         task=task, instruction=spec.instruction, rgb=frames.rgb, depth=frames.depth, instance=frames.instance,

@@ -6,15 +6,14 @@ import shutil
 import subprocess
 
 import cv2
-import meshcat
 import numpy as np
 import pytest
 
+from gem4d_lite.viz import meshcat_scene
 from gem4d_lite.viz.meshcat_scene import write_scene_html
 from gem4d_lite.world.episode import WorldConfig, make_episode
 
-pytestmark = [pytest.mark.browser,
-              pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated:DeprecationWarning")]
+pytestmark = pytest.mark.browser
 
 CHROMIUM = shutil.which("chromium")
 WIDTH, HEIGHT = 800, 600
@@ -52,7 +51,7 @@ def screenshots(tmp_path_factory):
         "first": write_scene_html(episode, tmp / "first.html", play=False),
         "empty": tmp / "empty.html",
     }
-    pages["empty"].write_text(meshcat.Visualizer().static_html(), encoding="utf-8")
+    pages["empty"].write_text(meshcat_scene.meshcat.Visualizer().static_html(), encoding="utf-8")
     procs = {name: subprocess.Popen(chromium_command(page, tmp / f"{name}.png", tmp / f"profile_{name}"),
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
              for name, page in pages.items()}  # in parallel: each render is mostly waiting on virtual time
@@ -82,8 +81,8 @@ def test_empty_page_has_no_scene_colors(screenshots):
 
 @pytest.mark.parametrize("name", ["first", "last"])
 def test_scene_is_drawn(screenshots, name):
+    """Not blank: the gradient background alone has a large pixel std, so compare with the empty page instead."""
     image, empty = screenshots[name].astype(float), screenshots["empty"].astype(float)
-    assert image.std() > 20
     changed = np.abs(image - empty).max(-1) > 40
     assert changed.mean() > 0.05, f"only {changed.mean():.1%} of the pixels differ from an empty meshcat page"
     assert magenta_mask(screenshots[name]).sum() > 150, "no magenta gripper in the screenshot"

@@ -3,7 +3,6 @@ segments, one EE triad per frame at world_T_ee, every arm link, and an animation
 
 from pathlib import Path
 
-import meshcat
 import numpy as np
 import pytest
 
@@ -14,7 +13,6 @@ from gem4d_lite.world.arm import default_arm
 from gem4d_lite.world.episode import WorldConfig, make_episode
 
 F = 5
-pytestmark = pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated:DeprecationWarning")
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +52,7 @@ def full(path: str) -> str:
 
 
 def test_page_is_standalone_and_carries_the_scene(html, commands):
-    viewer_js = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
+    viewer_js = Path(meshcat_scene.meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
     assert html.lstrip().startswith("<!DOCTYPE html>")
     assert len(html) > viewer_js.stat().st_size + 500_000  # viewer JS plus ~0.5 MB of episode data
     assert "MeshCat.Viewer" in html and "http://" not in html.split("<script>", 2)[2]  # nothing fetched from the web

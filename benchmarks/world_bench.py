@@ -1,0 +1,91 @@
+"""Toy-world speed, measured side by side in one run.
+
+Prints: the renderer's frames/s at 64x64 and its cost relative to a bare embree cast of
+the same number of primary rays (the floor any embree renderer pays), the per-stage split of
+episode generation, and the wall time of building a 512-episode dataset with 2 workers.
+
+    python benchmarks/world_bench.py [--episodes 512] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+
+import numpy as np
+import torch
+
+from gem4d_lite.world import episode as episode_mod
+from gem4d_lite.world.arm import default_arm
+from gem4d_lite.world.dataset import build_dataset
+from gem4d_lite.world.episode import WorldConfig, make_episode, run_expert
+from gem4d_lite.world.parts import episode_parts
+from gem4d_lite.world.renderer import EpisodeRenderer, _build_scene
+from gem4d_lite.world.tasks import get_task
+
+
+def render_fps(repeats: int = 20) -> tuple[float, float]:
+    """(frames/s of EpisodeRenderer.render, frames/s of a bare embree cast of H*W rays per frame)."""
+    config = WorldConfig()
+    arm = default_arm()
+    rng = np.random.default_rng([0, 0])
+    layout, _, _, states = run_expert(get_task("pick_up_block"), rng, config, arm)
+    joints = np.stack([s.joints for s in states])
+    gripper = np.array([s.gripper for s in states])
+    links = arm.link_poses(joints, gripper)
+    parts, _ = episode_parts(layout, arm, rng)
+    F = config.num_frames
+    eye = np.repeat(np.eye(4)[None], F, 0)
+    poses = {"room": eye, "table": eye, **{o.name: np.stack([s.object_poses[o.name] for s in states])
+                                           for o in layout.objects},
+             **{f"link/{n}": links[n] for n in arm.link_meshes}}
+    cams = make_episode("pick_up_block", 0).world_T_cam
+    renderer = EpisodeRenderer(parts, poses, make_episode("pick_up_block", 0).K, 64, 64)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        renderer.render(cams)
+    fps = repeats * F / (time.perf_counter() - start)
+    mesh = parts[0].mesh
+    scene = _build_scene(mesh.vertices, mesh.faces)
+    origins = np.zeros((F * 4096, 3), np.float32)
+    dirs = np.random.default_rng(0).normal(size=(F * 4096, 3)).astype(np.float32)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        scene.run(origins, dirs, output=1)
+    bare = repeats * F / (time.perf_counter() - start)
+    return fps, bare
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=512)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    print(f"machine: {os.cpu_count()} cores, torch threads {torch.get_num_threads()}")
+
+    fps, bare = render_fps()
+    print(f"rendering 64x64: {fps:7.0f} frames/s; bare embree cast of the same rays {bare:7.0f} frames/s; "
+          f"renderer / bare = {bare / fps:.2f}x the cost")
+
+    episode_mod.STAGE_SECONDS.clear()
+    start = time.perf_counter()
+    n = 16
+    for i in range(n):
+        make_episode(("reach_target", "pick_up_block", "slide_block_to_target", "put_block_in_bin")[i % 4], 500 + i)
+    total = time.perf_counter() - start
+    print(f"make_episode: {total / n * 1000:.0f} ms per 9-frame episode (1 process); split:")
+    for stage, seconds in episode_mod.STAGE_SECONDS.items():
+        print(f"  {stage:30s} {seconds / total:6.1%}")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        build_dataset("train", args.episodes, tmp, WorldConfig(), workers=args.workers, progress=False)
+        seconds = time.perf_counter() - start
+    print(f"dataset of {args.episodes} episodes with {args.workers} workers: {seconds:.1f} s "
+          f"({args.episodes * 9 / seconds:.0f} rendered frames/s end to end)")
+
+
+if __name__ == "__main__":
+    main()

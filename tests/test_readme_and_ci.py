@@ -1,0 +1,40 @@
+"""The README's two set-up commands and CI agree, and the console script is wired up."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _readme_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    setup = text.split("## Set up", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```bash\n(.+?)\n```", setup, flags=re.S)
+
+
+def test_readme_opens_with_exactly_two_setup_commands():
+    commands = _readme_commands()
+    assert len(commands) == 2, commands
+    assert "gem4d-lite" in commands[0] and "pytest" in commands[1]
+
+
+def test_ci_runs_the_readme_test_command_verbatim():
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert _readme_commands()[1].strip() in [line.strip() for line in ci]
+    assert "torch==" in (ROOT / ".ci" / "run").read_text()  # CPU torch before the project
+
+
+def test_console_script_help_lists_the_commands():
+    out = subprocess.run([sys.executable, "-m", "gem4d_lite.cli", "--help"], capture_output=True, text=True,
+                         check=True).stdout
+    for command in ("world", "dataset", "expert-stats"):
+        assert command in out
+
+
+def test_cli_reports_bad_input_without_a_traceback(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "gem4d_lite.cli", "world", "--width", "7", "--out",
+                             str(tmp_path)], capture_output=True, text=True)
+    assert result.returncode == 2
+    assert "bad resolution" in result.stderr and "Traceback" not in result.stderr
