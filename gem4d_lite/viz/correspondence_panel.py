@@ -33,7 +33,7 @@ TERMS = ("rotation", "translation", "object")
 SWITCH_OF_TERM = {"rotation": "camera_rotation", "translation": "camera_translation", "object": "object_motion"}
 # the colors of the paper's Eq. 1 annotations: R NavyBlue, T Plum, dX Mahogany, p_{t+1} Emerald
 TERM_COLORS = {"rotation": "#006eb8", "translation": "#92268f", "object": "#a9341f"}
-TRUE_COLOR, PREDICTED_COLOR = "#00a99a", "#ffffff"
+TRUE_COLOR, PREDICTED_COLOR = "#00a99a", "#ff8c00"
 
 
 def _check_index(episode: Episode, point_index: int, frame: int) -> None:
@@ -51,7 +51,7 @@ def _eq1_inputs(episode: Episode, i: int, t: int) -> dict:
     cam_t = transform_points(np.linalg.inv(episode.world_T_cam[t]), X_t)
     R, T = relative_camera_motion(episode.world_T_cam[t], episode.world_T_cam[t + 1])
     return {
-        "pixel_t": episode.tracks[t, i:i + 1].astype(np.float64),
+        "pixels_t": episode.tracks[t, i:i + 1].astype(np.float64),
         "depth_t": cam_t[:, 2],
         "K": np.asarray(episode.K, dtype=np.float64),
         "R": R,
@@ -72,7 +72,7 @@ def eq1_steps(episode: Episode, point_index: int, frame: int) -> dict:
     """
     _check_index(episode, point_index, frame)
     x = _eq1_inputs(episode, int(point_index), int(frame))
-    p = x["pixel_t"][0]
+    p = x["pixels_t"][0]
     homogeneous = np.array([p[0], p[1], 1.0])
     ray = np.linalg.solve(x["K"], homogeneous)
     D = float(x["depth_t"][0])
@@ -111,7 +111,7 @@ def eq1_terms(episode: Episode, point_index: int, frame: int, camera_rotation: b
     terms = {k: v[0] for k, v in decompose_pixel_motion(**x).items()}
     switches = {"camera_rotation": bool(camera_rotation), "camera_translation": bool(camera_translation),
                 "object_motion": bool(object_motion)}
-    p_t = x["pixel_t"][0]
+    p_t = x["pixels_t"][0]
     predicted = p_t + sum((terms[k] for k in TERMS if switches[SWITCH_OF_TERM[k]]), np.zeros(2))
     true = episode.tracks[t + 1, i].astype(np.float64)
     return {

@@ -11,11 +11,12 @@ Scene paths (under meshcat's root `/meshcat`; `NNN` is the zero-padded frame ind
 
 Animation: one meshcat Animation drives the frame groups. `episode/points/frame_NNN` is
 visible only at frame NNN (a boolean `visible` track) and `episode/arm/<link>` follows
-world_T_link. Animated tracks sit on geometry-free groups with the geometry one level
+world_T_link. Animated properties sit on geometry-free groups with the geometry one level
 below, because a static page replays the animation command before the objects it targets
 (meshcat keeps it on the root node). Before the animation plays, the page shows frame 0.
 
-Point clouds leave out the room's walls (`plots.DEFAULT_SKIP_INSTANCES`).
+Point clouds leave out the room's walls (`plots.DEFAULT_SKIP_INSTANCES`). `scene_commands(html)`
+decodes what a saved page contains (the tests use it; so can a curious learner).
 """
 
 from __future__ import annotations
