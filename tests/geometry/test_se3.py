@@ -253,3 +253,44 @@ def test_degenerate_inputs_raise():
         se3.quat_xyzw_to_rotation(np.zeros(4))
     with pytest.raises(ValueError, match="at least one"):
         se3.compose()
+
+
+# ---------------------------------------------------------------------- registration
+def test_kabsch_matches_scipy_align_vectors_and_recovers_a_pose():
+    from scipy.spatial.transform import Rotation
+
+    from gem4d_lite.geometry.registration import kabsch
+
+    rng = np.random.default_rng(4)
+    src = rng.normal(size=(40, 3))
+    R_true = Rotation.random(random_state=5).as_matrix()
+    dst = src @ R_true.T + np.array([0.3, -0.2, 1.0])
+    pose = kabsch(src, dst)
+    assert np.allclose(pose[:3, :3], R_true, atol=1e-10) and np.allclose(pose[:3, 3], [0.3, -0.2, 1.0])
+    noisy = dst + rng.normal(scale=0.01, size=dst.shape)
+    centered_src, centered_dst = src - src.mean(0), noisy - noisy.mean(0)
+    reference, _ = Rotation.align_vectors(centered_dst, centered_src)
+    assert np.allclose(kabsch(src, noisy)[:3, :3], reference.as_matrix(), atol=1e-9)
+
+
+def test_kabsch_never_returns_a_reflection():
+    from gem4d_lite.geometry.registration import kabsch
+
+    src = np.random.default_rng(0).normal(size=(10, 3))
+    mirrored = src * np.array([1.0, 1.0, -1.0])
+    assert np.linalg.det(kabsch(src, mirrored)[:3, :3]) == pytest.approx(1.0)
+
+
+def test_ransac_ignores_outliers_and_bad_input_is_refused():
+    from gem4d_lite.geometry.registration import kabsch, ransac_rigid
+
+    rng = np.random.default_rng(1)
+    src = rng.uniform(-0.2, 0.2, size=(60, 3))
+    dst = src + np.array([0.05, 0.0, 0.02])
+    dst[:15] += rng.uniform(0.1, 0.3, size=(15, 3))
+    pose, inliers = ransac_rigid(src, dst, 0.005, rng)
+    assert np.allclose(pose[:3, 3], [0.05, 0.0, 0.02], atol=1e-9) and inliers.sum() == 45
+    with pytest.raises(ValueError, match="at least 3"):
+        kabsch(src[:2], dst[:2])
+    with pytest.raises(ValueError, match="must both be"):
+        kabsch(src, dst[:, :2])
