@@ -23,6 +23,21 @@ GRIPPER_LINKS = ("hand", "left_finger_link", "right_finger_link")
 
 
 @dataclass
+class IKPath:
+    """A joint path (T, 6) through per-frame goals, staying on one IK branch where it can."""
+
+    joints: np.ndarray
+    converged: np.ndarray  # (T,) bool: the goal of this frame was reached within tolerance
+    err_pos: np.ndarray  # (T,) meters
+    err_rot: np.ndarray  # (T,) radians
+    max_step: np.ndarray  # (T,) largest joint change from the previous frame, radians
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(self.converged.all())
+
+
+@dataclass
 class IKResult:
     """Joint solutions (N, 6) with per-goal convergence and residuals (m, rad)."""
 
@@ -126,6 +141,31 @@ class ToyArm:
         idx = np.arange(len(best))
         return IKResult(all_.joints[idx, best], all_.converged[idx, best], all_.err_pos[idx, best],
                         all_.err_rot[idx, best])
+
+    def solve_ik_path(self, world_T_ee: np.ndarray, seeds: np.ndarray, start: np.ndarray | None = None,
+                      **kwargs) -> IKPath:
+        """IK for a sequence of goals (T, 4, 4): per frame the converged solution closest to the previous one.
+
+        `start` (6,) is the configuration the path continues from (default: the first seed). A frame
+        whose goal did not converge keeps its least-error solution and is flagged in `converged`.
+        """
+        ik = self.solve_ik_all(world_T_ee, seeds, **kwargs)
+        previous = np.asarray(seeds if start is None else start, dtype=np.float64).reshape(-1, 6)[0]
+        T = len(ik.joints)
+        joints, converged = np.zeros((T, 6)), np.zeros(T, dtype=bool)
+        err_pos, err_rot, step = np.zeros(T), np.zeros(T), np.zeros(T)
+        for f in range(T):
+            ok = ik.converged[f]
+            if ok.any():
+                candidates = np.nonzero(ok)[0]
+                pick = candidates[np.linalg.norm(ik.joints[f][ok] - previous, axis=-1).argmin()]
+            else:
+                pick = int(np.argmin(ik.err_pos[f] + 0.1 * ik.err_rot[f]))
+            joints[f], converged[f] = ik.joints[f, pick], ok.any()
+            err_pos[f], err_rot[f] = ik.err_pos[f, pick], ik.err_rot[f, pick]
+            step[f] = np.abs(joints[f] - previous).max()
+            previous = joints[f]
+        return IKPath(joints, converged, err_pos, err_rot, step)
 
     # ----------------------------------------------------------------- meshes
     def gripper_cad_mesh(self, opening: float = 0.06) -> trimesh.Trimesh:

@@ -71,16 +71,11 @@ def interpolate_keyframes(keyframes: list[Keyframe], num_frames: int) -> tuple[n
 def plan(keyframes: list[Keyframe], num_frames: int, arm: ToyArm) -> ExpertPlan:
     """Solve IK for every frame and pick a continuous branch; raises PlanningError."""
     goals, opening, idx = interpolate_keyframes(keyframes, num_frames)
-    ik = arm.solve_ik_all(goals, IK_SEEDS)
-    joints = np.zeros((num_frames, 6))
-    previous = IK_SEEDS[0]
-    for f in range(num_frames):
-        ok = ik.converged[f]
-        if not ok.any():
-            raise PlanningError(f"IK did not converge for frame {f} (pos err {ik.err_pos[f].min():.4f} m)")
-        candidates = ik.joints[f][ok]
-        best = candidates[np.linalg.norm(candidates - previous, axis=-1).argmin()]
-        if f > 0 and np.abs(best - previous).max() > MAX_JOINT_STEP:
-            raise PlanningError(f"joint jump of {np.abs(best - previous).max():.2f} rad at frame {f}")
-        joints[f] = previous = best
-    return ExpertPlan(goals, joints, opening, idx)
+    path = arm.solve_ik_path(goals, IK_SEEDS)
+    if not path.all_converged:
+        f = int(np.argmin(path.converged))
+        raise PlanningError(f"IK did not converge for frame {f} (pos err {path.err_pos[f]:.4f} m)")
+    if path.max_step[1:].max(initial=0.0) > MAX_JOINT_STEP:
+        f = int(np.argmax(path.max_step[1:])) + 1
+        raise PlanningError(f"joint jump of {path.max_step[f]:.2f} rad at frame {f}")
+    return ExpertPlan(goals, path.joints, opening, idx)
