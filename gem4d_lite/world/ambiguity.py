@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from gem4d_lite.geometry.camera import intrinsics_from_fov, look_at
+from gem4d_lite.geometry.camera import intrinsics_from_fov, look_at, transform_points
+from gem4d_lite.geometry.correspondence import correspond, relative_camera_motion, scene_flow_in_camera
 from gem4d_lite.world import assets
 from gem4d_lite.world.camera_motion import CameraMotion, camera_trajectory
 from gem4d_lite.world.renderer import EpisodeRenderer, RenderPart
@@ -83,6 +84,23 @@ class AmbiguityPair:
         if owner is not None:
             mask = mask & (self.track_owner == owner)[None]
         return correspondence_error(self.tracks_a, self.tracks_b, mask)
+
+    def eq1_tracks(self, which: str, frame: int) -> np.ndarray:
+        """Eq. 1 applied to every track of configuration `which` ("a" or "b") from `frame` to `frame` + 1.
+
+        Uses that configuration's true geometry: the z-depth of each track point in camera t,
+        the relative camera motion (R, T) and the scene flow dX. Returns pixels (P, 2) that match
+        the configuration's own tracks at `frame` + 1 (to float32 rounding), whichever video it shows.
+        """
+        if which not in ("a", "b"):
+            raise ValueError(f"which must be 'a' or 'b', got {which!r}")
+        points, cams, tracks = (getattr(self, f"{n}_{which}") for n in ("points", "world_T_cam", "tracks"))
+        if not 0 <= frame < len(cams) - 1:
+            raise IndexError(f"frame {frame} out of range: Eq. 1 needs frames t and t+1, t in [0, {len(cams) - 2}]")
+        depth = transform_points(np.linalg.inv(cams[frame]), points[frame])[:, 2]
+        R, T = relative_camera_motion(cams[frame], cams[frame + 1])
+        dX = scene_flow_in_camera(points[frame], points[frame + 1], cams[frame + 1])
+        return correspond(tracks[frame].astype(np.float64), depth, self.K, R, T, dX)[0]
 
 
 # ----------------------------------------------------------------------------- measures
@@ -264,9 +282,9 @@ def _belt_scene(num_frames: int, seed: int, num_tracks: int, speed: float, textu
     block = assets.block_mesh()
     belt = trimesh.creation.box(extents=(BELT_LENGTH, BELT_WIDTH, BELT_THICKNESS))
     belt.apply_translation((0, 0, BELT_THICKNESS / 2))
-    belt_texture = assets.make_blob_texture(belt, rng, 0.012, density=0.07) if textured else None
+    belt_texture = assets.make_blob_texture(belt, rng, 0.012, density=0.07)  # drawn either way: same tracks
     block_texture = assets.make_blob_texture(block, rng, 0.008, density=0.07)
-    parts += [RenderPart("belt", 2, belt, assets.PALETTE["green"], belt_texture),
+    parts += [RenderPart("belt", 2, belt, assets.PALETTE["green"], belt_texture if textured else None),
               RenderPart("red_block", 3, block, assets.PALETTE["red"], block_texture)]
     x = speed * np.arange(num_frames)
     poses = {
@@ -342,8 +360,8 @@ def _floor_scene(num_frames: int, seed: int, num_tracks: int, step_xy: np.ndarra
     parts = _room_and_table(rng, table=False)
     floor = trimesh.creation.box(extents=(BELT_LENGTH, BELT_LENGTH, BELT_THICKNESS))
     floor.apply_translation((0, 0, BELT_THICKNESS / 2))
-    texture = (StripeTexture(stripe_normal, period) if stripes
-               else assets.make_blob_texture(floor, rng, 0.012, density=0.02))
+    blobs = assets.make_blob_texture(floor, rng, 0.012, density=0.02)  # drawn either way: same tracks
+    texture = StripeTexture(stripe_normal, period) if stripes else blobs
     parts.append(RenderPart("floor", 1, floor, assets.PALETTE["yellow"], texture))
     offsets = np.arange(num_frames)[:, None] * np.array([step_xy[0], step_xy[1], 0.0])
     poses = {"room": _translation((0, 0, 0), num_frames), "floor": _translation(offsets, num_frames)}

@@ -1,0 +1,115 @@
+"""The geometry-kinematics pose fallback (paper section 3.3).
+
+Per frame the registration gives a pose with a confidence kappa_t. When kappa_t < kappa*,
+the pose is checked against the last accepted one and rejected if
+
+    ||T_t - T_{t-1}|| > eps_t   or   d_geo(R_t, R_{t-1}) > eps_R.
+
+A rejected (or missing) pose is recovered from geometry and time instead of the registration:
+- translation: the 3D centroid of the EE-mask pixels lifted with depth, plus the offset between
+  that centroid and the EE origin seen at the nearest accepted frame (the centroid of the visible
+  gripper surface is not the grasp center); with no mask pixels, linear interpolation between
+  the nearest accepted translations;
+- rotation: slerp between the nearest accepted rotations before and after (or the one that exists).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gem4d_lite.aids.config import PoseConfig
+from gem4d_lite.geometry.se3 import geodesic_distance, make_pose, slerp
+
+
+@dataclass
+class FramePose:
+    """The pose estimate of one frame before the fallback decides."""
+
+    world_T_ee: np.ndarray | None  # (4, 4), None when nothing was registered
+    kappa: float
+    mask_centroid: np.ndarray | None  # (3,) world centroid of the lifted EE mask, None when empty
+
+
+@dataclass
+class RecoveredTrajectory:
+    world_T_ee: np.ndarray  # (F, 4, 4)
+    accepted: np.ndarray  # (F,) bool: the registration's pose was kept
+    source: list[str]  # per frame: "registration" | "fallback" | "held"
+    reasons: list[str]  # per frame: why a pose was rejected ("" when accepted)
+
+
+def _gate(estimate: FramePose, previous: np.ndarray | None, config: PoseConfig) -> str:
+    """'' when the estimate is accepted, else the reason it is rejected."""
+    if estimate.world_T_ee is None:
+        return "no registration"
+    if estimate.kappa >= config.kappa_star or previous is None:
+        return ""
+    jump_t = float(np.linalg.norm(estimate.world_T_ee[:3, 3] - previous[:3, 3]))
+    jump_R = float(geodesic_distance(estimate.world_T_ee[:3, :3], previous[:3, :3]))
+    if jump_t > config.eps_t:
+        return f"kappa {estimate.kappa:.2f} < {config.kappa_star} and translation jump {jump_t:.3f} m > {config.eps_t}"
+    if jump_R > config.eps_R:
+        return f"kappa {estimate.kappa:.2f} < {config.kappa_star} and rotation jump {jump_R:.2f} rad > {config.eps_R}"
+    return ""
+
+
+def recover_trajectory(estimates: list[FramePose], config: PoseConfig) -> RecoveredTrajectory:
+    """Accept or reject each frame's pose, then fill the rejected ones (see the module docstring).
+
+    Frame 0 must carry an accepted pose (the initial registration). With `config.fallback` off
+    (the ablation) every registered pose is used as is and a missing one repeats the previous pose.
+    """
+    F = len(estimates)
+    if estimates[0].world_T_ee is None:
+        raise ValueError("frame 0 has no EE pose: the initial registration failed")
+    accepted = np.zeros(F, dtype=bool)
+    reasons = [""] * F
+    last = None
+    for t, est in enumerate(estimates):
+        reason = _gate(est, last, config) if config.fallback else ("" if est.world_T_ee is not None else "no registration")
+        reasons[t] = reason
+        accepted[t] = reason == ""
+        if accepted[t]:
+            last = est.world_T_ee
+    poses = np.zeros((F, 4, 4))
+    source = ["registration"] * F
+    if not config.fallback:
+        for t in range(F):
+            poses[t] = estimates[t].world_T_ee if accepted[t] else poses[t - 1]
+            source[t] = "registration" if accepted[t] else "held"
+        return RecoveredTrajectory(poses, accepted, source, reasons)
+    good = np.nonzero(accepted)[0]
+    for t in range(F):
+        if accepted[t]:
+            poses[t] = estimates[t].world_T_ee
+            continue
+        before, after = good[good < t], good[good > t]
+        a = before[-1] if len(before) else None
+        b = after[0] if len(after) else None
+        poses[t] = _fill(t, a, b, estimates)
+        source[t] = "fallback"
+    return RecoveredTrajectory(poses, accepted, source, reasons)
+
+
+def _fill(t: int, a: int | None, b: int | None, estimates: list[FramePose]) -> np.ndarray:
+    """Pose of rejected frame t from the accepted frames a < t < b (either may be None)."""
+    Ra = estimates[a].world_T_ee[:3, :3] if a is not None else None
+    Rb = estimates[b].world_T_ee[:3, :3] if b is not None else None
+    if Ra is not None and Rb is not None:
+        s = (t - a) / (b - a)
+        rotation = slerp(Ra, Rb, s)
+    else:
+        rotation = Ra if Ra is not None else Rb
+    nearest = a if b is None or (a is not None and t - a <= b - t) else b
+    near = estimates[nearest]
+    centroid = estimates[t].mask_centroid
+    if centroid is not None and near.mask_centroid is not None:
+        translation = centroid + (near.world_T_ee[:3, 3] - near.mask_centroid)
+    elif a is not None and b is not None:
+        s = (t - a) / (b - a)
+        translation = (1 - s) * estimates[a].world_T_ee[:3, 3] + s * estimates[b].world_T_ee[:3, 3]
+    else:
+        translation = near.world_T_ee[:3, 3]
+    return make_pose(rotation, translation)

@@ -1,0 +1,112 @@
+"""From the recovered EE trajectory to action waypoints: symmetry unwrapping, grasp insertion,
+gripper commands and smoothing.
+
+- The parallel gripper looks the same after a half turn about its approach axis, so per frame
+  the registration may return either of two equivalent rotations; `unwrap_symmetry` picks, frame
+  by frame, the one closest to the previous frame (no needless wrist flips).
+- Grasp insertion (pick / put): the frame whose EE is closest to the target is the reference;
+  the chosen grasp G replaces it as [pre-grasp above G, G open, G closed], so the fingers close
+  while the hand is still at G.
+- Gripper commands: reach = open; slide = closed after the first frame (the closed fingers push);
+  pick = closed from the grasp on; put = closed from the grasp until the later frame whose EE is
+  closest (in the plane) to the place target, open from there. These follow from the task and the
+  trajectory geometry; the gripper opening itself is hard to read at 64x64 pixels.
+- Smoothing: every segment between two waypoints is subdivided by pose interpolation
+  (straight-line translation + slerp), so the joint-space replay stays close to the Cartesian path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gem4d_lite.geometry.se3 import geodesic_distance, interpolate_pose, rotation_z
+
+OPEN, CLOSED = 0.075, 0.0
+PREGRASP_HEIGHT = 0.08  # meters back along the approach axis
+
+
+@dataclass
+class Waypoints:
+    world_T_ee: np.ndarray  # (W, 4, 4)
+    gripper: np.ndarray  # (W,) commanded opening, meters
+    labels: list[str]  # per waypoint: "frame 3", "pre-grasp", "grasp", "grasp (close)", ...
+
+
+def half_turn(pose: np.ndarray) -> np.ndarray:
+    """The equivalent gripper pose rotated by pi about its own approach (z) axis."""
+    flipped = pose.copy()
+    flipped[:3, :3] = pose[:3, :3] @ rotation_z(np.pi)
+    return flipped
+
+
+def closer_of_symmetric(pose: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """pose or its half turn, whichever rotation is closer to the reference's."""
+    flipped = half_turn(pose)
+    d0 = geodesic_distance(pose[:3, :3], reference[:3, :3])
+    d1 = geodesic_distance(flipped[:3, :3], reference[:3, :3])
+    return pose if d0 <= d1 else flipped
+
+
+def unwrap_symmetry(world_T_ee: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
+    """(F, 4, 4) poses with each rotation chosen among its two equivalents closest to the previous one."""
+    out = world_T_ee.copy()
+    previous = start if start is not None else out[0]
+    for t in range(len(out)):
+        out[t] = closer_of_symmetric(out[t], previous)
+        previous = out[t]
+    return out
+
+
+def closest_frame(world_T_ee: np.ndarray, point: np.ndarray, after: int = 0, planar: bool = False) -> int:
+    """Index (>= after) of the frame whose EE origin is closest to a world point (3,)."""
+    dims = slice(0, 2) if planar else slice(0, 3)
+    dist = np.linalg.norm(world_T_ee[after:, :3, 3][:, dims] - point[dims], axis=1)
+    return after + int(np.argmin(dist))
+
+
+def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None = None,
+                    grasp_frame: int | None = None, place_point: np.ndarray | None = None) -> Waypoints:
+    """Action waypoints for a task from the recovered per-frame EE poses (F, 4, 4)."""
+    F = len(world_T_ee)
+    labels = [f"frame {t}" for t in range(F)]
+    if task in ("pick_up_block", "put_block_in_bin"):
+        if grasp is None or grasp_frame is None:
+            raise ValueError(f"{task} needs a grasp pose and its frame")
+        pre = grasp.copy()
+        pre[:3, 3] -= PREGRASP_HEIGHT * grasp[:3, 2]
+        poses = [*world_T_ee[:grasp_frame], pre, grasp, grasp, *world_T_ee[grasp_frame + 1:]]
+        labels = [*labels[:grasp_frame], "pre-grasp", "grasp", "grasp (close)", *labels[grasp_frame + 1:]]
+        closed_from = grasp_frame + 2
+        gripper = np.where(np.arange(len(poses)) >= closed_from, CLOSED, OPEN)
+        if task == "put_block_in_bin":
+            if place_point is None:
+                raise ValueError("put_block_in_bin needs the place point (the bin)")
+            stacked = np.stack(poses)
+            release = closest_frame(stacked, place_point, after=closed_from + 1, planar=True)
+            gripper[release:] = OPEN
+            labels[release] += " (release)"
+        return Waypoints(np.stack(poses), gripper.astype(float), labels)
+    if task == "slide_block_to_target":
+        gripper = np.full(F, CLOSED)
+        gripper[0] = OPEN
+        return Waypoints(world_T_ee.copy(), gripper, labels)
+    if task == "reach_target":
+        return Waypoints(world_T_ee.copy(), np.full(F, OPEN), labels)
+    raise ValueError(f"unknown task {task!r}")
+
+
+def smooth(waypoints: Waypoints, subdivisions: int = 2) -> Waypoints:
+    """Insert `subdivisions - 1` interpolated poses (lerp + slerp) inside every segment."""
+    if subdivisions < 1:
+        raise ValueError(f"subdivisions must be >= 1, got {subdivisions}")
+    poses, gripper, labels = [waypoints.world_T_ee[0]], [waypoints.gripper[0]], [waypoints.labels[0]]
+    for i in range(1, len(waypoints.world_T_ee)):
+        a, b = waypoints.world_T_ee[i - 1], waypoints.world_T_ee[i]
+        for k in range(1, subdivisions + 1):
+            s = k / subdivisions
+            poses.append(interpolate_pose(a, b, s))
+            gripper.append(waypoints.gripper[i])
+            labels.append(waypoints.labels[i] if k == subdivisions else f"{waypoints.labels[i]} ({k}/{subdivisions})")
+    return Waypoints(np.stack(poses), np.array(gripper), labels)
