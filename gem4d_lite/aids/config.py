@@ -23,6 +23,7 @@ class TrackerConfig:
     pyramid_levels: int = 3
     forward_backward_px: float = 1.0  # max forward-backward error for a reliable point, pixels
     upsample: int = 2  # frames are upscaled by this factor before LK (64x64 is tiny)
+    photometric_scale: float = 20.0  # gray levels: LK's mean patch difference that drops confidence by 1/e
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,12 @@ class GraspConfig:
     approach_angles: int = 8  # rotations about the closing axis tried per contact pair
     lambda_t: float = 1.0  # per meter
     lambda_R: float = 0.05  # per radian
+    min_points: int = 8  # a smaller target cloud gives "no antipodal grasp found"
+    normal_neighbors: int = 8  # k of the PCA normals
+    complete_symmetry: bool = True  # add the half-turn image about the top-face axis (blocks, cups)
+    top_face_tolerance: float = 0.006  # meters below the highest point that still count as top face
+    max_approach_z: float = -0.5  # approach z-component must be below this (from above the table)
+    min_center_height: float = 0.01  # meters: the EE origin must stay above this height
 
 
 @dataclass(frozen=True)

@@ -131,7 +131,8 @@ def tapvid_metrics(
     scale = _scale_to_reference(frame_size)
     evaluated = evaluation_mask(np.round(q[:, 0]).astype(np.int64), F, query_mode)
 
-    squared_error = np.sum(np.square((pred - gt) * scale), axis=-1)  # (F, N), 256-scale pixels^2
+    with np.errstate(invalid="ignore", over="ignore"):  # NaN / inf predictions are misses
+        squared_error = np.sum(np.square((pred - gt) * scale), axis=-1)  # (F, N), 256-scale pixels^2
     num_evaluated = int(evaluated.sum())
     gt_positives = int((gt_vis & evaluated).sum())
 

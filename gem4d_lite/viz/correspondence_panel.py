@@ -233,7 +233,8 @@ def ambiguity_figure(pair: AmbiguityPair, frame: int = -1) -> Figure:
     low = float(min(pair.depth_a[f].min(), pair.depth_b[f].min()))
     high = float(max(pair.depth_a[f].max(), pair.depth_b[f].max()))
     panels = [(pair.rgb_a[f], "A: rgb", {}), (pair.rgb_b[f], "B: rgb", {}),
-              (np.clip(diff * 10, 0, 255), f"|A - B| x 10 (max {diff.max()})", {"cmap": "gray", "vmin": 0, "vmax": 255}),
+              (np.clip(diff * 10, 0, 255), f"|A - B| x 10 (max {diff.max()})",
+               {"cmap": "gray", "vmin": 0, "vmax": 255}),
               (pair.depth_a[f], "A: depth (m)", {"cmap": "viridis", "vmin": low, "vmax": high}),
               (pair.depth_b[f], "B: depth (m)", {"cmap": "viridis", "vmin": low, "vmax": high})]
     for ax, (image, title, kw) in zip(axes, panels):

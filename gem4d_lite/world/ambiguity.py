@@ -257,7 +257,7 @@ def _check_frames(num_frames: int) -> None:
 
 def scale_ambiguity_pair(scale: float = 2.0, num_frames: int = 4, seed: int = 0, num_tracks: int = 96
                          ) -> AmbiguityPair:
-    """A textured table with two blocks (one sliding) seen by an orbiting camera (A) and the same scene scaled by `scale` (B).
+    """A textured table, two blocks (one sliding), an orbiting camera (A); the same scene scaled by `scale` (B).
 
     Expect: rgb_b == rgb_a (exactly for a power-of-two scale, where float32 ray casting commutes
     with the scaling; otherwise up to one intensity level on a handful of edge pixels),

@@ -65,7 +65,10 @@ class BlobTexture:
 
 def make_blob_texture(mesh: trimesh.Trimesh, rng: np.random.Generator, radius: float,
                       density: float = 0.22, contrast: float = 0.75) -> BlobTexture:
-    """Blobs scattered over the surface: about `density` blobs per (radius x radius) area... times 1/(2r)^2 spacing."""
+    """Blobs scattered uniformly over the surface: `density` blobs per radius^2 of area (at least 3).
+
+    Each blob darkens (65 %) or lightens (35 %) the base color by up to `contrast`.
+    """
     count = max(3, int(round(density * mesh.area / radius**2)))
     centers, _ = trimesh.sample.sample_surface(mesh, count, seed=int(rng.integers(2**31)))
     signs = rng.choice([-1.0, 1.0], size=count, p=[0.65, 0.35])

@@ -31,11 +31,17 @@ def sample_track_points(parts: list[RenderPart], num_points: int, rng: np.random
         "objects": [i for i, p in enumerate(parts) if p.name not in ("room", "table") and not p.name.startswith("link/")],
         "robot": [i for i, p in enumerate(parts) if p.name.startswith("link/")],
     }
-    counts = {g: int(round(SHARES[g] * num_points)) for g in SHARES}
-    counts["robot"] = num_points - counts["table"] - counts["objects"]
+    present = [g for g in SHARES if groups[g]]
+    if not present:
+        raise ValueError("no table, object or robot part to put track points on")
+    total_share = sum(SHARES[g] for g in present)
+    counts = {g: int(round(SHARES[g] / total_share * num_points)) if g in present else 0 for g in SHARES}
+    counts[present[-1]] += num_points - sum(counts.values())
     local, owner = [], []
     for group, indices in groups.items():
         n = counts[group]
+        if n == 0:
+            continue
         if group == "table":
             (x0, x1), (y0, y1) = TABLE_REGION
             pts = np.stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n), np.zeros(n)], -1)

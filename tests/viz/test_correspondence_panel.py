@@ -41,7 +41,8 @@ def test_terms_sum_to_total_and_total_is_the_track_motion(episode):
     for p, f in visible_pairs(episode)[::7]:
         info = eq1_terms(episode, p, f)
         terms = info["terms"]
-        np.testing.assert_allclose(terms["rotation"] + terms["translation"] + terms["object"], terms["total"], atol=1e-9)
+        summed = terms["rotation"] + terms["translation"] + terms["object"]
+        np.testing.assert_allclose(summed, terms["total"], atol=1e-9)
         np.testing.assert_allclose(info["pixel_t"] + terms["total"], episode.tracks[f + 1, p], atol=1e-3)
 
 
@@ -68,7 +69,8 @@ def test_camera_switches_remove_their_terms(episode):
     full = eq1_terms(episode, q, g)
     no_rotation = eq1_terms(episode, q, g, camera_rotation=False)
     no_camera = eq1_terms(episode, q, g, camera_rotation=False, camera_translation=False)
-    np.testing.assert_allclose(full["pixel_t1_predicted"] - no_rotation["pixel_t1_predicted"], full["terms"]["rotation"])
+    removed = full["pixel_t1_predicted"] - no_rotation["pixel_t1_predicted"]
+    np.testing.assert_allclose(removed, full["terms"]["rotation"])
     np.testing.assert_allclose(no_camera["pixel_t1_predicted"], full["pixel_t"])  # a static point, camera off: it stays
     assert no_camera["error_px"] == pytest.approx(np.linalg.norm(full["terms"]["total"]), rel=1e-6, abs=1e-6)
     assert no_camera["error_px"] > 0.5  # the orbiting camera moves table points by pixels

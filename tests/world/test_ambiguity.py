@@ -70,7 +70,8 @@ def test_textureless_slide_identical_frames_but_tracks_far_apart(slide):
     assert correspondence_error(slide.tracks_a[-1], slide.tracks_b[-1], last) > 10.0
     assert slide.correspondence_error("table") == 0.0  # the static table agrees: only the belt differs
     # B's belt points really move (in the world), A's do not
-    np.testing.assert_allclose(slide.points_b[-1, belt] - slide.points_b[0, belt], [[0.15, 0, 0]] * belt.sum(), atol=1e-12)
+    travel = slide.points_b[-1, belt] - slide.points_b[0, belt]
+    np.testing.assert_allclose(travel, [[0.15, 0, 0]] * belt.sum(), atol=1e-12)
     np.testing.assert_array_equal(slide.points_a[-1, belt], slide.points_a[0, belt])
 
 
