@@ -9,10 +9,23 @@ from dataclasses import asdict, dataclass, field, replace
 class SegmentationConfig:
     """Color segmentation in OpenCV HSV (H in [0, 180), S and V in [0, 255])."""
 
-    min_saturation: int = 90
-    min_value: int = 60
-    hue_tolerance: int = 12  # +- around the named color's hue
+    # Shading and blob textures keep the hue but move S and V: test the hue tightly, S and V
+    # loosely (measured on rendered episodes: object pixels have S >= ~55, V >= ~45; the table
+    # is H = 16 and yellow H = 25, so the tolerance must stay below ~8).
+    min_saturation: int = 50
+    min_value: int = 40
+    hue_tolerance: int = 6  # +- around the named color's hue
     min_pixels: int = 4  # a mask with fewer pixels counts as "not found"
+    # the bin: a dark warm gray (H ~ 15; the arm and room are cool grays, the cup near-white S < 8)
+    bin_hue_tolerance: int = 10
+    bin_min_saturation: int = 3
+    bin_max_saturation: int = 45
+    bin_max_value: int = 230
+    flat_max_height: float = 0.01  # meters above the table: a target disk (4 mm) is below, a block above
+    footprint_margin: float = 0.004  # meters: low pixels within the block's xy footprint + this belong to it
+    merge_radius: float = 0.06  # meters: fragments whose 3D centroid is this close join the chosen object
+    ee_merge_px: int = 2  # pixels: magenta fragments this close to the largest one join the EE mask
+    prompt_radius_px: float = 1.5  # pixels: a component within this distance of a seed point is prompted
 
 
 @dataclass(frozen=True)
@@ -24,6 +37,8 @@ class TrackerConfig:
     forward_backward_px: float = 1.0  # max forward-backward error for a reliable point, pixels
     upsample: int = 2  # frames are upscaled by this factor before LK (64x64 is tiny)
     photometric_scale: float = 20.0  # gray levels: LK's mean patch difference that drops confidence by 1/e
+    min_eigenvalue: float = 1e-5  # OpenCV's minEigThreshold: flatter (textureless) windows are not tracked
+    color: bool = False  # LK on RGB instead of gray: ~2x better on the magenta gripper, ~2.5x slower
 
 
 @dataclass(frozen=True)
@@ -40,12 +55,28 @@ class GateConfig:
 class PoseConfig:
     """EE pose by CAD registration and the geometry-kinematics fallback."""
 
-    yaw_hypotheses: int = 12  # initial rotations about the vertical, per registration
-    icp_iterations: int = 25
+    yaw_hypotheses: int = 12  # initial rotations about the approach axis, over [0, pi) (the gripper's symmetry)
+    icp_iterations: int = 6  # fine ICP iterations (voxel-grid neighbours) per refined hypothesis and opening
+    exact_iterations: int = 3  # then this many with exact (KD-tree) neighbours
     inlier_distance: float = 0.006  # meters, for fitness / inlier RMSE
-    kappa_star: float = 0.6  # kappa*: below it the temporal check applies
-    eps_t: float = 0.06  # meters: translation jump that rejects a low-confidence pose
-    eps_R: float = 0.6  # radians: rotation jump that rejects a low-confidence pose
+    approach_directions: int = 14  # initial approach axes on a Fibonacci sphere (straight down included)
+    coarse_iterations: int = 10  # ICP iterations on every hypothesis (voxel-grid nearest neighbours)
+    icp_method: str = "point_to_plane"  # or "point_to_point" (Kabsch on the correspondences)
+    prune_after: int = 6  # coarse iterations on every hypothesis, after which only the best...
+    prune_keep: int = 24  # ...this many go on
+    coarse_points: int = 40  # observed points used in the coarse stage (a subsample, for speed)
+    refine_top_k: int = 5  # coarse winners refined at every opening (+ init_pose when given)
+    trim_start: float = 0.03  # meters: coarse ICP ignores correspondences farther than this at first...
+    trim_end: float = 0.012  # ...shrinking to this, which the fine ICP uses throughout
+    cad_spacing: float = 0.002  # meters between CAD surface samples
+    min_points: int = 8  # fewer observed EE points: no registration (status "too_few_points", kappa 0)
+    max_points: int = 200  # larger clouds are subsampled to this many points (speed)
+    free_space_margin: float = 0.01  # meters: CAD surface this far in front of the seen depth violates free space
+    tie_tolerance: float = 0.02  # kappas this close are tied: nearest init_pose, else most downward approach, wins
+    full_support_points: int = 30  # kappa is scaled by min(1, M / this): few points, less confidence
+    kappa_star: float = 0.9  # kappa*: below it the temporal check applies (tuned on val episodes)
+    eps_t: float = 0.3  # meters: translation jump that rejects a low-confidence pose (9-frame clips: the EE moves up to ~0.26 m per frame)
+    eps_R: float = 1.0  # radians: rotation jump that rejects a low-confidence pose
     fallback: bool = True  # False: the "no fallback" ablation
 
 
@@ -56,16 +87,33 @@ class GraspConfig:
     friction: float = 0.5  # mu: contact normals within arctan(mu) of the closing line
     min_width: float = 0.01  # meters
     max_width: float = 0.075  # meters (the gripper's open width)
-    samples: int = 200
+    samples: int = 500  # contact samples per call (~6 ms at 60 points; 200 left grasp centers ~1.5 cm off)
     approach_angles: int = 8  # rotations about the closing axis tried per contact pair
     lambda_t: float = 1.0  # per meter
     lambda_R: float = 0.05  # per radian
     min_points: int = 8  # a smaller target cloud gives "no antipodal grasp found"
+    max_points: int = 1000  # larger clouds are randomly subsampled to this many points
     normal_neighbors: int = 8  # k of the PCA normals
     complete_symmetry: bool = True  # add the half-turn image about the top-face axis (blocks, cups)
-    top_face_tolerance: float = 0.006  # meters below the highest point that still count as top face
+    top_face_tolerance: float = 0.004  # meters below the highest point that still count as top face
     max_approach_z: float = -0.5  # approach z-component must be below this (from above the table)
     min_center_height: float = 0.01  # meters: the EE origin must stay above this height
+    jaw_clearance: float = 0.005  # meters: the whole cloud must fit within max_width/2 - this of the grasp center
+
+
+@dataclass(frozen=True)
+class CameraPoseConfig:
+    """Camera motion from tracked background (table) points lifted with depth (aids.camera_pose)."""
+
+    inlier_distance: float = 0.02  # meters: RANSAC inlier threshold between lifted frame-0 and frame-t points
+    ransac_iterations: int = 20  # 3-point hypotheses per frame (20% outliers: a frame fails with p ~ 1e-6)
+    weighted_refit: bool = True  # refit on the inliers with inverse-variance weights of the lifted points
+    min_points: int = 6  # fewer usable tracks (or inliers) -> keep the previous pose and flag the frame
+    max_depth_jump: float = 0.03  # relative depth spread of the 4 neighbors that marks a depth edge
+    table_height: float = 0.003  # meters: |world z| of a query pixel on the table (target disks are 4 mm)
+    mask_margin: int = 2  # pixels between a query and the excluded masks
+    border: int = 3  # pixels between a query and the image border (the LK window)
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -77,6 +125,7 @@ class AIDSConfig:
     gate: GateConfig = field(default_factory=GateConfig)
     pose: PoseConfig = field(default_factory=PoseConfig)
     grasp: GraspConfig = field(default_factory=GraspConfig)
+    camera_pose: CameraPoseConfig = field(default_factory=CameraPoseConfig)
     seed: int = 0
 
     def __post_init__(self):

@@ -1,7 +1,7 @@
 """The geometry-kinematics pose fallback (paper section 3.3).
 
 Per frame the registration gives a pose with a confidence kappa_t. When kappa_t < kappa*,
-the pose is checked against the last accepted one and rejected if
+the pose is checked against the pose recovered for the previous frame and rejected if
 
     ||T_t - T_{t-1}|| > eps_t   or   d_geo(R_t, R_{t-1}) > eps_R.
 
@@ -11,6 +11,12 @@ A rejected (or missing) pose is recovered from geometry and time instead of the 
   gripper surface is not the grasp center); with no mask pixels, linear interpolation between
   the nearest accepted translations;
 - rotation: slerp between the nearest accepted rotations before and after (or the one that exists).
+
+The temporal check runs causally: a rejected frame's provisional pose (its centroid translation,
+the last accepted rotation) is the reference for the next frame, so one bad frame does not make
+every later, correct pose look like a jump. The final fill then uses accepted frames on both sides.
+Rotations must be symmetry-unwrapped first (the gripper's half turn about its approach axis is the
+same pose): `aids.trajectory.unwrap_symmetry`.
 """
 
 from __future__ import annotations
@@ -66,13 +72,18 @@ def recover_trajectory(estimates: list[FramePose], config: PoseConfig) -> Recove
         raise ValueError("frame 0 has no EE pose: the initial registration failed")
     accepted = np.zeros(F, dtype=bool)
     reasons = [""] * F
-    last = None
+    previous = None  # the pose recovered at t-1, the reference of the temporal check
+    last_accepted = None
     for t, est in enumerate(estimates):
-        reason = _gate(est, last, config) if config.fallback else ("" if est.world_T_ee is not None else "no registration")
-        reasons[t] = reason
-        accepted[t] = reason == ""
+        if config.fallback:
+            reason = _gate(est, previous, config)
+        else:
+            reason = "" if est.world_T_ee is not None else "no registration"
+        reasons[t], accepted[t] = reason, reason == ""
         if accepted[t]:
-            last = est.world_T_ee
+            previous = last_accepted = est.world_T_ee
+        elif last_accepted is not None:  # provisional (causal) recovery: centroid + offset, last rotation
+            previous = _fill(t, int(np.nonzero(accepted[:t])[0][-1]), None, estimates)
     poses = np.zeros((F, 4, 4))
     source = ["registration"] * F
     if not config.fallback:

@@ -14,7 +14,8 @@ classical way instead, as Dex-Net's antipodal sampler does:
 3. per sample: a contact point and its normal n, a closing direction drawn inside the friction
    cone around -n (half-angle arctan(mu)); the surface points near that line give the two
    contacts (the first and the last point along it), accepted when the width lies in
-   [min_width, max_width] and both contact normals lie within arctan(mu) of the contact line;
+   [min_width, max_width], both contact normals lie within arctan(mu) of the contact line and
+   the whole cloud fits between the open jaws (`fits_between_jaws`);
 4. approach rotations about the closing axis, starting with the most downward one; approaches
    that do not come from above the table, or whose fingertips would go into the table, are
    rejected.
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -120,15 +122,24 @@ def estimate_normals(points: np.ndarray, k: int = 8, viewpoint: np.ndarray | Non
     return normals
 
 
-def top_face_center(points: np.ndarray, tolerance: float = 0.006) -> np.ndarray:
-    """(x, y) in meters of the centroid of the points within `tolerance` m of the cloud's highest point."""
+def top_face_center(points: np.ndarray, tolerance: float = 0.004) -> np.ndarray:
+    """(x, y) in meters of the top face's center: the points within `tolerance` m of the highest one,
+    and the center of their minimum-area bounding rectangle (cv2.minAreaRect).
+
+    The rectangle's center is less biased than the points' mean, which leans toward wherever
+    the pixel grid happens to sample the face densely (and toward side-face rows just below the
+    top edge): about 1 mm instead of 2-3 mm on the kit's blocks seen at 64x64.
+    """
     points = _checked_points(points)
-    top = points[points[:, 2] >= points[:, 2].max() - tolerance]
-    return top[:, :2].mean(0)
+    top = points[points[:, 2] >= points[:, 2].max() - tolerance, :2]
+    if len(top) < 3:
+        return top.mean(0)
+    (cx, cy), _, _ = cv2.minAreaRect(top.astype(np.float32))
+    return np.array([cx, cy], dtype=np.float64)
 
 
 def complete_by_symmetry(points: np.ndarray, normals: np.ndarray,
-                         tolerance: float = 0.006) -> tuple[np.ndarray, np.ndarray]:
+                         tolerance: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
     """Add the half-turn image of a single-view cloud about the vertical axis through its top-face center.
 
     points, normals: (N, 3) world (z up). Returns (2N, 3) points and normals: the input followed
@@ -174,32 +185,62 @@ def _sample_in_cone(axes: np.ndarray, half_angle: float, rng: np.random.Generato
     return _unit(cos_theta[:, None] * axes + sin_theta[:, None] * (np.cos(phi)[:, None] * a + np.sin(phi)[:, None] * b))
 
 
-def _line_radius(points: np.ndarray) -> float:
-    """How far (m) a surface point may lie from a closing line and still count as on it: about the point spacing."""
-    spacing, _ = cKDTree(points).query(points, k=2)
-    return float(np.clip(np.median(spacing[:, 1]), 0.002, 0.01))
+def point_spacing(points: np.ndarray) -> float:
+    """Median distance (m) from each point to its nearest neighbor, clipped to [2 mm, 1 cm]."""
+    if len(points) < 2:
+        return 0.01
+    distance, _ = cKDTree(points).query(points, k=2)
+    return float(np.clip(np.median(distance[:, 1]), 0.002, 0.01))
 
 
-def _antipodal_pairs(points, normals, config: GraspConfig, rng):
-    """Sampled contact pairs that pass the antipodal test: (contacts (P, 2, 3), quality (P,))."""
+def _antipodal_pairs(points: np.ndarray, normals: np.ndarray, spacing: float, config: GraspConfig,
+                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Sampled contact pairs that pass the antipodal test: (contacts (P, 2, 3), quality (P,)).
+
+    Per sample: a cloud point moved by up to half the point spacing in its tangent plane (so
+    grasp centers are not pinned to the pixel rows), a closing direction d in the friction cone
+    around -normal, and the line through them. Cloud points within one spacing of the line are
+    "on" it; the first and the last of them along d give the two contacts (projected onto the
+    line), the contact normals those points' normals.
+    """
     half_angle = float(np.arctan(config.friction))
     first = rng.integers(len(points), size=config.samples)
-    directions = _sample_in_cone(-normals[first], half_angle, rng)  # (S, 3) closing directions
-    offsets = points[None, :, :] - points[first][:, None, :]  # (S, N, 3)
-    along = np.einsum("snk,sk->sn", offsets, directions)
-    across = np.linalg.norm(offsets - along[..., None] * directions[:, None, :], axis=-1)
-    on_line = across < _line_radius(points)  # the sampled contact itself is on its line
+    a, b = _perpendicular_basis(normals[first])
+    radius = 0.5 * spacing * np.sqrt(rng.random(len(first)))[:, None]
+    phi = 2.0 * np.pi * rng.random(len(first))[:, None]
+    origin = points[first] + radius * (np.cos(phi) * a + np.sin(phi) * b)  # (S, 3)
+    direction = _sample_in_cone(-normals[first], half_angle, rng)  # (S, 3) closing directions
+    offsets = points[None, :, :] - origin[:, None, :]  # (S, N, 3)
+    along = np.einsum("snk,sk->sn", offsets, direction)
+    across = np.linalg.norm(offsets - along[..., None] * direction[:, None, :], axis=-1)
+    on_line = across < spacing
     lo = np.where(on_line, along, np.inf).argmin(1)  # first surface point along the line
     hi = np.where(on_line, along, -np.inf).argmax(1)  # last surface point along the line
-    c1, c2 = points[lo], points[hi]
-    width = np.linalg.norm(c2 - c1, axis=1)
-    ok = (width >= config.min_width) & (width <= config.max_width)
-    line = (c2 - c1) / np.maximum(width, 1e-12)[:, None]
-    angle1 = np.arccos(np.clip(np.einsum("si,si->s", normals[lo], -line), -1.0, 1.0))
-    angle2 = np.arccos(np.clip(np.einsum("si,si->s", normals[hi], line), -1.0, 1.0))
+    rows = np.arange(len(first))
+    s_lo, s_hi = along[rows, lo], along[rows, hi]
+    width = s_hi - s_lo  # 0 when only one point is on the line
+    angle1 = np.arccos(np.clip(np.einsum("si,si->s", normals[lo], -direction), -1.0, 1.0))
+    angle2 = np.arccos(np.clip(np.einsum("si,si->s", normals[hi], direction), -1.0, 1.0))
     worst = np.maximum(angle1, angle2)
-    ok &= worst <= half_angle
+    ok = (width >= config.min_width) & (width <= config.max_width) & (worst <= half_angle)
+    c1 = origin + s_lo[:, None] * direction
+    c2 = origin + s_hi[:, None] * direction
     return np.stack([c1[ok], c2[ok]], 1), 1.0 - worst[ok] / half_angle
+
+
+def fits_between_jaws(points: np.ndarray, contacts: np.ndarray, opening: float, clearance: float) -> np.ndarray:
+    """(P,) bool: the whole cloud (N, 3) lies within +-(opening/2 - clearance) m of each pair's center along its closing line.
+
+    contacts (P, 2, 3). Conservative: the object must fit between the open jaws anywhere along the
+    approach, as the kit's simulator requires (it grasps a block only when the block's full extent
+    along the closing axis fits in the opening). A closing line tilted off a cube's face normal
+    meets a wider object: s (|cos a| + |sin a|) instead of s. The clearance covers the object's
+    extremes that fall between the sampled points (up to about one point spacing).
+    """
+    center = contacts.mean(1)
+    axis = _unit(contacts[:, 1] - contacts[:, 0])
+    along = np.einsum("pnk,pk->pn", points[None] - center[:, None], axis)
+    return np.abs(along).max(1) <= opening / 2 - clearance
 
 
 def _grasp_frames(contacts: np.ndarray, approach_angles: int) -> np.ndarray:
@@ -250,11 +291,19 @@ def sample_antipodal_grasps(points: np.ndarray, config: GraspConfig, rng: np.ran
     normals = _unit(_checked_points(normals, "normals"))
     if normals.shape != points.shape:
         raise ValueError(f"normals {normals.shape} must match points {points.shape}")
+    if len(points) > config.max_points:  # the line search costs samples x points
+        keep = rng.choice(len(points), config.max_points, replace=False)
+        points, normals = points[keep], normals[keep]
+    spacing = point_spacing(points)  # of the observed cloud: the completed one interleaves two grids
     if config.complete_symmetry:
         points, normals = complete_by_symmetry(points, normals, config.top_face_tolerance)
-    contacts, quality = _antipodal_pairs(points, normals, config, rng)
+    contacts, quality = _antipodal_pairs(points, normals, spacing, config, rng)
     if len(contacts) == 0:
         return GraspCandidates.empty("no antipodal grasp found: no contact pair passed the friction-cone and width tests")
+    fit = fits_between_jaws(points, contacts, config.max_width, config.jaw_clearance)
+    if not fit.any():
+        return GraspCandidates.empty("no antipodal grasp found: the object does not fit between the open jaws")
+    contacts, quality = contacts[fit], quality[fit]
     poses = _grasp_frames(contacts, config.approach_angles)  # (P, A, 4, 4)
     A = config.approach_angles
     poses = poses.reshape(-1, 4, 4)

@@ -4,24 +4,25 @@
 index and a pixel) and returns CoTracker's three outputs per frame and point: a position, a
 visibility flag and a confidence in [0, 1].
 
-How it works (OpenCV's `calcOpticalFlowPyrLK` on grayscale frames):
+How it works (OpenCV's `calcOpticalFlowPyrLK`):
 
-1. Every frame is converted to gray and upscaled by `config.upsample` (64 x 64 is too small for
-   an LK window); positions are mapped with pixel centers kept at integers,
-   `u_up = s (u + 0.5) - 0.5`, and mapped back the same way.
+1. Every frame is converted to gray (or kept RGB with `config.color`) and upscaled by
+   `config.upsample` (64 x 64 is small for an LK window); positions are mapped with pixel centers
+   kept at integers, `u_up = s (u + 0.5) - 0.5`, and mapped back the same way.
 2. From each query's frame the tracker walks forward to the last frame and backward to frame 0,
    one frame at a time. Each step runs LK from the point's *anchor* (its last reliable frame and
    position) to the next frame, then LK back from the result to the anchor frame.
 3. The step is accepted (the point is visible there) when both LK calls report status 1, the
    forward-backward error |back - anchor| is below `config.forward_backward_px` (pixels of the
-   original frame) and the new position lies inside the image. An accepted step moves the anchor,
-   so a tracked point is chained frame to frame.
+   original frame) and the new position lies inside the image. An accepted step that is also
+   confident (confidence > 0.5, see below) moves the anchor, so a well-tracked point is chained
+   frame to frame; a visible but doubtful match is reported and not built upon.
 4. After a loss, the point is "invisible" and its reported position is held at the anchor (its
    last reliable position). The anchor stays put, so in each later frame the tracker tries to
    re-acquire the point by matching the anchor frame's patch directly into that frame; when the
    forward-backward check passes again, the point is visible again and tracking continues from
    there. A point hidden by the arm for a few frames therefore comes back, and one corrupted frame
-   costs only that frame.
+   costs about that frame only (a noise frame: ~90 % lost there, none confident, most back after).
 
 Confidence: `exp(-0.5 (fb / forward_backward_px)^2) * exp(-photometric / photometric_scale)`,
 with fb the forward-backward error and `photometric` LK's mean absolute gray-level difference
@@ -31,8 +32,14 @@ second factor flags matches that are geometrically consistent but look different
 partial occlusion). Suggested use, as with CoTracker: `reliable = visible & (confidence > 0.5)`
 (`PointTracks.reliable()`).
 
-Speed: about 4 (F - 1) LK calls per clip, whatever the number of points; a 9-frame 64 x 64 clip
-with 256 points takes a few milliseconds.
+What it cannot do (measured in benchmarks/tracker_quality.py): the toy arm moves up to ~25 px
+per frame in a 9-frame episode, far beyond LK's reach, so arm and gripper points are mostly lost
+and re-acquired late; table and object points (< 2 px per frame) are tracked well. LK also
+cannot track flat, textureless windows (the aperture problem of paper Eq. 1): OpenCV refuses
+windows whose gradient matrix has a smaller eigenvalue than `config.min_eigenvalue`.
+
+Speed: two LK calls per frame step and anchor frame, whatever the number of points; a 9-frame
+64 x 64 clip with ~130 points takes ~15 ms on a 2-core laptop CPU (gray; RGB ~2.5x).
 """
 
 from __future__ import annotations
@@ -97,7 +104,7 @@ def track_points(frames: np.ndarray, queries: np.ndarray, config: TrackerConfig 
         return PointTracks(tracks, visible, confidence)
 
     s = config.upsample
-    gray = [_upscaled_gray(frame, s) for frame in frames]
+    images = [_prepare(frame, s, config.color) for frame in frames]
     points = np.arange(N)
     tracks[query_frame, points] = query_uv
     visible[query_frame, points] = True
@@ -110,12 +117,13 @@ def track_points(frames: np.ndarray, queries: np.ndarray, config: TrackerConfig 
             active = np.flatnonzero(direction * (target - query_frame) > 0)
             for a in np.unique(anchor_frame[active]):
                 idx = active[anchor_frame[active] == a]
-                uv, ok, conf = _lk_step(gray[a], gray[target], anchor_uv[idx], (W, H), config)
+                uv, ok, conf = _lk_step(images[a], images[target], anchor_uv[idx], (W, H), config)
                 tracks[target, idx] = np.where(ok[:, None], uv, anchor_uv[idx])
                 visible[target, idx] = ok
                 confidence[target, idx] = conf
-                anchor_frame[idx[ok]] = target
-                anchor_uv[idx[ok]] = uv[ok]
+                moved = ok & (conf > RELIABLE_CONFIDENCE)  # only a confident match becomes the anchor
+                anchor_frame[idx[moved]] = target
+                anchor_uv[idx[moved]] = uv[moved]
     return PointTracks(tracks, visible, confidence)
 
 
@@ -136,6 +144,7 @@ def _lk_step(
         winSize=(config.window, config.window),
         maxLevel=config.pyramid_levels - 1,  # OpenCV counts levels above the base image
         criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01),
+        minEigThreshold=config.min_eigenvalue,
     )
     start = _to_upscaled(uv, s).reshape(-1, 1, 2)
     ahead, status, photometric = cv2.calcOpticalFlowPyrLK(source, target, start, None, **lk)
@@ -146,19 +155,22 @@ def _lk_step(
     inside = (new_uv[:, 0] >= -0.5) & (new_uv[:, 0] <= W - 0.5) & (new_uv[:, 1] >= -0.5) & (new_uv[:, 1] <= H - 0.5)
     ok = (status.ravel() == 1) & (status_back.ravel() == 1) & (fb_error < config.forward_backward_px) & inside
     ok &= np.isfinite(new_uv).all(axis=1)
-    conf = np.exp(-0.5 * (fb_error / config.forward_backward_px) ** 2) * np.exp(
-        -photometric.ravel() / config.photometric_scale
-    )
-    conf = np.where(ok, conf, 0.0).astype(np.float32)
+    conf = np.zeros(len(uv), np.float32)
+    fb_term = np.exp(-0.5 * (fb_error[ok] / config.forward_backward_px) ** 2)
+    photo_term = np.exp(-np.maximum(photometric.ravel()[ok], 0.0) / config.photometric_scale)
+    conf[ok] = fb_term * photo_term
     return new_uv.astype(np.float32), ok, conf
 
 
-def _upscaled_gray(frame: np.ndarray, s: int) -> np.ndarray:
-    """(H, W, 3) uint8 RGB -> (s H, s W) uint8 gray, bilinear (OpenCV's half-pixel centers)."""
-    gray = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+def _prepare(frame: np.ndarray, s: int, color: bool) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (s H, s W) uint8 gray, or (s H, s W, 3) RGB when `color`.
+
+    Bilinear upscaling with OpenCV's half-pixel centers, matching `_to_upscaled`.
+    """
+    image = np.ascontiguousarray(frame) if color else cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
     if s == 1:
-        return gray
-    return cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
+        return image
+    return cv2.resize(image, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
 
 
 def _to_upscaled(uv: np.ndarray, s: int) -> np.ndarray:

@@ -6,13 +6,14 @@ gripper commands and smoothing.
   by frame, the one closest to the previous frame (no needless wrist flips).
 - Grasp insertion (pick / put): the frame whose EE is closest to the target is the reference;
   the chosen grasp G replaces it as [pre-grasp above G, G open, G closed], so the fingers close
-  while the hand is still at G.
+  while the hand is still at G. A put's release frame is doubled the same way (arrive, then open).
 - Gripper commands: reach = open; slide = closed after the first frame (the closed fingers push);
   pick = closed from the grasp on; put = closed from the grasp until the later frame whose EE is
   closest (in the plane) to the place target, open from there. These follow from the task and the
   trajectory geometry; the gripper opening itself is hard to read at 64x64 pixels.
 - Smoothing: every segment between two waypoints is subdivided by pose interpolation
-  (straight-line translation + slerp), so the joint-space replay stays close to the Cartesian path.
+  (straight-line translation + slerp), so the joint-space replay stays close to the Cartesian path;
+  the gripper command of a waypoint starts when the waypoint is reached, not on the way to it.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import numpy as np
 
 from gem4d_lite.geometry.se3 import geodesic_distance, interpolate_pose, rotation_z
 
-OPEN, CLOSED = 0.075, 0.0
+OPEN, CLOSED = 0.08, 0.0  # fully open: releases a block held even at a slant
 PREGRASP_HEIGHT = 0.08  # meters back along the approach axis
 
 
@@ -59,11 +60,15 @@ def unwrap_symmetry(world_T_ee: np.ndarray, start: np.ndarray | None = None) -> 
     return out
 
 
-def closest_frame(world_T_ee: np.ndarray, point: np.ndarray, after: int = 0, planar: bool = False) -> int:
-    """Index (>= after) of the frame whose EE origin is closest to a world point (3,)."""
+def closest_frame(world_T_ee: np.ndarray, point: np.ndarray, after: int = 0, planar: bool = False,
+                  tie: float = 0.0) -> int:
+    """Index (>= after) of the frame whose EE origin is closest to a world point (3,).
+
+    With `tie` > 0 (meters), the earliest frame within `tie` of the closest distance wins.
+    """
     dims = slice(0, 2) if planar else slice(0, 3)
     dist = np.linalg.norm(world_T_ee[after:, :3, 3][:, dims] - point[dims], axis=1)
-    return after + int(np.argmin(dist))
+    return after + int(np.nonzero(dist <= dist.min() + tie)[0][0])
 
 
 def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None = None,
@@ -84,9 +89,11 @@ def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None 
             if place_point is None:
                 raise ValueError("put_block_in_bin needs the place point (the bin)")
             stacked = np.stack(poses)
-            release = closest_frame(stacked, place_point, after=closed_from + 1, planar=True)
-            gripper[release:] = OPEN
-            labels[release] += " (release)"
+            release = closest_frame(stacked, place_point, after=closed_from + 1, planar=True, tie=0.01)
+            # arrive above the place closed, then open in place
+            poses.insert(release + 1, poses[release])
+            labels.insert(release + 1, labels[release] + " (release)")
+            gripper = np.concatenate([gripper[:release + 1], np.full(len(poses) - release - 1, OPEN)])
         return Waypoints(np.stack(poses), gripper.astype(float), labels)
     if task == "slide_block_to_target":
         gripper = np.full(F, CLOSED)
@@ -107,6 +114,7 @@ def smooth(waypoints: Waypoints, subdivisions: int = 2) -> Waypoints:
         for k in range(1, subdivisions + 1):
             s = k / subdivisions
             poses.append(interpolate_pose(a, b, s))
-            gripper.append(waypoints.gripper[i])
+            # the gripper command changes only when the waypoint itself is reached
+            gripper.append(waypoints.gripper[i] if k == subdivisions else waypoints.gripper[i - 1])
             labels.append(waypoints.labels[i] if k == subdivisions else f"{waypoints.labels[i]} ({k}/{subdivisions})")
     return Waypoints(np.stack(poses), np.array(gripper), labels)

@@ -28,6 +28,7 @@ from gem4d_lite.world.scene import Layout
 
 PUSHER_RADIUS = 0.014
 GRASP_TOLERANCE_XZ = (0.018, 0.022)  # |x|, |z| of the block center in the EE frame for a grasp
+FINGER_SLACK = 0.005  # a block may stick out this far past a finger when a closing sub-step starts
 RELEASE_MARGIN = 0.004  # the gripper must open this far beyond the held block's width to release it
 PUSH_CLOSED_BELOW = 0.02  # openings below this make the gripper a pusher
 
@@ -117,8 +118,9 @@ class Simulator:
                 center = pose @ np.array([0, 0, assets.BLOCK_SIZE / 2, 1.0])
                 local = invert_pose(s.world_T_ee) @ center
                 width = _block_extent_along(s.world_T_ee[:3, 1], pose)
+                # the block lies between the fingers as they close (they push it to the center)
                 between = (abs(local[0]) < GRASP_TOLERANCE_XZ[0] and abs(local[2]) < GRASP_TOLERANCE_XZ[1]
-                           and abs(local[1]) + width / 2 <= s.gripper / 2 + 1e-9)
+                           and abs(local[1]) + width / 2 <= s.gripper / 2 + FINGER_SLACK)
                 if between and desired <= width + 1e-6:
                     s.gripper = width
                     s.held = name

@@ -42,6 +42,10 @@ def test_put_opens_above_the_place_point():
     release = int(np.nonzero(np.diff(wp.gripper) > 0)[0][0]) + 1
     assert "release" in wp.labels[release]
     assert abs(wp.world_T_ee[release][0, 3] - 0.12) < 0.011
+    assert np.array_equal(wp.world_T_ee[release], wp.world_T_ee[release - 1])  # opens in place
+    dense = smooth(wp, 2)
+    opening = int(np.nonzero(np.diff(dense.gripper) > 0)[0][0]) + 1
+    assert np.allclose(dense.world_T_ee[opening], wp.world_T_ee[release])  # not on the way there
 
 
 def test_slide_and_reach_commands():

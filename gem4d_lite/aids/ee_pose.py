@@ -1,0 +1,531 @@
+"""EE pose by CAD registration: the FoundationPose stand-in of AIDS (paper section 3.3).
+
+FoundationPose renders the CAD model from ~40 viewpoints x in-plane rotations, refines every
+hypothesis and ranks them with a learned score. The lite version does the same with geometry
+only: rigid registration of the gripper's CAD mesh to the EE point cloud seen in one frame.
+
+1. Hypotheses. `approach_directions` unit vectors on a Fibonacci sphere (both poles included,
+   so "straight down", the usual approach, is always one) x `yaw_hypotheses` rotations about
+   the approach axis, spread over [0, pi) only: the gripper looks the same after a rotation of
+   pi about its approach axis (the two fingers swap). Each one is translated so that the CAD
+   sample's centroid sits on the observed centroid. The previous frame's pose (`init_pose`)
+   joins as one more hypothesis and always reaches the refinement.
+2. Coarse ICP on all hypotheses at once (vectorized), at the middle opening: observed points ->
+   nearest CAD-sample point through a precomputed nearest-point voxel grid (an O(1) lookup),
+   trimmed (correspondences farther than a shrinking distance get weight 0), Kabsch update.
+3. Fine ICP for the `refine_top_k` best coarse hypotheses (+ init_pose) at every opening in
+   `openings`, with exact nearest neighbours (KD-tree) and a tighter trim.
+4. Scores, as Open3D reports them: fitness = fraction of observed points within
+   `inlier_distance` of the model; inlier RMSE = RMS distance over those inliers. The winner
+   maximizes the confidence
+
+       kappa = fitness * (1 - inlier_rmse / inlier_distance) * min(1, M / full_support_points)
+
+   in [0, 1]: all points on the model surface with no residual gives 1; a cloud that only
+   partly fits, fits loosely, or has few points (M) gives less. With a `CameraView` (the depth
+   map the cloud came from), kappa is further multiplied by (1 - free-space violation): the
+   fraction of camera-facing model surface that would float in front of what the camera saw
+   (render-and-compare in miniature). Poses within `tie_tolerance` of the best kappa are tied
+   (the cloud cannot tell them apart); the tie goes to the one nearest `init_pose`, else to the
+   one approaching most steeply downward. The winner's opening estimates the gripper state.
+
+Fewer than `min_points` observed points: no registration is attempted; the estimate has
+status "too_few_points", kappa 0, and holds `init_pose` (or a top-down placeholder at the
+points' centroid). Callers should treat `not estimate.ok` as "no registration".
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from gem4d_lite.aids.config import PoseConfig
+from gem4d_lite.geometry.se3 import geodesic_distance, invert_pose, make_pose, rotation_z
+
+DEFAULT_OPENINGS: tuple[float, ...] = (0.0, 0.05, 0.075)
+TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # EE z down, y along world x
+
+
+@dataclass
+class EEPoseEstimate:
+    """One registration result. world_T_ee (4, 4); distances in meters; opening in meters."""
+
+    world_T_ee: np.ndarray
+    kappa: float  # confidence in [0, 1] (formula in the module docstring)
+    fitness: float  # fraction of observed points within inlier_distance of the model
+    inlier_rmse: float  # meters, RMS distance over the inliers (inlier_distance when there are none)
+    opening: float  # the CAD opening that fit best (a gripper-state estimate)
+    num_points: int  # observed points used
+    status: str = "ok"  # "ok" or "too_few_points"
+    seconds: float = 0.0  # wall time of the registration
+    details: dict = field(default_factory=dict)  # hypotheses tried, iterations run
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+# ----------------------------------------------------------------------------- the CAD model
+
+
+def sample_mesh_surface(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points (N, 3) on a regular grid over every triangle, at most `spacing` meters apart along its legs,
+    and their unit normals (N, 3) (the triangle's; outward for a closed mesh).
+
+    Each triangle is parametrized from its widest-angle corner a as a + u (b - a) + v (c - a),
+    u, v >= 0, u + v <= 1 (for the right triangles of a box face this is a square-ish grid).
+    Deterministic, unlike random surface sampling, so every run sees the same model. Points
+    shared by several triangles (edges) are kept once, with the first triangle's normal.
+    """
+    points, normals = [], []
+    for tri in vertices[faces]:
+        angles = []
+        for i in range(3):
+            e1, e2 = tri[(i + 1) % 3] - tri[i], tri[(i + 2) % 3] - tri[i]
+            angles.append(np.dot(e1, e2) / (np.linalg.norm(e1) * np.linalg.norm(e2) + 1e-12))
+        i = int(np.argmin(angles))  # smallest cosine = widest angle
+        a, b, c = tri[i], tri[(i + 1) % 3], tri[(i + 2) % 3]
+        nb = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+        nc = max(1, int(np.ceil(np.linalg.norm(c - a) / spacing)))
+        u, v = np.meshgrid(np.arange(nb + 1) / nb, np.arange(nc + 1) / nc, indexing="ij")
+        keep = u + v <= 1.0 + 1e-9
+        points.append(a + u[keep, None] * (b - a) + v[keep, None] * (c - a))
+        normal = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+        normals.append(np.repeat((normal / np.linalg.norm(normal))[None], keep.sum(), 0))
+    points, normals = np.concatenate(points), np.concatenate(normals)
+    _, first = np.unique(np.round(points, 6), axis=0, return_index=True)
+    first = np.sort(first)
+    return points[first], normals[first]
+
+
+@dataclass(eq=False)
+class CadModels:
+    """The gripper CAD at several openings, sampled densely, with two nearest-point lookups (ee_link frame).
+
+    All openings share one voxel grid geometry, so a batch of poses can mix openings: pose h
+    is compared with the model at `openings[which[h]]`.
+    """
+
+    openings: tuple[float, ...]
+    points: list[np.ndarray]  # per opening (N_o, 3) surface samples, meters, ee_link frame
+    normals: list[np.ndarray]  # per opening (N_o, 3) their outward unit normals
+    trees: list[cKDTree]  # per opening, exact nearest neighbour
+    all_points: np.ndarray  # (sum N_o, 3) every opening's samples, concatenated
+    all_normals: np.ndarray  # (sum N_o, 3) their normals
+    grid_origin: np.ndarray  # (3,) corner of the voxel grid, meters
+    grid_cell: float  # voxel side, meters
+    grid_nearest: np.ndarray  # (O, X, Y, Z) int32: row of all_points nearest to each voxel
+
+    def centroid(self, index: int) -> np.ndarray:
+        """(3,) centroid of the samples at openings[index]."""
+        return self.points[index].mean(axis=0)
+
+    def nearest(self, query: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact nearest samples (H, M, 3), their normals (H, M, 3) and distances (H, M) of query points
+        (H, M, 3) in the ee frame; which (H,): the opening index of each pose."""
+        nn, normal, dist = np.empty_like(query), np.empty_like(query), np.empty(query.shape[:-1])
+        for o in np.unique(which):
+            rows = which == o
+            d, idx = self.trees[o].query(query[rows].reshape(-1, 3))
+            nn[rows] = self.points[o][idx].reshape(-1, query.shape[1], 3)
+            normal[rows] = self.normals[o][idx].reshape(-1, query.shape[1], 3)
+            dist[rows] = d.reshape(-1, query.shape[1])
+        return nn, normal, dist
+
+    def nearest_approx(self, query: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Like `nearest`, by voxel lookup: the error is up to about one voxel; outside the grid, its border."""
+        shape = np.array(self.grid_nearest.shape[1:])
+        cell = np.clip(((query - self.grid_origin) * (1.0 / self.grid_cell)).astype(np.int64), 0, shape - 1)
+        flat = cell @ np.array([shape[1] * shape[2], shape[2], 1]) + (np.asarray(which) * shape.prod())[:, None]
+        index = self.grid_nearest.reshape(-1)[flat]
+        nn = self.all_points[index]
+        return nn, self.all_normals[index], np.sqrt(((query - nn) ** 2).sum(axis=-1))
+
+
+def _nearest_grid(points: np.ndarray, origin: np.ndarray, shape: tuple[int, int, int], cell: float) -> np.ndarray:
+    """(X, Y, Z) int32: per voxel, the index of the sample in the nearest occupied voxel (a distance transform)."""
+    voxel = np.clip(np.floor((points - origin) / cell).astype(int), 0, np.array(shape) - 1)
+    owner = np.full(shape, -1, dtype=np.int64)
+    owner[voxel[:, 0], voxel[:, 1], voxel[:, 2]] = np.arange(len(points))
+    _, nearest_voxel = ndimage.distance_transform_edt(owner < 0, return_indices=True)
+    return owner[nearest_voxel[0], nearest_voxel[1], nearest_voxel[2]].astype(np.int32)
+
+
+@lru_cache(maxsize=16)
+def cad_models(openings: tuple[float, ...], spacing: float = 0.002, grid_cell: float = 0.003,
+               grid_margin: float = 0.04) -> CadModels:
+    """The EE CAD (`ToyArm.gripper_cad_mesh(opening)`) at each opening, sampled every `spacing` meters (cached)."""
+    from gem4d_lite.world.arm import default_arm  # the robot model is loaded on first use only
+
+    arm = default_arm()
+    points, normals = [], []
+    for opening in openings:
+        mesh = arm.gripper_cad_mesh(float(opening))
+        p, n = sample_mesh_surface(np.asarray(mesh.vertices), np.asarray(mesh.faces), spacing)
+        points.append(p)
+        normals.append(n)
+    stacked = np.concatenate(points)
+    origin = stacked.min(axis=0) - grid_margin
+    shape = tuple(int(n) for n in np.ceil((stacked.max(axis=0) + grid_margin - origin) / grid_cell) + 1)
+    offsets = np.cumsum([0] + [len(p) for p in points])
+    grids = np.stack([_nearest_grid(p, origin, shape, grid_cell) + offsets[o] for o, p in enumerate(points)])
+    return CadModels(tuple(float(o) for o in openings), points, normals, [cKDTree(p) for p in points], stacked,
+                     np.concatenate(normals), origin, grid_cell, grids)
+
+
+# ----------------------------------------------------------------------------- hypotheses
+
+
+def approach_directions(count: int) -> np.ndarray:
+    """(count, 3) unit vectors on a Fibonacci sphere from straight down (first) to straight up (last)."""
+    if count < 1:
+        raise ValueError(f"need at least one approach direction, got {count}")
+    if count == 1:
+        return np.array([[0.0, 0.0, -1.0]])
+    z = np.linspace(-1.0, 1.0, count)
+    phi = np.arange(count) * np.pi * (3.0 - np.sqrt(5.0))  # golden angle
+    r = np.sqrt(np.clip(1.0 - z**2, 0.0, 1.0))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], -1)
+
+
+@lru_cache(maxsize=8)
+def hypothesis_rotations(directions: int, yaws: int) -> np.ndarray:
+    """(directions * yaws, 3, 3) world_R_ee: EE z along each approach direction, yaws over [0, pi) about it."""
+    rotations = []
+    for z_axis in approach_directions(directions):
+        helper = np.array([1.0, 0.0, 0.0]) if abs(z_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        y0 = helper - np.dot(helper, z_axis) * z_axis
+        y0 /= np.linalg.norm(y0)
+        base = np.stack([np.cross(y0, z_axis), y0, z_axis], -1)  # columns x, y, z
+        for k in range(yaws):
+            rotations.append(base @ rotation_z(np.pi * k / yaws))
+    rotations = np.stack(rotations)
+    rotations.setflags(write=False)  # cached: shared by every call
+    return rotations
+
+
+# ----------------------------------------------------------------------------- ICP
+
+
+def batched_kabsch(src: np.ndarray, dst: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """dst_T_src (H, 4, 4) for H problems: src (M, 3) or (H, M, 3), dst (H, M, 3), weights (H, M) >= 0.
+
+    Same math as `geometry.registration.kabsch`, vectorized over H. A problem whose weights sum
+    to zero keeps the identity.
+    """
+    src = np.broadcast_to(src, dst.shape)
+    total = weights.sum(axis=1, keepdims=True)
+    w = (weights / np.maximum(total, 1e-12))[..., None]  # (H, M, 1)
+    mu_src = (w * src).sum(axis=1)
+    mu_dst = (w * dst).sum(axis=1)
+    cov = np.swapaxes(w * (src - mu_src[:, None]), 1, 2) @ (dst - mu_dst[:, None])  # (H, 3, 3)
+    U, _, Vt = np.linalg.svd(cov)
+    V, Ut = np.swapaxes(Vt, 1, 2), np.swapaxes(U, 1, 2)
+    V[:, :, 2] *= np.where(np.linalg.det(V @ Ut) < 0, -1.0, 1.0)[:, None]  # no reflections
+    R = V @ Ut
+    t = mu_dst - (R @ mu_src[..., None])[..., 0]
+    T = np.tile(np.eye(4), (len(dst), 1, 1))
+    good = total[:, 0] > 0
+    T[good, :3, :3], T[good, :3, 3] = R[good], t[good]
+    return T
+
+
+def apply_poses(poses: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (M, 3) moved by each of H poses (H, 4, 4): (H, M, 3)."""
+    return points @ np.swapaxes(poses[:, :3, :3], 1, 2) + poses[:, None, :3, 3]
+
+
+def _rodrigues(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation matrices (H, 3, 3) of rotation vectors (H, 3) (a lean, batched `se3.so3_exp` for the ICP loop)."""
+    theta = np.sqrt((rotvec**2).sum(axis=-1))[:, None, None]
+    x, y, z = rotvec[:, 0], rotvec[:, 1], rotvec[:, 2]
+    zero = np.zeros_like(x)
+    W = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(-1, 3, 3)
+    safe = np.maximum(theta, 1e-12)
+    A = np.where(theta < 1e-6, 1.0, np.sin(safe) / safe)
+    B = np.where(theta < 1e-6, 0.5, (1.0 - np.cos(safe)) / safe**2)
+    return np.eye(3) + A * W + B * (W @ W)
+
+
+def point_to_plane_step(query: np.ndarray, nn: np.ndarray, normals: np.ndarray, weights: np.ndarray,
+                        damping: float = 1e-9) -> np.ndarray:
+    """Small motions (H, 4, 4) that best move query points (H, M, 3) onto the tangent planes of their
+    nearest model points nn (H, M, 3) with normals (H, M, 3): the linearized point-to-plane problem
+
+        min_{w, v} sum_i weights_i ((q_i + w x q_i + v - nn_i) . n_i)^2
+
+    solved as 6x6 normal equations per pose (damped, so a direction the points cannot pin down,
+    such as sliding along a single plane, stays put); the rotation is exp(w).
+    """
+    residual = ((query - nn) * normals).sum(axis=-1)
+    q, n = query, normals
+    q_cross_n = np.stack([q[..., 1] * n[..., 2] - q[..., 2] * n[..., 1], q[..., 2] * n[..., 0] - q[..., 0] * n[..., 2],
+                          q[..., 0] * n[..., 1] - q[..., 1] * n[..., 0]], -1)
+    A = np.concatenate([q_cross_n, n], axis=-1)  # (H, M, 6)
+    Aw = A * weights[..., None]
+    lhs = np.swapaxes(Aw, 1, 2) @ A + damping * np.eye(6)
+    rhs = -(np.swapaxes(Aw, 1, 2) @ residual[..., None])
+    delta = np.linalg.solve(lhs, rhs)[..., 0]
+    step = np.tile(np.eye(4), (len(delta), 1, 1))
+    step[:, :3, :3], step[:, :3, 3] = _rodrigues(delta[:, :3]), delta[:, 3:]
+    return step
+
+
+def icp(points: np.ndarray, ee_T_world: np.ndarray, lookup, trims: np.ndarray,
+        method: str = "point_to_plane") -> np.ndarray:
+    """ICP of observed world points (M, 3) onto the model, for H poses at once.
+
+    ee_T_world: (H, 4, 4) start poses (model frame <- world). lookup(query (H, M, 3)) returns the
+    nearest model points, their normals and the distances. trims (I,): per iteration,
+    correspondences farther than this (meters) get weight 0 (all are kept where fewer than 3
+    would remain). method: "point_to_plane" (Gauss-Newton step on the tangent planes; converges
+    in a few iterations on the gripper's flat faces) or "point_to_point" (Kabsch on the
+    correspondences). Returns (H, 4, 4).
+    """
+    if method not in ("point_to_plane", "point_to_point"):
+        raise ValueError(f"unknown ICP method {method!r}")
+    for trim in trims:
+        query = apply_poses(ee_T_world, points)
+        nn, normals, dist = lookup(query)
+        weights = (dist < trim).astype(np.float64)
+        weights[weights.sum(axis=1) < 3] = 1.0
+        if method == "point_to_point":
+            ee_T_world = batched_kabsch(points, nn, weights)
+        else:
+            ee_T_world = point_to_plane_step(query, nn, normals, weights) @ ee_T_world
+    return ee_T_world
+
+
+def registration_scores(distances: np.ndarray, inlier_distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fitness (H,) and inlier RMSE (H,) from point-to-model distances (H, M), as Open3D reports them.
+
+    fitness = inliers / points; RMSE over the inliers (distance < inlier_distance); with no
+    inlier the RMSE is reported as inlier_distance (Open3D reports 0, which would read as perfect).
+    """
+    inlier = distances < inlier_distance
+    count = inlier.sum(axis=1)
+    rmse = np.sqrt(np.where(inlier, distances**2, 0.0).sum(axis=1) / np.maximum(count, 1))
+    return inlier.mean(axis=1), np.where(count > 0, rmse, inlier_distance)
+
+
+def confidence(fitness: np.ndarray, inlier_rmse: np.ndarray, num_points: int, config: PoseConfig) -> np.ndarray:
+    """kappa = fitness * (1 - rmse / inlier_distance) * min(1, M / full_support_points), in [0, 1]."""
+    fit_quality = np.clip(1.0 - np.asarray(inlier_rmse) / config.inlier_distance, 0.0, 1.0)
+    support = min(1.0, num_points / config.full_support_points)
+    return np.clip(np.asarray(fitness) * fit_quality * support, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """The camera that saw the EE cloud: depth (H, W) meters, K (3, 3), world_T_cam (4, 4).
+
+    Given to `register_ee`, it lets the score check free space, the lite version of
+    FoundationPose's render-and-compare: model surface facing the camera must not float in
+    front of what the camera actually saw there (it may hide behind it: occlusion is fine).
+    """
+
+    depth: np.ndarray
+    K: np.ndarray
+    world_T_cam: np.ndarray
+
+
+def free_space_violation(world_T_ee: np.ndarray, which: np.ndarray, models: CadModels, view: CameraView,
+                         margin: float) -> np.ndarray:
+    """(H,) fraction of the camera-facing CAD samples that lie more than `margin` meters in front of the seen depth.
+
+    world_T_ee (H, 4, 4) with opening indices which (H,). The seen depth is min-filtered over
+    3 x 3 pixels so that samples on the silhouette, which round to a background pixel, are not
+    counted. Samples outside the image are ignored; a pose with none in view scores 0.
+    """
+    depth = np.asarray(view.depth, dtype=np.float32)
+    seen = cv2.erode(np.where(np.isfinite(depth), depth, np.inf).astype(np.float32), np.ones((3, 3), np.uint8))
+    cam_T_world = invert_pose(np.asarray(view.world_T_cam, dtype=np.float64))
+    eye = np.asarray(view.world_T_cam, dtype=np.float64)[:3, 3]
+    K = np.asarray(view.K, dtype=np.float64)
+    H, W = depth.shape
+    out = np.zeros(len(world_T_ee))
+    for h, (pose, o) in enumerate(zip(world_T_ee, which)):
+        x = models.points[o] @ pose[:3, :3].T + pose[:3, 3]
+        facing = np.einsum("ni,ni->n", eye - x, models.normals[o] @ pose[:3, :3].T) > 0
+        x_cam = x[facing] @ cam_T_world[:3, :3].T + cam_T_world[:3, 3]
+        z = x_cam[:, 2]
+        ahead = z > 1e-6
+        u = np.round(K[0, 0] * x_cam[ahead, 0] / z[ahead] + K[0, 2]).astype(int)
+        v = np.round(K[1, 1] * x_cam[ahead, 1] / z[ahead] + K[1, 2]).astype(int)
+        inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        if inside.any():
+            out[h] = np.mean(z[ahead][inside] < seen[v[inside], u[inside]] - margin)
+    return out
+
+
+# ----------------------------------------------------------------------------- registration
+
+
+def _subsample(points: np.ndarray, max_points: int) -> np.ndarray:
+    """At most max_points of points (M, 3), evenly spread over the array order (deterministic)."""
+    if len(points) <= max_points:
+        return points
+    return points[np.linspace(0, len(points) - 1, max_points).round().astype(int)]
+
+
+def _distinct(poses: np.ndarray, order: np.ndarray, count: int, min_translation: float = 0.01,
+              min_rotation: float = 0.25) -> list[int]:
+    """The first `count` indices in `order` whose poses (H, 4, 4) differ (beyond the pi symmetry) from those kept."""
+    kept: list[int] = []
+    world = invert_pose(poses)
+    for i in order:
+        if all(not (np.linalg.norm(world[i, :3, 3] - world[j, :3, 3]) < min_translation
+                    and ee_pose_error(world[i], world[j])[1] < min_rotation) for j in kept):
+            kept.append(int(i))
+            if len(kept) == count:
+                break
+    return kept
+
+
+def _best_over_openings(ee_T_world: np.ndarray, points: np.ndarray, models: CadModels, num_points: int,
+                        config: PoseConfig) -> np.ndarray:
+    """(H,) approximate kappa of each pose, the best over the CAD openings (voxel lookups).
+
+    The coarse ICP runs at one opening; ranking its results at every opening keeps a pose whose
+    fingers are right for another opening (a closed gripper) from losing to a wrong pose.
+    """
+    best = np.zeros(len(ee_T_world))
+    query = apply_poses(ee_T_world, points)
+    for o in range(len(models.openings)):
+        _, _, dist = models.nearest_approx(query, np.full(len(ee_T_world), o))
+        best = np.maximum(best, confidence(*registration_scores(dist, config.inlier_distance), num_points, config))
+    return best
+
+
+def _break_tie(world_T_ee: np.ndarray, kappa: np.ndarray, init_pose: np.ndarray | None, tolerance: float) -> int:
+    """Index of the winner among poses (H, 4, 4) with confidences (H,).
+
+    Poses within `tolerance` of the best kappa count as tied: the cloud cannot tell them apart
+    (typically the fingers are hidden and the hand box alone fits either way up). The tie goes
+    to the pose nearest `init_pose` (continuity; distance = meters + 0.1 * radians) or, without
+    one, to the pose whose approach axis points most steeply down (a tabletop prior).
+    """
+    tied = np.nonzero(kappa >= kappa.max() - tolerance)[0]
+    if len(tied) == 1:
+        return int(tied[0])
+    if init_pose is not None:
+        cost = [sum(w * e for w, e in zip((1.0, 0.1), ee_pose_error(world_T_ee[i], init_pose))) for i in tied]
+    else:
+        cost = [world_T_ee[i, 2, 2] for i in tied]  # world z of the approach axis: -1 is straight down
+    return int(tied[int(np.argmin(cost))])
+
+
+def _too_few(points: np.ndarray, init_pose: np.ndarray | None, config: PoseConfig, models: CadModels) -> EEPoseEstimate:
+    """The flagged estimate for too small a cloud: kappa 0, init_pose or a top-down placeholder at the centroid."""
+    middle = len(models.openings) // 2
+    if init_pose is not None:
+        pose = np.asarray(init_pose, dtype=np.float64).copy()
+    else:
+        center = points.mean(axis=0) if len(points) else np.zeros(3)
+        pose = make_pose(TOP_DOWN, center - TOP_DOWN @ models.centroid(middle))
+    return EEPoseEstimate(pose, 0.0, 0.0, config.inlier_distance, models.openings[middle], len(points),
+                          status="too_few_points",
+                          details={"reason": f"{len(points)} observed points < min_points {config.min_points}"})
+
+
+def register_ee(observed_points: np.ndarray, config: PoseConfig = PoseConfig(), init_pose: np.ndarray | None = None,
+                openings: tuple[float, ...] = DEFAULT_OPENINGS, view: CameraView | None = None) -> EEPoseEstimate:
+    """Register the EE CAD model to an observed EE point cloud (M, 3), world meters (see the module docstring).
+
+    init_pose: optional (4, 4) world_T_ee, e.g. the previous frame's pose, added as a hypothesis.
+    openings: gripper openings (meters) at which the CAD is tried; the best one is reported.
+    view: optional CameraView of the frame; with it kappa also checks free space (see CameraView).
+    Non-finite points are dropped. Fewer than `config.min_points` points: a kappa-0 estimate
+    with status "too_few_points" (never an exception).
+    """
+    start = time.perf_counter()
+    points = np.asarray(observed_points, dtype=np.float64).reshape(-1, 3)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    openings = tuple(float(o) for o in openings)
+    if not openings:
+        raise ValueError("openings must name at least one gripper opening")
+    if init_pose is not None and np.asarray(init_pose).shape != (4, 4):
+        raise ValueError(f"init_pose must be (4, 4), got {np.asarray(init_pose).shape}")
+    models = cad_models(openings, config.cad_spacing)
+    if len(points) < config.min_points:
+        estimate = _too_few(points, init_pose, config, models)
+        estimate.seconds = time.perf_counter() - start
+        return estimate
+    points = _subsample(points, config.max_points)
+    center = points.mean(axis=0)
+    local = points - center  # work around the centroid: better conditioned, same result
+
+    # 1-2. every hypothesis, coarse ICP on a subsample at the middle opening
+    middle = len(openings) // 2
+    R = hypothesis_rotations(config.approach_directions, config.yaw_hypotheses)
+    starts = invert_pose(make_pose(R, -(R @ models.centroid(middle))))  # CAD centroid on the cloud's centroid
+    coarse_points = _subsample(local, config.coarse_points)
+    which = np.full(len(starts), middle)
+    lookup = lambda q: models.nearest_approx(q, which[: len(q)])  # noqa: E731
+    trims = np.linspace(config.trim_start, config.trim_end, config.coarse_iterations)
+    split = config.prune_after
+    coarse = icp(coarse_points, starts, lookup, trims[:split], config.icp_method)
+    kappa = _best_over_openings(coarse, coarse_points, models, len(points), config)
+    coarse = coarse[np.argsort(-kappa, kind="stable")[: config.prune_keep]]
+    coarse = icp(coarse_points, coarse, lookup, trims[split:], config.icp_method)
+    kappa = _best_over_openings(coarse, coarse_points, models, len(points), config)
+    chosen = coarse[_distinct(coarse, np.argsort(-kappa, kind="stable"), config.refine_top_k)]
+    if init_pose is not None:
+        init_local = np.asarray(init_pose, dtype=np.float64).copy()
+        init_local[:3, 3] -= center
+        chosen = np.concatenate([chosen, invert_pose(init_local)[None]])
+
+    # 3. refine the few winners at every opening: voxel lookups, then exact neighbours
+    which = np.repeat(np.arange(len(openings)), len(chosen))
+    fine = np.tile(chosen, (len(openings), 1, 1))
+    fine = icp(local, fine, lambda q: models.nearest_approx(q, which), np.full(config.icp_iterations, config.trim_end), config.icp_method)
+    fine = icp(local, fine, lambda q: models.nearest(q, which), np.full(config.exact_iterations, config.trim_end), config.icp_method)
+
+    # 4. score exactly; the most confident wins
+    _, _, dist = models.nearest(apply_poses(fine, local), which)
+    fitness, rmse = registration_scores(dist, config.inlier_distance)
+    kappa = confidence(fitness, rmse, len(points), config)
+    world_T_ee = invert_pose(fine)
+    world_T_ee[:, :3, 3] += center
+    violation = np.zeros(len(fine))
+    if view is not None:  # best first; stop once no remaining candidate can beat the penalized best
+        best_penalized = -1.0
+        for i in np.argsort(-kappa, kind="stable"):
+            if kappa[i] <= best_penalized:
+                break
+            violation[i] = free_space_violation(world_T_ee[i:i + 1], which[i:i + 1], models, view,
+                                                config.free_space_margin)[0]
+            best_penalized = max(best_penalized, kappa[i] * (1.0 - violation[i]))
+        kappa = kappa * (1.0 - violation)
+    best = _break_tie(world_T_ee, kappa, init_pose, config.tie_tolerance)
+    pose = world_T_ee[best]
+    details = {"hypotheses": len(R) + (init_pose is not None), "refined": len(fine),
+               "kappa_per_opening": {o: float(kappa[which == i].max()) for i, o in enumerate(openings)},
+               "free_space_violation": float(violation[best])}
+    return EEPoseEstimate(pose, float(kappa[best]), float(fitness[best]), float(rmse[best]), openings[which[best]],
+                          len(points), "ok", time.perf_counter() - start, details)
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+
+def ee_pose_error(estimate: EEPoseEstimate | np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """(translation error m, rotation error rad) of an estimate against the true world_T_ee (4, 4).
+
+    The rotation error is the smaller of the errors to `truth` and to `truth` turned by pi about
+    its approach (z) axis, the gripper's symmetry (the EE origin lies on that axis, so the
+    translation error is the same for both).
+    """
+    pose = estimate.world_T_ee if isinstance(estimate, EEPoseEstimate) else np.asarray(estimate, dtype=np.float64)
+    truth = np.asarray(truth, dtype=np.float64)
+    translation = float(np.linalg.norm(pose[:3, 3] - truth[:3, 3]))
+    flipped = truth[:3, :3] @ rotation_z(np.pi)
+    rotation = min(float(geodesic_distance(pose[:3, :3], truth[:3, :3])),
+                   float(geodesic_distance(pose[:3, :3], flipped)))
+    return translation, rotation

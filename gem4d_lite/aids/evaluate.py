@@ -1,0 +1,119 @@
+"""AIDS on world episodes: success, pose errors against the truth, and the fault-injection table.
+
+`run_on_episode` extracts actions from an episode's frames (optionally corrupted by a fault),
+replays them in the simulator from the episode's initial layout and compares the recovered EE
+trajectory with the true `world_T_ee` of the frames it saw. `evaluate` does that for a list of
+episodes and aggregates per task; `fault_table` crosses faults with the AIDS variants (full, no
+gate, no fallback).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.aids.ee_pose import ee_pose_error
+from gem4d_lite.aids.faults import inject_fault
+from gem4d_lite.aids.pipeline import AIDSResult, extract_actions, replay_actions
+from gem4d_lite.world.episode import Episode
+from gem4d_lite.world.tasks import TaskSpec
+
+VARIANTS = {
+    "full": {},
+    "no gate": {"gate": {"enabled": False}},
+    "no fallback": {"pose": {"fallback": False}},
+}
+
+
+@dataclass
+class EpisodeReport:
+    task: str
+    seed: int
+    fault: str
+    success: bool
+    status: str
+    reason: str
+    translation_error: np.ndarray  # (F',) meters per frame seen (nan where the frame is a fake)
+    rotation_error: np.ndarray  # (F',) radians (gripper symmetry taken into account)
+    events: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    stage_seconds: dict = field(default_factory=dict)
+    result: AIDSResult | None = None
+
+    def to_dict(self) -> dict:
+        return {"task": self.task, "seed": self.seed, "fault": self.fault, "success": self.success,
+                "status": self.status, "reason": self.reason,
+                "translation_error_m": [None if np.isnan(x) else float(x) for x in self.translation_error],
+                "rotation_error_rad": [None if np.isnan(x) else float(x) for x in self.rotation_error],
+                "events": self.events, "seconds": self.seconds, "stage_seconds": self.stage_seconds}
+
+
+def run_on_episode(episode: Episode, config: AIDSConfig = AIDSConfig(), fault: str = "none", strength: float = 1.0,
+                   fault_seed: int = 0, keep_result: bool = False) -> EpisodeReport:
+    """AIDS on one episode (its frames and depth, corrupted by `fault`), replayed in the simulator."""
+    ee_masks = episode.instance == episode.instance_names.index("gripper")
+    clip = inject_fault(episode.rgb, episode.depth, fault, strength, np.random.default_rng(fault_seed), ee_masks)
+    if config.depth_source != "true":
+        raise ValueError("depth_source='estimator' needs the evaluation depth estimator, which is not shipped yet")
+    src = clip.source_frame
+    cams = episode.world_T_cam[np.maximum(src, 0)]
+    start = time.perf_counter()
+    result = extract_actions(clip.rgb, clip.depth, episode.K, episode.world_T_cam[0], episode.instruction,
+                             episode.joints[0], config, world_T_cam=cams)
+    seconds = time.perf_counter() - start
+    F = len(src)
+    t_err, r_err = np.full(F, np.nan), np.full(F, np.nan)
+    if result.trajectory is not None:
+        for t in range(F):
+            if src[t] >= 0:
+                t_err[t], r_err[t] = ee_pose_error(result.trajectory[t], episode.world_T_ee[src[t]])
+    success = False
+    if result.ok:
+        spec = TaskSpec(episode.task, episode.instruction, episode.task_objects)
+        success, _ = replay_actions(result, episode.layout(), spec, episode.joints[0], episode.gripper[0],
+                                    substeps=episode.config["substeps"])
+    return EpisodeReport(episode.task, episode.seed, fault, bool(success), result.status, result.reason, t_err, r_err,
+                         result.events, seconds, dict(result.seconds), result if keep_result else None)
+
+
+def summarize(reports: list[EpisodeReport]) -> dict:
+    """Success rate and median pose errors (over all seen frames) of a list of reports."""
+    t = np.concatenate([r.translation_error for r in reports]) if reports else np.zeros(0)
+    r = np.concatenate([r.rotation_error for r in reports]) if reports else np.zeros(0)
+    return {
+        "episodes": len(reports),
+        "success_rate": float(np.mean([x.success for x in reports])) if reports else float("nan"),
+        "median_translation_error_m": float(np.nanmedian(t)) if np.isfinite(t).any() else float("nan"),
+        "median_rotation_error_deg": float(np.degrees(np.nanmedian(r))) if np.isfinite(r).any() else float("nan"),
+        "p90_translation_error_m": float(np.nanpercentile(t, 90)) if np.isfinite(t).any() else float("nan"),
+        "failed_extractions": int(sum(x.status != "ok" for x in reports)),
+        "mean_seconds": float(np.mean([x.seconds for x in reports])) if reports else float("nan"),
+    }
+
+
+def evaluate(episodes: list[Episode], config: AIDSConfig = AIDSConfig(), fault: str = "none",
+             strength: float = 1.0, progress: bool = False) -> tuple[dict, list[EpisodeReport]]:
+    """Per-task and overall summaries of AIDS on the episodes; also the per-episode reports."""
+    reports = [run_on_episode(ep, config, fault, strength, fault_seed=ep.seed)
+               for ep in tqdm(episodes, desc=f"AIDS ({fault})", disable=not progress)]
+    tasks = sorted({r.task for r in reports})
+    table = {task: summarize([r for r in reports if r.task == task]) for task in tasks}
+    table["all"] = summarize(reports)
+    return table, reports
+
+
+def fault_table(episodes: list[Episode], faults: list[str], base: AIDSConfig = AIDSConfig(),
+                variants: dict = VARIANTS, strength: float = 1.0, progress: bool = False) -> dict:
+    """{variant: {fault: summary over all episodes}}."""
+    out = {}
+    for name, changes in variants.items():
+        config = base.with_(**changes)
+        out[name] = {}
+        for fault in faults:
+            summary, _ = evaluate(episodes, config, fault, strength, progress=progress)
+            out[name][fault] = summary["all"]
+    return out

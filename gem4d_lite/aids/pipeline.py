@@ -1,0 +1,217 @@
+"""AIDS end to end: frames + depth + instruction -> EE trajectory -> joint actions -> replay.
+
+    result = extract_actions(rgb, depth, K, world_T_cam0, instruction, start_joints)
+    success, states = replay_actions(result, layout, task_spec, start_joints, start_gripper)
+
+The robot knows its own joints at the start (`start_joints`) and the first camera pose is
+calibrated (`world_T_cam0`); everything after frame 0 is read from the video. A failure at any
+step gives `status == "failed"` with the step and the reason; nothing fails silently.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gem4d_lite.aids.camera_pose import background_queries, estimate_camera_poses
+from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.aids.ee_pose import EEPoseEstimate, register_ee
+from gem4d_lite.aids.fallback import FramePose, RecoveredTrajectory, recover_trajectory
+from gem4d_lite.aids.gated_tracker import GatedTrack, track_ee
+from gem4d_lite.aids.grasp import SelectedGrasp, best_grasp, sample_antipodal_grasps
+from gem4d_lite.aids.grounding import Grounding, ground_scene, lift_mask
+from gem4d_lite.aids.ik import JointTrajectory, trajectory_to_joints
+from gem4d_lite.aids.point_tracker import track_points
+from gem4d_lite.aids.trajectory import (Waypoints, build_waypoints, closer_of_symmetric, closest_frame, smooth,
+                                        unwrap_symmetry)
+from gem4d_lite.world.arm import default_arm
+from gem4d_lite.world.scene import Layout
+from gem4d_lite.world.simulator import SimState, Simulator
+from gem4d_lite.world.tasks import TaskSpec, get_task
+
+BACKGROUND_TRACKS = 48
+SMOOTHING_SUBDIVISIONS = 2
+
+
+@dataclass
+class AIDSResult:
+    """Everything AIDS extracted; `status` is "ok" or "failed" (then `stage` and `reason` say why)."""
+
+    status: str = "ok"
+    stage: str = ""
+    reason: str = ""
+    task: str = ""
+    grounding: Grounding | None = None
+    world_T_cam: np.ndarray | None = None  # (F, 4, 4) used (estimated or given)
+    gate: GatedTrack | None = None
+    estimates: list[EEPoseEstimate | None] = field(default_factory=list)
+    recovered: RecoveredTrajectory | None = None
+    trajectory: np.ndarray | None = None  # (F, 4, 4) recovered EE poses, symmetry unwrapped
+    grasp: SelectedGrasp | None = None
+    grasp_frame: int | None = None
+    num_grasp_candidates: int = 0
+    waypoints: Waypoints | None = None  # smoothed, waypoint 0 = the start
+    ik: JointTrajectory | None = None
+    actions_joints: np.ndarray | None = None  # (A, 6) joint targets, one per step
+    actions_gripper: np.ndarray | None = None  # (A,) opening commands, meters
+    events: list[str] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def kappa(self) -> np.ndarray:
+        return np.array([e.kappa if e is not None else 0.0 for e in self.estimates])
+
+    def fail(self, stage: str, reason: str) -> "AIDSResult":
+        self.status, self.stage, self.reason = "failed", stage, reason
+        self.events.append(f"failed at {stage}: {reason}")
+        return self
+
+
+class _Timer:
+    def __init__(self, result: AIDSResult, name: str):
+        self.result, self.name = result, name
+
+    def __enter__(self):
+        self.start = time.perf_counter()
+
+    def __exit__(self, *exc):
+        self.result.seconds[self.name] = self.result.seconds.get(self.name, 0.0) + time.perf_counter() - self.start
+
+
+def _clean_frames(rgb: np.ndarray, depth: np.ndarray, result: AIDSResult) -> tuple[np.ndarray, np.ndarray]:
+    """uint8 frames and float depth; non-finite frames are zeroed and reported (treated as lost)."""
+    rgb = np.asarray(rgb)
+    depth = np.asarray(depth, dtype=np.float64)
+    if rgb.ndim != 4 or rgb.shape[-1] != 3:
+        raise ValueError(f"rgb must be (F, H, W, 3), got shape {rgb.shape}")
+    if depth.shape != rgb.shape[:3]:
+        raise ValueError(f"depth must be {rgb.shape[:3]} to match rgb, got shape {depth.shape}")
+    if rgb.dtype != np.uint8:
+        finite = np.isfinite(rgb).all(axis=(1, 2, 3))
+        scale = 255.0 if np.nanmax(np.abs(rgb)) <= 1.0 + 1e-6 else 1.0
+        rgb = np.where(np.isfinite(rgb), rgb * scale, 0.0).clip(0, 255).astype(np.uint8)
+    else:
+        finite = np.ones(len(rgb), dtype=bool)
+    finite &= np.isfinite(depth).reshape(len(depth), -1).any(axis=1)
+    for t in np.nonzero(~finite)[0]:
+        result.events.append(f"frame {t} is not finite: treated as lost")
+    depth = np.where(np.isfinite(depth), depth, 0.0)
+    depth[~finite] = 0.0
+    rgb[~finite] = 0
+    return rgb, depth
+
+
+def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam0: np.ndarray, instruction: str,
+                    start_joints: np.ndarray, config: AIDSConfig = AIDSConfig(),
+                    world_T_cam: np.ndarray | None = None) -> AIDSResult:
+    """Run AIDS on a clip. rgb (F, H, W, 3), depth (F, H, W) meters, K (3, 3), world_T_cam0 (4, 4).
+
+    `world_T_cam` (F, 4, 4) is used only with config.camera_source == "true"; otherwise the camera
+    motion is estimated from tracked table points. Returns an AIDSResult (see its fields).
+    """
+    result = AIDSResult()
+    rng = np.random.default_rng(config.seed)
+    arm = default_arm()
+    rgb, depth = _clean_frames(rgb, depth, result)
+    if not rgb[0].any():
+        return result.fail("input", "frame 0 is not finite or empty")
+    F = len(rgb)
+    with _Timer(result, "grounding"):
+        try:
+            grounding = ground_scene(rgb[0], depth[0], K, world_T_cam0, instruction, config.segmentation)
+        except ValueError as err:
+            return result.fail("grounding", str(err))
+    result.grounding, result.task = grounding, grounding.instruction.task
+    if not grounding.ok:
+        return result.fail("grounding", "; ".join(grounding.reasons))
+
+    with _Timer(result, "camera motion"):
+        if config.camera_source == "true":
+            if world_T_cam is None or np.asarray(world_T_cam).shape != (F, 4, 4):
+                raise ValueError(f"camera_source='true' needs world_T_cam of shape ({F}, 4, 4)")
+            result.world_T_cam = np.asarray(world_T_cam, dtype=np.float64)
+        else:
+            exclude = np.any([o.mask for o in grounding.objects()], axis=0)
+            queries = background_queries(rgb[0], depth[0], K, world_T_cam0, exclude, BACKGROUND_TRACKS, rng,
+                                         config.camera_pose)
+            if len(queries) < config.camera_pose.min_points:
+                return result.fail("camera motion", f"only {len(queries)} table pixels to track")
+            tracked = track_points(rgb, np.concatenate([np.zeros((len(queries), 1)), queries], 1), config.tracker)
+            camera = estimate_camera_poses(world_T_cam0, K, depth, tracked.tracks, tracked.reliable(),
+                                           config.camera_pose, rng)
+            result.world_T_cam = camera.world_T_cam
+            for t in camera.flagged_frames:
+                result.events.append(f"frame {t}: camera pose kept from the previous frame (too few tracks)")
+
+    with _Timer(result, "gated tracking"):
+        result.gate = track_ee(rgb, grounding.ee.mask, config.gate, config.tracker, config.segmentation, rng)
+    for event in result.gate.events:
+        result.events.append(f"frame {event.frame}: {event.kind} (s={event.retention:.2f}, ds={event.drop:+.2f}) "
+                             f"{event.detail}")
+
+    start_pose = arm.ee_pose(np.asarray(start_joints, dtype=np.float64))
+    with _Timer(result, "EE pose"):
+        frame_poses, previous, reference = [], None, start_pose
+        for t in range(F):
+            points = lift_mask(result.gate.masks[t], depth[t], K, result.world_T_cam[t])
+            est = register_ee(points, config.pose, init_pose=previous)
+            result.estimates.append(est)
+            centroid = points.mean(0) if len(points) else None
+            pose = None
+            if est.ok:  # of the two equivalent gripper rotations, the one closer to the previous frame's
+                pose = reference = closer_of_symmetric(est.world_T_ee, reference)
+            frame_poses.append(FramePose(pose, est.kappa, centroid))
+            if est.ok and (previous is None or est.kappa >= config.pose.kappa_star):
+                previous = est.world_T_ee
+        if frame_poses[0].world_T_ee is None:
+            return result.fail("EE pose", f"no EE registration on frame 0 ({result.estimates[0].status})")
+        result.recovered = recover_trajectory(frame_poses, config.pose)
+    for t, reason in enumerate(result.recovered.reasons):
+        if reason:
+            result.events.append(f"frame {t}: pose rejected ({reason}) -> {result.recovered.source[t]}")
+    result.trajectory = unwrap_symmetry(result.recovered.world_T_ee, start=start_pose)
+
+    task = result.task
+    with _Timer(result, "grasp"):
+        grasp = None
+        if task in ("pick_up_block", "put_block_in_bin"):
+            candidates = sample_antipodal_grasps(grounding.target.points, config.grasp, rng)
+            result.num_grasp_candidates = len(candidates)
+            if candidates.is_empty:
+                return result.fail("grasp", f"no antipodal grasp found ({candidates.message})")
+            result.grasp_frame = closest_frame(result.trajectory, grounding.target.centroid)
+            grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
+            result.grasp = grasp
+        place = grounding.place.centroid if grounding.place is not None else None
+        waypoints = build_waypoints(task, result.trajectory, grasp.pose if grasp else None, result.grasp_frame,
+                                    place)
+        waypoints.world_T_ee[0] = start_pose  # the robot starts where it is
+        result.waypoints = smooth(waypoints, SMOOTHING_SUBDIVISIONS)
+
+    with _Timer(result, "IK"):
+        result.ik = trajectory_to_joints(result.waypoints.world_T_ee[1:], arm, start_joints=start_joints,
+                                         seed=config.seed)
+    result.actions_joints = result.ik.joints
+    result.actions_gripper = result.waypoints.gripper[1:]
+    if not result.ik.all_converged:
+        labels = [result.waypoints.labels[i + 1] for i in result.ik.unreachable_frames]
+        return result.fail("IK", f"unreachable waypoints: {', '.join(labels)}")
+    return result
+
+
+def replay_actions(result: AIDSResult, layout: Layout, spec: TaskSpec, start_joints: np.ndarray,
+                   start_gripper: float, substeps: int = 8) -> tuple[bool, list[SimState]]:
+    """Execute the extracted actions in the simulator; (task success, states after each step)."""
+    if result.actions_joints is None:
+        raise ValueError(f"no actions to replay (AIDS {result.status} at {result.stage}: {result.reason})")
+    sim = Simulator(layout, default_arm(), substeps=substeps)
+    states = [sim.reset(start_joints, start_gripper)]
+    for joints, opening in zip(result.actions_joints, result.actions_gripper):
+        states.append(sim.step(joints, opening))
+    return get_task(spec.task).success(states[-1], spec), states
