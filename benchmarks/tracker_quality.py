@@ -3,7 +3,7 @@
 For each task, on N test-split episodes (seeds SEED_START["test"] + 100 ...), in TAP-Vid "first"
 query mode at 64 x 64 (errors rescaled to 256 x 256 as the reference does), prints side by side:
 the tracker's delta_avg / occlusion accuracy / average Jaccard, the same for the zero-motion floor
-(every point stays where it was queried, always visible), and the tracker's milliseconds per clip.
+(every point stays where it was queried, always visible), and the tracker's milliseconds per clip (best of 3 runs).
 A second table splits delta_avg by what the points lie on (table, objects, arm, gripper):
 AIDS tracks gripper keypoints. Values are fractions in [0, 1] (papers print x100).
 
@@ -49,9 +49,11 @@ def evaluate_episode(episode, config: TrackerConfig) -> dict:
     queries, valid = query_points_first(episode.tracks, episode.visible)
     queries, gt, gt_visible = queries[valid], episode.tracks[:, valid], episode.visible[:, valid]
     size = (episode.rgb.shape[2], episode.rgb.shape[1])
-    start = time.perf_counter()
-    result = track_points(episode.rgb, queries, config)
-    seconds = time.perf_counter() - start
+    seconds = []
+    for _ in range(3):  # best of 3: the machine may be busy with other work
+        start = time.perf_counter()
+        result = track_points(episode.rgb, queries, config)
+        seconds.append(time.perf_counter() - start)
     tracker = tapvid_metrics(queries, gt, gt_visible, result.tracks, result.visible, frame_size=size)
     floor = tapvid_metrics(queries, gt, gt_visible, zero_motion_tracks(queries, len(gt)),
                            np.ones_like(gt_visible), frame_size=size)
@@ -64,7 +66,7 @@ def evaluate_episode(episode, config: TrackerConfig) -> dict:
             by_group[g] = tapvid_metrics(*args, result.tracks[:, m], result.visible[:, m], frame_size=size)
             by_group[g + "_floor"] = tapvid_metrics(*args, zero_motion_tracks(queries[m], len(gt)),
                                                     np.ones_like(gt_visible[:, m]), frame_size=size)
-    return {"tracker": tracker, "floor": floor, "ms": 1000 * seconds, "points": int(valid.sum()),
+    return {"tracker": tracker, "floor": floor, "ms": 1000 * min(seconds), "points": int(valid.sum()),
             "groups": by_group}
 
 

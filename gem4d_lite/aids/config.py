@@ -32,13 +32,13 @@ class SegmentationConfig:
 class TrackerConfig:
     """Pyramidal Lucas-Kanade with a forward-backward check (the CoTracker3 stand-in)."""
 
-    window: int = 9  # LK window side, pixels
+    window: int = 9  # LK window side, pixels of the UPSCALED frame (9 at upsample 2 = 4.5 frame pixels)
     pyramid_levels: int = 3
     forward_backward_px: float = 1.0  # max forward-backward error for a reliable point, pixels
     upsample: int = 2  # frames are upscaled by this factor before LK (64x64 is tiny)
     photometric_scale: float = 20.0  # gray levels: LK's mean patch difference that drops confidence by 1/e
     min_eigenvalue: float = 1e-5  # OpenCV's minEigThreshold: flatter (textureless) windows are not tracked
-    color: bool = False  # LK on RGB instead of gray: ~2x better on the magenta gripper, ~2.5x slower
+    color: bool = False  # LK on RGB, not gray: delta_avg +0.013 overall (gripper 0.06 -> 0.11), ~2.5x slower
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,8 @@ class PoseConfig:
     coarse_points: int = 40  # observed points used in the coarse stage (a subsample, for speed)
     refine_top_k: int = 5  # coarse winners refined at every opening (+ init_pose when given)
     trim_start: float = 0.03  # meters: coarse ICP ignores correspondences farther than this at first...
-    trim_end: float = 0.012  # ...shrinking to this, which the fine ICP uses throughout
+    trim_end: float = 0.012  # ...shrinking to this
+    trim_fine_start: float = 0.02  # meters: the fine ICP (each opening) starts at this trim, shrinking to trim_end
     cad_spacing: float = 0.002  # meters between CAD surface samples
     min_points: int = 8  # fewer observed EE points: no registration (status "too_few_points", kappa 0)
     max_points: int = 200  # larger clouds are subsampled to this many points (speed)

@@ -7,27 +7,36 @@ only: rigid registration of the gripper's CAD mesh to the EE point cloud seen in
 1. Hypotheses. `approach_directions` unit vectors on a Fibonacci sphere (both poles included,
    so "straight down", the usual approach, is always one) x `yaw_hypotheses` rotations about
    the approach axis, spread over [0, pi) only: the gripper looks the same after a rotation of
-   pi about its approach axis (the two fingers swap). Each one is translated so that the CAD
-   sample's centroid sits on the observed centroid. The previous frame's pose (`init_pose`)
-   joins as one more hypothesis and always reaches the refinement.
-2. Coarse ICP on all hypotheses at once (vectorized), at the middle opening: observed points ->
-   nearest CAD-sample point through a precomputed nearest-point voxel grid (an O(1) lookup),
-   trimmed (correspondences farther than a shrinking distance get weight 0), Kabsch update.
-3. Fine ICP for the `refine_top_k` best coarse hypotheses (+ init_pose) at every opening in
-   `openings`, with exact nearest neighbours (KD-tree) and a tighter trim.
-4. Scores, as Open3D reports them: fitness = fraction of observed points within
-   `inlier_distance` of the model; inlier RMSE = RMS distance over those inliers. The winner
-   maximizes the confidence
+   pi about its approach axis (the two fingers swap). Each is translated so that the CAD
+   sample's centroid sits on the observed centroid (14 x 12 = 168 by default).
+2. Coarse ICP on all hypotheses at once (vectorized over hypotheses), on a subsample of
+   `coarse_points` observed points, with the CAD at the middle opening. Correspondences: the
+   nearest CAD sample of each observed point, read from a precomputed voxel grid (an O(1)
+   lookup instead of a KD-tree query); those farther than a trim distance (shrinking from
+   `trim_start` to `trim_end`) get weight 0. Update: point-to-plane (one Gauss-Newton step on
+   the tangent planes of the matched samples; the gripper is made of flat faces, so this
+   converges in a few iterations) or point-to-point (Kabsch), `icp_method`. After
+   `prune_after` iterations only the `prune_keep` best hypotheses go on (successive halving).
+3. The `refine_top_k` best distinct coarse poses (ranked at every opening) plus `init_pose`
+   (the previous frame's pose, when given) are refined at every opening in `openings`:
+   `icp_iterations` more voxel-grid iterations on all points, then `exact_iterations` with
+   exact nearest neighbours (KD-tree).
+4. Scores, as Open3D reports them (`evaluate_registration`): fitness = fraction of observed
+   points within `inlier_distance` of the model; inlier RMSE = RMS distance over those
+   inliers. The winner maximizes the confidence
 
        kappa = fitness * (1 - inlier_rmse / inlier_distance) * min(1, M / full_support_points)
 
-   in [0, 1]: all points on the model surface with no residual gives 1; a cloud that only
-   partly fits, fits loosely, or has few points (M) gives less. With a `CameraView` (the depth
-   map the cloud came from), kappa is further multiplied by (1 - free-space violation): the
-   fraction of camera-facing model surface that would float in front of what the camera saw
-   (render-and-compare in miniature). Poses within `tie_tolerance` of the best kappa are tied
-   (the cloud cannot tell them apart); the tie goes to the one nearest `init_pose`, else to the
-   one approaching most steeply downward. The winner's opening estimates the gripper state.
+   in [0, 1]: a cloud that only partly fits, fits loosely, or has few points (M) scores less.
+   Distances are to the CAD samples (2 mm apart), so a perfect fit still has an RMSE of
+   ~0.8 mm and kappa ~0.87; a table patch or noise scores far lower (tests/aids/test_ee_pose.py).
+   With a `CameraView` (the depth map the cloud came from), kappa is further multiplied by
+   (1 - free-space violation): the fraction of camera-facing model surface that would float in
+   front of what the camera saw (render-and-compare in miniature). Poses within
+   `tie_tolerance` of the best kappa are tied (the cloud cannot tell them apart, e.g. fingers
+   hidden behind a block, where the hand box fits either way up); the tie goes to the pose
+   nearest `init_pose`, else to the one approaching most steeply downward (a tabletop prior).
+   The winner's opening estimates the gripper state.
 
 Fewer than `min_points` observed points: no registration is attempted; the estimate has
 status "too_few_points", kappa 0, and holds `init_pose` (or a top-down placeholder at the
@@ -408,17 +417,19 @@ def _break_tie(world_T_ee: np.ndarray, kappa: np.ndarray, init_pose: np.ndarray 
 
     Poses within `tolerance` of the best kappa count as tied: the cloud cannot tell them apart
     (typically the fingers are hidden and the hand box alone fits either way up). The tie goes
-    to the pose nearest `init_pose` (continuity; distance = meters + 0.1 * radians) or, without
-    one, to the pose whose approach axis points most steeply down (a tabletop prior).
+    to the pose nearest `init_pose` (continuity; cost = meters + 0.1 * radians) or, without
+    one, to the pose whose approach axis points most steeply down (a tabletop prior; cost = the
+    world z of the approach axis). Among poses that cost about the same (the same pose at
+    different openings), the higher kappa wins.
     """
     tied = np.nonzero(kappa >= kappa.max() - tolerance)[0]
-    if len(tied) == 1:
-        return int(tied[0])
     if init_pose is not None:
-        cost = [sum(w * e for w, e in zip((1.0, 0.1), ee_pose_error(world_T_ee[i], init_pose))) for i in tied]
+        cost = np.array([ee_pose_error(world_T_ee[i], init_pose)[0] + 0.1 * ee_pose_error(world_T_ee[i], init_pose)[1]
+                         for i in tied])
     else:
-        cost = [world_T_ee[i, 2, 2] for i in tied]  # world z of the approach axis: -1 is straight down
-    return int(tied[int(np.argmin(cost))])
+        cost = world_T_ee[tied, 2, 2]
+    near = tied[cost <= cost.min() + 0.005]
+    return int(near[np.argmax(kappa[near])])
 
 
 def _too_few(points: np.ndarray, init_pose: np.ndarray | None, config: PoseConfig, models: CadModels) -> EEPoseEstimate:
@@ -484,8 +495,11 @@ def register_ee(observed_points: np.ndarray, config: PoseConfig = PoseConfig(), 
     # 3. refine the few winners at every opening: voxel lookups, then exact neighbours
     which = np.repeat(np.arange(len(openings)), len(chosen))
     fine = np.tile(chosen, (len(openings), 1, 1))
-    fine = icp(local, fine, lambda q: models.nearest_approx(q, which), np.full(config.icp_iterations, config.trim_end), config.icp_method)
-    fine = icp(local, fine, lambda q: models.nearest(q, which), np.full(config.exact_iterations, config.trim_end), config.icp_method)
+    fine_trims = np.linspace(config.trim_fine_start, config.trim_end, config.icp_iterations)
+    fine = icp(local, fine, lambda q: models.nearest_approx(q, which), fine_trims,
+               config.icp_method)
+    fine = icp(local, fine, lambda q: models.nearest(q, which), np.full(config.exact_iterations, config.trim_end),
+               config.icp_method)
 
     # 4. score exactly; the most confident wins
     _, _, dist = models.nearest(apply_poses(fine, local), which)
@@ -494,10 +508,10 @@ def register_ee(observed_points: np.ndarray, config: PoseConfig = PoseConfig(), 
     world_T_ee = invert_pose(fine)
     world_T_ee[:, :3, 3] += center
     violation = np.zeros(len(fine))
-    if view is not None:  # best first; stop once no remaining candidate can beat the penalized best
+    if view is not None:  # best first; stop once no remaining candidate can reach (or tie) the penalized best
         best_penalized = -1.0
         for i in np.argsort(-kappa, kind="stable"):
-            if kappa[i] <= best_penalized:
+            if kappa[i] < best_penalized - config.tie_tolerance:
                 break
             violation[i] = free_space_violation(world_T_ee[i:i + 1], which[i:i + 1], models, view,
                                                 config.free_space_margin)[0]

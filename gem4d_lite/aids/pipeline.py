@@ -171,6 +171,10 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
                 previous = est.world_T_ee
         if frame_poses[0].world_T_ee is None:
             return result.fail("EE pose", f"no EE registration on frame 0 ({result.estimates[0].status})")
+        seen = [t for t in range(1, F) if frame_poses[t].world_T_ee is not None or frame_poses[t].mask_centroid is not None]
+        if not seen:
+            return result.fail("EE pose", "the end effector is lost in every frame after frame 0 "
+                                          "(no tracked keypoint, no mask, no registration)")
         result.recovered = recover_trajectory(frame_poses, config.pose)
     for t, reason in enumerate(result.recovered.reasons):
         if reason:

@@ -32,14 +32,19 @@ second factor flags matches that are geometrically consistent but look different
 partial occlusion). Suggested use, as with CoTracker: `reliable = visible & (confidence > 0.5)`
 (`PointTracks.reliable()`).
 
-What it cannot do (measured in benchmarks/tracker_quality.py): the toy arm moves up to ~25 px
-per frame in a 9-frame episode, far beyond LK's reach, so arm and gripper points are mostly lost
-and re-acquired late; table and object points (< 2 px per frame) are tracked well. LK also
-cannot track flat, textureless windows (the aperture problem of paper Eq. 1): OpenCV refuses
-windows whose gradient matrix has a smaller eigenvalue than `config.min_eigenvalue`.
+Degenerate frames: a constant frame has no texture, so every point is lost there (and
+re-acquired after it); float frames, NaN frames or a wrong shape raise ValueError.
 
-Speed: two LK calls per frame step and anchor frame, whatever the number of points; a 9-frame
-64 x 64 clip with ~130 points takes ~15 ms on a 2-core laptop CPU (gray; RGB ~2.5x).
+What it cannot do (benchmarks/tracker_quality.py, 32 held-out episodes): table and object points
+(< 2 px of motion per frame) reach delta_avg ~0.8 against the exact tracks, but the arm and the
+gripper move 5 px per frame (median; up to ~25 px) in a 9-frame episode, beyond what LK follows
+reliably: gripper points score ~0.06, arm points ~0.38. LK also refuses flat, textureless
+windows (the aperture problem of paper Eq. 1): those whose gradient matrix has a smallest
+eigenvalue below `config.min_eigenvalue` are lost.
+
+Speed: two LK calls per frame step and anchor frame, so the cost grows slowly with the number of
+points: a 9-frame 64 x 64 clip with ~130 points takes ~15-25 ms on a busy 2-core CPU (gray;
+`config.color` ~2.5x).
 """
 
 from __future__ import annotations
@@ -93,6 +98,7 @@ def track_points(frames: np.ndarray, queries: np.ndarray, config: TrackerConfig 
     Raises:
         ValueError: wrong shapes or dtype, NaN / inf frames, queries outside the clip.
     """
+    _check_config(config)
     frames = _check_frames(frames)
     F, H, W = frames.shape[:3]
     query_frame, query_uv = _check_queries(queries, F, H, W)
@@ -183,6 +189,17 @@ def _from_upscaled(uv: np.ndarray, s: int) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------------
 # input checks
+
+
+def _check_config(config: TrackerConfig) -> None:
+    if not (isinstance(config.window, (int, np.integer)) and config.window >= 3 and config.window % 2 == 1):
+        raise ValueError(f"TrackerConfig.window must be an odd integer >= 3, got {config.window!r}")
+    if not (isinstance(config.upsample, (int, np.integer)) and config.upsample >= 1):
+        raise ValueError(f"TrackerConfig.upsample must be an integer >= 1, got {config.upsample!r}")
+    if not config.pyramid_levels >= 1:
+        raise ValueError(f"TrackerConfig.pyramid_levels must be >= 1, got {config.pyramid_levels!r}")
+    if not (config.forward_backward_px > 0 and config.photometric_scale > 0):
+        raise ValueError("TrackerConfig.forward_backward_px and photometric_scale must be positive")
 
 
 def _check_frames(frames: np.ndarray) -> np.ndarray:

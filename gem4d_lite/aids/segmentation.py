@@ -187,14 +187,16 @@ def object_mask(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam: 
     if kind == "block":
         block = _merge_nearby_3d(high, points, config.merge_radius)
         if block.any() and low.any():
-            inside = footprint_distance(points[low][:, :2], points[block][:, :2]) <= config.footprint_margin
-            block[np.nonzero(low)[0][inside], np.nonzero(low)[1][inside]] = True
+            rows, cols = np.nonzero(low)
+            inside = footprint_distance(points[rows, cols, :2], points[block][:, :2]) <= config.footprint_margin
+            block[rows[inside], cols[inside]] = True
         return block
     if high.any() and low.any():  # target: drop the bottom rows of same-colored blocks
         count, labels, _ = components(high)
         rows, cols = np.nonzero(low)
         for label in range(1, count):
-            inside = footprint_distance(points[rows, cols][:, :2], points[labels == label][:, :2]) <= config.footprint_margin
+            footprint = points[labels == label][:, :2]
+            inside = footprint_distance(points[rows, cols, :2], footprint) <= config.footprint_margin
             low[rows[inside], cols[inside]] = False
     return _merge_nearby_3d(low, points, config.merge_radius)
 

@@ -187,6 +187,8 @@ def test_bad_input_raises():
         track_points(frames, np.array([[0.5, 10.0, 10.0]]))
     with pytest.raises(ValueError, match="outside"):
         track_points(frames, np.array([[0, 64.0, 10.0]]))
+    with pytest.raises(ValueError, match="window"):
+        track_points(frames, queries, TrackerConfig(window=8))
 
 
 def test_speed_budget(samples):
