@@ -3,6 +3,8 @@
     gem4d-lite world --task pick_up_block --seed 0 --out demo_out/
     gem4d-lite dataset --split train --count 512 --out cache/ --workers 2
     gem4d-lite expert-stats --seeds 200
+    gem4d-lite aids --episode demo_out/episode.npz --out aids_out/
+    gem4d-lite aids-eval --episodes 25 --fault-episodes 8 --out results/
 """
 
 from __future__ import annotations
@@ -79,6 +81,85 @@ def cmd_expert_stats(args) -> int:
     return 0
 
 
+def _aids_config(args):
+    from gem4d_lite.aids.config import AIDSConfig
+
+    changes = {}
+    if getattr(args, "no_gate", False):
+        changes["gate"] = {"enabled": False}
+    if getattr(args, "no_fallback", False):
+        changes["pose"] = {"fallback": False}
+    return AIDSConfig(camera_source=args.camera).with_(**changes)
+
+
+def cmd_aids(args) -> int:
+    import numpy as np
+
+    from gem4d_lite.aids.evaluate import run_on_episode
+    from gem4d_lite.world.episode import load_episode
+
+    episode = load_episode(args.episode)
+    report = run_on_episode(episode, _aids_config(args), args.fault, args.strength, keep_result=True)
+    result = report.result
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {"trajectory": result.trajectory, "actions_joints": result.actions_joints,
+              "actions_gripper": result.actions_gripper,
+              "waypoints": result.waypoints.world_T_ee if result.waypoints is not None else None}
+    np.savez(out / "trajectory.npz", **{k: v for k, v in arrays.items() if v is not None})
+    summary = report.to_dict()
+    summary.update({"stage": result.stage, "waypoint_labels": result.waypoints.labels if result.waypoints else [],
+                    "kappa": result.kappa.tolist(), "config": _aids_config(args).to_dict()})
+    (out / "report.json").write_text(json.dumps(summary, indent=1))
+    written = [out / "trajectory.npz", out / "report.json"]
+    try:
+        from gem4d_lite.viz.aids_views import log_aids, write_aids_html
+    except ImportError:  # pragma: no cover - the views ship with the package
+        log_aids = write_aids_html = None
+    if log_aids is not None:
+        written.append(log_aids(episode, result, out / "aids.rrd", report=report))
+        written.append(write_aids_html(episode, result, out / "aids.html"))
+    verdict = "SUCCESS" if report.success else "FAILURE"
+    print(f"{episode.task}: \"{episode.instruction}\" -> {verdict} (AIDS {result.status}"
+          f"{': ' + result.reason if result.reason else ''})")
+    print(f"  median EE error {np.nanmedian(report.translation_error) * 1000:.1f} mm / "
+          f"{np.degrees(np.nanmedian(report.rotation_error)):.1f} deg over {len(report.translation_error)} frames, "
+          f"{report.seconds:.2f} s")
+    for event in result.events:
+        print("  event:", event)
+    for path in written:
+        print(f"  wrote {path}")
+    return 0 if result.ok else 1
+
+
+def cmd_aids_eval(args) -> int:
+    from gem4d_lite.aids.evaluate import (evaluate, fault_table, fault_table_markdown, task_table_markdown)
+    from gem4d_lite.aids.faults import FAULTS
+    from gem4d_lite.world.dataset import SEED_START
+    from gem4d_lite.world.episode import make_episode
+
+    start = time.perf_counter()
+    config = _aids_config(args)
+    episodes = [make_episode(t, SEED_START["test"] + 1000 + i) for t in TASKS for i in range(args.episodes)]
+    table, reports = evaluate(episodes, config, progress=True)
+    fault_eps = [ep for t in TASKS for ep in [e for e in episodes if e.task == t][: args.fault_episodes]]
+    faults = fault_table(fault_eps, list(FAULTS), config, progress=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    seconds = time.perf_counter() - start
+    text = (f"# AIDS on true world videos\n\nHeld-out test episodes (seeds {SEED_START['test'] + 1000}...), "
+            f"{args.episodes} per task; command: `gem4d-lite aids-eval --episodes {args.episodes} "
+            f"--fault-episodes {args.fault_episodes}` ({seconds:.0f} s).\n\n"
+            + task_table_markdown(table)
+            + f"\n\n## Fault injection ({args.fault_episodes} episodes per task; success, median EE translation error)\n\n"
+            + fault_table_markdown(faults) + "\n")
+    (out / "aids_table.md").write_text(text)
+    (out / "aids_table.json").write_text(json.dumps({"true_video": table, "faults": faults,
+                                                     "episodes": [r.to_dict() for r in reports]}, indent=1))
+    print(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gem4d-lite", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -103,6 +184,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", nargs="+", choices=TASKS, default=list(TASKS))
     p.add_argument("--json", help="also write the numbers to this JSON file")
     p.set_defaults(func=cmd_expert_stats)
+
+    def aids_options(p):
+        p.add_argument("--camera", choices=("estimated", "true"), default="estimated",
+                       help="camera motion from the video (default) or the episode's true poses")
+        p.add_argument("--no-gate", action="store_true", help="ablation: no dual-criterion gate")
+        p.add_argument("--no-fallback", action="store_true", help="ablation: no geometry-kinematics fallback")
+
+    p = sub.add_parser("aids", help="extract actions from an episode's video with AIDS and replay them")
+    p.add_argument("--episode", required=True, help="an episode.npz written by `gem4d-lite world`")
+    p.add_argument("--out", default="aids_out")
+    p.add_argument("--fault", default="none", help="inject an artifact first: blur, noise, drop, duplicate, "
+                                                    "collapse, occlusion")
+    p.add_argument("--strength", type=float, default=1.0)
+    aids_options(p)
+    p.set_defaults(func=cmd_aids)
+
+    p = sub.add_parser("aids-eval", help="AIDS success and pose error on held-out episodes + the fault table")
+    p.add_argument("--episodes", type=int, default=25, help="episodes per task")
+    p.add_argument("--fault-episodes", type=int, default=8, help="episodes per task in the fault table")
+    p.add_argument("--out", default="results")
+    aids_options(p)
+    p.set_defaults(func=cmd_aids_eval)
     return parser
 
 

@@ -9,8 +9,16 @@ table) and a depth map per frame. For frame t:
    four neighbors straddle a depth edge is dropped, as is one outside the image);
 2. the static points satisfy X_0 = cam0_T_camt X_t, so RANSAC-Kabsch
    (`geometry.registration.ransac_rigid`) between the frame-t and frame-0 points in camera
-   coordinates gives cam0_T_camt, robust to wrong tracks;
+   coordinates gives cam0_T_camt, robust to wrong tracks; it is refit on the inliers with
+   inverse-variance weights (`lifting_spread`: a pixel error lifts to a larger 3D error where
+   the camera sees the table at a grazing angle);
 3. world_T_cam_t = world_T_cam0 @ cam0_T_camt, from the frame-0 calibration.
+
+Why 3D-3D and not the reprojection error (PnP)? The table is a plane seen through a narrow
+field of view over a small camera motion: a rotation and a translation of the camera then move
+its image almost alike, so pixel noise trades one for the other (tried: 0.5 px noise gave
+1-4 degrees with a PnP refinement, against 0.4-0.8 with the depth-based fit, which pins the
+distance to the table).
 
 A frame with fewer than `min_points` usable tracks (or RANSAC inliers) keeps the previous
 frame's pose and is flagged: a documented degraded result, not a silent guess.
@@ -52,7 +60,7 @@ class CameraPoseEstimate:
 
 
 def lift_pixels(uv: np.ndarray, depth: np.ndarray, K: np.ndarray,
-                max_depth_jump: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+                max_depth_jump: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
     """Camera-frame points (N, 3) m of pixels uv (N, 2) and a validity mask (N,) bool.
 
     Depth is interpolated bilinearly in inverse depth (1/z is affine in (u, v) on a plane, so a
@@ -76,7 +84,7 @@ def lift_pixels(uv: np.ndarray, depth: np.ndarray, K: np.ndarray,
     return unproject(uv, z, np.asarray(K, dtype=np.float64)), valid
 
 
-def lifting_spread(uv: np.ndarray, depth: np.ndarray, K: np.ndarray, max_depth_jump: float = 0.05) -> np.ndarray:
+def lifting_spread(uv: np.ndarray, depth: np.ndarray, K: np.ndarray, max_depth_jump: float = 0.03) -> np.ndarray:
     """(N,) m^2 per px^2: how far a lifted point moves when its pixel moves, ||dX/du||^2 + ||dX/dv||^2.
 
     A track error of sigma px lifts to a 3D error of about sigma * sqrt(spread) m: small where the

@@ -73,6 +73,7 @@ class PoseConfig:
     min_points: int = 8  # fewer observed EE points: no registration (status "too_few_points", kappa 0)
     max_points: int = 200  # larger clouds are subsampled to this many points (speed)
     free_space_margin: float = 0.01  # meters: CAD surface this far in front of the seen depth violates free space
+    track_kappa: float = 0.8  # with init_pose: accept its refinement at once if kappa >= this (> 1: always search)
     tie_tolerance: float = 0.02  # kappas this close are tied: nearest init_pose, else most downward approach, wins
     full_support_points: int = 30  # kappa is scaled by min(1, M / this): few points, less confidence
     kappa_star: float = 0.9  # kappa*: below it the temporal check applies (tuned on val episodes)

@@ -149,12 +149,15 @@ class CadModels:
 
     def nearest_approx(self, query: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Like `nearest`, by voxel lookup: the error is up to about one voxel; outside the grid, its border."""
-        shape = np.array(self.grid_nearest.shape[1:])
-        cell = np.clip(((query - self.grid_origin) * (1.0 / self.grid_cell)).astype(np.int64), 0, shape - 1)
-        flat = cell @ np.array([shape[1] * shape[2], shape[2], 1]) + (np.asarray(which) * shape.prod())[:, None]
+        O, X, Y, Z = self.grid_nearest.shape
+        cell = ((query - self.grid_origin) * (1.0 / self.grid_cell)).astype(np.int32)
+        np.clip(cell, 0, np.array([X - 1, Y - 1, Z - 1], dtype=np.int32), out=cell)
+        first = np.asarray(which, np.int32) * (X * Y * Z)  # where each pose's opening grid starts
+        flat = cell[..., 0] * (Y * Z) + cell[..., 1] * Z + cell[..., 2] + first[:, None]
         index = self.grid_nearest.reshape(-1)[flat]
         nn = self.all_points[index]
-        return nn, self.all_normals[index], np.sqrt(((query - nn) ** 2).sum(axis=-1))
+        diff = query - nn
+        return nn, self.all_normals[index], np.sqrt(np.einsum("hmi,hmi->hm", diff, diff))
 
 
 def _nearest_grid(points: np.ndarray, origin: np.ndarray, shape: tuple[int, int, int], cell: float) -> np.ndarray:
@@ -272,17 +275,18 @@ def point_to_plane_step(query: np.ndarray, nn: np.ndarray, normals: np.ndarray, 
     solved as 6x6 normal equations per pose (damped, so a direction the points cannot pin down,
     such as sliding along a single plane, stays put); the rotation is exp(w).
     """
-    residual = ((query - nn) * normals).sum(axis=-1)
+    residual = np.einsum("hmi,hmi->hm", query - nn, normals)
+    A = np.empty(query.shape[:-1] + (6,))  # rows [q x n, n]
     q, n = query, normals
-    q_cross_n = np.stack([q[..., 1] * n[..., 2] - q[..., 2] * n[..., 1], q[..., 2] * n[..., 0] - q[..., 0] * n[..., 2],
-                          q[..., 0] * n[..., 1] - q[..., 1] * n[..., 0]], -1)
-    A = np.concatenate([q_cross_n, n], axis=-1)  # (H, M, 6)
-    Aw = A * weights[..., None]
-    lhs = np.swapaxes(Aw, 1, 2) @ A + damping * np.eye(6)
-    rhs = -(np.swapaxes(Aw, 1, 2) @ residual[..., None])
-    delta = np.linalg.solve(lhs, rhs)[..., 0]
-    step = np.tile(np.eye(4), (len(delta), 1, 1))
-    step[:, :3, :3], step[:, :3, 3] = _rodrigues(delta[:, :3]), delta[:, 3:]
+    A[..., 0] = q[..., 1] * n[..., 2] - q[..., 2] * n[..., 1]
+    A[..., 1] = q[..., 2] * n[..., 0] - q[..., 0] * n[..., 2]
+    A[..., 2] = q[..., 0] * n[..., 1] - q[..., 1] * n[..., 0]
+    A[..., 3:] = n
+    AwT = np.swapaxes(A * weights[..., None], 1, 2)  # (H, 6, M)
+    lhs = AwT @ A + damping * np.eye(6)
+    delta = np.linalg.solve(lhs, -(AwT @ residual[..., None]))[..., 0]
+    step = np.zeros((len(delta), 4, 4))
+    step[:, :3, :3], step[:, :3, 3], step[:, 3, 3] = _rodrigues(delta[:, :3]), delta[:, 3:], 1.0
     return step
 
 
@@ -445,11 +449,92 @@ def _too_few(points: np.ndarray, init_pose: np.ndarray | None, config: PoseConfi
                           details={"reason": f"{len(points)} observed points < min_points {config.min_points}"})
 
 
+def _coarse_search(local: np.ndarray, models: CadModels, num_points: int, config: PoseConfig) -> np.ndarray:
+    """Steps 1-2: every hypothesis through the coarse ICP; the `refine_top_k` best distinct ee_T_local (K, 4, 4).
+
+    local: (M, 3) observed points relative to their centroid.
+    """
+    middle = len(models.openings) // 2
+    R = hypothesis_rotations(config.approach_directions, config.yaw_hypotheses)
+    starts = invert_pose(make_pose(R, -(R @ models.centroid(middle))))  # CAD centroid on the cloud's centroid
+    points = _subsample(local, config.coarse_points)
+    which = np.full(len(starts), middle)
+    lookup = lambda q: models.nearest_approx(q, which[: len(q)])  # noqa: E731
+    trims = np.linspace(config.trim_start, config.trim_end, config.coarse_iterations)
+    coarse = icp(points, starts, lookup, trims[: config.prune_after], config.icp_method)
+    _, _, dist = lookup(apply_poses(coarse, points))
+    kappa = confidence(*registration_scores(dist, config.inlier_distance), num_points, config)
+    coarse = coarse[np.argsort(-kappa, kind="stable")[: config.prune_keep]]
+    coarse = icp(points, coarse, lookup, trims[config.prune_after:], config.icp_method)
+    kappa = _best_over_openings(coarse, points, models, num_points, config)
+    return coarse[_distinct(coarse, np.argsort(-kappa, kind="stable"), config.refine_top_k)]
+
+
+@dataclass
+class _Scored:
+    """Refined candidates: world_T_ee (C, 4, 4), opening index, fitness, RMSE, kappa, free-space violation (C,)."""
+
+    world_T_ee: np.ndarray
+    which: np.ndarray
+    fitness: np.ndarray
+    rmse: np.ndarray
+    kappa: np.ndarray
+    violation: np.ndarray
+
+
+def _refine_and_score(local: np.ndarray, center: np.ndarray, chosen: np.ndarray, models: CadModels,
+                      config: PoseConfig, view: CameraView | None) -> _Scored:
+    """Steps 3-4: refine ee_T_local poses (K, 4, 4) at every opening, then score them exactly."""
+    openings = models.openings
+    which = np.repeat(np.arange(len(openings)), len(chosen))
+    fine = np.tile(chosen, (len(openings), 1, 1))
+    fine_trims = np.linspace(config.trim_fine_start, config.trim_end, config.icp_iterations)
+    fine = icp(local, fine, lambda q: models.nearest_approx(q, which), fine_trims, config.icp_method)
+    fine = icp(local, fine, lambda q: models.nearest(q, which), np.full(config.exact_iterations, config.trim_end),
+               config.icp_method)
+    _, _, dist = models.nearest(apply_poses(fine, local), which)
+    fitness, rmse = registration_scores(dist, config.inlier_distance)
+    kappa = confidence(fitness, rmse, len(local), config)
+    world_T_ee = invert_pose(fine)
+    world_T_ee[:, :3, 3] += center
+    violation = np.zeros(len(fine))
+    if view is not None:  # best first; stop once no remaining candidate can reach (or tie) the penalized best
+        best_penalized = -1.0
+        for i in np.argsort(-kappa, kind="stable"):
+            if kappa[i] < best_penalized - config.tie_tolerance:
+                break
+            violation[i] = free_space_violation(world_T_ee[i:i + 1], which[i:i + 1], models, view,
+                                                config.free_space_margin)[0]
+            best_penalized = max(best_penalized, kappa[i] * (1.0 - violation[i]))
+        kappa = kappa * (1.0 - violation)
+    return _Scored(world_T_ee, which, fitness, rmse, kappa, violation)
+
+
+def _init_hypotheses(init_pose: np.ndarray, center: np.ndarray, models: CadModels) -> np.ndarray:
+    """ee_T_local (2, 4, 4) from the previous pose: as it is, and turned the same way but moved onto the cloud."""
+    as_is = np.asarray(init_pose, dtype=np.float64).copy()
+    as_is[:3, 3] -= center
+    R = as_is[:3, :3]
+    moved = make_pose(R, -R @ models.centroid(len(models.openings) // 2))
+    return invert_pose(np.stack([as_is, moved]))
+
+
+def _track(local: np.ndarray, poses: np.ndarray, models: CadModels, config: PoseConfig) -> np.ndarray:
+    """The coarse ICP schedule for a few ee_T_local poses (K, 4, 4) only (the tracking shortcut)."""
+    which = np.full(len(poses), len(models.openings) // 2)
+    trims = np.linspace(config.trim_start, config.trim_end, config.coarse_iterations)
+    return icp(_subsample(local, config.coarse_points), poses, lambda q: models.nearest_approx(q, which), trims,
+               config.icp_method)
+
+
 def register_ee(observed_points: np.ndarray, config: PoseConfig = PoseConfig(), init_pose: np.ndarray | None = None,
                 openings: tuple[float, ...] = DEFAULT_OPENINGS, view: CameraView | None = None) -> EEPoseEstimate:
     """Register the EE CAD model to an observed EE point cloud (M, 3), world meters (see the module docstring).
 
-    init_pose: optional (4, 4) world_T_ee, e.g. the previous frame's pose, added as a hypothesis.
+    init_pose: optional (4, 4) world_T_ee, e.g. the previous frame's pose. It is refined first
+    (as it is, and moved onto the cloud's centroid); if that reaches kappa >= `track_kappa`
+    the estimate is returned at once (tracking, as FoundationPose's tracking mode), otherwise
+    the global search runs with these two poses added to its hypotheses.
     openings: gripper openings (meters) at which the CAD is tried; the best one is reported.
     view: optional CameraView of the frame; with it kappa also checks free space (see CameraView).
     Non-finite points are dropped. Fewer than `config.min_points` points: a kappa-0 estimate
@@ -472,58 +557,24 @@ def register_ee(observed_points: np.ndarray, config: PoseConfig = PoseConfig(), 
     center = points.mean(axis=0)
     local = points - center  # work around the centroid: better conditioned, same result
 
-    # 1-2. every hypothesis, coarse ICP on a subsample at the middle opening
-    middle = len(openings) // 2
-    R = hypothesis_rotations(config.approach_directions, config.yaw_hypotheses)
-    starts = invert_pose(make_pose(R, -(R @ models.centroid(middle))))  # CAD centroid on the cloud's centroid
-    coarse_points = _subsample(local, config.coarse_points)
-    which = np.full(len(starts), middle)
-    lookup = lambda q: models.nearest_approx(q, which[: len(q)])  # noqa: E731
-    trims = np.linspace(config.trim_start, config.trim_end, config.coarse_iterations)
-    split = config.prune_after
-    coarse = icp(coarse_points, starts, lookup, trims[:split], config.icp_method)
-    kappa = _best_over_openings(coarse, coarse_points, models, len(points), config)
-    coarse = coarse[np.argsort(-kappa, kind="stable")[: config.prune_keep]]
-    coarse = icp(coarse_points, coarse, lookup, trims[split:], config.icp_method)
-    kappa = _best_over_openings(coarse, coarse_points, models, len(points), config)
-    chosen = coarse[_distinct(coarse, np.argsort(-kappa, kind="stable"), config.refine_top_k)]
+    mode, scored = "global", None
     if init_pose is not None:
-        init_local = np.asarray(init_pose, dtype=np.float64).copy()
-        init_local[:3, 3] -= center
-        chosen = np.concatenate([chosen, invert_pose(init_local)[None]])
-
-    # 3. refine the few winners at every opening: voxel lookups, then exact neighbours
-    which = np.repeat(np.arange(len(openings)), len(chosen))
-    fine = np.tile(chosen, (len(openings), 1, 1))
-    fine_trims = np.linspace(config.trim_fine_start, config.trim_end, config.icp_iterations)
-    fine = icp(local, fine, lambda q: models.nearest_approx(q, which), fine_trims,
-               config.icp_method)
-    fine = icp(local, fine, lambda q: models.nearest(q, which), np.full(config.exact_iterations, config.trim_end),
-               config.icp_method)
-
-    # 4. score exactly; the most confident wins
-    _, _, dist = models.nearest(apply_poses(fine, local), which)
-    fitness, rmse = registration_scores(dist, config.inlier_distance)
-    kappa = confidence(fitness, rmse, len(points), config)
-    world_T_ee = invert_pose(fine)
-    world_T_ee[:, :3, 3] += center
-    violation = np.zeros(len(fine))
-    if view is not None:  # best first; stop once no remaining candidate can reach (or tie) the penalized best
-        best_penalized = -1.0
-        for i in np.argsort(-kappa, kind="stable"):
-            if kappa[i] < best_penalized - config.tie_tolerance:
-                break
-            violation[i] = free_space_violation(world_T_ee[i:i + 1], which[i:i + 1], models, view,
-                                                config.free_space_margin)[0]
-            best_penalized = max(best_penalized, kappa[i] * (1.0 - violation[i]))
-        kappa = kappa * (1.0 - violation)
-    best = _break_tie(world_T_ee, kappa, init_pose, config.tie_tolerance)
-    pose = world_T_ee[best]
-    details = {"hypotheses": len(R) + (init_pose is not None), "refined": len(fine),
-               "kappa_per_opening": {o: float(kappa[which == i].max()) for i, o in enumerate(openings)},
-               "free_space_violation": float(violation[best])}
-    return EEPoseEstimate(pose, float(kappa[best]), float(fitness[best]), float(rmse[best]), openings[which[best]],
-                          len(points), "ok", time.perf_counter() - start, details)
+        from_init = _track(local, _init_hypotheses(init_pose, center, models), models, config)
+        scored = _refine_and_score(local, center, from_init, models, config, view)
+        if scored.kappa.max() >= config.track_kappa:
+            mode = "tracked"
+    if mode == "global":
+        chosen = _coarse_search(local, models, len(points), config)
+        if init_pose is not None:
+            chosen = np.concatenate([chosen, from_init])
+        scored = _refine_and_score(local, center, chosen, models, config, view)
+    best = _break_tie(scored.world_T_ee, scored.kappa, init_pose, config.tie_tolerance)
+    details = {"mode": mode, "refined": len(scored.kappa),
+               "kappa_per_opening": {o: float(scored.kappa[scored.which == i].max()) for i, o in enumerate(openings)},
+               "free_space_violation": float(scored.violation[best])}
+    return EEPoseEstimate(scored.world_T_ee[best], float(scored.kappa[best]), float(scored.fitness[best]),
+                          float(scored.rmse[best]), openings[scored.which[best]], len(points), "ok",
+                          time.perf_counter() - start, details)
 
 
 # ----------------------------------------------------------------------------- evaluation

@@ -117,3 +117,27 @@ def fault_table(episodes: list[Episode], faults: list[str], base: AIDSConfig = A
             summary, _ = evaluate(episodes, config, fault, strength, progress=progress)
             out[name][fault] = summary["all"]
     return out
+
+
+def task_table_markdown(table: dict) -> str:
+    """Markdown of `evaluate`'s per-task summary."""
+    lines = ["| task | episodes | success | median EE translation error | median EE rotation error | "
+             "p90 translation error | failed extractions | s per clip |", "|---|---|---|---|---|---|---|---|"]
+    for task, row in table.items():
+        lines.append(f"| {task} | {row['episodes']} | {row['success_rate']:.0%} | "
+                     f"{row['median_translation_error_m'] * 1000:.1f} mm | {row['median_rotation_error_deg']:.1f} deg | "
+                     f"{row['p90_translation_error_m'] * 1000:.1f} mm | {row['failed_extractions']} | "
+                     f"{row['mean_seconds']:.2f} |")
+    return "\n".join(lines)
+
+
+def fault_table_markdown(table: dict) -> str:
+    """Markdown of `fault_table`: success (and median translation error) per variant and fault."""
+    variants = list(table)
+    faults = list(next(iter(table.values())))
+    lines = ["| fault | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
+    for fault in faults:
+        cells = [f"{table[v][fault]['success_rate']:.0%} ({table[v][fault]['median_translation_error_m'] * 1000:.1f} mm)"
+                 for v in variants]
+        lines.append(f"| {fault} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

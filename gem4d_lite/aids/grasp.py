@@ -11,11 +11,13 @@ classical way instead, as Dex-Net's antipodal sampler does:
    object's symmetry (`complete_by_symmetry`): a 180-degree rotation about the vertical axis
    through the top-face center. This holds for the kit's blocks (cubes) and cups (cylinders);
    it does NOT hold for general objects, where GraspGen has learned such completions from data;
-3. per sample: a contact point and its normal n, a closing direction drawn inside the friction
-   cone around -n (half-angle arctan(mu)); the surface points near that line give the two
-   contacts (the first and the last point along it), accepted when the width lies in
-   [min_width, max_width], both contact normals lie within arctan(mu) of the contact line and
-   the whole cloud fits between the open jaws (`fits_between_jaws`);
+3. per sample: a contact point (a cloud point moved by up to half the point spacing in its
+   tangent plane, so grasp centers are not pinned to pixel rows) and its normal n, a closing
+   direction drawn inside the friction cone around -n (half-angle arctan(mu)); the surface
+   points near that line give the two contacts (the first and the last point along it),
+   accepted when the width lies in [min_width, max_width], both contact normals lie within
+   arctan(mu) of the contact line and the whole cloud fits between the open jaws
+   (`fits_between_jaws`);
 4. approach rotations about the closing axis, starting with the most downward one; approaches
    that do not come from above the table, or whose fingertips would go into the table, are
    rejected.
@@ -229,7 +231,7 @@ def _antipodal_pairs(points: np.ndarray, normals: np.ndarray, spacing: float, co
 
 
 def fits_between_jaws(points: np.ndarray, contacts: np.ndarray, opening: float, clearance: float) -> np.ndarray:
-    """(P,) bool: the whole cloud (N, 3) lies within +-(opening/2 - clearance) m of each pair's center along its closing line.
+    """(P,) bool: the cloud (N, 3) lies within +-(opening/2 - clearance) m of each pair's center along its line.
 
     contacts (P, 2, 3). Conservative: the object must fit between the open jaws anywhere along the
     approach, as the kit's simulator requires (it grasps a block only when the block's full extent
@@ -269,7 +271,8 @@ def clear_of_table(poses: np.ndarray, openings: np.ndarray, config: GraspConfig)
     """
     R, t = poses[:, :3, :3], poses[:, :3, 3]
     tip = t[:, 2] + FINGERTIP_BEYOND_EE * R[:, 2, 2]
-    reach = (openings / 2 + _FINGERS.finger_thickness) * np.abs(R[:, 2, 1]) + _FINGERS.finger_width / 2 * np.abs(R[:, 2, 0])
+    reach = ((openings / 2 + _FINGERS.finger_thickness) * np.abs(R[:, 2, 1])
+             + _FINGERS.finger_width / 2 * np.abs(R[:, 2, 0]))
     return (R[:, 2, 2] < config.max_approach_z) & (t[:, 2] > config.min_center_height) & (tip - reach > 0.0)
 
 
@@ -299,7 +302,8 @@ def sample_antipodal_grasps(points: np.ndarray, config: GraspConfig, rng: np.ran
         points, normals = complete_by_symmetry(points, normals, config.top_face_tolerance)
     contacts, quality = _antipodal_pairs(points, normals, spacing, config, rng)
     if len(contacts) == 0:
-        return GraspCandidates.empty("no antipodal grasp found: no contact pair passed the friction-cone and width tests")
+        return GraspCandidates.empty(
+            "no antipodal grasp found: no contact pair passed the friction-cone and width tests")
     fit = fits_between_jaws(points, contacts, config.max_width, config.jaw_clearance)
     if not fit.any():
         return GraspCandidates.empty("no antipodal grasp found: the object does not fit between the open jaws")

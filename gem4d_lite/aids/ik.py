@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gem4d_lite.geometry.se3 import geodesic_distance
-from gem4d_lite.world.arm import ToyArm, default_arm
+from gem4d_lite.world.arm import ToyArm, default_arm, single_torch_thread
 from gem4d_lite.world.expert import IK_SEEDS
 
 POS_TOLERANCE = 1e-3  # m: a frame converged when its position error is below this ...
@@ -55,7 +55,8 @@ def _random_configurations(arm: ToyArm, count: int, rng: np.random.Generator) ->
     return low + rng.random((count, 6)) * (high - low)
 
 
-def _retry(arm: ToyArm, goals: np.ndarray, seeds: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _retry(arm: ToyArm, goals: np.ndarray, seeds: np.ndarray,
+           previous: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One batched IK call for goals (N, 4, 4) from seeds (M, 6).
 
     Per goal: the converged solution closest to previous[i] (N, 6), else the least-error one.
@@ -88,8 +89,17 @@ def trajectory_to_joints(world_T_ee: np.ndarray, arm: ToyArm | None = None, star
     seeds = IK_SEEDS
     start = None
     if start_joints is not None:
-        start = np.asarray(start_joints, dtype=np.float64).reshape(6)
+        start = np.asarray(start_joints, dtype=np.float64)
+        if start.shape != (6,) or not np.all(np.isfinite(start)):
+            raise ValueError(f"start_joints must be 6 finite values, got shape {start.shape}")
         seeds = np.concatenate([start[None], IK_SEEDS])
+    with single_torch_thread():
+        return _solve(arm, goals, seeds, start, retries, random_seeds, seed)
+
+
+def _solve(arm: ToyArm, goals: np.ndarray, seeds: np.ndarray, start: np.ndarray | None, retries: int,
+           random_seeds: int, seed: int) -> JointTrajectory:
+    """The body of `trajectory_to_joints` on validated input."""
     path = arm.solve_ik_path(goals, seeds, start=start, pos_tolerance=POS_TOLERANCE, rot_tolerance=ROT_TOLERANCE)
     joints, converged = path.joints.copy(), path.converged.copy()
     score = path.err_pos + 0.1 * path.err_rot  # least-error bookkeeping for frames that keep failing

@@ -185,10 +185,11 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
     with _Timer(result, "grasp"):
         grasp = None
         if task in ("pick_up_block", "put_block_in_bin"):
-            candidates = sample_antipodal_grasps(grounding.target.points, config.grasp, rng)
+            camera_center = result.world_T_cam[0][:3, 3]
+            candidates = sample_antipodal_grasps(grounding.target.points, config.grasp, rng, viewpoint=camera_center)
             result.num_grasp_candidates = len(candidates)
             if candidates.is_empty:
-                return result.fail("grasp", f"no antipodal grasp found ({candidates.message})")
+                return result.fail("grasp", candidates.message)
             result.grasp_frame = closest_frame(result.trajectory, grounding.target.centroid)
             grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
             result.grasp = grasp

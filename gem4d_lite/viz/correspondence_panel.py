@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from gem4d_lite.geometry.camera import project, transform_points
+from gem4d_lite.geometry.camera import transform_points
 from gem4d_lite.geometry.correspondence import decompose_pixel_motion, relative_camera_motion, scene_flow_in_camera
 from gem4d_lite.world.ambiguity import AmbiguityPair
 from gem4d_lite.world.episode import Episode

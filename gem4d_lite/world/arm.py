@@ -7,6 +7,7 @@ arm joints in `ARM_JOINTS` order (radians); the gripper opening is a separate sc
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -45,6 +46,21 @@ class IKResult:
     converged: np.ndarray
     err_pos: np.ndarray
     err_rot: np.ndarray
+
+
+@contextmanager
+def single_torch_thread():
+    """Run torch on one intra-op thread inside the block (restored after).
+
+    IK batches are tiny (tens of goals x a few seeds): with torch's default thread pool on a busy
+    2-core laptop the threads wait on each other; one solve took ~1.2 s instead of ~0.1 s.
+    """
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 def _visual_mesh(visual) -> trimesh.Trimesh | None:
@@ -129,7 +145,8 @@ class ToyArm:
             joint_limits=torch.as_tensor(self.joint_limits), early_stopping_any_converged=False,
             pos_tolerance=pos_tolerance, rot_tolerance=rot_tolerance, lr=0.5,
         )
-        sol = ik.solve(pk.Transform3d(matrix=torch.from_numpy(goals)))
+        with single_torch_thread():
+            sol = ik.solve(pk.Transform3d(matrix=torch.from_numpy(goals)))
         return IKResult(sol.solutions.numpy(), sol.converged.numpy(), sol.err_pos.numpy(), sol.err_rot.numpy())
 
     def solve_ik(self, world_T_ee: np.ndarray, seeds: np.ndarray, **kwargs) -> IKResult:

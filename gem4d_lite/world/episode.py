@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from gem4d_lite.geometry.camera import intrinsics_from_fov
-from gem4d_lite.geometry.se3 import make_pose, rotation_z
 from gem4d_lite.world import tasks as task_lib
 from gem4d_lite.world.arm import ToyArm, default_arm
 from gem4d_lite.world.camera_motion import CameraMotion, camera_trajectory

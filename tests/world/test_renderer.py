@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import trimesh
 
 from gem4d_lite.geometry.camera import intrinsics_from_fov, look_at
 from gem4d_lite.geometry.se3 import make_pose, rotation_z
