@@ -24,7 +24,7 @@ class SegmentationConfig:
     flat_max_height: float = 0.01  # meters above the table: a target disk (4 mm) is below, a block above
     footprint_margin: float = 0.004  # meters: low pixels within the block's xy footprint + this belong to it
     merge_radius: float = 0.06  # meters: fragments whose 3D centroid is this close join the chosen object
-    ee_merge_px: int = 2  # pixels: magenta fragments this close to the largest one join the EE mask
+    ee_merge_px: int = 4  # pixels: magenta fragments this close to the largest one join the EE mask
     prompt_radius_px: float = 1.5  # pixels: a component within this distance of a seed point is prompted
 
 
@@ -76,7 +76,10 @@ class PoseConfig:
     track_kappa: float = 0.8  # with init_pose: accept its refinement at once if kappa >= this (> 1: always search)
     tie_tolerance: float = 0.02  # kappas this close are tied: nearest init_pose, else most downward approach, wins
     full_support_points: int = 30  # kappa is scaled by min(1, M / this): few points, less confidence
-    kappa_star: float = 0.9  # kappa*: below it the temporal check applies (tuned on val episodes)
+    # kappa*: below it the temporal check applies. 0.9 lies above what a perfect fit scores (~0.87), so
+    # every frame is checked: on val episodes, flipped fits reached kappa 0.80-0.87, as high as correct ones.
+    kappa_star: float = 0.9
+    kappa_floor: float = 0.5  # lite addition: a fit below this explains too few points and is always rejected
     eps_t: float = 0.3  # meters: translation jump that rejects a low-confidence pose (9-frame clips: the EE moves up to ~0.26 m per frame)
     eps_R: float = 1.0  # radians: rotation jump that rejects a low-confidence pose
     fallback: bool = True  # False: the "no fallback" ablation

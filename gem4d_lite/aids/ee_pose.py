@@ -7,8 +7,12 @@ only: rigid registration of the gripper's CAD mesh to the EE point cloud seen in
 1. Hypotheses. `approach_directions` unit vectors on a Fibonacci sphere (both poles included,
    so "straight down", the usual approach, is always one) x `yaw_hypotheses` rotations about
    the approach axis, spread over [0, pi) only: the gripper looks the same after a rotation of
-   pi about its approach axis (the two fingers swap). Each is translated so that the CAD
-   sample's centroid sits on the observed centroid (14 x 12 = 168 by default).
+   pi about its approach axis (the two fingers swap); 14 x 12 = 168 by default. Each is
+   placed so that the centroid of the CAD surface the camera would see from that orientation
+   (faces weighted by their cosine to the camera, as a depth image samples them) lies on the
+   observed centroid, like FoundationPose's "translation from the mask center". The camera
+   position comes from `view`; without one the camera is assumed above the table (world +z).
+   Placing the plain CAD centroid instead leaves a ~2 cm offset that ICP often cannot undo.
 2. Coarse ICP on all hypotheses at once (vectorized over hypotheses), on a subsample of
    `coarse_points` observed points, with the CAD at the middle opening. Correspondences: the
    nearest CAD sample of each observed point, read from a precomputed voxel grid (an O(1)
@@ -16,9 +20,8 @@ only: rigid registration of the gripper's CAD mesh to the EE point cloud seen in
    `trim_start` to `trim_end`) get weight 0. Update: point-to-plane (one Gauss-Newton step on
    the tangent planes of the matched samples; the gripper is made of flat faces, so this
    converges in a few iterations) or point-to-point (Kabsch), `icp_method`. After
-   `prune_after` iterations only the `prune_keep` best hypotheses go on (successive halving).
-3. The `refine_top_k` best distinct coarse poses (ranked at every opening) plus `init_pose`
-   (the previous frame's pose, when given) are refined at every opening in `openings`:
+   `prune_after` iterations the `prune_keep` best hypotheses go on, at every opening.
+3. The `refine_top_k` best distinct coarse poses are refined at every opening in `openings`:
    `icp_iterations` more voxel-grid iterations on all points, then `exact_iterations` with
    exact nearest neighbours (KD-tree).
 4. Scores, as Open3D reports them (`evaluate_registration`): fitness = fraction of observed
@@ -29,14 +32,19 @@ only: rigid registration of the gripper's CAD mesh to the EE point cloud seen in
 
    in [0, 1]: a cloud that only partly fits, fits loosely, or has few points (M) scores less.
    Distances are to the CAD samples (2 mm apart), so a perfect fit still has an RMSE of
-   ~0.8 mm and kappa ~0.87; a table patch or noise scores far lower (tests/aids/test_ee_pose.py).
-   With a `CameraView` (the depth map the cloud came from), kappa is further multiplied by
-   (1 - free-space violation): the fraction of camera-facing model surface that would float in
-   front of what the camera saw (render-and-compare in miniature). Poses within
-   `tie_tolerance` of the best kappa are tied (the cloud cannot tell them apart, e.g. fingers
-   hidden behind a block, where the hand box fits either way up); the tie goes to the pose
-   nearest `init_pose`, else to the one approaching most steeply downward (a tabletop prior).
-   The winner's opening estimates the gripper state.
+   ~0.8 mm and kappa ~0.86; a table patch or noise scores below ~0.25 (tests/aids/test_ee_pose.py).
+   With a `CameraView` that has depth, kappa is further multiplied by (1 - free-space
+   violation): the fraction of camera-facing model surface that would float in front of what
+   the camera saw (render-and-compare in miniature). Poses within `tie_tolerance` of the best
+   kappa are tied (the cloud cannot tell them apart, e.g. fingers hidden behind a block, where
+   the hand box fits either way up); the tie goes to the pose nearest `init_pose`, else to the
+   one approaching most steeply downward (a tabletop prior). The winner's opening estimates
+   the gripper state.
+
+Tracking: with `init_pose` (the previous frame's pose) the registration first refines it
+alone (as it is, and re-placed on the cloud); if that reaches kappa >= `track_kappa` it is
+returned at once (mode "tracked", ~4x cheaper), otherwise the global search runs with those
+two poses among its hypotheses (mode "global").
 
 Fewer than `min_points` observed points: no registration is attempted; the estimate has
 status "too_few_points", kappa 0, and holds `init_pose` (or a top-down placeholder at the
@@ -47,11 +55,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import cv2
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from gem4d_lite.aids.config import PoseConfig
@@ -84,33 +91,32 @@ class EEPoseEstimate:
 
 
 def sample_mesh_surface(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points (N, 3) on a regular grid over every triangle, at most `spacing` meters apart along its legs,
-    and their unit normals (N, 3) (the triangle's; outward for a closed mesh).
+    """Points (N, 3) on a regular grid over every triangle, about `spacing` meters apart, and their
+    unit normals (N, 3) (the triangle's; outward for a closed mesh).
 
     Each triangle is parametrized from its widest-angle corner a as a + u (b - a) + v (c - a),
-    u, v >= 0, u + v <= 1 (for the right triangles of a box face this is a square-ish grid).
-    Deterministic, unlike random surface sampling, so every run sees the same model. Points
-    shared by several triangles (edges) are kept once, with the first triangle's normal.
+    with u, v at cell centers ((i + 1/2) / n) and u + v <= 1: for the right triangles of a box
+    face this is a square grid, and no sample sits on an edge, so the nearest sample of a point
+    on a face lies on that face and carries its normal (point-to-plane ICP needs that).
+    Deterministic, unlike random surface sampling, so every run sees the same model.
     """
     points, normals = [], []
     for tri in vertices[faces]:
-        angles = []
+        cosines = []
         for i in range(3):
             e1, e2 = tri[(i + 1) % 3] - tri[i], tri[(i + 2) % 3] - tri[i]
-            angles.append(np.dot(e1, e2) / (np.linalg.norm(e1) * np.linalg.norm(e2) + 1e-12))
-        i = int(np.argmin(angles))  # smallest cosine = widest angle
+            cosines.append(np.dot(e1, e2) / (np.linalg.norm(e1) * np.linalg.norm(e2) + 1e-12))
+        i = int(np.argmin(cosines))  # the widest angle
         a, b, c = tri[i], tri[(i + 1) % 3], tri[(i + 2) % 3]
         nb = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
         nc = max(1, int(np.ceil(np.linalg.norm(c - a) / spacing)))
-        u, v = np.meshgrid(np.arange(nb + 1) / nb, np.arange(nc + 1) / nc, indexing="ij")
-        keep = u + v <= 1.0 + 1e-9
+        u, v = np.meshgrid((np.arange(nb) + 0.5) / nb, (np.arange(nc) + 0.5) / nc, indexing="ij")
+        keep = u + v <= 1.0
         points.append(a + u[keep, None] * (b - a) + v[keep, None] * (c - a))
-        normal = np.cross(tri[1] - tri[0], tri[2] - tri[0])
-        normals.append(np.repeat((normal / np.linalg.norm(normal))[None], keep.sum(), 0))
-    points, normals = np.concatenate(points), np.concatenate(normals)
-    _, first = np.unique(np.round(points, 6), axis=0, return_index=True)
-    first = np.sort(first)
-    return points[first], normals[first]
+        normal = np.cross(b - a, c - a)
+        normal = normal / np.linalg.norm(normal) * np.sign(np.dot(normal, np.cross(tri[1] - tri[0], tri[2] - tri[0])))
+        normals.append(np.repeat(normal[None], keep.sum(), 0))
+    return np.concatenate(points), np.concatenate(normals)
 
 
 @dataclass(eq=False)
@@ -134,6 +140,32 @@ class CadModels:
     def centroid(self, index: int) -> np.ndarray:
         """(3,) centroid of the samples at openings[index]."""
         return self.points[index].mean(axis=0)
+
+    def visible_centroids(self, world_R_ee: np.ndarray, toward_camera: np.ndarray | None, index: int) -> np.ndarray:
+        """(H, 3) ee-frame centroid of the surface a camera sees, for H orientations world_R_ee (H, 3, 3).
+
+        toward_camera: (3,) world unit vector from the object to the camera. Each sample counts
+        with the cosine between its normal and that direction (a depth camera samples surfaces
+        uniformly in the image, i.e. by projected area) and back faces not at all; occlusion by
+        other parts is ignored. With no camera direction: the centroid of all samples.
+        """
+        if toward_camera is None:
+            return np.repeat(self.centroid(index)[None], len(world_R_ee), 0)
+        groups, counts, sums = self.normal_groups[index]
+        cosine = np.clip(np.einsum("hij,gj,i->hg", world_R_ee, groups, toward_camera), 0.0, None)  # (H, G)
+        return (cosine @ sums) / np.maximum(cosine @ counts, 1e-12)[:, None]
+
+    @cached_property
+    def normal_groups(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per opening: the distinct normals (G, 3), how many samples carry each (G,) and their sums (G, 3)."""
+        out = []
+        for points, normals in zip(self.points, self.normals):
+            groups, member = np.unique(np.round(normals, 6), axis=0, return_inverse=True)
+            member = member.reshape(-1)
+            counts = np.bincount(member, minlength=len(groups)).astype(np.float64)
+            sums = np.stack([np.bincount(member, points[:, k], len(groups)) for k in range(3)], -1)
+            out.append((groups, counts, sums))
+        return out
 
     def nearest(self, query: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact nearest samples (H, M, 3), their normals (H, M, 3) and distances (H, M) of query points
@@ -160,13 +192,11 @@ class CadModels:
         return nn, self.all_normals[index], np.sqrt(np.einsum("hmi,hmi->hm", diff, diff))
 
 
-def _nearest_grid(points: np.ndarray, origin: np.ndarray, shape: tuple[int, int, int], cell: float) -> np.ndarray:
-    """(X, Y, Z) int32: per voxel, the index of the sample in the nearest occupied voxel (a distance transform)."""
-    voxel = np.clip(np.floor((points - origin) / cell).astype(int), 0, np.array(shape) - 1)
-    owner = np.full(shape, -1, dtype=np.int64)
-    owner[voxel[:, 0], voxel[:, 1], voxel[:, 2]] = np.arange(len(points))
-    _, nearest_voxel = ndimage.distance_transform_edt(owner < 0, return_indices=True)
-    return owner[nearest_voxel[0], nearest_voxel[1], nearest_voxel[2]].astype(np.int32)
+def _nearest_grid(tree: cKDTree, origin: np.ndarray, shape: tuple[int, int, int], cell: float) -> np.ndarray:
+    """(X, Y, Z) int32: per voxel, the index of the sample nearest to the voxel's center (exact, once)."""
+    axes = [origin[k] + (np.arange(n) + 0.5) * cell for k, n in enumerate(shape)]
+    centers = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    return tree.query(centers)[1].reshape(shape).astype(np.int32)
 
 
 @lru_cache(maxsize=16)
@@ -186,9 +216,10 @@ def cad_models(openings: tuple[float, ...], spacing: float = 0.002, grid_cell: f
     origin = stacked.min(axis=0) - grid_margin
     shape = tuple(int(n) for n in np.ceil((stacked.max(axis=0) + grid_margin - origin) / grid_cell) + 1)
     offsets = np.cumsum([0] + [len(p) for p in points])
-    grids = np.stack([_nearest_grid(p, origin, shape, grid_cell) + offsets[o] for o, p in enumerate(points)])
-    return CadModels(tuple(float(o) for o in openings), points, normals, [cKDTree(p) for p in points], stacked,
-                     np.concatenate(normals), origin, grid_cell, grids)
+    trees = [cKDTree(p) for p in points]
+    grids = np.stack([_nearest_grid(tree, origin, shape, grid_cell) + offsets[o] for o, tree in enumerate(trees)])
+    return CadModels(tuple(float(o) for o in openings), points, normals, trees, stacked, np.concatenate(normals),
+                     origin, grid_cell, grids)
 
 
 # ----------------------------------------------------------------------------- hypotheses
@@ -272,12 +303,12 @@ def point_to_plane_step(query: np.ndarray, nn: np.ndarray, normals: np.ndarray, 
 
         min_{w, v} sum_i weights_i ((q_i + w x q_i + v - nn_i) . n_i)^2
 
-    solved as 6x6 normal equations per pose (damped, so a direction the points cannot pin down,
-    such as sliding along a single plane, stays put); the rotation is exp(w).
+    solved as 6x6 normal equations per pose, damped so that a direction the points cannot pin
+    down (sliding along a single plane) stays put; the rotation is exp(w).
     """
     residual = np.einsum("hmi,hmi->hm", query - nn, normals)
-    A = np.empty(query.shape[:-1] + (6,))  # rows [q x n, n]
     q, n = query, normals
+    A = np.empty(query.shape[:-1] + (6,))  # rows [q x n, n]
     A[..., 0] = q[..., 1] * n[..., 2] - q[..., 2] * n[..., 1]
     A[..., 1] = q[..., 2] * n[..., 0] - q[..., 0] * n[..., 2]
     A[..., 2] = q[..., 0] * n[..., 1] - q[..., 1] * n[..., 0]
@@ -308,10 +339,10 @@ def icp(points: np.ndarray, ee_T_world: np.ndarray, lookup, trims: np.ndarray,
         nn, normals, dist = lookup(query)
         weights = (dist < trim).astype(np.float64)
         weights[weights.sum(axis=1) < 3] = 1.0
-        if method == "point_to_point":
-            ee_T_world = batched_kabsch(points, nn, weights)
-        else:
+        if method == "point_to_plane":
             ee_T_world = point_to_plane_step(query, nn, normals, weights) @ ee_T_world
+        else:
+            ee_T_world = batched_kabsch(points, nn, weights)
     return ee_T_world
 
 
@@ -336,16 +367,18 @@ def confidence(fitness: np.ndarray, inlier_rmse: np.ndarray, num_points: int, co
 
 @dataclass(frozen=True)
 class CameraView:
-    """The camera that saw the EE cloud: depth (H, W) meters, K (3, 3), world_T_cam (4, 4).
+    """The camera that saw the EE cloud: world_T_cam (4, 4), and optionally depth (H, W) meters and K (3, 3).
 
-    Given to `register_ee`, it lets the score check free space, the lite version of
-    FoundationPose's render-and-compare: model surface facing the camera must not float in
-    front of what the camera actually saw there (it may hide behind it: occlusion is fine).
+    Given to `register_ee`, the camera position tells which side of the CAD the camera sees
+    (hypotheses are placed by the centroid of that side). With depth and K it also lets the
+    score check free space, the lite version of FoundationPose's render-and-compare: model
+    surface facing the camera must not float in front of what the camera actually saw there
+    (it may hide behind it: occlusion is fine).
     """
 
-    depth: np.ndarray
-    K: np.ndarray
     world_T_cam: np.ndarray
+    depth: np.ndarray | None = None
+    K: np.ndarray | None = None
 
 
 def free_space_violation(world_T_ee: np.ndarray, which: np.ndarray, models: CadModels, view: CameraView,
@@ -387,33 +420,31 @@ def _subsample(points: np.ndarray, max_points: int) -> np.ndarray:
     return points[np.linspace(0, len(points) - 1, max_points).round().astype(int)]
 
 
+def _symmetric_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """Rotation angle (...,) between Ra and Rb (..., 3, 3), the smaller of Rb and Rb turned by pi about its z.
+
+    From traces: cos(angle) = (tr(Ra^T Rb) - 1) / 2, and Rz(pi) = diag(-1, -1, 1) flips the
+    signs of the first two diagonal entries of Ra^T Rb. (ee_pose_error is the precise version.)
+    """
+    M = np.swapaxes(Ra, -1, -2) @ Rb
+    d = np.diagonal(M, axis1=-2, axis2=-1)
+    trace = np.maximum(d.sum(-1), d[..., 2] - d[..., 0] - d[..., 1])
+    return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
+
+
 def _distinct(poses: np.ndarray, order: np.ndarray, count: int, min_translation: float = 0.01,
               min_rotation: float = 0.25) -> list[int]:
     """The first `count` indices in `order` whose poses (H, 4, 4) differ (beyond the pi symmetry) from those kept."""
-    kept: list[int] = []
     world = invert_pose(poses)
+    same = ((np.linalg.norm(world[:, None, :3, 3] - world[None, :, :3, 3], axis=-1) < min_translation)
+            & (_symmetric_angle(world[:, None, :3, :3], world[None, :, :3, :3]) < min_rotation))  # (H, H)
+    kept: list[int] = []
     for i in order:
-        if all(not (np.linalg.norm(world[i, :3, 3] - world[j, :3, 3]) < min_translation
-                    and ee_pose_error(world[i], world[j])[1] < min_rotation) for j in kept):
+        if not same[i, kept].any():
             kept.append(int(i))
             if len(kept) == count:
                 break
     return kept
-
-
-def _best_over_openings(ee_T_world: np.ndarray, points: np.ndarray, models: CadModels, num_points: int,
-                        config: PoseConfig) -> np.ndarray:
-    """(H,) approximate kappa of each pose, the best over the CAD openings (voxel lookups).
-
-    The coarse ICP runs at one opening; ranking its results at every opening keeps a pose whose
-    fingers are right for another opening (a closed gripper) from losing to a wrong pose.
-    """
-    best = np.zeros(len(ee_T_world))
-    query = apply_poses(ee_T_world, points)
-    for o in range(len(models.openings)):
-        _, _, dist = models.nearest_approx(query, np.full(len(ee_T_world), o))
-        best = np.maximum(best, confidence(*registration_scores(dist, config.inlier_distance), num_points, config))
-    return best
 
 
 def _break_tie(world_T_ee: np.ndarray, kappa: np.ndarray, init_pose: np.ndarray | None, tolerance: float) -> int:
@@ -428,8 +459,9 @@ def _break_tie(world_T_ee: np.ndarray, kappa: np.ndarray, init_pose: np.ndarray 
     """
     tied = np.nonzero(kappa >= kappa.max() - tolerance)[0]
     if init_pose is not None:
-        cost = np.array([ee_pose_error(world_T_ee[i], init_pose)[0] + 0.1 * ee_pose_error(world_T_ee[i], init_pose)[1]
-                         for i in tied])
+        init_pose = np.asarray(init_pose, dtype=np.float64)
+        cost = (np.linalg.norm(world_T_ee[tied, :3, 3] - init_pose[:3, 3], axis=1)
+                + 0.1 * _symmetric_angle(world_T_ee[tied, :3, :3], init_pose[:3, :3]))
     else:
         cost = world_T_ee[tied, 2, 2]
     near = tied[cost <= cost.min() + 0.005]
@@ -449,14 +481,17 @@ def _too_few(points: np.ndarray, init_pose: np.ndarray | None, config: PoseConfi
                           details={"reason": f"{len(points)} observed points < min_points {config.min_points}"})
 
 
-def _coarse_search(local: np.ndarray, models: CadModels, num_points: int, config: PoseConfig) -> np.ndarray:
+def _coarse_search(local: np.ndarray, models: CadModels, num_points: int, config: PoseConfig,
+                   toward_camera: np.ndarray | None) -> np.ndarray:
     """Steps 1-2: every hypothesis through the coarse ICP; the `refine_top_k` best distinct ee_T_local (K, 4, 4).
 
-    local: (M, 3) observed points relative to their centroid.
+    local: (M, 3) observed points relative to their centroid. toward_camera: (3,) world unit
+    vector to the camera, or None.
     """
     middle = len(models.openings) // 2
     R = hypothesis_rotations(config.approach_directions, config.yaw_hypotheses)
-    starts = invert_pose(make_pose(R, -(R @ models.centroid(middle))))  # CAD centroid on the cloud's centroid
+    seen = models.visible_centroids(R, toward_camera, middle)  # (H, 3) what the camera would see of the CAD...
+    starts = invert_pose(make_pose(R, -np.einsum("hij,hj->hi", R, seen)))  # ...goes onto the cloud's centroid
     points = _subsample(local, config.coarse_points)
     which = np.full(len(starts), middle)
     lookup = lambda q: models.nearest_approx(q, which[: len(q)])  # noqa: E731
@@ -464,9 +499,13 @@ def _coarse_search(local: np.ndarray, models: CadModels, num_points: int, config
     coarse = icp(points, starts, lookup, trims[: config.prune_after], config.icp_method)
     _, _, dist = lookup(apply_poses(coarse, points))
     kappa = confidence(*registration_scores(dist, config.inlier_distance), num_points, config)
-    coarse = coarse[np.argsort(-kappa, kind="stable")[: config.prune_keep]]
-    coarse = icp(points, coarse, lookup, trims[config.prune_after:], config.icp_method)
-    kappa = _best_over_openings(coarse, points, models, num_points, config)
+    survivors = coarse[np.argsort(-kappa, kind="stable")[: config.prune_keep]]
+    # the survivors go on at every opening, so that a closed (or wide open) gripper converges too
+    which = np.repeat(np.arange(len(models.openings)), len(survivors))
+    coarse = icp(points, np.tile(survivors, (len(models.openings), 1, 1)),
+                 lambda q: models.nearest_approx(q, which), trims[config.prune_after:], config.icp_method)
+    _, _, dist = models.nearest_approx(apply_poses(coarse, points), which)
+    kappa = confidence(*registration_scores(dist, config.inlier_distance), num_points, config)
     return coarse[_distinct(coarse, np.argsort(-kappa, kind="stable"), config.refine_top_k)]
 
 
@@ -498,7 +537,7 @@ def _refine_and_score(local: np.ndarray, center: np.ndarray, chosen: np.ndarray,
     world_T_ee = invert_pose(fine)
     world_T_ee[:, :3, 3] += center
     violation = np.zeros(len(fine))
-    if view is not None:  # best first; stop once no remaining candidate can reach (or tie) the penalized best
+    if view is not None and view.depth is not None:  # best first; stop once none left can reach the penalized best
         best_penalized = -1.0
         for i in np.argsort(-kappa, kind="stable"):
             if kappa[i] < best_penalized - config.tie_tolerance:
@@ -510,13 +549,14 @@ def _refine_and_score(local: np.ndarray, center: np.ndarray, chosen: np.ndarray,
     return _Scored(world_T_ee, which, fitness, rmse, kappa, violation)
 
 
-def _init_hypotheses(init_pose: np.ndarray, center: np.ndarray, models: CadModels) -> np.ndarray:
+def _init_hypotheses(init_pose: np.ndarray, center: np.ndarray, models: CadModels,
+                     toward_camera: np.ndarray | None) -> np.ndarray:
     """ee_T_local (2, 4, 4) from the previous pose: as it is, and turned the same way but moved onto the cloud."""
     as_is = np.asarray(init_pose, dtype=np.float64).copy()
     as_is[:3, 3] -= center
     R = as_is[:3, :3]
-    moved = make_pose(R, -R @ models.centroid(len(models.openings) // 2))
-    return invert_pose(np.stack([as_is, moved]))
+    seen = models.visible_centroids(R[None], toward_camera, len(models.openings) // 2)[0]
+    return invert_pose(np.stack([as_is, make_pose(R, -R @ seen)]))
 
 
 def _track(local: np.ndarray, poses: np.ndarray, models: CadModels, config: PoseConfig) -> np.ndarray:
@@ -557,14 +597,18 @@ def register_ee(observed_points: np.ndarray, config: PoseConfig = PoseConfig(), 
     center = points.mean(axis=0)
     local = points - center  # work around the centroid: better conditioned, same result
 
+    toward_camera = np.array([0.0, 0.0, 1.0])  # no view: a camera above the table, the tabletop setting
+    if view is not None:
+        toward_camera = np.asarray(view.world_T_cam, dtype=np.float64)[:3, 3] - center
+        toward_camera /= np.linalg.norm(toward_camera)
     mode, scored = "global", None
     if init_pose is not None:
-        from_init = _track(local, _init_hypotheses(init_pose, center, models), models, config)
+        from_init = _track(local, _init_hypotheses(init_pose, center, models, toward_camera), models, config)
         scored = _refine_and_score(local, center, from_init, models, config, view)
         if scored.kappa.max() >= config.track_kappa:
             mode = "tracked"
     if mode == "global":
-        chosen = _coarse_search(local, models, len(points), config)
+        chosen = _coarse_search(local, models, len(points), config, toward_camera)
         if init_pose is not None:
             chosen = np.concatenate([chosen, from_init])
         scored = _refine_and_score(local, center, chosen, models, config, view)

@@ -5,6 +5,10 @@ the pose is checked against the pose recovered for the previous frame and reject
 
     ||T_t - T_{t-1}|| > eps_t   or   d_geo(R_t, R_{t-1}) > eps_R.
 
+A lite addition: a fit with kappa below `kappa_floor` (it explains too few of the observed points,
+as on a collapsed frame) is rejected whatever the jump, since at 9 frames per task eps_t must be
+large (the EE moves up to 0.26 m between frames) and would let such a frame through.
+
 A rejected (or missing) pose is recovered from geometry and time instead of the registration:
 - translation: the 3D centroid of the EE-mask pixels lifted with depth, plus the offset between
   that centroid and the EE origin seen at the nearest accepted frame (the centroid of the visible
@@ -50,6 +54,8 @@ def _gate(estimate: FramePose, previous: np.ndarray | None, config: PoseConfig) 
     """'' when the estimate is accepted, else the reason it is rejected."""
     if estimate.world_T_ee is None:
         return "no registration"
+    if previous is not None and estimate.kappa < config.kappa_floor:
+        return f"kappa {estimate.kappa:.2f} < floor {config.kappa_floor}"
     if estimate.kappa >= config.kappa_star or previous is None:
         return ""
     jump_t = float(np.linalg.norm(estimate.world_T_ee[:3, 3] - previous[:3, 3]))

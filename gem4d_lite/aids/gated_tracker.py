@@ -44,8 +44,8 @@ class GatedTrack:
     """Per-frame EE masks (F, H, W) bool, the signals s_t and ds_t (F,), keypoints and events."""
 
     masks: np.ndarray
-    retention: np.ndarray
-    drop: np.ndarray
+    retention: np.ndarray  # s_t as measured, before the gate acts on it
+    drop: np.ndarray  # ds_t = s_t - (retention of the anchors in use at t-1, after any intervention)
     keypoints: list[np.ndarray]  # per frame: (K_t, 2) reliable keypoint pixels
     events: list[GateEvent] = field(default_factory=list)
 
@@ -92,20 +92,25 @@ def track_ee(frames: np.ndarray, first_mask: np.ndarray, gate: GateConfig = Gate
     anchors = _Anchors(frames, 0, sample_keypoints(first_mask, gate.max_keypoints, rng), tracker)
     keypoints = [anchors.points(0)]
     events: list[GateEvent] = []
+    in_use = 1.0  # retention of the anchors in use after the previous frame's intervention
     for t in range(1, F):
         retention[t] = anchors.retention(t)
-        drop[t] = retention[t] - retention[t - 1]
+        drop[t] = retention[t] - in_use
+        in_use = retention[t]
+        # a collapse usually also sinks s_t below tau: the drop test comes first, since re-anchoring
+        # from the last mask cannot repair a frame whose content changed
         if gate.enabled and drop[t] < -gate.delta:
             masks[t] = ee_mask(frames[t], segmentation)
             events.append(GateEvent(t, "re-ground", retention[t], drop[t], f"{int(masks[t].sum())} mask pixels"))
             anchors = _Anchors(frames, t, sample_keypoints(masks[t], gate.max_keypoints, rng), tracker)
-            retention[t] = 1.0 if anchors.count else 0.0
+            in_use = anchors.retention(t)
         elif gate.enabled and retention[t] < gate.tau:
             last_reliable = _latest_nonempty(masks, t)
             anchors = _Anchors(frames, last_reliable, sample_keypoints(masks[last_reliable], gate.max_keypoints, rng),
                                tracker)
             events.append(GateEvent(t, "re-anchor", retention[t], drop[t], f"from frame {last_reliable}"))
             masks[t] = prompted_mask(frames[t], anchors.points(t), segmentation)
+            in_use = anchors.retention(t)
         else:
             masks[t] = prompted_mask(frames[t], anchors.points(t), segmentation)
         if not masks[t].any():

@@ -20,7 +20,7 @@ from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.ee_pose import EEPoseEstimate, register_ee
 from gem4d_lite.aids.fallback import FramePose, RecoveredTrajectory, recover_trajectory
 from gem4d_lite.aids.gated_tracker import GatedTrack, track_ee
-from gem4d_lite.aids.grasp import SelectedGrasp, best_grasp, sample_antipodal_grasps
+from gem4d_lite.aids.grasp import GraspCandidates, SelectedGrasp, best_grasp, sample_antipodal_grasps
 from gem4d_lite.aids.grounding import Grounding, ground_scene, lift_mask
 from gem4d_lite.aids.ik import JointTrajectory, trajectory_to_joints
 from gem4d_lite.aids.point_tracker import track_points
@@ -49,6 +49,8 @@ class AIDSResult:
     estimates: list[EEPoseEstimate | None] = field(default_factory=list)
     recovered: RecoveredTrajectory | None = None
     trajectory: np.ndarray | None = None  # (F, 4, 4) recovered EE poses, symmetry unwrapped
+    config: AIDSConfig | None = None
+    grasp_candidates: GraspCandidates | None = None
     grasp: SelectedGrasp | None = None
     grasp_frame: int | None = None
     num_grasp_candidates: int = 0
@@ -115,7 +117,7 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
     `world_T_cam` (F, 4, 4) is used only with config.camera_source == "true"; otherwise the camera
     motion is estimated from tracked table points. Returns an AIDSResult (see its fields).
     """
-    result = AIDSResult()
+    result = AIDSResult(config=config)
     rng = np.random.default_rng(config.seed)
     arm = default_arm()
     rgb, depth = _clean_frames(rgb, depth, result)
@@ -167,7 +169,7 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
             if est.ok:  # of the two equivalent gripper rotations, the one closer to the previous frame's
                 pose = reference = closer_of_symmetric(est.world_T_ee, reference)
             frame_poses.append(FramePose(pose, est.kappa, centroid))
-            if est.ok and (previous is None or est.kappa >= config.pose.kappa_star):
+            if est.ok and est.kappa >= config.pose.kappa_floor:  # tracking: seed the next frame with this fit
                 previous = est.world_T_ee
         if frame_poses[0].world_T_ee is None:
             return result.fail("EE pose", f"no EE registration on frame 0 ({result.estimates[0].status})")
@@ -187,7 +189,7 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
         if task in ("pick_up_block", "put_block_in_bin"):
             camera_center = result.world_T_cam[0][:3, 3]
             candidates = sample_antipodal_grasps(grounding.target.points, config.grasp, rng, viewpoint=camera_center)
-            result.num_grasp_candidates = len(candidates)
+            result.grasp_candidates, result.num_grasp_candidates = candidates, len(candidates)
             if candidates.is_empty:
                 return result.fail("grasp", candidates.message)
             result.grasp_frame = closest_frame(result.trajectory, grounding.target.centroid)

@@ -98,6 +98,7 @@ class EpisodeRenderer:
         self.static_parts = [i for i, p in enumerate(parts) if is_static[p.name]]
         self.moving_parts = [i for i, p in enumerate(parts) if not is_static[p.name]]
         self._static_scene, self._static_face_part, self._static_face_offset = self._merge_static()
+        self._part_T_world = {i: np.linalg.inv(self.poses[parts[i].name]) for i in self.moving_parts}
         self._local_dirs = self._pixel_directions()
 
     def _merge_static(self):
@@ -139,13 +140,15 @@ class EpisodeRenderer:
             idx = np.nonzero(hit)[0]
             faces = out["primID"][hit].astype(np.int64)
             hits.merge(idx, out["tfar"][hit].astype(np.float64), faces, self._static_face_part[faces])
+        pixel_x = dirs_cam[:, 0] * self.K[0, 0] + dirs_cam[:, 1] * self.K[0, 1] + self.K[0, 2]
+        pixel_y = dirs_cam[:, 1] * self.K[1, 1] + self.K[1, 2]
+        cam_T_world = np.linalg.inv(world_T_cam)
         for i in self.moving_parts:
             part = self.parts[i]
-            part_T_world = np.linalg.inv(self.poses[part.name])  # (F, 4, 4)
-            sel = self._rays_near_part(part, frame_index, dirs_cam, world_T_cam)
+            sel = self._rays_near_part(part, frame_index, pixel_x, pixel_y, cam_T_world)
             if len(sel) == 0:
                 continue
-            T = part_T_world[frame_index[sel]]
+            T = self._part_T_world[i][frame_index[sel]]
             o_local = np.einsum("nij,nj->ni", T[:, :3, :3], origins[sel]) + T[:, :3, 3]
             d_local = np.einsum("nij,nj->ni", T[:, :3, :3], dirs_world[sel])
             out = part.embree_scene().run(o_local.astype(np.float32), d_local.astype(np.float32), output=1)
@@ -153,24 +156,18 @@ class EpisodeRenderer:
             hits.merge(sel[hit], out["tfar"][hit].astype(np.float64), out["primID"][hit].astype(np.int64), i)
         return hits
 
-    def _rays_near_part(self, part: RenderPart, frame_index, dirs_cam, world_T_cam) -> np.ndarray:
-        """Indices of rays that fall inside the part's projected bounding box (1-pixel margin)."""
+    def _rays_near_part(self, part: RenderPart, frame_index: np.ndarray, pixel_x: np.ndarray, pixel_y: np.ndarray,
+                        cam_T_world: np.ndarray) -> np.ndarray:
+        """Indices of rays inside the part's projected bounding box (1-pixel margin), all frames at once."""
         corners = trimesh.bounds.corners(part.mesh.bounds)  # (8, 3)
-        frames = np.unique(frame_index)
-        keep = np.zeros(len(frame_index), dtype=bool)
-        pose = self.poses[part.name]
-        for f in frames:
-            cam_T_part = np.linalg.inv(world_T_cam[f]) @ pose[f]
-            pc = transform_points(cam_T_part, corners)
-            in_frame = frame_index == f
-            if np.any(pc[:, 2] <= 1e-3):
-                keep |= in_frame
-                continue
-            uv, _ = project(pc, self.K)
-            x = dirs_cam[:, 0] * self.K[0, 0] + self.K[0, 2]
-            y = dirs_cam[:, 1] * self.K[1, 1] + self.K[1, 2]
-            lo, hi = uv.min(0) - 1.0, uv.max(0) + 1.0
-            keep |= in_frame & (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+        cam_T_part = cam_T_world @ self.poses[part.name]  # (F, 4, 4)
+        pc = transform_points(cam_T_part, corners[None])  # (F, 8, 3)
+        behind = np.any(pc[..., 2] <= 1e-3, axis=1)  # (F,): a corner behind the camera -> test every ray
+        uv, _ = project(np.where(behind[:, None, None], 1.0, pc), self.K)
+        lo, hi = uv.min(1) - 1.0, uv.max(1) + 1.0  # (F, 2)
+        lo[behind], hi[behind] = -np.inf, np.inf
+        f = frame_index
+        keep = (pixel_x >= lo[f, 0]) & (pixel_x <= hi[f, 0]) & (pixel_y >= lo[f, 1]) & (pixel_y <= hi[f, 1])
         return np.nonzero(keep)[0]
 
     # ------------------------------------------------------------------ shading

@@ -23,16 +23,23 @@ def test_confident_poses_pass_untouched():
 def test_low_confidence_jump_is_rejected_and_filled_from_geometry():
     est, truth = _track()
     bad = make_pose(rotation_z(2.0), [0.3, 0.2, 0.1])
-    est[2] = FramePose(bad, 0.2, truth[2][:3, 3] + [0, 0, 0.03])
-    out = recover_trajectory(est, PoseConfig())
+    est[2] = FramePose(bad, 0.7, truth[2][:3, 3] + [0, 0, 0.03])
+    out = recover_trajectory(est, PoseConfig(eps_t=0.06))
     assert not out.accepted[2] and out.source[2] == "fallback" and "jump" in out.reasons[2]
     assert np.allclose(out.world_T_ee[2][:3, 3], truth[2][:3, 3])  # centroid + offset
     assert geodesic_distance(out.world_T_ee[2][:3, :3], truth[2][:3, :3]) < 1e-9  # slerp of neighbors
 
 
+def test_a_fit_below_the_kappa_floor_is_rejected_even_without_a_jump():
+    est, truth = _track()
+    est[3] = FramePose(truth[3], 0.3, truth[3][:3, 3] + [0, 0, 0.03])
+    out = recover_trajectory(est, PoseConfig(kappa_floor=0.5))
+    assert not out.accepted[3] and "floor" in out.reasons[3]
+
+
 def test_low_confidence_without_a_jump_is_kept():
     est, truth = _track()
-    est[3] = FramePose(truth[3], 0.1, truth[3][:3, 3] + [0, 0, 0.03])
+    est[3] = FramePose(truth[3], 0.6, truth[3][:3, 3] + [0, 0, 0.03])
     assert recover_trajectory(est, PoseConfig()).accepted[3]
 
 
