@@ -181,7 +181,7 @@ class CadModels:
 
     def nearest_approx(self, query: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Like `nearest`, by voxel lookup: the error is up to about one voxel; outside the grid, its border."""
-        O, X, Y, Z = self.grid_nearest.shape
+        _, X, Y, Z = self.grid_nearest.shape
         cell = ((query - self.grid_origin) * (1.0 / self.grid_cell)).astype(np.int32)
         np.clip(cell, 0, np.array([X - 1, Y - 1, Z - 1], dtype=np.int32), out=cell)
         first = np.asarray(which, np.int32) * (X * Y * Z)  # where each pose's opening grid starts

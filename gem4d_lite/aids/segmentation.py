@@ -216,14 +216,12 @@ def prompted_mask(rgb: np.ndarray, seed_pixels: np.ndarray, config: Segmentation
     mask = color_mask(rgb, color, config)
     seeds = np.asarray(seed_pixels, dtype=np.float64).reshape(-1, 2)
     seeds = seeds[np.all(np.isfinite(seeds), axis=1)]
-    H, W = mask.shape
     if len(seeds) == 0 or not mask.any():
         return np.zeros_like(mask)
-    count, labels, _ = components(mask)
-    r = config.prompt_radius_px
+    _, labels, _ = components(mask)
     vv, uu = np.nonzero(mask)
-    # a component is prompted when one of its pixels lies within r of a seed
+    # a component is prompted when one of its pixels lies within prompt_radius_px of a seed
     d2 = (uu[:, None] - seeds[None, :, 0]) ** 2 + (vv[:, None] - seeds[None, :, 1]) ** 2
-    hit = d2.min(axis=1) <= r * r
+    hit = d2.min(axis=1) <= config.prompt_radius_px**2
     chosen = np.unique(labels[vv[hit], uu[hit]])
-    return np.isin(labels, chosen[chosen > 0]) if len(chosen) else np.zeros((H, W), dtype=bool)
+    return np.isin(labels, chosen[chosen > 0])

@@ -173,7 +173,7 @@ def test_ground_scene_finds_the_named_objects(episodes):
 def test_ground_scene_reports_what_is_missing(episodes):
     ep = next(e for e in episodes if e.task == "pick_up_block")
     present = {name.split("_")[0] for name in ep.instance_names}
-    absent = sorted(set(COLORS) - present)[0]
+    absent = min(set(COLORS) - present)
     no_ee = ep.rgb[0].copy()
     no_ee[ee_mask(no_ee, CONFIG)] = 128  # paint the gripper gray
     grounding = ground_scene(no_ee, ep.depth[0], ep.K, ep.world_T_cam[0], f"pick up the {absent} block", CONFIG)
