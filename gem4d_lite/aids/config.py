@@ -80,6 +80,8 @@ class PoseConfig:
     # every frame is checked: on val episodes, flipped fits reached kappa 0.80-0.87, as high as correct ones.
     kappa_star: float = 0.9
     kappa_floor: float = 0.5  # lite addition: a fit below this explains too few points and is always rejected
+    centroid_tolerance: float = 0.1  # meters: a rejected frame's mask centroid farther than this from the
+    # interpolation between accepted neighbors is not trusted (the interpolation is used instead)
     eps_t: float = 0.3  # meters: translation jump that rejects a low-confidence pose (9-frame clips: the EE moves up to ~0.26 m per frame)
     eps_R: float = 1.0  # radians: rotation jump that rejects a low-confidence pose
     fallback: bool = True  # False: the "no fallback" ablation

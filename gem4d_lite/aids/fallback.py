@@ -12,8 +12,9 @@ large (the EE moves up to 0.26 m between frames) and would let such a frame thro
 A rejected (or missing) pose is recovered from geometry and time instead of the registration:
 - translation: the 3D centroid of the EE-mask pixels lifted with depth, plus the offset between
   that centroid and the EE origin seen at the nearest accepted frame (the centroid of the visible
-  gripper surface is not the grasp center); with no mask pixels, linear interpolation between
-  the nearest accepted translations;
+  gripper surface is not the grasp center); with no mask pixels, or when a single rejected frame's
+  point lies more than `centroid_tolerance` from the linear interpolation between its accepted
+  neighbors (a mask found in a corrupted frame can sit anywhere), the interpolation itself;
 - rotation: slerp between the nearest accepted rotations before and after (or the one that exists).
 
 The temporal check runs causally: a rejected frame's provisional pose (its centroid translation,
@@ -89,7 +90,10 @@ def recover_trajectory(estimates: list[FramePose], config: PoseConfig) -> Recove
         if accepted[t]:
             previous = last_accepted = est.world_T_ee
         elif last_accepted is not None:  # provisional (causal) recovery: centroid + offset, last rotation
-            previous = _fill(t, int(np.nonzero(accepted[:t])[0][-1]), None, estimates)
+            provisional = _fill(t, int(np.nonzero(accepted[:t])[0][-1]), None, estimates)
+            if np.linalg.norm(provisional[:3, 3] - last_accepted[:3, 3]) > config.eps_t:
+                provisional = last_accepted  # the mask itself jumped: a corrupted frame, not a motion
+            previous = provisional
     poses = np.zeros((F, 4, 4))
     source = ["registration"] * F
     if not config.fallback:
@@ -105,12 +109,13 @@ def recover_trajectory(estimates: list[FramePose], config: PoseConfig) -> Recove
         before, after = good[good < t], good[good > t]
         a = before[-1] if len(before) else None
         b = after[0] if len(after) else None
-        poses[t] = _fill(t, a, b, estimates)
+        poses[t] = _fill(t, a, b, estimates, config.centroid_tolerance)
         source[t] = "fallback"
     return RecoveredTrajectory(poses, accepted, source, reasons)
 
 
-def _fill(t: int, a: int | None, b: int | None, estimates: list[FramePose]) -> np.ndarray:
+def _fill(t: int, a: int | None, b: int | None, estimates: list[FramePose],
+          centroid_tolerance: float = np.inf) -> np.ndarray:
     """Pose of rejected frame t from the accepted frames a < t < b (either may be None)."""
     Ra = estimates[a].world_T_ee[:3, :3] if a is not None else None
     Rb = estimates[b].world_T_ee[:3, :3] if b is not None else None
@@ -121,12 +126,21 @@ def _fill(t: int, a: int | None, b: int | None, estimates: list[FramePose]) -> n
         rotation = Ra if Ra is not None else Rb
     nearest = a if b is None or (a is not None and t - a <= b - t) else b
     near = estimates[nearest]
+    interpolated = None  # a kinematic prediction, only trusted across a short gap
+    if a is not None and b is not None and b - a <= 2:
+        s = (t - a) / (b - a)
+        interpolated = (1 - s) * estimates[a].world_T_ee[:3, 3] + s * estimates[b].world_T_ee[:3, 3]
     centroid = estimates[t].mask_centroid
-    if centroid is not None and near.mask_centroid is not None:
-        translation = centroid + (near.world_T_ee[:3, 3] - near.mask_centroid)
+    if interpolated is not None:
+        translation = interpolated
     elif a is not None and b is not None:
         s = (t - a) / (b - a)
         translation = (1 - s) * estimates[a].world_T_ee[:3, 3] + s * estimates[b].world_T_ee[:3, 3]
     else:
         translation = near.world_T_ee[:3, 3]
+    if centroid is not None and near.mask_centroid is not None:
+        from_mask = centroid + (near.world_T_ee[:3, 3] - near.mask_centroid)
+        # a mask from a corrupted frame can sit anywhere: trust it only near the kinematic interpolation
+        if interpolated is None or np.linalg.norm(from_mask - interpolated) <= centroid_tolerance:
+            translation = from_mask
     return make_pose(rotation, translation)

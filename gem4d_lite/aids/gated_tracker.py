@@ -12,6 +12,8 @@ frame t the anchors still reliably tracked form V_t, and two signals are watched
   asking the vision-language model) and anchor fresh keypoints in that mask;
 - otherwise the EE mask at t is propagated from the reliable keypoints (a point-prompted
   segmentation, the stand-in for SAM 2 with point prompts).
+A frame whose predecessor ended with an empty EE mask is re-grounded too: there is no reliable
+mask left to re-anchor from.
 
 With the gate disabled (the ablation), the first anchors are tracked to the end and the mask
 is always propagated from whichever of them survive; nothing is ever re-anchored or re-grounded.
@@ -99,9 +101,11 @@ def track_ee(frames: np.ndarray, first_mask: np.ndarray, gate: GateConfig = Gate
         in_use = retention[t]
         # a collapse usually also sinks s_t below tau: the drop test comes first, since re-anchoring
         # from the last mask cannot repair a frame whose content changed
-        if gate.enabled and drop[t] < -gate.delta:
+        lost_before = not masks[t - 1].any()  # nothing left to re-anchor from: ask the grounding again
+        if gate.enabled and (drop[t] < -gate.delta or lost_before):
             masks[t] = ee_mask(frames[t], segmentation)
-            events.append(GateEvent(t, "re-ground", retention[t], drop[t], f"{int(masks[t].sum())} mask pixels"))
+            why = "EE lost in the previous frame, " if lost_before and drop[t] >= -gate.delta else ""
+            events.append(GateEvent(t, "re-ground", retention[t], drop[t], f"{why}{int(masks[t].sum())} mask pixels"))
             anchors = _Anchors(frames, t, sample_keypoints(masks[t], gate.max_keypoints, rng), tracker)
             in_use = anchors.retention(t)
         elif gate.enabled and retention[t] < gate.tau:

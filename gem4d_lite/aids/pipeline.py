@@ -33,6 +33,7 @@ from gem4d_lite.world.tasks import TaskSpec, get_task
 
 BACKGROUND_TRACKS = 48
 SMOOTHING_SUBDIVISIONS = 2
+EE_DEPTH_BAND = 0.05  # meters around the median depth of the EE mask (the gripper spans less along a ray)
 
 
 @dataclass
@@ -109,6 +110,19 @@ def _clean_frames(rgb: np.ndarray, depth: np.ndarray, result: AIDSResult) -> tup
     return rgb, depth
 
 
+def depth_consistent(mask: np.ndarray, depth: np.ndarray, band: float = EE_DEPTH_BAND) -> np.ndarray:
+    """The mask (H, W) without pixels whose depth is more than `band` meters from the mask's median depth.
+
+    A mask grown by blur or a wrong component picks up table pixels behind the gripper; their depth
+    is far from the gripper's, and they would pull the registration and the centroid off.
+    """
+    valid = mask & (depth > 0)
+    if not valid.any():
+        return valid
+    median = np.median(depth[valid])
+    return valid & (np.abs(depth - median) <= band)
+
+
 def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam0: np.ndarray, instruction: str,
                     start_joints: np.ndarray, config: AIDSConfig = AIDSConfig(),
                     world_T_cam: np.ndarray | None = None) -> AIDSResult:
@@ -161,7 +175,7 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
     with _Timer(result, "EE pose"):
         frame_poses, previous, reference = [], None, start_pose
         for t in range(F):
-            points = lift_mask(result.gate.masks[t], depth[t], K, result.world_T_cam[t])
+            points = lift_mask(depth_consistent(result.gate.masks[t], depth[t]), depth[t], K, result.world_T_cam[t])
             est = register_ee(points, config.pose, init_pose=previous)
             result.estimates.append(est)
             centroid = points.mean(0) if len(points) else None

@@ -10,15 +10,14 @@ What AIDS extracted from a clip (`aids.pipeline.AIDSResult`) is shown three ways
 - matplotlib figures for notebooks: `gate_plot`, `pose_error_plot`, `fault_gallery`,
   `grounding_plot`, `mask_strip`, `grasp_plot`.
 
-`extract_with(episode, tau, delta, kappa_star, eps_t, eps_R, fault, strength)` runs AIDS on an
-episode with those thresholds and one injected fault and returns plain numbers; the notebook's
-widget calls it and so do the tests.
+`extract_with(episode, tau, delta, kappa_star, eps_t, eps_R, fault, strength, ..., kappa_floor=)` runs
+AIDS on an episode with those thresholds and one injected fault and returns plain numbers; the
+notebook's widget calls it and so do the tests.
 
-The grasp candidates: `AIDSResult` keeps only the chosen grasp and the number of candidates, so
-`grasp_candidates` draws a fresh set with the same sampler on the same target cloud (the
-pipeline's own set is used instead if the result carries one as `result.grasp_candidates`).
-The fresh set is not the pipeline's set draw for draw; the chosen grasp shown is always the
-pipeline's.
+What is drawn is what the pipeline used: the thresholds come from `result.config` (the AIDSConfig
+the result was extracted with; a `config` argument overrides it, AIDSConfig() when neither is
+there), and the grasp candidates are the set the pipeline sampled, `result.grasp_candidates`,
+ranked against the pipeline's reference pose, so the chosen grasp is the best-ranked candidate.
 
 Units: meters, radians (plots show millimeters and degrees where said). Colors: accepted
 (registration) poses teal, fallback poses orange, everywhere.
@@ -45,7 +44,7 @@ with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.evaluate import VARIANTS, EpisodeReport, run_on_episode
 from gem4d_lite.aids.faults import FaultyClip, inject_fault
-from gem4d_lite.aids.grasp import FINGERTIP_BEYOND_EE, GraspCandidates, rank_grasps, sample_antipodal_grasps
+from gem4d_lite.aids.grasp import FINGERTIP_BEYOND_EE, GraspCandidates, rank_grasps
 from gem4d_lite.aids.pipeline import AIDSResult, replay_actions
 from gem4d_lite.viz.meshcat_scene import shared_visualizer
 from gem4d_lite.viz.plots import frame_point_cloud, track_colors
@@ -135,25 +134,31 @@ def gripper_wireframe(world_T_ee: np.ndarray, width: float) -> np.ndarray:
     return local @ world_T_ee[:3, :3].T + world_T_ee[:3, 3]
 
 
-def grasp_candidates(result: AIDSResult, config: AIDSConfig | None = None, seed: int = 0) -> GraspCandidates:
-    """Grasp candidates on the result's target cloud (see the module docstring: a fresh draw of the
-    same sampler unless the result carries its own `grasp_candidates`). Empty when there is no target."""
-    config = config or AIDSConfig()
-    own = getattr(result, "grasp_candidates", None)
-    if isinstance(own, GraspCandidates):
-        return own
-    if result.grounding is None or not result.grounding.target.found:
-        return GraspCandidates.empty("no grounded target")
-    viewpoint = result.world_T_cam[0][:3, 3] if result.world_T_cam is not None else None  # as the pipeline does
-    return sample_antipodal_grasps(result.grounding.target.points, config.grasp, np.random.default_rng(seed),
-                                   viewpoint=viewpoint)
+def config_of(result: AIDSResult, config: AIDSConfig | None = None) -> AIDSConfig:
+    """The thresholds to draw: `config` if given, else the config the result was extracted with
+    (`result.config`), else AIDSConfig()."""
+    if config is not None:
+        return config
+    own = getattr(result, "config", None)
+    return own if own is not None else AIDSConfig()
+
+
+def grasp_candidates(result: AIDSResult) -> GraspCandidates:
+    """The grasp candidates the pipeline sampled (`result.grasp_candidates`); an empty set, with the
+    reason as its message, when it sampled none (a reach or slide task, or AIDS failed before the grasp)."""
+    if result.grasp_candidates is not None:
+        return result.grasp_candidates
+    why = (f"AIDS {result.status} at {result.stage}: {result.reason}" if not result.ok
+           else f"task {result.task or '?'} samples no grasp")
+    return GraspCandidates.empty(f"no grasp candidates ({why})")
 
 
 def best_ranked(candidates: GraspCandidates, result: AIDSResult, config: AIDSConfig | None = None,
                 limit: int = MAX_CANDIDATES) -> np.ndarray:
     """Indices of at most `limit` candidates, best first, ranked against the reference EE pose the
-    pipeline used (the recovered pose at `result.grasp_frame`); in sampler order without one."""
-    config = config or AIDSConfig()
+    pipeline used (the recovered pose at `result.grasp_frame`, with `config_of(result, config).grasp`);
+    in sampler order without one. For the pipeline's own candidates the first is `result.grasp.index`."""
+    config = config_of(result, config)
     if candidates.is_empty:
         return np.zeros(0, dtype=int)
     if result.trajectory is not None and result.grasp_frame is not None:
@@ -163,15 +168,35 @@ def best_ranked(candidates: GraspCandidates, result: AIDSResult, config: AIDSCon
     return order[:limit]
 
 
-def temporal_check_frames(result: AIDSResult, kappa_star: float, fallback: bool = True) -> list[int]:
-    """Frames whose registration went through the temporal check: registered, t >= 1, kappa < kappa*.
+def _pose_thresholds(result: AIDSResult, kappa_star, fallback, kappa_floor) -> tuple[float, bool, float]:
+    pose = config_of(result).pose
+    return (pose.kappa_star if kappa_star is None else kappa_star, pose.fallback if fallback is None else fallback,
+            pose.kappa_floor if kappa_floor is None else kappa_floor)
 
-    (The check of `aids.fallback`: frame 0 has no previous pose; an unregistered frame is rejected
-    outright; with the fallback off nothing is checked.)
+
+def temporal_check_frames(result: AIDSResult, kappa_star: float | None = None, fallback: bool | None = None,
+                          kappa_floor: float | None = None) -> list[int]:
+    """Frames whose registration went through the temporal (jump) check of `aids.fallback`: registered,
+    t >= 1 and kappa_floor <= kappa < kappa*. Thresholds left None are the result's (`result.config`).
+
+    (Frame 0 has no previous pose; an unregistered frame is rejected outright, a fit below the floor
+    too, before any jump is measured; with the fallback off nothing is checked.)
     """
+    kappa_star, fallback, kappa_floor = _pose_thresholds(result, kappa_star, fallback, kappa_floor)
     if not fallback:
         return []
-    return [t for t, e in enumerate(result.estimates) if t >= 1 and e is not None and e.ok and e.kappa < kappa_star]
+    return [t for t, e in enumerate(result.estimates)
+            if t >= 1 and e is not None and e.ok and kappa_floor <= e.kappa < kappa_star]
+
+
+def floor_rejected_frames(result: AIDSResult, fallback: bool | None = None,
+                          kappa_floor: float | None = None) -> list[int]:
+    """Frames whose registration the kappa floor rejected, whatever the jump: registered, t >= 1 and
+    kappa < kappa_floor (thresholds left None are the result's; none with the fallback off)."""
+    _, fallback, kappa_floor = _pose_thresholds(result, None, fallback, kappa_floor)
+    if not fallback:
+        return []
+    return [t for t, e in enumerate(result.estimates) if t >= 1 and e is not None and e.ok and e.kappa < kappa_floor]
 
 
 def _frame_of(event: str) -> int | None:
@@ -223,13 +248,14 @@ AIDS_ENTITY_PATHS: dict[str, str] = {
     "candidates": "world/grasp/candidates",  # LineStrips3D (static): up to 30 candidate wireframes
     "chosen": "world/grasp/chosen",  # LineStrips3D (static): the chosen grasp
     "arm": "world/replay/arm",  # + /<link>: Mesh3D (static) + Transform3D on the "replay_step" timeline
-    "retention": "plots/gate/retention",  # Scalars s_t (after the gate acted: 1 after a re-ground)
-    "drop": "plots/gate/drop",  # Scalars ds_t
+    "retention": "plots/gate/retention",  # Scalars s_t, as measured (before the gate acts on it)
+    "drop": "plots/gate/drop",  # Scalars ds_t (against the anchors in use after frame t-1's intervention)
     "tau": "plots/gate/tau",  # Scalars, constant tau
     "minus_delta": "plots/gate/minus_delta",  # Scalars, constant -delta
-    "marker": "plots/gate/events",  # + /<kind>: Scalars at the event frames (s_t measured before acting)
+    "marker": "plots/gate/events",  # + /<kind>: Scalars s_t at the event frames
     "kappa": "plots/pose/kappa",  # Scalars kappa_t (0 where nothing was registered)
     "kappa_star": "plots/pose/kappa_star",  # Scalars, constant kappa*
+    "kappa_floor": "plots/pose/kappa_floor",  # Scalars, constant kappa floor (fits below it are rejected)
     "translation_error": "plots/error/translation_mm",  # Scalars, report given (frames with a truth)
     "rotation_error": "plots/error/rotation_deg",  # Scalars, report given
     "events": "events",  # TextLog: every AIDS event, at its frame
@@ -258,10 +284,11 @@ def _log_series_styles(rec: rr.RecordingStream) -> None:
     styles = [("retention", "s_t retention", (0.1, 0.4, 0.8)), ("drop", "ds_t drop", (0.8, 0.3, 0.1)),
               ("tau", "tau", (0.1, 0.4, 0.8)), ("minus_delta", "-delta", (0.8, 0.3, 0.1)),
               ("kappa", "kappa", (0.3, 0.3, 0.3)), ("kappa_star", "kappa*", (0.6, 0.6, 0.6)),
+              ("kappa_floor", "kappa floor", (0.8, 0.2, 0.2)),
               ("translation_error", "translation error (mm)", ACCEPTED_COLOR),
               ("rotation_error", "rotation error (deg)", FALLBACK_COLOR)]
     for key, name, color in styles:
-        width = 1.0 if key in ("tau", "minus_delta", "kappa_star") else 2.0
+        width = 1.0 if key in ("tau", "minus_delta", "kappa_star", "kappa_floor") else 2.0
         rec.log(P[key], rr.SeriesLines(names=name, colors=[_rgb255(color)], widths=width), static=True)
     for kind, color in EVENT_COLORS.items():
         rec.log(f"{P['marker']}/{kind}", rr.SeriesPoints(names=kind, colors=[_rgb255(color)], markers="cross",
@@ -275,12 +302,12 @@ def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: Ep
 
     episode_or_frames: the Episode AIDS ran on (clean frames), or the frames it saw (a FaultyClip
     from `faulty_clip`, or a bare (F, H, W, 3) array) with `episode` for K and the truth.
-    `config` gives the thresholds drawn as constant series (default AIDSConfig()). `report` adds the
+    `config` overrides the thresholds drawn as constant series (default: `result.config`). `report` adds the
     per-frame pose errors. The arm replaying the actions goes on the "replay_step" timeline: the
     given `replay_states` (SimStates), else, with `replay` and an episode, a fresh replay.
     A failed result is logged as far as it got. Returns the path; the file is complete on return.
     """
-    config = config or AIDSConfig()
+    config = config_of(result, config)
     clip = clip_view(episode_or_frames, episode)
     ep = clip.episode
     P = AIDS_ENTITY_PATHS
@@ -338,6 +365,7 @@ def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: Ep
             if kappa is not None and f < len(kappa):
                 rec.log(P["kappa"], rr.Scalars(float(kappa[f])))
                 rec.log(P["kappa_star"], rr.Scalars(float(config.pose.kappa_star)))
+                rec.log(P["kappa_floor"], rr.Scalars(float(config.pose.kappa_floor)))
             if result.trajectory is not None:
                 rec.log(P["ee"], _transform(result.trajectory[f]), rr.TransformAxes3D(axis_length=0.04))
             src = int(clip.source_frame[f])
@@ -375,7 +403,7 @@ def _log_static_grasps(rec: rr.RecordingStream, result: AIDSResult, config: AIDS
     if result.grasp is None:
         return
     P = AIDS_ENTITY_PATHS
-    candidates = grasp_candidates(result, config)
+    candidates = grasp_candidates(result)
     keep = best_ranked(candidates, result, config)
     if len(keep):
         strips = [gripper_wireframe(candidates.poses[i], candidates.widths[i]).reshape(4, 2, 3) for i in keep]
@@ -477,10 +505,11 @@ def aids_scene(episode: Episode, result: AIDSResult, replay_states: list | None 
 
     `clip`: the corrupted clip AIDS saw (`faulty_clip`), whose depth lifts the keypoints (default:
     the episode's). `replay_states`: SimStates of a replay; by default the actions are replayed here
-    (nothing is animated when AIDS failed before producing actions).
+    (nothing is animated when AIDS failed before producing actions). The candidates are the pipeline's
+    (`result.grasp_candidates`), ranked with `config` (default: `result.config`).
     """
     vis = vis if vis is not None else shared_visualizer()
-    config = config or AIDSConfig()
+    config = config_of(result, config)
     vis[ROOT].delete()
     points, colors = frame_point_cloud(episode, 0)
     vis[f"{ROOT}/cloud"].set_object(g.PointCloud(points.T.astype(np.float32), (colors.T / 255.0).astype(np.float32),
@@ -506,7 +535,7 @@ def aids_scene(episode: Episode, result: AIDSResult, replay_states: list | None 
     vis[f"{ROOT}/truth/path"].set_object(g.Line(g.PointsGeometry(episode.world_T_ee[:, :3, 3].T.astype(np.float32)),
                                                 g.LineBasicMaterial(color=_hex(TRUTH_COLOR))))
     if result.grasp is not None:
-        candidates = grasp_candidates(result, config)
+        candidates = grasp_candidates(result)
         for rank, i in enumerate(best_ranked(candidates, result, config)):
             wire = gripper_wireframe(candidates.poses[i], candidates.widths[i])
             vis[f"{ROOT}/grasps/candidate_{rank:02d}"].set_object(_segments_object(wire, color=CANDIDATE_COLOR))
@@ -571,14 +600,17 @@ def write_aids_html(episode: Episode, result: AIDSResult, path: str | Path, repl
 
 
 def gate_plot(result: AIDSResult, config: AIDSConfig | None = None) -> Figure:
-    """s_t (top) and ds_t (bottom) per frame with tau and -delta, and the gate's events.
+    """s_t (top) and ds_t (bottom) per frame with tau and -delta (default: `result.config`'s), and the
+    gate's events.
 
-    After a re-ground the anchors are new, so the stored s_t is 1 there; the s_t measured before the
-    gate acted is drawn as a cross in the event's color (red re-ground, blue re-anchor, gray lost).
+    s_t is drawn as measured, before the gate acted; each event is a cross on it in the event's color
+    (red re-ground, blue re-anchor, gray lost). ds_t compares s_t with the anchors in use after frame
+    t-1's intervention (1 after a re-ground that found EE pixels), not with the s_{t-1} drawn: see
+    `aids.gated_tracker`.
     """
     if result.gate is None:
         raise ValueError(f"no gated track to plot (AIDS {result.status} at {result.stage}: {result.reason})")
-    config = config or AIDSConfig()
+    config = config_of(result, config)
     gate = result.gate
     frames = np.arange(len(gate.retention))
     fig = Figure(figsize=(7.0, 4.2), layout="constrained")
@@ -608,9 +640,10 @@ def gate_plot(result: AIDSResult, config: AIDSConfig | None = None) -> Figure:
     return fig
 
 
-def pose_error_plot(report: EpisodeReport, kappa_star: float | None = None) -> Figure:
+def pose_error_plot(report: EpisodeReport, kappa_star: float | None = None, kappa_floor: float | None = None) -> Figure:
     """Per-frame EE translation error (mm) and rotation error (deg) against the truth; frames whose pose
-    came from the fallback are shaded orange; with the result kept, kappa_t (and kappa*) below."""
+    came from the fallback are shaded orange; with the result kept, kappa_t below, with kappa* and the
+    kappa floor (those given, else the result's `config`; none drawn when neither is there)."""
     t_err = 1000.0 * np.asarray(report.translation_error)
     r_err = np.degrees(np.asarray(report.rotation_error))
     frames = np.arange(len(t_err))
@@ -630,8 +663,13 @@ def pose_error_plot(report: EpisodeReport, kappa_star: float | None = None) -> F
     if rows == 3:
         kappa = result.kappa
         axes[2].plot(np.arange(len(kappa)), kappa, "o-", color="0.3", label="$\\kappa_t$")
+        pose = result.config.pose if result.config is not None else None
+        kappa_star = kappa_star if kappa_star is not None or pose is None else pose.kappa_star
+        kappa_floor = kappa_floor if kappa_floor is not None or pose is None else pose.kappa_floor
         if kappa_star is not None:
             axes[2].axhline(kappa_star, color="0.6", ls="--", lw=1, label=f"$\\kappa^*$ = {kappa_star:g}")
+        if kappa_floor is not None:
+            axes[2].axhline(kappa_floor, color="tab:red", ls=":", lw=1, label=f"floor = {kappa_floor:g}")
         axes[2].set_ylim(-0.05, 1.05)
         axes[2].set_ylabel("$\\kappa_t$")
         axes[2].legend(fontsize=7, loc="lower left")
@@ -701,7 +739,7 @@ def grounding_plot(rgb0: np.ndarray, result: AIDSResult) -> Figure:
 def mask_strip(frames, result: AIDSResult) -> Figure:
     """Every frame AIDS saw with the gate's EE mask (yellow), its reliable keypoints (dots) and, in the
     title, s_t (as measured, before the gate acted) and the gate's event there. `frames`: (F, H, W, 3),
-    an Episode or a FaultyClip."""
+    an Episode or a FaultyClip (the frames AIDS saw)."""
     if result.gate is None:
         raise ValueError(f"no gated track to plot (AIDS {result.status} at {result.stage}: {result.reason})")
     rgb = clip_view(frames).rgb
@@ -715,8 +753,7 @@ def mask_strip(frames, result: AIDSResult) -> Figure:
         uv = np.asarray(gate.keypoints[t]).reshape(-1, 2)
         ax.scatter(uv[:, 0], uv[:, 1], s=3, c=[CHOSEN_COLOR], linewidths=0)
         kind = events[t].kind if t in events else ""
-        measured = events[t].retention if t in events else gate.retention[t]
-        ax.set_title(f"{t}: s={measured:.2f}\n{kind}", fontsize=7,
+        ax.set_title(f"{t}: s={gate.retention[t]:.2f}\n{kind}", fontsize=7,
                      color=EVENT_COLORS.get(kind, (0, 0, 0)))
         ax.set_axis_off()
     return fig
@@ -724,11 +761,12 @@ def mask_strip(frames, result: AIDSResult) -> Figure:
 
 def grasp_plot(result: AIDSResult, config: AIDSConfig | None = None, candidates: GraspCandidates | None = None) -> Figure:
     """Top (x-y) and side (x-z) views of the target cloud with the best-ranked candidates' closing lines
-    (blue), the chosen grasp (lime, thick) and the reference EE position (teal star)."""
-    config = config or AIDSConfig()
+    (blue; default: the pipeline's `result.grasp_candidates`), the chosen grasp (lime, thick) and the
+    reference EE position (teal star)."""
+    config = config_of(result, config)
     if result.grounding is None or result.grasp is None:
         raise ValueError("this result has no grasp (a reach or slide task, or AIDS failed before the grasp)")
-    candidates = candidates if candidates is not None else grasp_candidates(result, config)
+    candidates = candidates if candidates is not None else grasp_candidates(result)
     keep = best_ranked(candidates, result, config)
     points = result.grounding.target.points
     reference = result.trajectory[result.grasp_frame, :3, 3]
@@ -763,23 +801,26 @@ def _nan_median(x: np.ndarray) -> float:
 
 def extract_with(episode: Episode, tau: float = 0.5, delta: float = 0.3, kappa_star: float = 0.9,
                  eps_t: float = 0.3, eps_R: float = 1.0, fault: str = "none", strength: float = 1.0,
-                 fault_seed: int = 0, variant: str = "full", base: AIDSConfig | None = None) -> dict:
+                 fault_seed: int = 0, variant: str = "full", base: AIDSConfig | None = None,
+                 kappa_floor: float = 0.5) -> dict:
     """Run AIDS on `episode` with these thresholds and one fault; plain numbers for a widget or a test.
 
     tau, delta: the gate (re-anchor when s_t < tau, re-ground when ds_t < -delta); kappa_star, eps_t (m),
-    eps_R (rad): the fallback's temporal check; fault / strength / fault_seed: `aids.faults.inject_fault`
-    as `run_on_episode` applies it; variant: a key of `aids.evaluate.VARIANTS` applied on top.
+    eps_R (rad): the fallback's temporal check; kappa_floor: fits below it are rejected whatever the jump;
+    fault / strength / fault_seed: `aids.faults.inject_fault` as `run_on_episode` applies it; variant: a
+    key of `aids.evaluate.VARIANTS` applied on top; base: the config whose other fields are kept.
 
     Returns a dict: success, status, stage, reason, median_translation_error_m, median_rotation_error_deg,
     events (strings), gate_events (GateEvent list), reground_frames, reanchor_frames, lost_frames,
-    fallback_frames (poses from the fallback), checked_frames (went through the temporal check),
-    num_frames, seconds, config, report (EpisodeReport with its result), result, clip (the FaultyClip).
+    fallback_frames (poses from the fallback), floor_frames (rejected by the kappa floor), checked_frames
+    (went through the temporal check), num_frames, seconds, config (also `result.config`), report
+    (EpisodeReport with its result), result, clip (the FaultyClip).
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose one of {', '.join(VARIANTS)}")
     config = (base or AIDSConfig()).with_(gate={"tau": float(tau), "delta": float(delta)},
                                           pose={"kappa_star": float(kappa_star), "eps_t": float(eps_t),
-                                                "eps_R": float(eps_R)})
+                                                "eps_R": float(eps_R), "kappa_floor": float(kappa_floor)})
     config = config.with_(**VARIANTS[variant])
     clip = faulty_clip(episode, fault, strength, fault_seed)
     report = run_on_episode(episode, config, fault, strength, fault_seed, keep_result=True)
@@ -799,7 +840,9 @@ def extract_with(episode: Episode, tau: float = 0.5, delta: float = 0.3, kappa_s
         "reanchor_frames": [e.frame for e in gate_events if e.kind == "re-anchor"],
         "lost_frames": [e.frame for e in gate_events if e.kind == "lost"],
         "fallback_frames": [t for t, s in enumerate(sources) if s != "registration"],
-        "checked_frames": temporal_check_frames(result, config.pose.kappa_star, config.pose.fallback),
+        "floor_frames": floor_rejected_frames(result, config.pose.fallback, config.pose.kappa_floor),
+        "checked_frames": temporal_check_frames(result, config.pose.kappa_star, config.pose.fallback,
+                                                config.pose.kappa_floor),
         "num_frames": len(clip.rgb),
         "seconds": float(report.seconds),
         "config": config,
@@ -817,7 +860,8 @@ def describe(outcome: dict) -> str:
               f"{outcome['median_rotation_error_deg']:.1f} deg   ({outcome['seconds']:.2f} s)"),
              (f"re-ground at {outcome['reground_frames']}, re-anchor at {outcome['reanchor_frames']}, "
               f"EE lost at {outcome['lost_frames']}"),
-             f"temporal check on frames {outcome['checked_frames']}, fallback poses at {outcome['fallback_frames']}"]
+             (f"below the kappa floor at {outcome['floor_frames']}, temporal check on frames "
+              f"{outcome['checked_frames']}, fallback poses at {outcome['fallback_frames']}")]
     return "\n".join(lines)
 
 

@@ -71,3 +71,11 @@ def test_failed_initial_registration_is_an_error():
     est[0] = FramePose(None, 0.0, None)
     with pytest.raises(ValueError, match="frame 0"):
         recover_trajectory(est, PoseConfig())
+
+
+def test_a_mask_centroid_far_from_the_neighbors_is_not_trusted():
+    est, truth = _track()
+    bad = make_pose(rotation_z(2.0), [0.3, 0.2, 0.1])
+    est[2] = FramePose(bad, 0.2, np.array([0.5, -0.4, 0.3]))  # a mask found in a collapsed frame
+    out = recover_trajectory(est, PoseConfig(centroid_tolerance=0.1))
+    assert np.allclose(out.world_T_ee[2][:3, 3], truth[2][:3, 3])  # interpolated between frames 1 and 3

@@ -1,7 +1,8 @@
 """AIDS views: the rerun recording holds the gate signals, kappa, events, trajectories and the replayed arm with
 the result's values; the meshcat page carries the candidate grippers, the colored triads and the arm animation;
 the matplotlib figures draw the data they claim; `extract_with` returns numbers consistent with its report, and
-its thresholds and faults really change what the gate and the fallback do."""
+its thresholds and faults really change what the gate and the fallback do; every view draws the thresholds the
+result was extracted with (`result.config`) and the grasp candidates the pipeline sampled."""
 
 from collections import defaultdict
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
+from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.grasp import FINGERTIP_BEYOND_EE
 from gem4d_lite.geometry.camera import depth_to_points
 from gem4d_lite.viz import aids_views
@@ -43,9 +45,15 @@ def clean(episode):
 
 @pytest.fixture(scope="module")
 def tight(episode):
-    """eps_t = 2 cm: the EE moves ~5 cm per frame, so correct low-kappa poses are rejected: fallback frames exist."""
-    out = extract_with(episode, eps_t=0.02)
+    """eps_t = 2 cm: the EE moves ~5 cm per frame, so correct low-kappa poses are rejected: fallback frames exist.
+
+    kappa* and the floor are moved off their defaults (without changing any decision: every clean kappa lies
+    between them) so that the views must take the drawn thresholds from `result.config`."""
+    out = extract_with(episode, eps_t=0.02, kappa_star=0.95, kappa_floor=0.45)
     assert out["fallback_frames"], "expected the 2 cm jump threshold to reject some poses"
+    assert out["result"].config is out["config"]
+    assert (out["config"].pose.kappa_star, out["config"].pose.kappa_floor) != (AIDSConfig().pose.kappa_star,
+                                                                              AIDSConfig().pose.kappa_floor)
     return out
 
 
@@ -68,8 +76,10 @@ def test_extract_with_numbers_agree_with_its_report(clean, episode):
     assert clean["fallback_frames"] == [t for t, s in enumerate(result.recovered.source) if s != "registration"]
     assert clean["events"] == result.events and clean["num_frames"] == episode.num_frames
     registered = [t for t in range(1, episode.num_frames) if result.estimates[t].ok]
-    expected = [t for t in registered if result.kappa[t] < 0.9]
+    expected = [t for t in registered if 0.5 <= result.kappa[t] < 0.9]
     assert clean["checked_frames"] == expected
+    assert clean["floor_frames"] == [t for t in registered if result.kappa[t] < 0.5] == []  # clean fits score ~0.86
+    assert result.config is clean["config"] and result.config.pose.kappa_floor == 0.5
     assert "success: True" in aids_views.describe(clean)
 
 
@@ -87,13 +97,28 @@ def test_extract_with_applies_the_thresholds(episode, clean):
 def test_a_collapse_changes_the_events_at_the_fake_frame(clean, collapsed):
     fake = int(np.nonzero(collapsed["clip"].source_frame < 0)[0][0])
     assert collapsed["events"] != clean["events"]
-    def measured(outcome):  # s_t measured at the fake frame, before the gate acted
-        event = [e for e in outcome["gate_events"] if e.frame == fake]
-        return event[0].retention if event else outcome["result"].gate.retention[fake]
     assert fake in collapsed["reground_frames"]  # the collapse drops s_t: the gate re-grounds there
-    assert measured(collapsed) < measured(clean)
+    # s_t is kept as measured, before the gate acted: the event carries the stored value
+    event = next(e for e in collapsed["gate_events"] if e.frame == fake)
+    assert event.retention == collapsed["result"].gate.retention[fake] < clean["result"].gate.retention[fake]
     assert collapsed["result"].kappa[fake] < clean["result"].kappa[fake] - 0.2  # the fake frame registers badly
     assert np.isnan(collapsed["report"].translation_error[fake])  # a fake frame has no truth
+
+
+def test_the_kappa_floor_rejects_a_fit_the_jump_test_lets_through(episode):
+    """Fault seed 4 puts the fake frame where its registration scores ~0.38 but lands only ~10 cm from the
+    previous pose: under eps_t = 0.3 m and eps_R = 1 rad, so only the floor rejects it."""
+    floored = extract_with(episode, fault="collapse", fault_seed=4)
+    fake = int(np.nonzero(floored["clip"].source_frame < 0)[0][0])
+    result = floored["result"]
+    assert result.kappa[fake] < 0.5
+    assert floored["floor_frames"] == [fake] and fake in floored["fallback_frames"]
+    assert fake not in floored["checked_frames"]  # rejected before any jump is measured
+    assert "floor" in result.recovered.reasons[fake]
+    no_floor = extract_with(episode, fault="collapse", fault_seed=4, kappa_floor=0.0)
+    assert no_floor["config"].pose.kappa_floor == 0.0 and no_floor["floor_frames"] == []
+    assert no_floor["result"].kappa[fake] == pytest.approx(result.kappa[fake])  # the same registration
+    assert fake in no_floor["checked_frames"] and fake not in no_floor["fallback_frames"]
 
 
 def test_extract_with_rejects_unknown_variants_and_drops_frames(episode):
@@ -104,11 +129,18 @@ def test_extract_with_rejects_unknown_variants_and_drops_frames(episode):
     assert dropped["checked_frames"] == []  # the fallback is off: no temporal check
 
 
-def test_temporal_check_frames_follows_kappa_star(clean, episode):
+def test_temporal_check_frames_follows_kappa_star_and_the_floor(clean, episode):
     result = clean["result"]
+    assert aids_views.temporal_check_frames(result) == clean["checked_frames"]  # thresholds of result.config
     assert aids_views.temporal_check_frames(result, 0.0) == []
     assert aids_views.temporal_check_frames(result, 1.01) == list(range(1, episode.num_frames))
     assert aids_views.temporal_check_frames(result, 1.01, fallback=False) == []
+    floor = float(np.median(result.kappa[1:]))  # half the frames fall below this floor
+    below = aids_views.floor_rejected_frames(result, kappa_floor=floor)
+    assert below == [t for t in range(1, episode.num_frames) if result.kappa[t] < floor] != []
+    assert sorted(below + aids_views.temporal_check_frames(result, 1.01, kappa_floor=floor)) == \
+        list(range(1, episode.num_frames))
+    assert aids_views.floor_rejected_frames(result, fallback=False, kappa_floor=floor) == []
 
 
 def test_fault_table_summary_says_what_the_table_holds():
@@ -195,8 +227,9 @@ def replay_states(episode, clean):
 
 @pytest.fixture(scope="module")
 def rrd(episode, tight, replay_states, tmp_path_factory):
+    """No config given: the thresholds drawn must be the result's own (`tight` moved kappa* and the floor)."""
     path = aids_views.log_aids(episode, tight["result"], tmp_path_factory.mktemp("rrd") / "aids.rrd",
-                               tight["report"], config=tight["config"], replay_states=replay_states)
+                               tight["report"], replay_states=replay_states)
     return read_rows(path)
 
 
@@ -219,11 +252,12 @@ def test_gate_series_are_the_results_and_thresholds_are_constant(rrd, tight, epi
     kappa = scalars(rrd, "kappa")
     np.testing.assert_allclose([kappa[f] for f in range(F)], tight["result"].kappa)
     assert set(scalars(rrd, "kappa_star").values()) == {tight["config"].pose.kappa_star}
+    assert set(scalars(rrd, "kappa_floor").values()) == {tight["config"].pose.kappa_floor}
     markers = per_frame(rrd, f"{AIDS_ENTITY_PATHS['marker']}/re-ground", "Scalars:scalars")
     regrounds = {e.frame: e.retention for e in gate.events if e.kind == "re-ground"}
     assert sorted(markers) == sorted(regrounds)
     for f, value in markers.items():
-        assert value.values.to_numpy()[0] == pytest.approx(regrounds[f])  # s_t as measured before re-grounding
+        assert value.values.to_numpy()[0] == pytest.approx(regrounds[f]) == gate.retention[f]  # s_t as measured
 
 
 def test_events_are_logged_at_their_frames(rrd, tight):
@@ -296,7 +330,7 @@ def full(path: str) -> str:
 @pytest.fixture(scope="module")
 def page(episode, tight, replay_states, tmp_path_factory):
     path = aids_views.write_aids_html(episode, tight["result"], tmp_path_factory.mktemp("meshcat") / "aids.html",
-                                      replay_states=replay_states, config=tight["config"])
+                                      replay_states=replay_states)
     yield scene_commands(path.read_text(encoding="utf-8"))
     shared_visualizer()[ROOT].delete()  # leave the shared visualizer as other tests expect it
 
@@ -304,8 +338,10 @@ def page(episode, tight, replay_states, tmp_path_factory):
 def test_page_has_the_candidate_grippers_and_the_chosen_one(page, tight):
     objs, poses = objects(page), transforms(page)
     result = tight["result"]
-    candidates = aids_views.grasp_candidates(result, tight["config"])
-    ranked = aids_views.best_ranked(candidates, result, tight["config"])
+    candidates = aids_views.grasp_candidates(result)
+    assert candidates is result.grasp_candidates and len(candidates) == result.num_grasp_candidates  # the pipeline's
+    ranked = aids_views.best_ranked(candidates, result)
+    assert ranked[0] == result.grasp.index  # the chosen grasp is the best-ranked candidate
     drawn = sorted(p for p in objs if p.startswith(full(f"{ROOT}/grasps/candidate_")))
     assert len(drawn) == len(ranked) == min(MAX_CANDIDATES, len(candidates)) > 0
     for rank, i in enumerate(ranked):
@@ -372,7 +408,7 @@ def _line_data(ax) -> list[np.ndarray]:
 
 def test_gate_plot_draws_the_signals_thresholds_and_events(clean):
     result, config = clean["result"], clean["config"]
-    fig = aids_views.gate_plot(result, config)
+    fig = aids_views.gate_plot(result)  # the thresholds of result.config
     top, bottom = fig.axes[:2]
     assert any(len(y) == len(result.gate.retention) and np.allclose(y, result.gate.retention) for y in _line_data(top))
     assert any(len(y) == len(result.gate.drop) and np.allclose(y, result.gate.drop) for y in _line_data(bottom))
@@ -381,6 +417,9 @@ def test_gate_plot_draws_the_signals_thresholds_and_events(clean):
     vertical = [line for line in bottom.lines if np.ptp(np.asarray(line.get_xdata(), dtype=float)) == 0
                 and len(line.get_xdata()) == 2]
     assert sorted(line.get_xdata()[0] for line in vertical) == sorted(e.frame for e in result.gate.events)
+    crosses = [line for line in top.lines if line.get_marker() == "x"]
+    assert sorted((line.get_xdata()[0], line.get_ydata()[0]) for line in crosses) == \
+        sorted((e.frame, result.gate.retention[e.frame]) for e in result.gate.events)  # the events sit on s_t
 
 
 def test_gate_plot_refuses_a_result_without_a_gate(episode):
@@ -391,15 +430,23 @@ def test_gate_plot_refuses_a_result_without_a_gate(episode):
     assert failed.gate is None
     with pytest.raises(ValueError, match="no gated track"):
         aids_views.gate_plot(failed)
+    none = aids_views.grasp_candidates(failed)
+    assert none.is_empty and "failed at grounding" in none.message
 
 
 def test_pose_error_plot_shades_the_fallback_frames(tight):
-    fig = aids_views.pose_error_plot(tight["report"], kappa_star=0.9)
+    fig = aids_views.pose_error_plot(tight["report"])
     top = fig.axes[0]
     t_err = 1000 * tight["report"].translation_error
     assert any(np.allclose(y, t_err, equal_nan=True) for y in _line_data(top))
     assert len(top.patches) == len(tight["fallback_frames"])
-    assert any(np.allclose(y, tight["result"].kappa) for y in _line_data(fig.axes[2]))
+    kappa_lines = _line_data(fig.axes[2])
+    assert any(np.allclose(y, tight["result"].kappa) for y in kappa_lines)
+    pose = tight["config"].pose  # kappa* and the floor of result.config, drawn as constants
+    assert any(np.allclose(y, pose.kappa_star) for y in kappa_lines)
+    assert any(np.allclose(y, pose.kappa_floor) for y in kappa_lines)
+    given = aids_views.pose_error_plot(tight["report"], kappa_star=0.8)
+    assert any(np.allclose(y, 0.8) for y in _line_data(given.axes[2]))
 
 
 def test_fault_gallery_has_a_row_per_fault_with_the_faulty_frames(episode):
@@ -420,4 +467,4 @@ def test_other_figures_draw(episode, clean):
     result = clean["result"]
     assert len(aids_views.grounding_plot(episode.rgb[0], result).axes) == 1 + len(result.grounding.objects())
     assert len(aids_views.mask_strip(episode, result).axes) == episode.num_frames
-    assert len(aids_views.grasp_plot(result, clean["config"]).axes) == 2
+    assert len(aids_views.grasp_plot(result).axes) == 2
