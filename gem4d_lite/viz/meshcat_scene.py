@@ -177,3 +177,20 @@ def scene_commands(html: str) -> list[dict]:
     handy to check what a page contains without a browser.
     """
     return [umsgpack.unpackb(base64.b64decode(blob)) for blob in _COMMAND.findall(html)]
+
+
+def command_objects(commands: list[dict]) -> dict[str, dict]:
+    """path -> lowered object of every set_object command."""
+    return {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+
+
+def command_transforms(commands: list[dict]) -> dict[str, np.ndarray]:
+    """path -> 4x4 matrix of every set_transform command (meshcat sends them column-major)."""
+    return {c["path"]: np.reshape(c["matrix"], (4, 4)).T for c in commands if c["type"] == "set_transform"}
+
+
+def geometry_attribute(obj: dict, name: str) -> np.ndarray:
+    """A geometry attribute (position, color) of a lowered meshcat object as an (N, itemSize) array."""
+    data = obj["geometries"][0]["data"]["attributes"][name]
+    values = np.frombuffer(data["array"].data, dtype=np.float32)
+    return values.reshape(-1, data["itemSize"])

@@ -24,7 +24,8 @@ from gem4d_lite.viz.aids_views import (
     gripper_wireframe,
     lift_keypoints,
 )
-from gem4d_lite.viz.meshcat_scene import scene_commands, shared_visualizer
+from gem4d_lite.viz.meshcat_scene import (command_objects, command_transforms, geometry_attribute, scene_commands,
+                                          shared_visualizer)
 from gem4d_lite.viz.rerun_log import RERUN_PIXEL_OFFSET
 from gem4d_lite.world.arm import default_arm
 from gem4d_lite.world.dataset import SEED_START
@@ -310,17 +311,10 @@ def test_replayed_arm_is_on_its_own_timeline(rrd, replay_states):
 # ----------------------------------------------------------------------------- meshcat
 
 
-def objects(commands) -> dict[str, dict]:
-    return {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
 
 
-def transforms(commands) -> dict[str, np.ndarray]:
-    return {c["path"]: np.reshape(c["matrix"], (4, 4)).T for c in commands if c["type"] == "set_transform"}
 
 
-def attribute(obj: dict, name: str) -> np.ndarray:
-    data = obj["geometries"][0]["data"]["attributes"][name]
-    return np.frombuffer(data["array"].data, dtype=np.float32).reshape(-1, data["itemSize"])
 
 
 def full(path: str) -> str:
@@ -336,7 +330,7 @@ def page(episode, tight, replay_states, tmp_path_factory):
 
 
 def test_page_has_the_candidate_grippers_and_the_chosen_one(page, tight):
-    objs, poses = objects(page), transforms(page)
+    objs, poses = command_objects(page), command_transforms(page)
     result = tight["result"]
     candidates = aids_views.grasp_candidates(result)
     assert candidates is result.grasp_candidates and len(candidates) == result.num_grasp_candidates  # the pipeline's
@@ -345,7 +339,7 @@ def test_page_has_the_candidate_grippers_and_the_chosen_one(page, tight):
     drawn = sorted(p for p in objs if p.startswith(full(f"{ROOT}/grasps/candidate_")))
     assert len(drawn) == len(ranked) == min(MAX_CANDIDATES, len(candidates)) > 0
     for rank, i in enumerate(ranked):
-        wire = attribute(objs[full(f"{ROOT}/grasps/candidate_{rank:02d}")], "position")
+        wire = geometry_attribute(objs[full(f"{ROOT}/grasps/candidate_{rank:02d}")], "position")
         np.testing.assert_allclose(wire, gripper_wireframe(candidates.poses[i], candidates.widths[i]), atol=1e-6)
     grasp = result.grasp
     for part in ("left_finger", "right_finger", "palm"):
@@ -357,28 +351,28 @@ def test_page_has_the_candidate_grippers_and_the_chosen_one(page, tight):
 
 
 def test_page_has_one_triad_per_frame_in_the_source_color(page, tight, episode):
-    objs, poses = objects(page), transforms(page)
+    objs, poses = command_objects(page), command_transforms(page)
     result = tight["result"]
     sources = result.recovered.source
     assert "fallback" in sources and "registration" in sources
     for t in range(episode.num_frames):
         path = full(f"{ROOT}/trajectory/frame_{t:03d}")
         np.testing.assert_allclose(poses[path], result.trajectory[t], atol=1e-9)
-        colors = attribute(objs[path], "color")
+        colors = geometry_attribute(objs[path], "color")
         expected = np.array(FALLBACK_COLOR if sources[t] != "registration" else ACCEPTED_COLOR)
         np.testing.assert_allclose(colors[-1], expected, atol=1e-6)  # the approach axis: the full color
-    path_points = attribute(objs[full(f"{ROOT}/trajectory/path")], "position")
+    path_points = geometry_attribute(objs[full(f"{ROOT}/trajectory/path")], "position")
     np.testing.assert_allclose(path_points, result.trajectory[:, :3, 3], atol=1e-6)
 
 
 def test_page_has_the_lifted_keypoints(page, tight, episode):
-    objs = objects(page)
+    objs = command_objects(page)
     result = tight["result"]
     for t, uv in enumerate(result.gate.keypoints):
         expected = lift_keypoints(uv, episode.depth[t], episode.K, result.world_T_cam[t])
         path = full(f"{ROOT}/ee_keypoints/frame_{t:03d}")
         if len(expected):
-            np.testing.assert_allclose(attribute(objs[path], "position"), expected, atol=1e-5)
+            np.testing.assert_allclose(geometry_attribute(objs[path], "position"), expected, atol=1e-5)
         else:
             assert path not in objs
 

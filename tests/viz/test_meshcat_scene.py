@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from gem4d_lite.viz import meshcat_scene
-from gem4d_lite.viz.meshcat_scene import ROOT, frame_group, scene_commands, track_segments, write_scene_html
+from gem4d_lite.viz.meshcat_scene import (ROOT, command_objects, command_transforms, frame_group, geometry_attribute,
+                                          scene_commands, track_segments, write_scene_html)
 from gem4d_lite.viz.plots import frame_point_cloud
 from gem4d_lite.world.arm import default_arm
 from gem4d_lite.world.episode import WorldConfig, make_episode
@@ -31,20 +32,10 @@ def commands(html):
     return scene_commands(html)
 
 
-def objects(commands) -> dict[str, dict]:
-    return {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
 
 
-def transforms(commands) -> dict[str, np.ndarray]:
-    """path -> 4x4 matrix (meshcat sends them column-major)."""
-    return {c["path"]: np.reshape(c["matrix"], (4, 4)).T for c in commands if c["type"] == "set_transform"}
 
 
-def attribute(obj: dict, name: str) -> np.ndarray:
-    """A geometry attribute (position, color) of a lowered meshcat object as an (N, itemSize) array."""
-    data = obj["geometries"][0]["data"]["attributes"][name]
-    values = np.frombuffer(data["array"].data, dtype=np.float32)
-    return values.reshape(-1, data["itemSize"])
 
 
 def full(path: str) -> str:
@@ -60,20 +51,20 @@ def test_page_is_standalone_and_carries_the_scene(html, commands):
 
 
 def test_one_point_cloud_per_frame_with_the_frames_points(commands, episode):
-    objs = objects(commands)
+    objs = command_objects(commands)
     for f in range(F):
         cloud = objs[full(f"{frame_group('points', f)}/cloud")]
         assert cloud["object"]["type"] == "Points"
         points, rgb = frame_point_cloud(episode, f)
-        np.testing.assert_allclose(attribute(cloud, "position"), points, atol=1e-6)
-        np.testing.assert_allclose(attribute(cloud, "color"), rgb / 255.0, atol=1e-6)
+        np.testing.assert_allclose(geometry_attribute(cloud, "position"), points, atol=1e-6)
+        np.testing.assert_allclose(geometry_attribute(cloud, "color"), rgb / 255.0, atol=1e-6)
     assert not any(full(frame_group("points", F)) in p for p in objs)
 
 
 def test_track_segments_are_the_visible_steps(commands, episode):
-    segments = objects(commands)[full(f"{ROOT}/tracks/segments")]
+    segments = command_objects(commands)[full(f"{ROOT}/tracks/segments")]
     assert segments["object"]["type"] == "LineSegments"
-    ends = attribute(segments, "position")
+    ends = geometry_attribute(segments, "position")
     both = episode.visible[:-1] & episode.visible[1:]
     assert len(ends) == 2 * both.sum() > 0
     np.testing.assert_allclose(ends, track_segments(episode)[0], atol=1e-6)
@@ -83,21 +74,21 @@ def test_track_segments_are_the_visible_steps(commands, episode):
 
 
 def test_one_triad_per_frame_at_the_ee_pose(commands, episode):
-    objs, poses = objects(commands), transforms(commands)
+    objs, poses = command_objects(commands), command_transforms(commands)
     for f in range(F):
         path = full(frame_group("ee", f))
         assert objs[path]["object"]["type"] == "LineSegments"  # meshcat's triad
         np.testing.assert_allclose(poses[path], episode.world_T_ee[f], atol=1e-9)
-    trajectory = attribute(objs[full(f"{ROOT}/ee/trajectory")], "position")
+    trajectory = geometry_attribute(objs[full(f"{ROOT}/ee/trajectory")], "position")
     np.testing.assert_allclose(trajectory, episode.world_T_ee[:, :3, 3], atol=1e-6)
 
 
 def test_every_arm_link_is_drawn_gray_or_magenta(commands):
-    objs = objects(commands)
+    objs = command_objects(commands)
     arm = default_arm()
     for link, mesh in arm.link_meshes.items():
         obj = objs[full(f"{ROOT}/arm/{link}/mesh")]
-        assert len(attribute(obj, "position")) == len(mesh.vertices)
+        assert len(geometry_attribute(obj, "position")) == len(mesh.vertices)
         color = obj["materials"][0]["color"]
         red, green, blue = color >> 16, (color >> 8) & 255, color & 255
         if link in ("hand", "left_finger_link", "right_finger_link"):
@@ -126,6 +117,6 @@ def test_rebuilding_on_the_shared_visualizer_replaces_the_episode(episode):
     assert meshcat_scene.shared_visualizer() is vis  # one server per process
     short = make_episode("reach_target", 1, WorldConfig(num_frames=3))
     meshcat_scene.episode_scene(short)
-    objs = objects(scene_commands(vis.static_html()))
+    objs = command_objects(scene_commands(vis.static_html()))
     clouds = [p for p in objs if p.startswith(full(f"{ROOT}/points/"))]
     assert len(clouds) == 3  # the 5-frame episode drawn earlier is gone
