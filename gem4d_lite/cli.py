@@ -96,6 +96,7 @@ def cmd_aids(args) -> int:
     import numpy as np
 
     from gem4d_lite.aids.evaluate import run_on_episode
+    from gem4d_lite.viz.aids_views import log_aids, write_aids_html
     from gem4d_lite.world.episode import load_episode
 
     episode = load_episode(args.episode)
@@ -112,13 +113,8 @@ def cmd_aids(args) -> int:
                     "kappa": result.kappa.tolist(), "config": _aids_config(args).to_dict()})
     (out / "report.json").write_text(json.dumps(summary, indent=1))
     written = [out / "trajectory.npz", out / "report.json"]
-    try:
-        from gem4d_lite.viz.aids_views import log_aids, write_aids_html
-    except ImportError:  # pragma: no cover - the views ship with the package
-        log_aids = write_aids_html = None
-    if log_aids is not None:
-        written.append(log_aids(episode, result, out / "aids.rrd", report=report))
-        written.append(write_aids_html(episode, result, out / "aids.html"))
+    written.append(log_aids(episode, result, out / "aids.rrd", report=report))
+    written.append(write_aids_html(episode, result, out / "aids.html"))
     verdict = "SUCCESS" if report.success else "FAILURE"
     print(f"{episode.task}: \"{episode.instruction}\" -> {verdict} (AIDS {result.status}"
           f"{': ' + result.reason if result.reason else ''})")

@@ -38,3 +38,22 @@ def test_cli_reports_bad_input_without_a_traceback(tmp_path):
                              str(tmp_path)], capture_output=True, text=True)
     assert result.returncode == 2
     assert "bad resolution" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_cli_world_then_aids_writes_every_output(tmp_path):
+    """The README's first command, then AIDS on its episode: files exist and the report says success."""
+    import json
+
+    run = [sys.executable, "-m", "gem4d_lite.cli"]
+    subprocess.run(run + ["world", "--task", "pick_up_block", "--seed", "0", "--out", str(tmp_path / "w")],
+                   check=True, capture_output=True)
+    for name in ("episode.npz", "episode.rrd", "scene.html"):
+        assert (tmp_path / "w" / name).stat().st_size > 10_000, name
+    result = subprocess.run(run + ["aids", "--episode", str(tmp_path / "w" / "episode.npz"), "--out",
+                                   str(tmp_path / "a")], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "a" / "report.json").read_text())
+    assert report["success"] is True and report["status"] == "ok"
+    assert max(e for e in report["translation_error_m"] if e is not None) < 0.02
+    for name in ("trajectory.npz", "aids.rrd", "aids.html"):
+        assert (tmp_path / "a" / name).exists(), name

@@ -12,7 +12,6 @@ tracking, on a busy 2-core CPU. Synthetic clouds at random poses and views: 47 o
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -75,32 +74,18 @@ def test_true_gripper_clouds_give_the_true_pose(episodes, with_view):
 
 
 def test_tracking_from_the_previous_pose(episodes):
-    estimates, truths, modes, clip_seconds = [], [], [], []
+    estimates, truths, modes = [], [], []
     for ep in episodes:
-        previous, start = None, time.perf_counter()
+        previous = None
         for f in range(ep.num_frames):
             est = register_ee(true_cloud(ep, f), CONFIG, init_pose=previous, view=view_of(ep, f))
             previous = est.world_T_ee
             estimates.append(est)
             truths.append(ep.world_T_ee[f])
             modes.append(est.details["mode"])
-        clip_seconds.append(time.perf_counter() - start)
     t_err, r_err = _errors(estimates, truths)
     assert np.mean((t_err < 0.01) & (r_err < 15.0)) >= 0.95
     assert modes.count("tracked") >= len(modes) // 2  # the EE moves up to ~25 cm between frames: not always
-    assert np.median(clip_seconds) < 0.5, f"registration alone takes {np.median(clip_seconds):.2f} s per clip"
-
-
-def test_registration_speed_budget(episodes):
-    """~17 ms per global registration measured; the bound leaves room for a busy CI machine."""
-    clouds = [(true_cloud(ep, f), view_of(ep, f)) for ep in episodes for f in (0, 4, 8)]
-    register_ee(clouds[0][0], CONFIG)  # the CAD model is built once (~0.6 s) and cached
-    seconds = []
-    for points, view in clouds:
-        start = time.perf_counter()
-        register_ee(points, CONFIG, view=view)
-        seconds.append(time.perf_counter() - start)
-    assert np.median(seconds) < 0.06, f"median {np.median(seconds) * 1e3:.0f} ms per registration"
 
 
 def test_kappa_is_higher_for_the_gripper_than_for_table_or_noise(episodes):

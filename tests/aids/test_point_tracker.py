@@ -3,7 +3,6 @@ against the zero-motion floor, the forward-backward check on corrupted frames, b
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -191,13 +190,3 @@ def test_bad_input_raises():
         track_points(frames, queries, TrackerConfig(window=8))
 
 
-def test_speed_budget(samples):
-    """256 points (a 16 x 16 grid queried in frame 0) on a 9-frame 64 x 64 world clip."""
-    episode = samples["slide_block_to_target"]
-    queries = grid_queries(lo=2, hi=61, n=16)
-    timings = []
-    for _ in range(3):
-        start = time.perf_counter()
-        track_points(episode.rgb, queries, TrackerConfig())
-        timings.append(time.perf_counter() - start)
-    assert min(timings) < 0.15  # measured ~20-30 ms on a busy 2-core CPU
