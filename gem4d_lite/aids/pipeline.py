@@ -123,6 +123,40 @@ def depth_consistent(mask: np.ndarray, depth: np.ndarray, band: float = EE_DEPTH
     return valid & (np.abs(depth - median) <= band)
 
 
+def _estimate_camera_motion(rgb, depth, K, world_T_cam0, grounding: Grounding, config: AIDSConfig,
+                            rng: np.random.Generator, result: AIDSResult) -> bool:
+    """Camera poses (F, 4, 4) from tracked table points into result.world_T_cam; False after a failure."""
+    exclude = np.any([o.mask for o in grounding.objects()], axis=0)
+    queries = background_queries(rgb[0], depth[0], K, world_T_cam0, exclude, BACKGROUND_TRACKS, rng,
+                                 config.camera_pose)
+    if len(queries) < config.camera_pose.min_points:
+        result.fail("camera motion", f"only {len(queries)} table pixels to track")
+        return False
+    tracked = track_points(rgb, np.concatenate([np.zeros((len(queries), 1)), queries], 1), config.tracker)
+    camera = estimate_camera_poses(world_T_cam0, K, depth, tracked.tracks, tracked.reliable(), config.camera_pose, rng)
+    result.world_T_cam = camera.world_T_cam
+    for t in camera.flagged_frames:
+        result.events.append(f"frame {t}: camera pose kept from the previous frame (too few tracks)")
+    return True
+
+
+def _register_frames(depth, K, config: AIDSConfig, start_pose: np.ndarray, result: AIDSResult) -> list[FramePose]:
+    """Register the EE CAD in every frame's gated mask; fills result.estimates, returns the FramePoses."""
+    frame_poses, previous, reference = [], None, start_pose
+    for t in range(len(depth)):
+        mask = depth_consistent(result.gate.masks[t], depth[t])
+        points = lift_mask(mask, depth[t], K, result.world_T_cam[t])
+        est = register_ee(points, config.pose, init_pose=previous)
+        result.estimates.append(est)
+        pose = None
+        if est.ok:  # of the two equivalent gripper rotations, the one closer to the previous frame's
+            pose = reference = closer_of_symmetric(est.world_T_ee, reference)
+        frame_poses.append(FramePose(pose, est.kappa, points.mean(0) if len(points) else None))
+        if est.ok and est.kappa >= config.pose.kappa_floor:  # tracking: seed the next frame with this fit
+            previous = est.world_T_ee
+    return frame_poses
+
+
 def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam0: np.ndarray, instruction: str,
                     start_joints: np.ndarray, config: AIDSConfig = AIDSConfig(),
                     world_T_cam: np.ndarray | None = None) -> AIDSResult:
@@ -152,18 +186,8 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
             if world_T_cam is None or np.asarray(world_T_cam).shape != (F, 4, 4):
                 raise ValueError(f"camera_source='true' needs world_T_cam of shape ({F}, 4, 4)")
             result.world_T_cam = np.asarray(world_T_cam, dtype=np.float64)
-        else:
-            exclude = np.any([o.mask for o in grounding.objects()], axis=0)
-            queries = background_queries(rgb[0], depth[0], K, world_T_cam0, exclude, BACKGROUND_TRACKS, rng,
-                                         config.camera_pose)
-            if len(queries) < config.camera_pose.min_points:
-                return result.fail("camera motion", f"only {len(queries)} table pixels to track")
-            tracked = track_points(rgb, np.concatenate([np.zeros((len(queries), 1)), queries], 1), config.tracker)
-            camera = estimate_camera_poses(world_T_cam0, K, depth, tracked.tracks, tracked.reliable(),
-                                           config.camera_pose, rng)
-            result.world_T_cam = camera.world_T_cam
-            for t in camera.flagged_frames:
-                result.events.append(f"frame {t}: camera pose kept from the previous frame (too few tracks)")
+        elif not _estimate_camera_motion(rgb, depth, K, world_T_cam0, grounding, config, rng, result):
+            return result
 
     with _Timer(result, "gated tracking"):
         result.gate = track_ee(rgb, grounding.ee.mask, config.gate, config.tracker, config.segmentation, rng)
@@ -173,18 +197,7 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
 
     start_pose = arm.ee_pose(np.asarray(start_joints, dtype=np.float64))
     with _Timer(result, "EE pose"):
-        frame_poses, previous, reference = [], None, start_pose
-        for t in range(F):
-            points = lift_mask(depth_consistent(result.gate.masks[t], depth[t]), depth[t], K, result.world_T_cam[t])
-            est = register_ee(points, config.pose, init_pose=previous)
-            result.estimates.append(est)
-            centroid = points.mean(0) if len(points) else None
-            pose = None
-            if est.ok:  # of the two equivalent gripper rotations, the one closer to the previous frame's
-                pose = reference = closer_of_symmetric(est.world_T_ee, reference)
-            frame_poses.append(FramePose(pose, est.kappa, centroid))
-            if est.ok and est.kappa >= config.pose.kappa_floor:  # tracking: seed the next frame with this fit
-                previous = est.world_T_ee
+        frame_poses = _register_frames(depth, K, config, start_pose, result)
         if frame_poses[0].world_T_ee is None:
             return result.fail("EE pose", f"no EE registration on frame 0 ({result.estimates[0].status})")
         seen = [t for t in range(1, F) if frame_poses[t].world_T_ee is not None or frame_poses[t].mask_centroid is not None]
