@@ -1,7 +1,11 @@
 """Evaluation metrics (paper Tables 1-2), each matched to a named reference implementation.
 
 tracking   TAP-Vid point-tracking metrics (delta^vis_avg, occlusion accuracy, average Jaccard),
-           as google-deepmind/tapnet's `compute_tapvid_metrics`, plus the zero-motion floor.
-
-Every metric returns plain floats in [0, 1]; papers (and GEM-4D's tables) print them x100.
+           as google-deepmind/tapnet's `compute_tapvid_metrics`, plus the zero-motion floor;
+           fractions in [0, 1] (papers print them x100).
+video      PSNR (dB), SSIM with Wang et al.'s settings (as scikit-image with gaussian_weights=True,
+           sigma=1.5, use_sample_covariance=False), and the Frechet distance used by FVD-lite
+           (squared feature units; compare only at equal sample counts).
+depth      AbsRel, delta_1, delta_2 with optional median or least-squares scale+shift alignment.
+points     Chamfer-L1: half the sum of the mean unsquared nearest-neighbour distances both ways (m).
 """
