@@ -1,0 +1,142 @@
+"""The video DiT (paper section 3.2: backbone E + head U; DESIGN.md sections 1.2 and 9).
+
+Predicts the flow velocity ``v = noise - x_data`` (:mod:`gem4d_lite.flow.path`; t = 0 data,
+t = 1 noise) of a noised latent clip of ``num_frames`` FUTURE frames, given
+
+- the clean latent of the first frame I_0, concatenated on the CHANNEL axis to every noisy
+  frame (image-to-video conditioning, DESIGN.md section 9), so each patch token sees
+  ``[x_t frame, I_0]`` at its location;
+- an instruction as token ids (B, L): a learned embedding, mean-pooled over L and added to
+  the timestep embedding; the sum is the adaLN condition of every block.
+
+Tokens: each frame is cut into p x p latent patches (``patchify``), linearly embedded, plus
+frozen sin-cos (t, y, x) positions. ``m_t`` = the tokens after block ``mid_block``
+(1-indexed, as REPA's ``encoder_depth``), returned WITHOUT detaching so a geometry loss on
+them trains blocks 1..mid_block (paper Eq. 8).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from gem4d_lite.models.dit import (
+    DiTBlock,
+    FinalLayer,
+    TimestepEmbedder,
+    init_dit_weights,
+    patchify,
+    sincos_space_time_embedding,
+    unpatchify,
+)
+
+
+class VideoDiT(nn.Module):
+    """Latent video DiT conditioned on I_0 (channel concat) and an instruction (adaLN).
+
+    Args:
+        latent_channels: C of the VAE latent.
+        latent_size: H = W of the latent (an int), or (H, W); divisible by ``patch``.
+        num_frames: F, future frames predicted per clip.
+        patch: latent patch size p.
+        hidden: token width.
+        depth: number of DiT blocks.
+        heads: attention heads.
+        vocab_size: instruction token vocabulary.
+        mid_block: m_t is the output of this block, 1 <= mid_block <= depth.
+    """
+
+    def __init__(
+        self,
+        latent_channels: int,
+        latent_size: int | tuple[int, int],
+        num_frames: int,
+        patch: int = 2,
+        hidden: int = 128,
+        depth: int = 6,
+        heads: int = 4,
+        vocab_size: int = 64,
+        mid_block: int = 2,
+    ) -> None:
+        super().__init__()
+        height, width = (latent_size, latent_size) if isinstance(latent_size, int) else latent_size
+        if height % patch or width % patch:
+            raise ValueError(f"latent_size {(height, width)} must be divisible by patch {patch}")
+        if not 1 <= mid_block <= depth:
+            raise ValueError(f"mid_block must lie in [1, depth={depth}], got {mid_block}")
+        self.latent_channels = latent_channels
+        self.height, self.width = height, width
+        self.num_frames = num_frames
+        self.patch = patch
+        self.hidden = hidden
+        self.mid_block = mid_block
+        self.grid = (num_frames, height // patch, width // patch)
+        self.num_tokens = num_frames * self.grid[1] * self.grid[2]
+
+        # Input token = patch of [noisy frame, clean I_0] -> 2C channels per latent pixel.
+        self.x_embedder = nn.Linear(patch * patch * 2 * latent_channels, hidden)
+        self.t_embedder = TimestepEmbedder(hidden)
+        self.instruction_embedder = nn.Embedding(vocab_size, hidden)
+        self.register_buffer(
+            "pos_embed", sincos_space_time_embedding(*self.grid, hidden)[None], persistent=False
+        )  # (1, N, hidden), frozen
+        self.blocks = nn.ModuleList(DiTBlock(hidden, heads) for _ in range(depth))
+        self.final_layer = FinalLayer(hidden, patch * patch * latent_channels)
+
+        init_dit_weights(self)
+        nn.init.normal_(self.instruction_embedder.weight, std=0.02)  # as DiT's label table
+
+    def condition(self, t: torch.Tensor, instruction_ids: torch.Tensor) -> torch.Tensor:
+        """adaLN condition: t (B,), instruction_ids (B, L) long -> (B, hidden)."""
+        return self.t_embedder(t) + self.instruction_embedder(instruction_ids).mean(dim=1)
+
+    def forward(
+        self,
+        x_t: torch.Tensor,
+        t: torch.Tensor,
+        first_latent: torch.Tensor,
+        instruction_ids: torch.Tensor,
+        return_mid: bool = False,
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """Velocity of the noised clip.
+
+        Args:
+            x_t: (B, F, C, H, W) noised latents of the future frames.
+            t: (B,) flow times in [0, 1].
+            first_latent: (B, C, H, W) clean latent of I_0.
+            instruction_ids: (B, L) long token ids.
+            return_mid: also return m_t.
+
+        Returns:
+            velocity (B, F, C, H, W); with ``return_mid``, ``(velocity, m_t)`` where
+            m_t (B, N, hidden), N = F * (H/p) * (W/p), is the output of block ``mid_block``
+            (still attached to the graph).
+        """
+        expected = (self.num_frames, self.latent_channels, self.height, self.width)
+        if x_t.ndim != 5 or tuple(x_t.shape[1:]) != expected:
+            raise ValueError(f"x_t must have shape (B, {expected}), got {tuple(x_t.shape)}")
+        b = x_t.shape[0]
+        if tuple(first_latent.shape) != (b,) + expected[1:]:
+            raise ValueError(
+                f"first_latent must have shape {(b,) + expected[1:]}, got {tuple(first_latent.shape)}"
+            )
+        if t.shape != (b,):
+            raise ValueError(f"t must have shape ({b},), got {tuple(t.shape)}")
+        if instruction_ids.ndim != 2 or instruction_ids.shape[0] != b:
+            raise ValueError(
+                f"instruction_ids must have shape ({b}, L), got {tuple(instruction_ids.shape)}"
+            )
+
+        frames = torch.cat([x_t, first_latent.unsqueeze(1).expand_as(x_t)], dim=2)  # (B,F,2C,H,W)
+        x = self.x_embedder(patchify(frames, self.patch)) + self.pos_embed  # (B, N, hidden)
+        c = self.condition(t, instruction_ids)
+        m_t = None
+        for index, block in enumerate(self.blocks, start=1):
+            x = block(x, c)
+            if index == self.mid_block:
+                m_t = x
+        tokens = self.final_layer(x, c)  # (B, N, p*p*C)
+        velocity = unpatchify(
+            tokens, self.num_frames, self.latent_channels, self.height, self.width, self.patch
+        )
+        return (velocity, m_t) if return_mid else velocity
