@@ -122,10 +122,9 @@ def _color_of(name: str) -> str:
 
 
 def _start_pose(rng: np.random.Generator) -> np.ndarray:
-    from gem4d_lite.world.tasks import top_down
-
+    """The EE pose the episode starts from: near the home pose, pointing down, a random yaw."""
     offset = rng.uniform([-0.04, -0.03, -0.03], [0.04, 0.03, 0.03])
-    return top_down(HOME_EE + offset, yaw=rng.uniform(-0.3, 0.3))
+    return task_lib.top_down(HOME_EE + offset, yaw=rng.uniform(-0.3, 0.3))
 
 
 def run_expert(task: task_lib.Task, rng: np.random.Generator, config: WorldConfig, arm: ToyArm):
@@ -163,7 +162,7 @@ def make_episode(task: str, seed: int, config: WorldConfig | None = None, arm: T
             rejections.append(f"attempt {attempt}: expert executed but failed")
             continue
         return _record(task, seed, config, arm, layout, spec, states, rng,
-                       {"attempts": attempt + 1, "rejections": rejections, "events": sum((s.events for s in states[-1:]), [])})
+                       {"attempts": attempt + 1, "rejections": rejections, "events": list(states[-1].events)})
     raise RuntimeError(f"no successful {task} episode for seed {seed} in {config.max_attempts} attempts: {rejections[-3:]}")
 
 
