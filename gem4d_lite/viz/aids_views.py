@@ -46,9 +46,10 @@ from gem4d_lite.aids.evaluate import VARIANTS, EpisodeReport, run_on_episode
 from gem4d_lite.aids.faults import FaultyClip, inject_fault
 from gem4d_lite.aids.grasp import FINGERTIP_BEYOND_EE, GraspCandidates, rank_grasps
 from gem4d_lite.aids.pipeline import AIDSResult, replay_actions
-from gem4d_lite.viz.meshcat_scene import shared_visualizer
+from gem4d_lite.geometry.camera import transform_points, unproject
+from gem4d_lite.viz.meshcat_scene import hex_color, shared_visualizer
 from gem4d_lite.viz.plots import frame_point_cloud, track_colors
-from gem4d_lite.viz.rerun_log import RERUN_PIXEL_OFFSET
+from gem4d_lite.viz.rerun_log import RERUN_PIXEL_OFFSET, rerun_transform
 from gem4d_lite.world.arm import GRIPPER_LINKS, default_arm
 from gem4d_lite.world.assets import BLOCK_SIZE, FIXED_COLORS, PALETTE, block_mesh
 from gem4d_lite.world.episode import Episode
@@ -114,9 +115,8 @@ def lift_keypoints(uv: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam
     rows = np.clip(np.rint(uv[:, 1]).astype(int), 0, H - 1)
     z = np.asarray(depth, dtype=np.float64)[rows, cols]
     keep = np.isfinite(z) & (z > 0)
-    rays = np.linalg.solve(np.asarray(K, dtype=np.float64), np.stack([uv[keep, 0], uv[keep, 1], np.ones(keep.sum())]))
-    cam = (rays * z[keep]).T
-    return cam @ world_T_cam[:3, :3].T + world_T_cam[:3, 3]
+    cam = unproject(uv[keep], z[keep], np.asarray(K, dtype=np.float64))
+    return transform_points(np.asarray(world_T_cam, dtype=np.float64), cam).reshape(-1, 3)
 
 
 def gripper_wireframe(world_T_ee: np.ndarray, width: float) -> np.ndarray:
@@ -208,11 +208,6 @@ def _rgb255(color) -> list[int]:
     return [round(255 * c) for c in color]
 
 
-def _hex(color) -> int:
-    r, gr, b = _rgb255(color)
-    return (r << 16) | (gr << 8) | b
-
-
 def _sources(result: AIDSResult) -> list[str]:
     if result.recovered is None:
         return []
@@ -273,10 +268,6 @@ def aids_blueprint() -> rrb.Blueprint:
                        rrb.TextLogView(origin="events", name="events")),
         row_shares=[3, 2],
     ))
-
-
-def _transform(A_T_B: np.ndarray) -> rr.Transform3D:
-    return rr.Transform3D(translation=A_T_B[:3, 3], mat3x3=A_T_B[:3, :3])
 
 
 def _log_series_styles(rec: rr.RecordingStream) -> None:
@@ -346,7 +337,7 @@ def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: Ep
             rec.set_time("frame", sequence=f)
             rec.log(P["rgb"], rr.Image(clip.rgb[f]))
             if result.world_T_cam is not None:
-                rec.log(P["camera"], _transform(result.world_T_cam[f]))
+                rec.log(P["camera"], rerun_transform(result.world_T_cam[f]))
             if gate is not None:
                 rec.log(P["ee_mask"], rr.SegmentationImage(gate.masks[f].astype(np.uint8)))
                 uv = np.asarray(gate.keypoints[f], dtype=np.float64).reshape(-1, 2)
@@ -367,10 +358,10 @@ def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: Ep
                 rec.log(P["kappa_star"], rr.Scalars(float(config.pose.kappa_star)))
                 rec.log(P["kappa_floor"], rr.Scalars(float(config.pose.kappa_floor)))
             if result.trajectory is not None:
-                rec.log(P["ee"], _transform(result.trajectory[f]), rr.TransformAxes3D(axis_length=0.04))
+                rec.log(P["ee"], rerun_transform(result.trajectory[f]), rr.TransformAxes3D(axis_length=0.04))
             src = int(clip.source_frame[f])
             if ep is not None and src >= 0:
-                rec.log(P["truth_ee"], _transform(ep.world_T_ee[src]), rr.TransformAxes3D(axis_length=0.025))
+                rec.log(P["truth_ee"], rerun_transform(ep.world_T_ee[src]), rr.TransformAxes3D(axis_length=0.025))
             if report is not None and f < len(report.translation_error) and np.isfinite(report.translation_error[f]):
                 rec.log(P["translation_error"], rr.Scalars(1000.0 * float(report.translation_error[f])))
                 rec.log(P["rotation_error"], rr.Scalars(float(np.degrees(report.rotation_error[f]))))
@@ -427,7 +418,7 @@ def _log_replay(rec: rr.RecordingStream, states: list) -> None:
     for k in range(len(states)):
         rec.set_time("replay_step", sequence=k)
         for name in arm.link_meshes:
-            rec.log(f"{AIDS_ENTITY_PATHS['arm']}/{name}", _transform(poses[name][k]))
+            rec.log(f"{AIDS_ENTITY_PATHS['arm']}/{name}", rerun_transform(poses[name][k]))
 
 
 # ----------------------------------------------------------------------------- meshcat
@@ -452,7 +443,7 @@ def triad_segments(color, scale: float = TRIAD_SCALE) -> tuple[np.ndarray, np.nd
 def _segments_object(points: np.ndarray, colors: np.ndarray | None = None, color=None) -> g.LineSegments:
     geometry = g.PointsGeometry(points.T.astype(np.float32),
                                 None if colors is None else colors.T.astype(np.float32))
-    material = g.LineBasicMaterial(vertexColors=True) if colors is not None else g.LineBasicMaterial(color=_hex(color))
+    material = g.LineBasicMaterial(vertexColors=True) if colors is not None else g.LineBasicMaterial(color=hex_color(color))
     return g.LineSegments(geometry, material)
 
 
@@ -531,9 +522,9 @@ def aids_scene(episode: Episode, result: AIDSResult, replay_states: list | None 
             node.set_object(_segments_object(ends, shades))
             node.set_transform(pose)
         vis[f"{ROOT}/trajectory/path"].set_object(g.Line(g.PointsGeometry(result.trajectory[:, :3, 3].T.astype(np.float32)),
-                                                         g.LineBasicMaterial(color=_hex(ACCEPTED_COLOR))))
+                                                         g.LineBasicMaterial(color=hex_color(ACCEPTED_COLOR))))
     vis[f"{ROOT}/truth/path"].set_object(g.Line(g.PointsGeometry(episode.world_T_ee[:, :3, 3].T.astype(np.float32)),
-                                                g.LineBasicMaterial(color=_hex(TRUTH_COLOR))))
+                                                g.LineBasicMaterial(color=hex_color(TRUTH_COLOR))))
     if result.grasp is not None:
         candidates = grasp_candidates(result)
         for rank, i in enumerate(best_ranked(candidates, result, config)):
@@ -541,7 +532,7 @@ def aids_scene(episode: Episode, result: AIDSResult, replay_states: list | None 
             vis[f"{ROOT}/grasps/candidate_{rank:02d}"].set_object(_segments_object(wire, color=CANDIDATE_COLOR))
         for part, (extents, pose) in _chosen_boxes(result.grasp.pose, result.grasp.width).items():
             node = vis[f"{ROOT}/grasps/chosen/{part}"]
-            node.set_object(g.Box(extents.tolist()), g.MeshLambertMaterial(color=_hex(CHOSEN_COLOR)))
+            node.set_object(g.Box(extents.tolist()), g.MeshLambertMaterial(color=hex_color(CHOSEN_COLOR)))
             node.set_transform(pose)
     if replay_states is None:
         replay_states = _replay_states(episode, result)
@@ -563,7 +554,7 @@ def _add_replay(vis: meshcat.Visualizer, states: list, anim: Animation) -> None:
         color = FIXED_COLORS["gripper" if name in GRIPPER_LINKS else "arm"]
         group = f"{ROOT}/arm/{name}"  # animated group, geometry one level below (see meshcat_scene)
         vis[group]["mesh"].set_object(g.TriangularMeshGeometry(mesh.vertices, mesh.faces),
-                                      g.MeshLambertMaterial(color=_hex(color)))
+                                      g.MeshLambertMaterial(color=hex_color(color)))
         vis[group].set_transform(poses[name][0])
         for k in range(len(states)):
             with anim.at_frame(vis, k) as frame:
@@ -575,7 +566,7 @@ def _add_replay(vis: meshcat.Visualizer, states: list, anim: Animation) -> None:
         color = PALETTE.get(name.split("_")[0], FIXED_COLORS["arm"])
         group = f"{ROOT}/objects/{name}"
         vis[group]["mesh"].set_object(g.TriangularMeshGeometry(block.vertices, block.faces),
-                                      g.MeshLambertMaterial(color=_hex(color), opacity=0.6, transparent=True))
+                                      g.MeshLambertMaterial(color=hex_color(color), opacity=0.6, transparent=True))
         vis[group].set_transform(states[0].object_poses[name])
         for k, state in enumerate(states):
             with anim.at_frame(vis, k) as frame:

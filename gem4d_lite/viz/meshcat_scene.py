@@ -59,7 +59,8 @@ def frame_group(kind: str, frame: int) -> str:
     return f"{ROOT}/{kind}/frame_{frame:03d}"
 
 
-def _hex(rgb: tuple[float, float, float]) -> int:
+def hex_color(rgb: tuple[float, float, float]) -> int:
+    """A color in [0, 1] as meshcat's 0xRRGGBB integer."""
     r, gr, b = (int(round(255 * c)) for c in rgb)
     return (r << 16) | (gr << 8) | b
 
@@ -101,7 +102,7 @@ def _add_ee(vis: meshcat.Visualizer, episode: Episode) -> None:
         vis[frame_group("ee", f)].set_transform(episode.world_T_ee[f])
     path = episode.world_T_ee[:, :3, 3].T.astype(np.float32)
     vis[f"{ROOT}/ee/trajectory"].set_object(g.Line(g.PointsGeometry(path),
-                                                   g.LineBasicMaterial(color=_hex(FIXED_COLORS["gripper"]))))
+                                                   g.LineBasicMaterial(color=hex_color(FIXED_COLORS["gripper"]))))
 
 
 def _add_arm(vis: meshcat.Visualizer, episode: Episode, anim: Animation) -> None:
@@ -111,7 +112,7 @@ def _add_arm(vis: meshcat.Visualizer, episode: Episode, anim: Animation) -> None
         color = FIXED_COLORS["gripper" if name in GRIPPER_LINKS else "arm"]
         group = f"{ROOT}/arm/{name}"
         vis[group]["mesh"].set_object(g.TriangularMeshGeometry(mesh.vertices, mesh.faces),
-                                      g.MeshLambertMaterial(color=_hex(color)))
+                                      g.MeshLambertMaterial(color=hex_color(color)))
         vis[group].set_transform(poses[name][0])
         for k in range(episode.num_frames):
             with anim.at_frame(vis, k) as frame:

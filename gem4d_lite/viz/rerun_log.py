@@ -61,7 +61,7 @@ ENTITY_PATHS: dict[str, str] = {
 }
 
 
-def _transform(A_T_B: np.ndarray) -> rr.Transform3D:
+def rerun_transform(A_T_B: np.ndarray) -> rr.Transform3D:
     """A rerun Transform3D that maps child (B) coordinates to parent (A) coordinates."""
     return rr.Transform3D(translation=A_T_B[:3, 3], mat3x3=A_T_B[:3, :3])
 
@@ -101,7 +101,7 @@ def _log_static(rec: rr.RecordingStream, episode: Episode, link_names: list[str]
 def _log_frame(rec: rr.RecordingStream, episode: Episode, f: int, colors: np.ndarray,
                link_poses: dict[str, np.ndarray]) -> None:
     rec.set_time("frame", sequence=f)
-    rec.log(CAMERA, _transform(episode.world_T_cam[f]))
+    rec.log(CAMERA, rerun_transform(episode.world_T_cam[f]))
     rec.log(ENTITY_PATHS["rgb"], rr.Image(episode.rgb[f]))
     rec.log(ENTITY_PATHS["depth"], rr.DepthImage(episode.depth[f], meter=1.0))
     rec.log(ENTITY_PATHS["instance"], rr.SegmentationImage(episode.instance[f].astype(np.uint16)))
@@ -114,11 +114,11 @@ def _log_frame(rec: rr.RecordingStream, episode: Episode, f: int, colors: np.nda
                                                    radii=np.where(visible, 0.005, 0.0025)))
     trails = np.swapaxes(episode.track_points[: f + 1], 0, 1)  # (P, f + 1, 3)
     rec.log(ENTITY_PATHS["trails"], rr.LineStrips3D(trails, colors=colors, radii=0.001))
-    rec.log(ENTITY_PATHS["ee"], _transform(episode.world_T_ee[f]), rr.TransformAxes3D(axis_length=0.05))
+    rec.log(ENTITY_PATHS["ee"], rerun_transform(episode.world_T_ee[f]), rr.TransformAxes3D(axis_length=0.05))
     rec.log(ENTITY_PATHS["ee_trajectory"], rr.LineStrips3D([episode.world_T_ee[: f + 1, :3, 3]],
                                                            colors=[FIXED_COLORS["gripper"]], radii=0.002))
     for name, poses in link_poses.items():
-        rec.log(f"world/arm/{name}", _transform(poses[f]))
+        rec.log(f"world/arm/{name}", rerun_transform(poses[f]))
     rec.log(ENTITY_PATHS["gripper"], rr.Scalars(float(episode.gripper[f])))
     for joint, angle in zip(ARM_JOINTS, episode.joints[f]):
         rec.log(f"plots/joints/{joint}", rr.Scalars(float(angle)))
