@@ -5,6 +5,8 @@
     gem4d-lite expert-stats --seeds 200
     gem4d-lite aids --episode demo_out/episode.npz --out aids_out/
     gem4d-lite aids-eval --episodes 25 --fault-episodes 8 --out results/
+    gem4d-lite train all                       # rebuild every shipped checkpoint
+    gem4d-lite train world-model --variant dynamic --seed 0 --steps 3000
 """
 
 from __future__ import annotations
@@ -156,6 +158,31 @@ def cmd_aids_eval(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    from gem4d_lite.train import recipes
+
+    common = {"quick": args.quick, "progress": not args.no_progress}
+    if args.model != "all":
+        recipes.ensure_data(args.cache, quick=args.quick)
+    start = time.perf_counter()
+    if args.model == "all":
+        recipes.rebuild_all(args.cache, args.out, world_steps=args.steps or 3000, only=args.only, **common)
+        return 0
+    if args.model == "vae":
+        path = recipes.train_vae(args.cache, args.out, steps=args.steps or 2000, **common)
+    elif args.model == "teacher":
+        path = recipes.train_teacher(args.cache, args.out, args.flavor, steps=args.steps or 1500, **common)
+    elif args.model == "depth":
+        path = recipes.train_depth_estimator(args.cache, args.out, steps=args.steps or 1500, **common)
+    else:
+        overrides = {k: v for k, v in (("alpha", args.alpha), ("mask_ratio", args.mask_ratio),
+                                        ("mid_block", args.mid_block)) if v is not None}
+        path = recipes.train_world_model(args.cache, args.out, args.variant, args.seed, steps=args.steps or 3000,
+                                         snapshot_every=args.snapshot_every, name=args.name, **overrides, **common)
+    print(f"wrote {path} in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gem4d-lite", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -202,6 +229,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results")
     aids_options(p)
     p.set_defaults(func=cmd_aids_eval)
+
+    from gem4d_lite.train.world_model_job import VARIANTS
+
+    p = sub.add_parser("train", help="train a model (or `all`: rebuild every shipped checkpoint)")
+    p.add_argument("model", choices=("vae", "teacher", "depth", "world-model", "all"))
+    p.add_argument("--cache", default="cache", help="dataset cache (built when missing)")
+    p.add_argument("--out", default=str(Path("tiny_data") / "checkpoints"), help="where checkpoints are written")
+    p.add_argument("--steps", type=int, help="optimizer steps (default: the shipped recipe's)")
+    p.add_argument("--flavor", choices=("dynamic", "static"), default="dynamic", help="teacher: which one")
+    p.add_argument("--variant", choices=VARIANTS, default="none", help="world-model: which variant")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--alpha", type=float, help="world-model: weight of L_geo")
+    p.add_argument("--mask-ratio", type=float, help="world-model: fraction of masked geometry tokens")
+    p.add_argument("--mid-block", type=int, help="world-model: the block whose output is m_t")
+    p.add_argument("--snapshot-every", type=int, default=0, help="world-model: intermediate checkpoints")
+    p.add_argument("--name", help="world-model: checkpoint name (default world_<variant>_s<seed>)")
+    p.add_argument("--only", nargs="+", help="all: rebuild only these checkpoints")
+    p.add_argument("--quick", action="store_true", help="~16x less data and steps (a smoke run)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_train)
     return parser
 
 

@@ -92,7 +92,11 @@ class GeometryDiT(nn.Module):
         return self.final_layer(x, c)
 
     def mask_tokens(
-        self, g_t: torch.Tensor, ratio: float, generator: torch.Generator | None = None
+        self,
+        g_t: torch.Tensor,
+        ratio: float,
+        generator: torch.Generator | None = None,
+        scores: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The mask M: replace ``round(ratio * N)`` random tokens per sample by the mask token.
 
@@ -100,6 +104,8 @@ class GeometryDiT(nn.Module):
             g_t: (B, N, geo_dim) noised geometry tokens.
             ratio: fraction in [0, 1] of tokens to mask.
             generator: torch.Generator for reproducibility (None: global RNG).
+            scores: optional (B, N) random scores drawn beforehand (the lowest are masked);
+                overrides ``generator``, so a batch can carry its own randomness.
 
         Returns:
             (masked g_t (B, N, geo_dim), mask (B, N) bool, True = replaced). The masked g_t
@@ -109,7 +115,10 @@ class GeometryDiT(nn.Module):
             raise ValueError(f"ratio must lie in [0, 1], got {ratio}")
         b, n, _ = g_t.shape
         count = round(float(ratio) * n)
-        scores = torch.rand(b, n, generator=generator, device=g_t.device)
+        if scores is None:
+            scores = torch.rand(b, n, generator=generator, device=g_t.device)
+        elif tuple(scores.shape) != (b, n):
+            raise ValueError(f"scores must have shape ({b}, {n}), got {tuple(scores.shape)}")
         chosen = scores.argsort(dim=1)[:, :count]
         mask = torch.zeros(b, n, dtype=torch.bool, device=g_t.device)
         mask.scatter_(1, chosen, True)

@@ -6,8 +6,10 @@ t = 1 noise) of a noised latent clip of ``num_frames`` FUTURE frames, given
 - the clean latent of the first frame I_0, concatenated on the CHANNEL axis to every noisy
   frame (image-to-video conditioning, DESIGN.md section 9), so each patch token sees
   ``[x_t frame, I_0]`` at its location;
-- an instruction as token ids (B, L): a learned embedding, mean-pooled over L and added to
-  the timestep embedding; the sum is the adaLN condition of every block.
+- an instruction as token ids (B, L), L = ``instruction_length`` (padded with id 0): learned
+  word embeddings, CONCATENATED in order and mapped by a small MLP to the hidden size (a mean
+  would confuse "the red block to the blue target" with "the blue block to the red target"),
+  added to the timestep embedding; the sum is the adaLN condition of every block.
 
 Tokens: each frame is cut into p x p latent patches (``patchify``), linearly embedded, plus
 frozen sin-cos (t, y, x) positions. ``m_t`` = the tokens after block ``mid_block``
@@ -44,6 +46,8 @@ class VideoDiT(nn.Module):
         heads: attention heads.
         vocab_size: instruction token vocabulary.
         mid_block: m_t is the output of this block, 1 <= mid_block <= depth.
+        instruction_length: L, token ids per instruction.
+        word_dim: width of a word embedding.
     """
 
     def __init__(
@@ -57,6 +61,8 @@ class VideoDiT(nn.Module):
         heads: int = 4,
         vocab_size: int = 64,
         mid_block: int = 2,
+        instruction_length: int = 12,
+        word_dim: int = 32,
     ) -> None:
         super().__init__()
         height, width = (latent_size, latent_size) if isinstance(latent_size, int) else latent_size
@@ -76,7 +82,11 @@ class VideoDiT(nn.Module):
         # Input token = patch of [noisy frame, clean I_0] -> 2C channels per latent pixel.
         self.x_embedder = nn.Linear(patch * patch * 2 * latent_channels, hidden)
         self.t_embedder = TimestepEmbedder(hidden)
-        self.instruction_embedder = nn.Embedding(vocab_size, hidden)
+        self.instruction_length = instruction_length
+        self.instruction_embedder = nn.Embedding(vocab_size, word_dim)
+        self.instruction_mlp = nn.Sequential(
+            nn.Linear(instruction_length * word_dim, hidden), nn.SiLU(), nn.Linear(hidden, hidden)
+        )
         self.register_buffer(
             "pos_embed", sincos_space_time_embedding(*self.grid, hidden)[None], persistent=False
         )  # (1, N, hidden), frozen
@@ -88,7 +98,8 @@ class VideoDiT(nn.Module):
 
     def condition(self, t: torch.Tensor, instruction_ids: torch.Tensor) -> torch.Tensor:
         """adaLN condition: t (B,), instruction_ids (B, L) long -> (B, hidden)."""
-        return self.t_embedder(t) + self.instruction_embedder(instruction_ids).mean(dim=1)
+        words = self.instruction_embedder(instruction_ids).flatten(1)  # (B, L * word_dim), in order
+        return self.t_embedder(t) + self.instruction_mlp(words)
 
     def forward(
         self,
@@ -122,9 +133,10 @@ class VideoDiT(nn.Module):
             )
         if t.shape != (b,):
             raise ValueError(f"t must have shape ({b},), got {tuple(t.shape)}")
-        if instruction_ids.ndim != 2 or instruction_ids.shape[0] != b:
+        if tuple(instruction_ids.shape) != (b, self.instruction_length):
             raise ValueError(
-                f"instruction_ids must have shape ({b}, L), got {tuple(instruction_ids.shape)}"
+                f"instruction_ids must have shape ({b}, {self.instruction_length}), "
+                f"got {tuple(instruction_ids.shape)}"
             )
 
         frames = torch.cat([x_t, first_latent.unsqueeze(1).expand_as(x_t)], dim=2)  # (B,F,2C,H,W)

@@ -37,11 +37,11 @@ def episode_ids(split: str, count: int, tasks: tuple[str, ...] = TASKS) -> list[
 
 
 def _build_one(args) -> str:
-    task, seed, config_dict, path = args
+    task, seed, config_dict, path, freeze_scene = args
     import torch
 
     torch.set_num_threads(1)
-    save_episode(make_episode(task, seed, WorldConfig.from_dict(config_dict)), path)
+    save_episode(make_episode(task, seed, WorldConfig.from_dict(config_dict), freeze_scene=freeze_scene), path)
     return path
 
 
@@ -61,10 +61,15 @@ class EpisodeDataset:
 
 
 def build_dataset(split: str, count: int, cache_dir: str | Path, config: WorldConfig | None = None,
-                  workers: int = 1, progress: bool = True, tasks: tuple[str, ...] = TASKS) -> EpisodeDataset:
-    """Generate (or reuse) the first `count` episodes of `split` under cache_dir/split."""
+                  workers: int = 1, progress: bool = True, tasks: tuple[str, ...] = TASKS,
+                  static: bool = False) -> EpisodeDataset:
+    """Generate (or reuse) the first `count` episodes of `split` under cache_dir/split.
+
+    ``static=True`` builds the static twins instead (``make_episode(..., freeze_scene=True)``:
+    only the camera moves) under cache_dir/<split>_static.
+    """
     config = config or WorldConfig()
-    root = Path(cache_dir) / split
+    root = Path(cache_dir) / (f"{split}_static" if static else split)
     root.mkdir(parents=True, exist_ok=True)
     index_path = root / "index.json"
     if index_path.exists():
@@ -73,7 +78,7 @@ def build_dataset(split: str, count: int, cache_dir: str | Path, config: WorldCo
             raise ValueError(f"{index_path}: the cache was built with another world config; use a new cache_dir")
     ids = episode_ids(split, count, tasks)
     files = [root / f"{i:06d}_{task}_{seed}.npz" for i, (task, seed) in enumerate(ids)]
-    todo = [(task, seed, config.to_dict(), str(path)) for (task, seed), path in zip(ids, files) if not path.exists()]
+    todo = [(task, seed, config.to_dict(), str(path), static) for (task, seed), path in zip(ids, files) if not path.exists()]
     bar = tqdm(total=len(todo), desc=f"building {split}", disable=not progress or not todo)
     if workers > 1 and len(todo) > 1:
         with get_context("fork").Pool(workers) as pool:
@@ -84,16 +89,16 @@ def build_dataset(split: str, count: int, cache_dir: str | Path, config: WorldCo
             _build_one(job)
             bar.update()
     bar.close()
-    index = {"config": config.to_dict(), "split": split, "files": [f.name for f in files]}
+    index = {"config": config.to_dict(), "split": split, "static": static, "files": [f.name for f in files]}
     tmp = index_path.with_suffix(".tmp")
     tmp.write_text(json.dumps(index, indent=1))
     os.replace(tmp, index_path)
     return EpisodeDataset(root, files, config)
 
 
-def open_dataset(cache_dir: str | Path, split: str) -> EpisodeDataset:
-    """Open a split built earlier by `build_dataset`."""
-    index_path = Path(cache_dir) / split / "index.json"
+def open_dataset(cache_dir: str | Path, split: str, static: bool = False) -> EpisodeDataset:
+    """Open a split built earlier by `build_dataset` (``static``: its static twins)."""
+    index_path = Path(cache_dir) / (f"{split}_static" if static else split) / "index.json"
     if not index_path.exists():
         raise FileNotFoundError(f"no dataset index at {index_path}; build it with `gem4d-lite dataset`")
     index = json.loads(index_path.read_text())

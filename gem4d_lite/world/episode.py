@@ -142,8 +142,15 @@ def run_expert(task: task_lib.Task, rng: np.random.Generator, config: WorldConfi
     return layout, spec, expert_plan, states
 
 
-def make_episode(task: str, seed: int, config: WorldConfig | None = None, arm: ToyArm | None = None) -> Episode:
-    """Generate one successful episode of `task` from `seed` (deterministic)."""
+def make_episode(task: str, seed: int, config: WorldConfig | None = None, arm: ToyArm | None = None,
+                 freeze_scene: bool = False) -> Episode:
+    """Generate one successful episode of `task` from `seed` (deterministic).
+
+    With ``freeze_scene=True`` the episode is the STATIC TWIN of the same seed: the same
+    layout, textures and camera path, but the arm and every object hold their first-frame
+    state in all frames (only the camera moves). The static geometry teacher (the VGGT
+    stand-in) is trained on such clips; ``joints`` etc. then describe the frozen state.
+    """
     config = config or WorldConfig()
     arm = arm or default_arm()
     task_obj = task_lib.get_task(task)
@@ -161,8 +168,10 @@ def make_episode(task: str, seed: int, config: WorldConfig | None = None, arm: T
         if not task_obj.success(states[-1], spec):
             rejections.append(f"attempt {attempt}: expert executed but failed")
             continue
-        return _record(task, seed, config, arm, layout, spec, states, rng,
-                       {"attempts": attempt + 1, "rejections": rejections, "events": list(states[-1].events)})
+        meta = {"attempts": attempt + 1, "rejections": rejections, "events": list(states[-1].events)}
+        if freeze_scene:
+            states, meta = [states[0]] * len(states), {**meta, "events": [], "frozen_scene": True}
+        return _record(task, seed, config, arm, layout, spec, states, rng, meta)
     raise RuntimeError(f"no successful {task} episode for seed {seed} in {config.max_attempts} attempts: {rejections[-3:]}")
 
 

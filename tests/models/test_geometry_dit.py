@@ -33,7 +33,7 @@ def _video_inputs(seed=0, b=2):
         torch.randn(b, FRAMES, 4, 8, 8, generator=g),
         torch.rand(b, generator=g),
         torch.randn(b, 4, 8, 8, generator=g),
-        torch.randint(0, 64, (b, 5), generator=g),
+        torch.randint(0, 64, (b, 12), generator=g),
     )
 
 

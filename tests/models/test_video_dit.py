@@ -9,7 +9,7 @@ from gem4d_lite.flow.path import interpolate
 from gem4d_lite.models.video_dit import VideoDiT
 
 
-def _inputs(b=2, f=3, c=4, s=8, length=5, seed=0):
+def _inputs(b=2, f=3, c=4, s=8, length=12, seed=0):
     g = torch.Generator().manual_seed(seed)
     return (
         torch.randn(b, f, c, s, s, generator=g),

@@ -1,0 +1,108 @@
+"""Is a world model competent? Rollouts on held-out clips against the two trivial floors.
+
+DESIGN.md section 9: comparing variants means nothing until the pixel-only model beats
+
+- the **copy-I_0 floor** (PSNR of predicting every future frame as the first one), and
+- the **zero-motion floor** (TAP-Vid delta_avg of keeping every query point where it was
+  queried in frame 0),
+
+so :func:`competence` grades rollouts (I_0 + generated frames) with both metrics next to
+those floors and the tracker's ceiling on the true frames. Each clip's noise comes from its
+own seed (``noise_seed + clip index``) so every model sees the same noise per clip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gem4d_lite.aids.point_tracker import track_points
+from gem4d_lite.metrics.tracking import tapvid_metrics, zero_motion_tracks
+from gem4d_lite.metrics.video import psnr
+from gem4d_lite.models.tokenizer import WordTokenizer
+from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.models.video_dit import VideoDiT
+from gem4d_lite.models.world_model import rollout, rollout_noise
+from gem4d_lite.train.clips import Clips
+from gem4d_lite.train.jobs import to_model_images, to_uint8_images
+
+
+def generate_clips(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
+                   steps: int = 20, method: str = "heun", batch: int = 32) -> np.ndarray:
+    """Rollouts of every clip: uint8 (N, F, H, W, 3) with the TRUE I_0 as frame 0."""
+    out = []
+    for start in range(0, len(clips), batch):
+        part = clips.subset(slice(start, start + batch))
+        noise = rollout_noise([noise_seed + start + i for i in range(len(part))], video)
+        frames = rollout(video, vae, to_model_images(part.rgb[:, 0]), tokenizer.encode(list(part.instructions)),
+                         noise, steps, method)
+        out.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))
+    return np.concatenate(out)
+
+
+def clip_psnr(frames: np.ndarray, truth: np.ndarray) -> float:
+    """Mean per-frame PSNR (dB) of the future frames 1..F-1 of one clip (uint8 (F, H, W, 3))."""
+    return psnr(frames[1:].astype(np.float64), truth[1:].astype(np.float64), data_range=255.0, reduction="frame_mean")
+
+
+def first_frame_queries(tracks: np.ndarray, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Queries (M, 3) [0, u, v] of the tracks visible in frame 0 and their indices (M,).
+
+    A rollout only knows I_0, so only points seen in I_0 can be queried ("first" mode).
+    """
+    keep = np.flatnonzero(visible[0])
+    queries = np.concatenate([np.zeros((len(keep), 1)), tracks[0, keep].astype(np.float64)], axis=1)
+    return queries, keep
+
+
+def clip_tracking(frames: np.ndarray, tracks: np.ndarray, visible: np.ndarray) -> float:
+    """TAP-Vid delta_avg of the LK tracker run on ``frames`` (F, H, W, 3) from the true frame-0 queries,
+    against the exact tracks (F, P, 2) / visibility (F, P)."""
+    queries, keep = first_frame_queries(tracks, visible)
+    predicted = track_points(frames, queries)
+    return tapvid_metrics(queries, tracks[:, keep], visible[:, keep], predicted.tracks, predicted.visible,
+                          frames.shape[1:3])["delta_avg"]
+
+
+def zero_motion_tracking(tracks: np.ndarray, visible: np.ndarray, frame_size: tuple[int, int]) -> float:
+    """delta_avg of the zero-motion floor (every point stays at its frame-0 pixel) for one clip."""
+    queries, keep = first_frame_queries(tracks, visible)
+    held = zero_motion_tracks(queries, tracks.shape[0])
+    return tapvid_metrics(queries, tracks[:, keep], visible[:, keep], held, np.ones(held.shape[:2], bool),
+                          frame_size)["delta_avg"]
+
+
+@dataclass
+class Competence:
+    """Per-clip arrays (N,) and their means."""
+
+    psnr: np.ndarray
+    tracking: np.ndarray
+    copy_first_psnr: np.ndarray
+    zero_motion_tracking: np.ndarray
+    true_video_tracking: np.ndarray
+
+    def summary(self) -> dict[str, float]:
+        return {name: float(np.mean(value)) for name, value in vars(self).items()}
+
+
+def floors(clips: Clips) -> dict[str, np.ndarray]:
+    """Per-clip floors and the tracker ceiling: copy-I_0 PSNR, zero-motion and true-video delta_avg."""
+    copy = np.array([clip_psnr(np.repeat(c[:1], len(c), 0), c) for c in clips.rgb])
+    size = clips.rgb.shape[2:4]
+    zero = np.array([zero_motion_tracking(clips.tracks[i], clips.visible[i], size) for i in range(len(clips))])
+    true = np.array([clip_tracking(clips.rgb[i], clips.tracks[i], clips.visible[i]) for i in range(len(clips))])
+    return {"copy_first_psnr": copy, "zero_motion_tracking": zero, "true_video_tracking": true}
+
+
+def competence(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
+               steps: int = 20, method: str = "heun", floor_values: dict | None = None) -> Competence:
+    """Grade rollouts of ``video`` on ``clips`` (held-out) beside the floors."""
+    generated = generate_clips(video, vae, tokenizer, clips, noise_seed, steps, method)
+    values = floor_values or floors(clips)
+    return Competence(
+        psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),
+        tracking=np.array([clip_tracking(generated[i], clips.tracks[i], clips.visible[i]) for i in range(len(clips))]),
+        **values,
+    )

@@ -1,0 +1,39 @@
+"""Learning curves: validation PSNR and tracking of a run's intermediate snapshots vs the floors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from gem4d_lite.eval.competence import competence, floors
+from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.train.checkpoint import read_header
+from gem4d_lite.train.clips import Clips
+from gem4d_lite.train.loaders import load_world_model
+
+
+def learning_curve(run_dir: str | Path, final_stem: str | Path | None, vae: TinyVAE, clips: Clips,
+                   steps: int = 20) -> list[dict]:
+    """One row per snapshot (``run_dir/snapshots/step_*``) and the final checkpoint:
+    ``{"step", "seconds", "psnr", "tracking", "copy_first_psnr", "zero_motion_tracking",
+    "true_video_tracking"}`` (means over ``clips``; floors computed once)."""
+    stems = sorted(p.with_suffix("") for p in (Path(run_dir) / "snapshots").glob("step_*.json"))
+    if final_stem is not None:
+        stems.append(Path(final_stem))
+    floor_values = floors(clips)
+    rows = []
+    for stem in stems:
+        video, config, meta = load_world_model(stem)
+        graded = competence(video, vae, config.tokenizer(), clips, steps=steps, floor_values=floor_values)
+        header = read_header(stem)["meta"]
+        rows.append({"step": header.get("step", header.get("steps")), "seconds": header.get("seconds"),
+                     **graded.summary()})
+    return rows
+
+
+def write_curve(rows: list[dict], path: str | Path) -> Path:
+    """Write the rows as JSON (creating the folder)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(rows, indent=1))
+    return path

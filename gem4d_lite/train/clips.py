@@ -1,0 +1,109 @@
+"""A split of episodes as dense arrays in memory (the training and validation clips).
+
+Every model trains on the same fields of :class:`gem4d_lite.world.episode.Episode`; reading
+thousands of .npz files each epoch would dominate a CPU run, so :func:`load_clips` reads a
+built split once, keeps only what training and grading need, and caches it as one
+``clips.npz`` next to the split (rebuilt when the split's index changes).
+
+Fields (N clips, F frames, H x W pixels, P tracks):
+    rgb (N, F, H, W, 3) uint8; depth (N, F, H, W) float16 meters; moving (N, F, H, W) bool
+    (pixels of the arm, the gripper and every object that moves during the clip, the motion
+    mask the teacher learns); cam0_T_cam (N, F, 4, 4) float32 (camera pose of frame f in the
+    camera frame of frame 0; identity at f = 0); K (3, 3); tracks (N, F, P, 2) float32 and
+    visible (N, F, P) bool (exact tracks, for grading); instructions, tasks (N,) str; seeds (N,).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from gem4d_lite.geometry.se3 import invert_pose
+from gem4d_lite.world.dataset import open_dataset
+from gem4d_lite.world.episode import Episode
+
+CACHE_VERSION = 1
+MOVING_TOLERANCE_M = 1e-3  # an object "moves" when its origin travels more than 1 mm in the clip
+
+
+@dataclass
+class Clips:
+    """Dense arrays of a split (shapes in the module docstring)."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    moving: np.ndarray
+    cam0_T_cam: np.ndarray
+    K: np.ndarray
+    tracks: np.ndarray
+    visible: np.ndarray
+    instructions: np.ndarray
+    tasks: np.ndarray
+    seeds: np.ndarray
+
+    def __len__(self) -> int:
+        return self.rgb.shape[0]
+
+    def subset(self, index) -> Clips:
+        """The clips at ``index`` (a slice, an int array or a boolean mask)."""
+        return Clips(**{name: (value if name == "K" else value[index]) for name, value in vars(self).items()})
+
+
+def moving_mask(episode: Episode) -> np.ndarray:
+    """(F, H, W) bool: pixels showing the arm, the gripper or an object that moves in the clip."""
+    moving_names = {"arm", "gripper"}
+    for name, poses in episode.object_poses.items():
+        if np.linalg.norm(poses[:, :3, 3] - poses[:1, :3, 3], axis=-1).max() > MOVING_TOLERANCE_M:
+            moving_names.add(name)
+    ids = [i for i, name in enumerate(episode.instance_names) if name in moving_names]
+    return np.isin(episode.instance, ids)
+
+
+def clip_arrays(episode: Episode) -> dict[str, np.ndarray]:
+    """The per-clip arrays of one episode (no batch axis)."""
+    cam0_T_world = invert_pose(episode.world_T_cam[0])
+    return {
+        "rgb": episode.rgb,
+        "depth": episode.depth.astype(np.float16),
+        "moving": moving_mask(episode),
+        "cam0_T_cam": (cam0_T_world[None] @ episode.world_T_cam).astype(np.float32),
+        "tracks": episode.tracks.astype(np.float32),
+        "visible": episode.visible,
+        "instructions": np.array(episode.instruction),
+        "tasks": np.array(episode.task),
+        "seeds": np.array(episode.seed),
+    }
+
+
+def clips_from_episodes(episodes: list[Episode]) -> Clips:
+    """Stack episodes (all of one world config) into :class:`Clips`."""
+    if not episodes:
+        raise ValueError("clips_from_episodes needs at least one episode")
+    per_clip = [clip_arrays(e) for e in episodes]
+    stacked = {name: np.stack([c[name] for c in per_clip]) for name in per_clip[0]}
+    return Clips(K=episodes[0].K.astype(np.float32), **stacked)
+
+
+def load_clips(cache_dir: str | Path, split: str, static: bool = False, count: int | None = None,
+               progress: bool = True) -> Clips:
+    """The first ``count`` clips (default all) of a built split, through a ``clips.npz`` cache."""
+    dataset = open_dataset(cache_dir, split, static=static)
+    files = dataset.files if count is None else dataset.files[:count]
+    if count is not None and len(files) < count:
+        raise ValueError(f"{dataset.root} holds {len(dataset.files)} episodes, {count} requested; build more first")
+    key = hashlib.sha256(json.dumps([CACHE_VERSION, [f.name for f in files]]).encode()).hexdigest()[:16]
+    cache = dataset.root / f"clips_{key}.npz"
+    if cache.exists():
+        data = np.load(cache, allow_pickle=False)
+        return Clips(**{name: data[name] for name in data.files})
+    episodes = [dataset[i] for i in tqdm(range(len(files)), desc=f"reading {dataset.root.name}", disable=not progress)]
+    clips = clips_from_episodes(episodes)
+    tmp = cache.with_name(cache.name + ".tmp.npz")
+    np.savez(tmp, **vars(clips))
+    tmp.replace(cache)
+    return clips

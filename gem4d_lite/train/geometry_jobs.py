@@ -1,0 +1,112 @@
+"""Training jobs of the geometry teacher and of the evaluation depth estimator."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from gem4d_lite.models.depth_estimator import DepthEstimator
+from gem4d_lite.models.teacher import GeometryTeacher, teacher_loss
+from gem4d_lite.train.clips import Clips
+from gem4d_lite.train.jobs import random_indices, to_model_images
+
+
+@dataclass
+class TeacherConfig:
+    """Architecture of :class:`GeometryTeacher` (``flavor``: "dynamic" or "static", for the record)."""
+
+    flavor: str = "dynamic"
+    image_size: int = 64
+    num_frames: int = 9
+    patch: int = 16
+    hidden: int = 128
+    depth: int = 4
+    heads: int = 4
+    feature_layer: int = 4
+
+    def build(self) -> GeometryTeacher:
+        return GeometryTeacher(self.image_size, self.num_frames, self.patch, self.hidden, self.depth, self.heads,
+                               self.feature_layer)
+
+
+class _TeacherLoss(nn.Module):
+    def __init__(self, teacher: GeometryTeacher) -> None:
+        super().__init__()
+        self.teacher = teacher
+
+    def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
+        return teacher_loss(self.teacher(batch["rgb"]), batch["depth"], batch["moving"], batch["cam0_T_cam"])
+
+
+class TeacherJob:
+    """Clips -> a geometry teacher predicting depth, motion mask and relative camera pose."""
+
+    kind = "teacher"
+
+    def __init__(self, clips: Clips, config: TeacherConfig | None = None) -> None:
+        self.settings = config or TeacherConfig()
+        self.clips = clips
+        self.teacher = self.settings.build()
+        self.module = _TeacherLoss(self.teacher)
+
+    def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:
+        index = random_indices(generator, len(self.clips), batch_size).numpy()
+        return {"rgb": to_model_images(self.clips.rgb[index]).to(device),
+                "depth": torch.from_numpy(self.clips.depth[index].astype("float32")).to(device),
+                "moving": torch.from_numpy(self.clips.moving[index]).to(device),
+                "cam0_T_cam": torch.from_numpy(self.clips.cam0_T_cam[index]).to(device)}
+
+    def config(self) -> dict:
+        return asdict(self.settings)
+
+    def export(self, module: nn.Module) -> dict[str, torch.Tensor]:
+        return module.teacher.state_dict()
+
+
+@dataclass
+class DepthEstimatorConfig:
+    """Architecture of :class:`DepthEstimator`."""
+
+    widths: tuple[int, ...] = (24, 48, 96, 128)
+
+    def build(self) -> DepthEstimator:
+        return DepthEstimator(tuple(self.widths))
+
+
+class _DepthLoss(nn.Module):
+    def __init__(self, estimator: DepthEstimator) -> None:
+        super().__init__()
+        self.estimator = estimator
+
+    def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
+        error = (self.estimator(batch["images"]) - batch["depth"].clamp_min(1e-3).log()).abs().mean()
+        return error, {"depth_l1_log": error.item()}
+
+
+class DepthEstimatorJob:
+    """Single frames -> a monocular metric depth estimator (L1 on log depth)."""
+
+    kind = "depth_estimator"
+
+    def __init__(self, clips: Clips, config: DepthEstimatorConfig | None = None) -> None:
+        self.settings = config or DepthEstimatorConfig()
+        self.rgb = clips.rgb.reshape(-1, *clips.rgb.shape[2:])
+        self.depth = clips.depth.reshape(-1, *clips.depth.shape[2:])
+        self.estimator = self.settings.build()
+        self.module = _DepthLoss(self.estimator)
+
+    def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:
+        index = random_indices(generator, len(self.rgb), batch_size).numpy()
+        images = to_model_images(self.rgb[index])
+        depth = torch.from_numpy(self.depth[index].astype("float32"))
+        if torch.rand((), generator=generator) < 0.5:  # horizontal flips keep z-depth valid
+            images, depth = images.flip(-1), depth.flip(-1)
+        return {"images": images.to(device), "depth": depth.to(device)}
+
+    def config(self) -> dict:
+        return {"widths": list(self.settings.widths)}
+
+    def export(self, module: nn.Module) -> dict[str, torch.Tensor]:
+        return module.estimator.state_dict()

@@ -1,0 +1,243 @@
+"""The recipes that build every shipped checkpoint, one function per model.
+
+Each recipe reads the dataset cache (``gem4d-lite dataset`` builds it; the recipes build
+what is missing), trains with :func:`gem4d_lite.train.trainer.train` and writes the
+checkpoint under ``out``. :func:`rebuild_all` runs them in dependency order (VAE ->
+teachers -> evaluation depth estimator -> world models) and prints the wall time of each;
+``gem4d-lite train all`` calls it. Held-out numbers (VAE PSNR, teacher depth AbsRel and
+pose error, ...) are computed on the VALIDATION split and stored in the checkpoint's meta.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gem4d_lite.metrics.video import psnr
+from gem4d_lite.train.checkpoint import read_header, save_checkpoint
+from gem4d_lite.train.clips import load_clips
+from gem4d_lite.train.jobs import to_model_images, to_uint8_images
+from gem4d_lite.train.trainer import LoopConfig, train
+from gem4d_lite.train.vae_job import VAEConfig, VAEJob
+from gem4d_lite.world.dataset import build_dataset
+
+TRAIN_EPISODES = 1536
+VAL_EPISODES = 128
+STATIC_TRAIN_EPISODES = 512
+STATIC_VAL_EPISODES = 32
+
+
+def ensure_data(cache: str | Path, quick: bool = False, workers: int = 2) -> None:
+    """Build (or reuse) the train / val splits and their static twins."""
+    scale = 16 if quick else 1
+    for split, count, static in (("train", TRAIN_EPISODES // scale, False), ("val", VAL_EPISODES // scale, False),
+                                 ("train", STATIC_TRAIN_EPISODES // scale, True),
+                                 ("val", STATIC_VAL_EPISODES // scale, True)):
+        build_dataset(split, count, cache, workers=workers, static=static)
+
+
+@torch.no_grad()
+def vae_validation_psnr(vae, rgb: np.ndarray, batch: int = 256) -> float:
+    """Mean per-frame PSNR (dB, uint8 range) of VAE reconstructions of frames (N, H, W, 3)."""
+    values = []
+    for start in range(0, len(rgb), batch):
+        frames = rgb[start : start + batch]
+        recon = to_uint8_images(vae.decode(vae.encode(to_model_images(frames))))
+        values.extend(psnr(recon[i].astype(np.float64), frames[i].astype(np.float64), data_range=255.0)
+                      for i in range(len(frames)))
+    return float(np.mean(values))
+
+
+def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size: int = 16, seed: int = 0,
+              quick: bool = False, progress: bool = True) -> Path:
+    """Train the tiny VAE on training frames; report reconstruction PSNR on validation frames."""
+    torch.manual_seed(seed)
+    train_clips = load_clips(cache, "train", count=TRAIN_EPISODES // (16 if quick else 1), progress=progress)
+    val_clips = load_clips(cache, "val", count=VAL_EPISODES // (16 if quick else 1), progress=progress)
+    job = VAEJob(train_clips.rgb.reshape(-1, *train_clips.rgb.shape[2:]), VAEConfig())
+    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=100, seed=seed, progress=progress)
+    result = train(job, loop, Path(cache) / "runs" / "vae", name="vae")
+    val_frames = val_clips.rgb.reshape(-1, *val_clips.rgb.shape[2:])
+    value = vae_validation_psnr(job.vae.eval(), val_frames)
+    header = read_header(result.checkpoint.with_suffix(""))
+    meta = {**header["meta"], "val_psnr_db": round(value, 2), "val_frames": len(val_frames)}
+    return save_checkpoint(Path(out) / "vae", job.vae.state_dict(), "vae", header["config"], meta)
+
+
+def _val_count(quick: bool) -> int:
+    return VAL_EPISODES // (16 if quick else 1)
+
+
+@torch.no_grad()
+def teacher_validation(teacher, clips, batch: int = 32) -> dict[str, float]:
+    """Held-out accuracy of a teacher: depth AbsRel, motion-mask IoU, camera rotation (deg) and
+    translation (cm) errors of frames 1..F-1 relative to frame 0."""
+    from gem4d_lite.geometry.se3 import geodesic_distance
+    from gem4d_lite.metrics.depth import depth_metrics
+
+    absrel, iou_num, iou_den, rot, trans = [], 0.0, 0.0, [], []
+    for start in range(0, len(clips), batch):
+        part = clips.subset(slice(start, start + batch))
+        pred = teacher(to_model_images(part.rgb))
+        depth = pred["depth"].numpy()
+        absrel.extend(depth_metrics(depth[i], part.depth[i].astype(np.float32))["abs_rel"] for i in range(len(part)))
+        moving = pred["motion_logits"].numpy() > 0
+        iou_num += float((moving & part.moving).sum())
+        iou_den += float((moving | part.moving).sum())
+        poses = pred["cam0_T_cam"].numpy()[:, 1:].astype(np.float64)
+        truth = part.cam0_T_cam[:, 1:].astype(np.float64)
+        rot.append(np.degrees(geodesic_distance(poses[..., :3, :3], truth[..., :3, :3])).ravel())
+        trans.append(100 * np.linalg.norm(poses[..., :3, 3] - truth[..., :3, 3], axis=-1).ravel())
+    return {"depth_abs_rel": float(np.mean(absrel)), "motion_iou": iou_num / max(iou_den, 1.0),
+            "rotation_error_deg": float(np.concatenate(rot).mean()),
+            "translation_error_cm": float(np.concatenate(trans).mean()), "clips": len(clips)}
+
+
+def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", steps: int = 1500,
+                  batch_size: int = 16, seed: int = 0, quick: bool = False, progress: bool = True) -> Path:
+    """Train the ``dynamic`` (all training clips) or ``static`` (static twins) geometry teacher."""
+    from gem4d_lite.train.geometry_jobs import TeacherConfig, TeacherJob
+
+    if flavor not in ("dynamic", "static"):
+        raise ValueError(f"flavor must be 'dynamic' or 'static', got {flavor!r}")
+    torch.manual_seed(seed)
+    static = flavor == "static"
+    count = (STATIC_TRAIN_EPISODES if static else TRAIN_EPISODES) // (16 if quick else 1)
+    clips = load_clips(cache, "train", static=static, count=count, progress=progress)
+    job = TeacherJob(clips, TeacherConfig(flavor=flavor))
+    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=5e-4, warmup_steps=100, weight_decay=0.01, seed=seed,
+                      progress=progress)
+    result = train(job, loop, Path(cache) / "runs" / f"teacher_{flavor}", name="teacher")
+    teacher = job.teacher.eval()
+    val = load_clips(cache, "val", count=_val_count(quick), progress=progress)
+    val_static = load_clips(cache, "val", static=True, count=STATIC_VAL_EPISODES // (16 if quick else 1),
+                            progress=progress)
+    header = read_header(result.checkpoint.with_suffix(""))
+    meta = {**header["meta"], "val": teacher_validation(teacher, val), "val_static": teacher_validation(teacher, val_static)}
+    return save_checkpoint(Path(out) / f"teacher_{flavor}", teacher.state_dict(), "teacher", header["config"], meta,
+                           half=True)
+
+
+def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 1500, batch_size: int = 32,
+                          seed: int = 1, quick: bool = False, progress: bool = True) -> Path:
+    """Train the evaluation depth estimator (its own architecture and seed, never a teacher)."""
+    from gem4d_lite.metrics.depth import depth_metrics
+    from gem4d_lite.train.geometry_jobs import DepthEstimatorJob
+
+    torch.manual_seed(seed)
+    clips = load_clips(cache, "train", count=TRAIN_EPISODES // (16 if quick else 1), progress=progress)
+    job = DepthEstimatorJob(clips)
+    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress)
+    result = train(job, loop, Path(cache) / "runs" / "depth_estimator", name="depth_estimator")
+    val = load_clips(cache, "val", count=_val_count(quick), progress=progress)
+    frames = val.rgb.reshape(-1, *val.rgb.shape[2:])
+    truth = val.depth.reshape(-1, *val.depth.shape[2:]).astype(np.float32)
+    predicted = torch.cat([job.estimator.predict(to_model_images(frames[i : i + 256]))
+                           for i in range(0, len(frames), 256)]).numpy()
+    scores = [depth_metrics(predicted[i], truth[i]) for i in range(len(frames))]
+    header = read_header(result.checkpoint.with_suffix(""))
+    meta = {**header["meta"], "val": {k: float(np.mean([s[k] for s in scores])) for k in scores[0]},
+            "val_frames": len(frames)}
+    return save_checkpoint(Path(out) / "depth_estimator", job.estimator.state_dict(), "depth_estimator",
+                           header["config"], meta, half=True)
+
+
+def geometry_targets_for(variant: str, clips, checkpoints: str | Path) -> torch.Tensor | None:
+    """g_0 of every clip for a variant: None, patchified depth, or frozen-teacher tokens."""
+    from gem4d_lite.train.loaders import load_teacher
+    from gem4d_lite.train.world_model_job import (
+        TEACHER_OF,
+        depth_tokens,
+        teacher_tokens,
+    )
+
+    if variant == "none":
+        return None
+    if variant == "dep":
+        return depth_tokens(clips.depth[:, 1:])
+    return teacher_tokens(load_teacher(Path(checkpoints) / f"teacher_{TEACHER_OF[variant]}"), clips.rgb)
+
+
+def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0, steps: int = 3000,
+                      batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = 0, quick: bool = False,
+                      progress: bool = True, val_clips: int = 32, name: str | None = None, **overrides) -> Path:
+    """Train one world-model variant; grade it on validation clips beside the floors (meta["val"])."""
+    from gem4d_lite.eval.competence import competence
+    from gem4d_lite.train.loaders import load_vae
+    from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
+    from gem4d_lite.train.world_model_job import WorldModelConfig, WorldModelJob
+
+    name = name or f"world_{variant}_s{seed}"
+    clips = load_clips(cache, "train", count=TRAIN_EPISODES // (16 if quick else 1), progress=progress)
+    vae = load_vae(Path(out) / "vae")
+    config = WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
+                              num_frames=clips.rgb.shape[1] - 1, **overrides)
+    targets = geometry_targets_for(variant, clips, out)
+    torch.manual_seed(seed)
+    job = WorldModelJob(clips, vae, config, targets)
+    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=100, ema_decay=0.998, seed=seed,
+                      snapshot_every=snapshot_every, progress=progress)
+    result = train(job, loop, Path(cache) / "runs" / name, name="world_model")
+    from gem4d_lite.train.loaders import load_world_model
+
+    header = read_header(result.checkpoint.with_suffix(""))
+    video, config, _ = load_world_model(result.checkpoint.with_suffix(""))
+    path = save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], header["meta"],
+                           half=True)
+    video, config, _ = load_world_model(path.with_suffix(""))  # grade what ships (float16 weights)
+    val = load_clips(cache, "val", count=_val_count(quick), progress=progress).subset(slice(0, val_clips))
+    graded = competence(video, vae, config.tokenizer(), val)
+    meta = {**header["meta"], "val": graded.summary(), "val_clips": len(val)}
+    return save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], meta, half=True)
+
+
+WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("none", 2), ("dynamic", 2),
+                    ("repa", 0), ("dep", 0), ("static", 0))
+
+
+def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 3000, quick: bool = False,
+                progress: bool = True, only: list[str] | None = None) -> dict[str, float]:
+    """Rebuild every shipped checkpoint in dependency order; prints and returns the wall time of each.
+
+    ``quick`` shrinks data and steps ~16x (a smoke run of the whole recipe). ``only`` restricts the
+    run to the named checkpoints (e.g. ``["vae", "world_none_s0"]``); the others must exist.
+    """
+    import json
+    import time
+
+    scale = 16 if quick else 1
+    jobs: list[tuple[str, object]] = [
+        ("vae", lambda: train_vae(cache, out, steps=2000 // scale, quick=quick, progress=progress)),
+        ("teacher_dynamic", lambda: train_teacher(cache, out, "dynamic", steps=1500 // scale, quick=quick,
+                                                  progress=progress)),
+        ("teacher_static", lambda: train_teacher(cache, out, "static", steps=1500 // scale, quick=quick,
+                                                 progress=progress)),
+        ("depth_estimator", lambda: train_depth_estimator(cache, out, steps=1500 // scale, quick=quick,
+                                                          progress=progress)),
+    ]
+    for variant, seed in WORLD_MODEL_PLAN:
+        # none and dynamic keep 6 intermediate snapshots (in the cache) for the learning curves
+        snapshots = world_steps // scale // 6 if variant in ("none", "dynamic") else 0
+        jobs.append((f"world_{variant}_s{seed}",
+                     lambda v=variant, s=seed, k=snapshots: train_world_model(
+                         cache, out, v, s, steps=world_steps // scale, snapshot_every=k, quick=quick,
+                         progress=progress)))
+    names = [name for name, _ in jobs]
+    unknown = sorted(set(only or []) - set(names))
+    if unknown:
+        raise ValueError(f"unknown checkpoint names {unknown}; known: {names}")
+    ensure_data(cache, quick=quick)
+    times: dict[str, float] = {}
+    for name, job in jobs:
+        if only and name not in only:
+            continue
+        start = time.perf_counter()
+        job()
+        times[name] = round(time.perf_counter() - start, 1)
+        print(f"{name}: {times[name]:.0f} s", flush=True)
+    log = Path(out) / "training_times.json"
+    previous = json.loads(log.read_text()) if log.exists() else {}
+    log.write_text(json.dumps({**previous, **times}, indent=1, sort_keys=True))
+    return times

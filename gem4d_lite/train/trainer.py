@@ -1,0 +1,284 @@
+"""One training loop for every model of gem4d_lite (VAE, teachers, depth estimator, world model).
+
+A :class:`TrainJob` says WHAT is trained: a module whose ``forward(batch)`` returns
+``(loss, logs)``, how to draw a batch from a ``torch.Generator``, and which tensors and
+config make up the shipped checkpoint. :func:`train` says HOW: AdamW with linear warm-up
+and cosine decay, gradient clipping, an optional EMA of the weights, a tqdm progress bar,
+logging every ``log_every`` steps to ``log.csv``, ``log.json`` and a rerun recording
+``train.rrd``, checkpoints (safetensors + JSON, atomic) with the optimizer and RNG state for
+an exact resume, and intermediate snapshots for learning curves.
+
+Distributed: launched with ``torchrun --nproc_per_node=N``, the same call initializes a
+process group (gloo on CPU, nccl on CUDA), wraps the module in DistributedDataParallel,
+gives each rank its own batch stream (seed + 1000 * rank) and lets rank 0 alone write files.
+``batch_size`` is per rank.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import torch
+import torch.distributed as dist
+from torch import nn
+from tqdm.auto import tqdm
+
+from gem4d_lite.train.checkpoint import (
+    load_state,
+    read_header,
+    read_tensors,
+    save_checkpoint,
+)
+
+
+@dataclass
+class LoopConfig:
+    """How to train (what to train is the job's business).
+
+    steps: optimizer steps; batch_size: samples per step and rank; lr: peak learning rate;
+    warmup_steps: linear warm-up; min_lr_ratio: cosine decay ends at lr * min_lr_ratio;
+    weight_decay: AdamW decay; grad_clip: max global grad norm (0 = off); ema_decay: EMA of
+    the weights shipped instead of the raw ones (0 = off); seed: batch stream seed;
+    log_every: steps between log rows; snapshot_every: steps between intermediate snapshots
+    (0 = none); device: torch device string; progress: show a tqdm bar.
+    """
+
+    steps: int = 1000
+    batch_size: int = 16
+    lr: float = 3e-4
+    warmup_steps: int = 50
+    min_lr_ratio: float = 0.1
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    ema_decay: float = 0.0
+    seed: int = 0
+    log_every: int = 25
+    snapshot_every: int = 0
+    device: str = "cpu"
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.steps < 1 or self.batch_size < 1:
+            raise ValueError(f"steps and batch_size must be >= 1, got {self.steps}, {self.batch_size}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must lie in [0, 1), got {self.ema_decay}")
+        if self.log_every < 1:
+            raise ValueError(f"log_every must be >= 1, got {self.log_every}")
+        if self.grad_clip < 0 or self.warmup_steps < 0 or self.snapshot_every < 0:
+            raise ValueError(f"grad_clip, warmup_steps and snapshot_every must be >= 0 (0 = off), got "
+                             f"{self.grad_clip}, {self.warmup_steps}, {self.snapshot_every}")
+
+
+class TrainJob(Protocol):
+    """What :func:`train` needs from a model (see the module docstring)."""
+
+    kind: str
+    module: nn.Module
+
+    def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> Any: ...
+
+    def config(self) -> dict: ...
+
+    def export(self, module: nn.Module) -> dict[str, torch.Tensor]: ...
+
+
+@dataclass
+class TrainResult:
+    """Where the final checkpoint is, how long it took, and the last log row."""
+
+    checkpoint: Path
+    seconds: float
+    steps: int
+    last_log: dict
+
+
+def learning_rate(step: int, loop: LoopConfig) -> float:
+    """Linear warm-up to ``lr`` over ``warmup_steps``, then cosine decay to ``lr * min_lr_ratio``."""
+    if step < loop.warmup_steps:
+        return loop.lr * (step + 1) / loop.warmup_steps
+    progress = (step - loop.warmup_steps) / max(1, loop.steps - loop.warmup_steps)
+    cosine = 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+    return loop.lr * (loop.min_lr_ratio + (1 - loop.min_lr_ratio) * cosine)
+
+
+def _distributed(device: torch.device) -> tuple[int, int]:
+    """(rank, world size), initializing the process group under torchrun."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    return (dist.get_rank(), dist.get_world_size()) if dist.is_initialized() else (0, 1)
+
+
+def _optimizer_tensors(optimizer: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], list]:
+    state = optimizer.state_dict()
+    tensors = {f"optim/{index}/{key}": value for index, slots in state["state"].items()
+               for key, value in slots.items() if isinstance(value, torch.Tensor)}
+    return tensors, state["param_groups"]
+
+
+def _restore_optimizer(optimizer: torch.optim.Optimizer, tensors: dict, groups: list) -> None:
+    state: dict[int, dict] = {}
+    for name, value in tensors.items():
+        if name.startswith("optim/"):
+            _, index, key = name.split("/", 2)
+            state.setdefault(int(index), {})[key] = value
+    optimizer.load_state_dict({"state": state, "param_groups": groups})
+
+
+class _Logger:
+    """log.csv + log.json + train.rrd (rank 0 only)."""
+
+    def __init__(self, out: Path, kind: str, append: bool) -> None:
+        import rerun as rr
+
+        self.json_path = out / "log.json"
+        self.rows: list[dict] = json.loads(self.json_path.read_text()) if append and self.json_path.exists() else []
+        self.csv_path = out / "log.csv"
+        self.recording = rr.RecordingStream(f"gem4d_lite_train_{kind}")
+        self.recording.save(out / ("train_resumed.rrd" if append else "train.rrd"))
+        self._rr = rr
+
+    def log(self, row: dict) -> None:
+        self.rows.append(row)
+        self.recording.set_time("step", sequence=int(row["step"]))
+        for key, value in row.items():
+            if key != "step":
+                self.recording.log(f"train/{key}", self._rr.Scalars(float(value)))
+        keys = sorted({k for r in self.rows for k in r}, key=lambda k: (k != "step", k))
+        with open(self.csv_path, "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=keys)
+            writer.writeheader()
+            writer.writerows(self.rows)
+        tmp = self.json_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(self.rows))
+        os.replace(tmp, self.json_path)
+
+    def close(self) -> None:
+        self.recording.flush()
+        self.recording.disconnect()
+
+
+def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False,
+          name: str = "model") -> TrainResult:
+    """Train ``job.module`` in place and write ``out/<name>.{safetensors,json}``.
+
+    With ``resume=True`` and ``out/resume.*`` present, continues from that state (weights,
+    EMA, optimizer, step, batch stream) so that the result equals an uninterrupted run.
+    """
+    out = Path(out)
+    device = torch.device(loop.device)
+    rank, world = _distributed(device)
+    is_main = rank == 0
+    module = job.module.to(device)
+    trainable = [p for p in module.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(trainable, lr=loop.lr, weight_decay=loop.weight_decay)
+    ema = [p.detach().clone() for p in module.parameters()] if loop.ema_decay else None
+    generator = torch.Generator().manual_seed(loop.seed + 1000 * rank)
+    start_step, elapsed_before = 0, 0.0
+
+    resume_stem = out / "resume"
+    if resume and resume_stem.with_suffix(".json").exists():
+        header = read_header(resume_stem, kind=f"{job.kind}_resume")
+        tensors = read_tensors(resume_stem)
+        load_state(module, tensors, resume_stem, prefix="model/")
+        _restore_optimizer(optimizer, tensors, header["meta"]["param_groups"])
+        if ema is not None:
+            for index, value in enumerate(ema):
+                value.copy_(tensors[f"ema/{index}"])
+        generator.set_state(tensors[f"rng/{rank}"] if f"rng/{rank}" in tensors else tensors["rng/0"])
+        start_step, elapsed_before = header["meta"]["step"], header["meta"]["seconds"]
+
+    model = module
+    if world > 1:
+        model = nn.parallel.DistributedDataParallel(module, find_unused_parameters=True)
+    if is_main:
+        out.mkdir(parents=True, exist_ok=True)
+    logger = _Logger(out, job.kind, append=start_step > 0) if is_main else None
+
+    def export_module() -> nn.Module:
+        if ema is None:
+            return module
+        shipped = _copy_with(module, ema)
+        return shipped
+
+    def save_resume(step: int, seconds: float) -> None:
+        tensors, groups = _optimizer_tensors(optimizer)
+        tensors.update({f"model/{k}": v for k, v in module.state_dict().items()})
+        if ema is not None:
+            tensors.update({f"ema/{i}": v for i, v in enumerate(ema)})
+        states = [generator.get_state()]
+        if world > 1:
+            gathered = [None] * world
+            dist.all_gather_object(gathered, states[0])
+            states = gathered
+        if is_main:
+            tensors.update({f"rng/{r}": s for r, s in enumerate(states)})
+            save_checkpoint(resume_stem, tensors, f"{job.kind}_resume", job.config(),
+                            {"step": step, "seconds": seconds, "param_groups": groups})
+
+    t0 = time.perf_counter()
+    bar = tqdm(range(start_step, loop.steps), initial=start_step, total=loop.steps, desc=f"train {job.kind}",
+               disable=not (loop.progress and is_main), mininterval=2.0)
+    sums: dict[str, float] = {}
+    count = 0
+    last_row: dict = {}
+    module.train()
+    for step in bar:
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(step, loop)
+        batch = job.batch(generator, loop.batch_size, device)
+        loss, logs = model(batch)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(trainable, loop.grad_clip if loop.grad_clip else float("inf"))
+        optimizer.step()
+        if ema is not None:
+            with torch.no_grad():
+                for shadow, p in zip(ema, module.parameters()):
+                    shadow.lerp_(p.detach(), 1 - loop.ema_decay)
+        for key, value in {"loss": loss.item(), "grad_norm": grad_norm.item(), **logs}.items():
+            sums[key] = sums.get(key, 0.0) + value
+        count += 1
+        done = step + 1
+        if is_main and (done % loop.log_every == 0 or done == loop.steps):
+            seconds = elapsed_before + time.perf_counter() - t0
+            last_row = {"step": done, "seconds": round(seconds, 3), "lr": learning_rate(step, loop),
+                        **{k: v / count for k, v in sums.items()}}
+            logger.log(last_row)
+            bar.set_postfix(loss=f"{last_row['loss']:.4f}")
+            sums, count = {}, 0
+        if loop.snapshot_every and done % loop.snapshot_every == 0 and done < loop.steps and is_main:
+            seconds = elapsed_before + time.perf_counter() - t0
+            save_checkpoint(out / "snapshots" / f"step_{done:06d}", job.export(export_module()), job.kind,
+                            job.config(), {"step": done, "seconds": seconds})
+    bar.close()
+    seconds = elapsed_before + time.perf_counter() - t0
+    save_resume(loop.steps, seconds)
+    path = out / f"{name}.safetensors"
+    if is_main:
+        meta = {"steps": loop.steps, "seconds": round(seconds, 2), "world_size": world,
+                "loop": asdict(loop), "torch_threads": torch.get_num_threads(), "last_log": last_row}
+        path = save_checkpoint(out / name, job.export(export_module()), job.kind, job.config(), meta)
+        logger.close()
+    if world > 1:
+        dist.barrier()
+    module.eval()
+    return TrainResult(path, seconds, loop.steps, last_row)
+
+
+def _copy_with(module: nn.Module, values: list[torch.Tensor]) -> nn.Module:
+    """A deep copy of ``module`` whose parameters are ``values`` (the EMA weights)."""
+    import copy
+
+    shipped = copy.deepcopy(module)
+    with torch.no_grad():
+        for p, v in zip(shipped.parameters(), values):
+            p.copy_(v)
+    return shipped

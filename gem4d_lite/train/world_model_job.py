@@ -1,0 +1,212 @@
+"""Training job of the world model: the joint objective ``L = L_vid + alpha * L_geo`` (paper Eq. 7).
+
+Variants (one option, :data:`VARIANTS`):
+
+- ``none``: alpha = 0, no geometry branch (the pixel-only baseline);
+- ``dep``: the geometry latent g_0 is the patchified log-depth map (4 x 4 average-pooled
+  per 16 x 16-pixel token: 16 channels), the paper's "Dep" ablation;
+- ``static``: g_0 = tokens of the teacher trained on static twins (the VGGT stand-in);
+- ``dynamic``: g_0 = tokens of the teacher trained on all tasks (full GEM-4D-lite);
+- ``repa``: no geometry DiT; REPA's negative-cosine alignment of an MLP projection of m_t to
+  the dynamic teacher's tokens (an extra baseline the paper does not have).
+
+Targets g_0 come from FROZEN models, so they are computed once for every training clip
+(:func:`geometry_targets`) and standardized per channel. Each batch carries all of its
+randomness (times, noise, mask scores), so the loss is a pure function of the batch.
+The geometry flow uses the same t as the video flow (the paper writes both losses at one t).
+The gradient of L_geo reaches the video DiT only through m_t (the geometry DiT's only scene
+input), which is paper Eq. 8 and is checked numerically in tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from gem4d_lite.flow.losses import flow_matching_loss, negative_cosine_alignment
+from gem4d_lite.flow.path import interpolate, sample_times
+from gem4d_lite.models.geometry_dit import GeometryDiT
+from gem4d_lite.models.teacher import GeometryTeacher
+from gem4d_lite.models.tokenizer import WordTokenizer
+from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.models.video_dit import VideoDiT
+from gem4d_lite.train.clips import Clips
+from gem4d_lite.train.jobs import random_indices, to_model_images
+
+VARIANTS = ("none", "dep", "static", "dynamic", "repa")
+TEACHER_OF = {"static": "static", "dynamic": "dynamic", "repa": "dynamic"}
+
+
+@dataclass
+class WorldModelConfig:
+    """Everything that defines a world-model run (saved in its checkpoint).
+
+    variant: one of VARIANTS; alpha: weight of L_geo (ignored for ``none``); mask_ratio: the
+    fraction of geometry tokens replaced by the mask token; loss_on_masked: L_geo on the masked
+    tokens only (else on all); mid_block: the block whose output is m_t; hidden, depth, heads,
+    patch: video DiT size; geo_hidden, geo_depth: geometry DiT size; time_mean, time_std: the
+    logit-normal training-time schedule; vocabulary, instruction_length: the tokenizer.
+    """
+
+    variant: str = "none"
+    alpha: float = 1.0
+    mask_ratio: float = 0.25
+    loss_on_masked: bool = False
+    mid_block: int = 2
+    hidden: int = 112
+    depth: int = 6
+    heads: int = 4
+    patch: int = 4
+    geo_hidden: int = 96
+    geo_depth: int = 2
+    time_mean: float = 0.8
+    time_std: float = 0.8
+    latent_channels: int = 4
+    latent_size: int = 16
+    num_frames: int = 8
+    vocabulary: list[str] = field(default_factory=list)
+    instruction_length: int = 12
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+
+    @property
+    def uses_geometry_dit(self) -> bool:
+        return self.variant in ("dep", "static", "dynamic")
+
+    def build_video(self) -> VideoDiT:
+        return VideoDiT(self.latent_channels, self.latent_size, self.num_frames, self.patch, self.hidden, self.depth,
+                        self.heads, vocab_size=len(self.vocabulary) + 1, mid_block=self.mid_block,
+                        instruction_length=self.instruction_length)
+
+    def tokenizer(self) -> WordTokenizer:
+        return WordTokenizer(list(self.vocabulary), self.instruction_length)
+
+
+class JointObjective(nn.Module):
+    """The video DiT and (while training) its geometry branch; forward(batch) -> (L, logs)."""
+
+    def __init__(self, config: WorldModelConfig, geo_dim: int = 0) -> None:
+        super().__init__()
+        self.config = config
+        self.video = config.build_video()
+        self.geometry: GeometryDiT | None = None
+        self.projector: nn.Module | None = None
+        if config.uses_geometry_dit:
+            self.geometry = GeometryDiT(geo_dim, config.hidden, config.geo_hidden, config.geo_depth, config.heads,
+                                        num_tokens=self.video.num_tokens)
+        elif config.variant == "repa":
+            self.projector = nn.Sequential(nn.Linear(config.hidden, 2 * config.hidden), nn.SiLU(),
+                                           nn.Linear(2 * config.hidden, 2 * config.hidden), nn.SiLU(),
+                                           nn.Linear(2 * config.hidden, geo_dim))
+
+    def video_loss(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """(L_vid, m_t) of a batch."""
+        x_t = interpolate(batch["latents"], batch["noise"], batch["t"])
+        velocity, m_t = self.video(x_t, batch["t"], batch["first"], batch["ids"], return_mid=True)
+        return flow_matching_loss(velocity, batch["latents"], batch["noise"]), m_t
+
+    def geometry_loss(self, batch: dict, m_t: torch.Tensor) -> torch.Tensor:
+        """L_geo given m_t: geometry flow matching (dep/static/dynamic) or REPA alignment."""
+        if self.projector is not None:
+            return negative_cosine_alignment(self.projector(m_t), batch["g0"])
+        g_t = interpolate(batch["g0"], batch["g_noise"], batch["t"])
+        g_t, mask = self.geometry.mask_tokens(g_t, self.config.mask_ratio, scores=batch["mask_scores"])
+        velocity = self.geometry(g_t, batch["t"], m_t)
+        return flow_matching_loss(velocity, batch["g0"], batch["g_noise"],
+                                  mask=mask if self.config.loss_on_masked else None)
+
+    def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
+        l_vid, m_t = self.video_loss(batch)
+        if self.config.variant == "none":
+            return l_vid, {"L_vid": l_vid.item()}
+        l_geo = self.geometry_loss(batch, m_t)
+        return l_vid + self.config.alpha * l_geo, {"L_vid": l_vid.item(), "L_geo": l_geo.item()}
+
+
+@torch.no_grad()
+def encode_clips(vae: TinyVAE, rgb: np.ndarray, batch: int = 256) -> torch.Tensor:
+    """Standardized VAE latents of clips: uint8 (N, F, H, W, 3) -> (N, F, C, h, w)."""
+    n, f = rgb.shape[:2]
+    frames = rgb.reshape(n * f, *rgb.shape[2:])
+    latents = torch.cat([vae.encode(to_model_images(frames[i : i + batch])) for i in range(0, len(frames), batch)])
+    return latents.view(n, f, *latents.shape[1:])
+
+
+def depth_tokens(depth: np.ndarray, patch: int = 16, pool: int = 4) -> torch.Tensor:
+    """The "Dep" geometry latent: log depth (N, F, H, W) -> (N, F * (H/patch) * (W/patch), pool*pool).
+
+    Each token holds its patch's log depth average-pooled to pool x pool, in (row, column) order.
+    """
+    x = torch.from_numpy(np.asarray(depth, dtype=np.float32)).clamp_min(1e-3).log()
+    n, f, h, w = x.shape
+    x = F.adaptive_avg_pool2d(x.view(n * f, 1, h, w), (h // patch * pool, w // patch * pool))
+    gh, gw = h // patch, w // patch
+    x = x.view(n, f, gh, pool, gw, pool).permute(0, 1, 2, 4, 3, 5)
+    return x.reshape(n, f * gh * gw, pool * pool)
+
+
+@torch.no_grad()
+def teacher_tokens(teacher: GeometryTeacher, rgb: np.ndarray, batch: int = 64) -> torch.Tensor:
+    """g_0 of the generated frames: teacher tokens of frames 1..F-1, (N, (F-1) * n, hidden)."""
+    teacher.eval()
+    out = [teacher.features(to_model_images(rgb[i : i + batch]))[:, 1:].flatten(1, 2) for i in range(0, len(rgb), batch)]
+    return torch.cat(out)
+
+
+def standardize(tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per-channel standardization over all clips and tokens: (standardized, mean (D,), std (D,))."""
+    mean = tokens.mean(dim=(0, 1))
+    std = tokens.std(dim=(0, 1)).clamp_min(1e-6)
+    return (tokens - mean) / std, mean, std
+
+
+class WorldModelJob:
+    """Clips + a frozen VAE (+ frozen teacher tokens) -> a trained video DiT of one variant."""
+
+    kind = "world_model"
+
+    def __init__(self, clips: Clips, vae: TinyVAE, config: WorldModelConfig,
+                 geometry_targets: torch.Tensor | None = None) -> None:
+        self.settings = config
+        latents = encode_clips(vae, clips.rgb)
+        self.first = latents[:, 0].contiguous()
+        self.latents = latents[:, 1:].contiguous()
+        if self.latents.shape[1] != config.num_frames:
+            raise ValueError(f"clips have {self.latents.shape[1]} future frames, the config says {config.num_frames}")
+        self.ids = config.tokenizer().encode(list(clips.instructions))
+        self.g0 = None
+        geo_dim = 0
+        if config.variant != "none":
+            if geometry_targets is None:
+                raise ValueError(f"variant {config.variant!r} needs geometry_targets")
+            if geometry_targets.shape[:2] != (len(clips), self.latents.shape[1] * (config.latent_size // config.patch) ** 2):
+                raise ValueError(f"geometry_targets has shape {tuple(geometry_targets.shape)}, "
+                                 f"expected ({len(clips)}, tokens per clip, D)")
+            self.g0, _, _ = standardize(geometry_targets.float())
+            geo_dim = self.g0.shape[-1]
+        self.module = JointObjective(config, geo_dim)
+
+    def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:
+        index = random_indices(generator, len(self.latents), batch_size)
+        latents = self.latents[index]
+        out = {"latents": latents, "first": self.first[index], "ids": self.ids[index],
+               "t": sample_times(batch_size, generator, mean=self.settings.time_mean, std=self.settings.time_std),
+               "noise": torch.randn(latents.shape, generator=generator)}
+        if self.g0 is not None:
+            g0 = self.g0[index]
+            out.update(g0=g0, g_noise=torch.randn(g0.shape, generator=generator),
+                       mask_scores=torch.rand(g0.shape[:2], generator=generator))
+        return {k: v.to(device) for k, v in out.items()}
+
+    def config(self) -> dict:
+        return asdict(self.settings)
+
+    def export(self, module: nn.Module) -> dict[str, torch.Tensor]:
+        """Only the video DiT ships: the geometry branch is training-time only."""
+        return module.video.state_dict()
