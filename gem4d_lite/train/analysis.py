@@ -133,8 +133,9 @@ def short_run(clips, vae, alpha: float = 1.0, mask_ratio: float = 0.25, mid_bloc
     """A short joint training run from scratch that records, every ``every`` steps, the losses and the
     Eq. 8 gradient decomposition (appearance vs geometry-induced norms and cosine).
 
-    ``variant="dep"`` (depth tokens as g_0) needs no teacher; pass ``"none"`` for alpha = 0 runs is NOT
-    needed: alpha = 0 keeps the branch but gives it no weight, so the curves stay comparable.
+    ``variant="dep"`` (depth tokens as g_0) needs no teacher. For an alpha = 0 baseline keep the
+    variant and set ``alpha=0``: the branch is still built and its loss still logged, but it gets
+    no weight, so the two runs' curves are directly comparable.
     """
     from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
     from gem4d_lite.train.world_model_job import (

@@ -6,7 +6,8 @@ config make up the shipped checkpoint. :func:`train` says HOW: AdamW with linear
 and cosine decay, gradient clipping, an optional EMA of the weights, a tqdm progress bar,
 logging every ``log_every`` steps to ``log.csv``, ``log.json`` and a rerun recording
 ``train.rrd``, checkpoints (safetensors + JSON, atomic) with the optimizer and RNG state for
-an exact resume, and intermediate snapshots for learning curves.
+an exact resume (written at every snapshot and at the end, so a crashed run resumes from its
+last snapshot with the same schedule), and intermediate snapshots for learning curves.
 
 Distributed: launched with ``torchrun --nproc_per_node=N``, the same call initializes a
 process group (gloo on CPU, nccl on CUDA), wraps the module in DistributedDataParallel,
@@ -254,10 +255,12 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
             logger.log(last_row)
             bar.set_postfix(loss=f"{last_row['loss']:.4f}")
             sums, count = {}, 0
-        if loop.snapshot_every and done % loop.snapshot_every == 0 and done < loop.steps and is_main:
+        if loop.snapshot_every and done % loop.snapshot_every == 0 and done < loop.steps:
             seconds = elapsed_before + time.perf_counter() - t0
-            save_checkpoint(out / "snapshots" / f"step_{done:06d}", job.export(export_module()), job.kind,
-                            job.config(), {"step": done, "seconds": seconds})
+            if is_main:
+                save_checkpoint(out / "snapshots" / f"step_{done:06d}", job.export(export_module()), job.kind,
+                                job.config(), {"step": done, "seconds": seconds})
+            save_resume(done, seconds)  # a crashed run resumes from its last snapshot
     bar.close()
     seconds = elapsed_before + time.perf_counter() - t0
     save_resume(loop.steps, seconds)

@@ -180,6 +180,32 @@ def test_resume_equals_one_uninterrupted_run(tmp_path, variant):
     assert (split / "train_resumed.rrd").stat().st_size > 0
 
 
+def test_a_crashed_run_resumes_from_its_last_snapshot_exactly(tmp_path):
+    loop = dict(steps=6, snapshot_every=3, warmup_steps=1, min_lr_ratio=0.1)  # cosine decay over all 6 steps
+    straight = tmp_path / "straight"
+    train(_world_job(), _loop(**loop), straight)
+
+    crashed = tmp_path / "crashed"
+    job = _world_job()
+    draw = job.batch
+    calls = {"n": 0}
+
+    def batch_then_crash(*args):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise RuntimeError("simulated crash at step 5")
+        return draw(*args)
+
+    job.batch = batch_then_crash
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(job, _loop(**loop), crashed)
+    assert read_header(crashed / "resume")["meta"]["step"] == 3
+    train(_world_job(model_seed=7), _loop(**loop), crashed, resume=True)
+    a, b = read_tensors(straight / "model"), read_tensors(crashed / "model")
+    for name in a:
+        assert torch.equal(a[name], b[name]), name
+
+
 def test_resume_without_a_resume_file_starts_from_scratch(tmp_path):
     train(_RegressionJob(), _loop(steps=4), tmp_path / "a")
     train(_RegressionJob(), _loop(steps=4), tmp_path / "b", resume=True)

@@ -1,0 +1,66 @@
+"""Learning curves of the world models against the two floors, from the runs' snapshots.
+
+Reads ``cache/runs/world_<variant>_s<seed>/snapshots`` (written by `gem4d-lite train all`) and the
+final checkpoints in tiny_data/checkpoints, grades each on the first 32 validation clips
+(held-out seeds) and writes results/learning_curves.json and docs/learning_curves.png.
+
+    python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from gem4d_lite.eval.learning_curve import learning_curve  # noqa: E402
+from gem4d_lite.train.clips import load_clips  # noqa: E402
+from gem4d_lite.train.loaders import checkpoint_dir, load_vae  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", nargs="+", default=["world_none_s0", "world_dynamic_s0"])
+    parser.add_argument("--clips", type=int, default=32)
+    parser.add_argument("--cache", default=str(ROOT / "cache"))
+    args = parser.parse_args()
+    vae = load_vae()
+    clips = load_clips(args.cache, "val", progress=False).subset(slice(0, args.clips))
+    curves = {}
+    for run in args.runs:
+        curves[run] = learning_curve(Path(args.cache) / "runs" / run, checkpoint_dir() / run, vae, clips)
+        print(run, [(r["step"], round(r["psnr"], 2), round(r["tracking"], 3)) for r in curves[run]], flush=True)
+    out = ROOT / "results" / "learning_curves.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps({"val_clips": args.clips, "curves": curves}, indent=1))
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    first = next(iter(curves.values()))[0]
+    for ax, key, floor, ceiling, label in (
+        (axes[0], "psnr", "copy_first_psnr", None, "PSNR of future frames (dB)"),
+        (axes[1], "tracking", "zero_motion_tracking", "true_video_tracking", "tracking delta_avg"),
+    ):
+        for run, rows in curves.items():
+            ax.plot([r["step"] for r in rows], [r[key] for r in rows], marker="o", label=run)
+        ax.axhline(first[floor], color="k", ls="--", label=floor.replace("_", " ") + " (floor)")
+        if ceiling:
+            ax.axhline(first[ceiling], color="g", ls=":", label="tracker on true video (ceiling)")
+        ax.set_xlabel("training step")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"world models on {args.clips} held-out clips (validation seeds)")
+    fig.tight_layout()
+    (ROOT / "docs").mkdir(exist_ok=True)
+    fig.savefig(ROOT / "docs" / "learning_curves.png", dpi=110)
+    print("wrote", out, "and docs/learning_curves.png")
+
+
+if __name__ == "__main__":
+    main()
