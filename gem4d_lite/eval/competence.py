@@ -56,44 +56,69 @@ def first_frame_queries(tracks: np.ndarray, visible: np.ndarray) -> tuple[np.nda
     return queries, keep
 
 
-def clip_tracking(frames: np.ndarray, tracks: np.ndarray, visible: np.ndarray) -> float:
-    """TAP-Vid delta_avg of the LK tracker run on ``frames`` (F, H, W, 3) from the true frame-0 queries,
-    against the exact tracks (F, P, 2) / visibility (F, P)."""
-    queries, keep = first_frame_queries(tracks, visible)
-    predicted = track_points(frames, queries)
-    return tapvid_metrics(queries, tracks[:, keep], visible[:, keep], predicted.tracks, predicted.visible,
-                          frames.shape[1:3])["delta_avg"]
+def _delta_avg(queries, tracks, visible, predicted_tracks, predicted_visible, frame_size, rows) -> float:
+    """delta_avg over the query rows ``rows`` (NaN when there are none)."""
+    if len(rows) == 0:
+        return float("nan")
+    return tapvid_metrics(queries[rows], tracks[:, rows], visible[:, rows], predicted_tracks[:, rows],
+                          predicted_visible[:, rows], frame_size)["delta_avg"]
 
 
-def zero_motion_tracking(tracks: np.ndarray, visible: np.ndarray, frame_size: tuple[int, int]) -> float:
-    """delta_avg of the zero-motion floor (every point stays at its frame-0 pixel) for one clip."""
+def tracking_scores(frames: np.ndarray | None, tracks: np.ndarray, visible: np.ndarray, moving: np.ndarray,
+                    frame_size: tuple[int, int]) -> tuple[float, float]:
+    """TAP-Vid delta_avg (all points, points that move) of the LK tracker on ``frames``.
+
+    frames: (F, H, W, 3) uint8, or None for the zero-motion floor (every point stays at its
+    frame-0 pixel). tracks (F, P, 2) / visible (F, P): the exact tracks; moving (P,) bool;
+    frame_size (H, W) sets the TAP-Vid thresholds.
+    Queries are the true frame-0 positions of the points visible in frame 0. "Moving" points
+    (arm, gripper, the manipulated object) are where the instructed motion shows.
+    """
     queries, keep = first_frame_queries(tracks, visible)
-    held = zero_motion_tracks(queries, tracks.shape[0])
-    return tapvid_metrics(queries, tracks[:, keep], visible[:, keep], held, np.ones(held.shape[:2], bool),
-                          frame_size)["delta_avg"]
+    tracks, visible = tracks[:, keep], visible[:, keep]
+    if frames is None:
+        predicted_tracks = zero_motion_tracks(queries, tracks.shape[0])
+        predicted_visible = np.ones(predicted_tracks.shape[:2], bool)
+    else:
+        predicted = track_points(frames, queries)
+        predicted_tracks, predicted_visible = predicted.tracks, predicted.visible
+    rows_all = np.arange(len(keep))
+    rows_moving = np.flatnonzero(moving[keep])
+    return (_delta_avg(queries, tracks, visible, predicted_tracks, predicted_visible, frame_size, rows_all),
+            _delta_avg(queries, tracks, visible, predicted_tracks, predicted_visible, frame_size, rows_moving))
 
 
 @dataclass
 class Competence:
-    """Per-clip arrays (N,) and their means."""
+    """Per-clip arrays (N,) and their means (``*_moving``: only the points that move; NaN for a
+    clip without visible moving points, skipped in the means)."""
 
     psnr: np.ndarray
     tracking: np.ndarray
+    tracking_moving: np.ndarray
     copy_first_psnr: np.ndarray
     zero_motion_tracking: np.ndarray
+    zero_motion_tracking_moving: np.ndarray
     true_video_tracking: np.ndarray
+    true_video_tracking_moving: np.ndarray
 
     def summary(self) -> dict[str, float]:
-        return {name: float(np.mean(value)) for name, value in vars(self).items()}
+        return {name: float(np.nanmean(value)) for name, value in vars(self).items()}
 
 
 def floors(clips: Clips) -> dict[str, np.ndarray]:
     """Per-clip floors and the tracker ceiling: copy-I_0 PSNR, zero-motion and true-video delta_avg."""
     copy = np.array([clip_psnr(np.repeat(c[:1], len(c), 0), c) for c in clips.rgb])
-    size = clips.rgb.shape[2:4]
-    zero = np.array([zero_motion_tracking(clips.tracks[i], clips.visible[i], size) for i in range(len(clips))])
-    true = np.array([clip_tracking(clips.rgb[i], clips.tracks[i], clips.visible[i]) for i in range(len(clips))])
-    return {"copy_first_psnr": copy, "zero_motion_tracking": zero, "true_video_tracking": true}
+    zero = _scores(None, clips)
+    true = _scores(clips.rgb, clips)
+    return {"copy_first_psnr": copy, "zero_motion_tracking": zero[:, 0], "zero_motion_tracking_moving": zero[:, 1],
+            "true_video_tracking": true[:, 0], "true_video_tracking_moving": true[:, 1]}
+
+
+def _scores(frames: np.ndarray | None, clips: Clips) -> np.ndarray:
+    """(N, 2) tracking_scores of every clip (frames None: the zero-motion floor)."""
+    return np.array([tracking_scores(None if frames is None else frames[i], clips.tracks[i], clips.visible[i],
+                                     clips.track_moving[i], clips.rgb.shape[2:4]) for i in range(len(clips))])
 
 
 def competence(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
@@ -101,8 +126,6 @@ def competence(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: C
     """Grade rollouts of ``video`` on ``clips`` (held-out) beside the floors."""
     generated = generate_clips(video, vae, tokenizer, clips, noise_seed, steps, method)
     values = floor_values or floors(clips)
-    return Competence(
-        psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),
-        tracking=np.array([clip_tracking(generated[i], clips.tracks[i], clips.visible[i]) for i in range(len(clips))]),
-        **values,
-    )
+    scores = _scores(generated, clips)
+    return Competence(psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),
+                      tracking=scores[:, 0], tracking_moving=scores[:, 1], **values)

@@ -10,7 +10,9 @@ Fields (N clips, F frames, H x W pixels, P tracks):
     (pixels of the arm, the gripper and every object that moves during the clip, the motion
     mask the teacher learns); cam0_T_cam (N, F, 4, 4) float32 (camera pose of frame f in the
     camera frame of frame 0; identity at f = 0); K (3, 3); tracks (N, F, P, 2) float32 and
-    visible (N, F, P) bool (exact tracks, for grading); instructions, tasks (N,) str; seeds (N,).
+    visible (N, F, P) bool (exact tracks, for grading); track_moving (N, P) bool (the track's surface
+    point travels more than 5 mm in the world during the clip: arm, gripper, moved objects);
+    instructions, tasks (N,) str; seeds (N,).
 """
 
 from __future__ import annotations
@@ -27,8 +29,9 @@ from gem4d_lite.geometry.se3 import invert_pose
 from gem4d_lite.world.dataset import open_dataset
 from gem4d_lite.world.episode import Episode
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 MOVING_TOLERANCE_M = 1e-3  # an object "moves" when its origin travels more than 1 mm in the clip
+MOVING_TRACK_M = 5e-3  # a track "moves" when its surface point travels more than 5 mm in the clip
 
 
 @dataclass
@@ -42,6 +45,7 @@ class Clips:
     K: np.ndarray
     tracks: np.ndarray
     visible: np.ndarray
+    track_moving: np.ndarray
     instructions: np.ndarray
     tasks: np.ndarray
     seeds: np.ndarray
@@ -74,6 +78,8 @@ def clip_arrays(episode: Episode) -> dict[str, np.ndarray]:
         "cam0_T_cam": (cam0_T_world[None] @ episode.world_T_cam).astype(np.float32),
         "tracks": episode.tracks.astype(np.float32),
         "visible": episode.visible,
+        "track_moving": np.linalg.norm(episode.track_points - episode.track_points[:1], axis=-1).max(0)
+        > MOVING_TRACK_M,
         "instructions": np.array(episode.instruction),
         "tasks": np.array(episode.task),
         "seeds": np.array(episode.seed),

@@ -179,7 +179,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     job = WorldModelJob(clips, vae, config, targets)
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=100, ema_decay=0.998, seed=seed,
                       snapshot_every=snapshot_every, progress=progress)
-    result = train(job, loop, Path(cache) / "runs" / name, name="world_model")
+    result = train(job, loop, Path(cache) / "runs" / name, name="world_model", resume=True)
     from gem4d_lite.train.loaders import load_world_model
 
     header = read_header(result.checkpoint.with_suffix(""))

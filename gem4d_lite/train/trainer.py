@@ -32,6 +32,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from gem4d_lite.train.checkpoint import (
+    CheckpointError,
     load_state,
     read_header,
     read_tensors,
@@ -187,6 +188,14 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
     resume_stem = out / "resume"
     if resume and resume_stem.with_suffix(".json").exists():
         header = read_header(resume_stem, kind=f"{job.kind}_resume")
+        def schedule(settings: dict | None) -> dict | None:  # a run may be extended: steps may grow
+            return None if settings is None else {k: v for k, v in settings.items() if k not in ("steps", "progress")}
+
+        for field, ours, theirs in (("config", job.config(), header["config"]),
+                                    ("loop", schedule(asdict(loop)), schedule(header["meta"].get("loop")))):
+            if json.loads(json.dumps(ours)) != theirs:
+                raise CheckpointError(f"{resume_stem}.json: field '{field}' differs from this run's; "
+                                      f"delete {out} to start afresh")
         tensors = read_tensors(resume_stem)
         load_state(module, tensors, resume_stem, prefix="model/")
         _restore_optimizer(optimizer, tensors, header["meta"]["param_groups"])
@@ -222,7 +231,7 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
         if is_main:
             tensors.update({f"rng/{r}": s for r, s in enumerate(states)})
             save_checkpoint(resume_stem, tensors, f"{job.kind}_resume", job.config(),
-                            {"step": step, "seconds": seconds, "param_groups": groups})
+                            {"step": step, "seconds": seconds, "param_groups": groups, "loop": asdict(loop)})
 
     t0 = time.perf_counter()
     bar = tqdm(range(start_step, loop.steps), initial=start_step, total=loop.steps, desc=f"train {job.kind}",

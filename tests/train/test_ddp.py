@@ -58,6 +58,7 @@ SCRIPT = textwrap.dedent('''
                       depth=np.ones((n, f, s, s), np.float16), moving=np.zeros((n, f, s, s), bool),
                       cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (n, f, 1, 1)), K=np.eye(3, dtype=np.float32),
                       tracks=np.zeros((n, f, 1, 2), np.float32), visible=np.ones((n, f, 1), bool),
+                      track_moving=np.zeros((n, 1), bool),
                       instructions=np.array(["pick up the red block", "reach the blue target"] * (n // 2)),
                       tasks=np.array(["pick_up_block"] * n), seeds=np.arange(n))
         torch.manual_seed(0)

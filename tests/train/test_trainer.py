@@ -47,6 +47,7 @@ def _clips(n: int = 8, frames: int = 3, size: int = 16, seed: int = 0) -> Clips:
         K=np.eye(3, dtype=np.float32),
         tracks=np.zeros((n, frames, 1, 2), np.float32),
         visible=np.ones((n, frames, 1), bool),
+        track_moving=np.zeros((n, 1), bool),
         instructions=np.array([INSTRUCTIONS[i % len(INSTRUCTIONS)] for i in range(n)]),
         tasks=np.array(["pick_up_block"] * n),
         seeds=np.arange(n),
@@ -204,6 +205,16 @@ def test_a_crashed_run_resumes_from_its_last_snapshot_exactly(tmp_path):
     a, b = read_tensors(straight / "model"), read_tensors(crashed / "model")
     for name in a:
         assert torch.equal(a[name], b[name]), name
+
+
+def test_resume_refuses_a_run_with_another_config_or_schedule(tmp_path):
+    train(_world_job(), _loop(steps=3), tmp_path)
+    other = _world_job()
+    other.settings.alpha = 0.5  # another objective
+    with pytest.raises(CheckpointError, match="'config'"):
+        train(other, _loop(steps=6), tmp_path, resume=True)
+    with pytest.raises(CheckpointError, match="'loop'"):
+        train(_world_job(), _loop(steps=6, lr=1e-3), tmp_path, resume=True)
 
 
 def test_resume_without_a_resume_file_starts_from_scratch(tmp_path):

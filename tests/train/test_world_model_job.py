@@ -89,6 +89,7 @@ def _clips(n=4, frames=FRAMES + 1, size=16, tracks=5, seed=0) -> Clips:
         K=np.array([[20.0, 0, 8], [0, 20.0, 8], [0, 0, 1]], dtype=np.float32),
         tracks=rng.uniform(0, size, (n, frames, tracks, 2)).astype(np.float32),
         visible=np.ones((n, frames, tracks), dtype=bool),
+        track_moving=np.zeros((n, tracks), dtype=bool),
         instructions=np.array([INSTRUCTIONS[i % len(INSTRUCTIONS)] for i in range(n)]),
         tasks=np.array(["pick_up_block"] * n),
         seeds=np.arange(n),
