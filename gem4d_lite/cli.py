@@ -162,22 +162,23 @@ def cmd_train(args) -> int:
     from gem4d_lite.train import recipes
 
     common = {"quick": args.quick, "progress": not args.no_progress}
-    if args.model != "all":
-        recipes.ensure_data(args.cache, quick=args.quick)
+    defaults = {"vae": 2000, "teacher": 1500, "depth": 1500, "world-model": 3000, "all": 3000}
+    steps = args.steps or (recipes.QUICK_STEPS if args.quick and args.model != "all" else defaults[args.model])
     start = time.perf_counter()
     if args.model == "all":
-        recipes.rebuild_all(args.cache, args.out, world_steps=args.steps or 3000, only=args.only, **common)
+        recipes.rebuild_all(args.cache, args.out, world_steps=steps, only=args.only, **common)
         return 0
+    recipes.ensure_data(args.cache, quick=args.quick)
     if args.model == "vae":
-        path = recipes.train_vae(args.cache, args.out, steps=args.steps or 2000, **common)
+        path = recipes.train_vae(args.cache, args.out, steps=steps, **common)
     elif args.model == "teacher":
-        path = recipes.train_teacher(args.cache, args.out, args.flavor, steps=args.steps or 1500, **common)
+        path = recipes.train_teacher(args.cache, args.out, args.flavor, steps=steps, **common)
     elif args.model == "depth":
-        path = recipes.train_depth_estimator(args.cache, args.out, steps=args.steps or 1500, **common)
+        path = recipes.train_depth_estimator(args.cache, args.out, steps=steps, **common)
     else:
         overrides = {k: v for k, v in (("alpha", args.alpha), ("mask_ratio", args.mask_ratio),
                                         ("mid_block", args.mid_block)) if v is not None}
-        path = recipes.train_world_model(args.cache, args.out, args.variant, args.seed, steps=args.steps or 3000,
+        path = recipes.train_world_model(args.cache, args.out, args.variant, args.seed, steps=steps,
                                          snapshot_every=args.snapshot_every, name=args.name, **overrides, **common)
     print(f"wrote {path} in {time.perf_counter() - start:.0f} s")
     return 0
@@ -246,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--snapshot-every", type=int, default=0, help="world-model: intermediate checkpoints")
     p.add_argument("--name", help="world-model: checkpoint name (default world_<variant>_s<seed>)")
     p.add_argument("--only", nargs="+", help="all: rebuild only these checkpoints")
-    p.add_argument("--quick", action="store_true", help="~16x less data and steps (a smoke run)")
+    p.add_argument("--quick", action="store_true", help="a few clips and 3 steps per model (a smoke run)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
     return parser

@@ -2,6 +2,9 @@
 
     python -m gem4d_lite.tiny_data           # regenerate robot files + samples, rewrite the manifest
     python -m gem4d_lite.tiny_data --check   # verify every file against the manifest
+    python -m gem4d_lite.tiny_data --manifest  # only rewrite the manifest (after `gem4d-lite train all`)
+
+The checkpoints in tiny_data/checkpoints are rebuilt by `gem4d-lite train all`, not here.
 """
 
 from __future__ import annotations
@@ -76,7 +79,11 @@ def regenerate(root: Path | None = None) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true")
+    parser.add_argument("--manifest", action="store_true", help="only rewrite MANIFEST.json")
     args = parser.parse_args(argv)
+    if args.manifest:
+        print(f"wrote {write_manifest()}")
+        return 0
     if args.check:
         problems = check_manifest()
         print("\n".join(problems) or "tiny_data matches MANIFEST.json")

@@ -27,15 +27,25 @@ TRAIN_EPISODES = 1536
 VAL_EPISODES = 128
 STATIC_TRAIN_EPISODES = 512
 STATIC_VAL_EPISODES = 32
+# ``quick=True`` (a smoke run of every recipe, used by the tests): a handful of clips, 3 steps each.
+QUICK_EPISODES = {"train": 8, "val": 4, "train_static": 4, "val_static": 2}
+QUICK_STEPS = 3
+
+
+def episode_count(split: str, static: bool = False, quick: bool = False) -> int:
+    """Episodes of a split that the recipes use (``quick``: the smoke-run sizes)."""
+    key = f"{split}_static" if static else split
+    if quick:
+        return QUICK_EPISODES[key]
+    return {"train": TRAIN_EPISODES, "val": VAL_EPISODES, "train_static": STATIC_TRAIN_EPISODES,
+            "val_static": STATIC_VAL_EPISODES}[key]
 
 
 def ensure_data(cache: str | Path, quick: bool = False, workers: int = 2) -> None:
     """Build (or reuse) the train / val splits and their static twins."""
-    scale = 16 if quick else 1
-    for split, count, static in (("train", TRAIN_EPISODES // scale, False), ("val", VAL_EPISODES // scale, False),
-                                 ("train", STATIC_TRAIN_EPISODES // scale, True),
-                                 ("val", STATIC_VAL_EPISODES // scale, True)):
-        build_dataset(split, count, cache, workers=workers, static=static)
+    for split in ("train", "val"):
+        for static in (False, True):
+            build_dataset(split, episode_count(split, static, quick), cache, workers=workers, static=static)
 
 
 @torch.no_grad()
@@ -54,8 +64,8 @@ def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size:
               quick: bool = False, progress: bool = True) -> Path:
     """Train the tiny VAE on training frames; report reconstruction PSNR on validation frames."""
     torch.manual_seed(seed)
-    train_clips = load_clips(cache, "train", count=TRAIN_EPISODES // (16 if quick else 1), progress=progress)
-    val_clips = load_clips(cache, "val", count=VAL_EPISODES // (16 if quick else 1), progress=progress)
+    train_clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
+    val_clips = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     job = VAEJob(train_clips.rgb.reshape(-1, *train_clips.rgb.shape[2:]), VAEConfig())
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=100, seed=seed, progress=progress)
     result = train(job, loop, Path(cache) / "runs" / "vae", name="vae")
@@ -64,10 +74,6 @@ def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size:
     header = read_header(result.checkpoint.with_suffix(""))
     meta = {**header["meta"], "val_psnr_db": round(value, 2), "val_frames": len(val_frames)}
     return save_checkpoint(Path(out) / "vae", job.vae.state_dict(), "vae", header["config"], meta)
-
-
-def _val_count(quick: bool) -> int:
-    return VAL_EPISODES // (16 if quick else 1)
 
 
 @torch.no_grad()
@@ -104,15 +110,15 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
         raise ValueError(f"flavor must be 'dynamic' or 'static', got {flavor!r}")
     torch.manual_seed(seed)
     static = flavor == "static"
-    count = (STATIC_TRAIN_EPISODES if static else TRAIN_EPISODES) // (16 if quick else 1)
+    count = episode_count("train", static, quick)
     clips = load_clips(cache, "train", static=static, count=count, progress=progress)
     job = TeacherJob(clips, TeacherConfig(flavor=flavor))
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=5e-4, warmup_steps=100, weight_decay=0.01, seed=seed,
                       progress=progress)
     result = train(job, loop, Path(cache) / "runs" / f"teacher_{flavor}", name="teacher")
     teacher = job.teacher.eval()
-    val = load_clips(cache, "val", count=_val_count(quick), progress=progress)
-    val_static = load_clips(cache, "val", static=True, count=STATIC_VAL_EPISODES // (16 if quick else 1),
+    val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
+    val_static = load_clips(cache, "val", static=True, count=episode_count("val", True, quick),
                             progress=progress)
     header = read_header(result.checkpoint.with_suffix(""))
     meta = {**header["meta"], "val": teacher_validation(teacher, val), "val_static": teacher_validation(teacher, val_static)}
@@ -127,11 +133,11 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 1500,
     from gem4d_lite.train.geometry_jobs import DepthEstimatorJob
 
     torch.manual_seed(seed)
-    clips = load_clips(cache, "train", count=TRAIN_EPISODES // (16 if quick else 1), progress=progress)
+    clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     job = DepthEstimatorJob(clips)
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress)
     result = train(job, loop, Path(cache) / "runs" / "depth_estimator", name="depth_estimator")
-    val = load_clips(cache, "val", count=_val_count(quick), progress=progress)
+    val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     frames = val.rgb.reshape(-1, *val.rgb.shape[2:])
     truth = val.depth.reshape(-1, *val.depth.shape[2:]).astype(np.float32)
     predicted = torch.cat([job.estimator.predict(to_model_images(frames[i : i + 256]))
@@ -170,7 +176,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     from gem4d_lite.train.world_model_job import WorldModelConfig, WorldModelJob
 
     name = name or f"world_{variant}_s{seed}"
-    clips = load_clips(cache, "train", count=TRAIN_EPISODES // (16 if quick else 1), progress=progress)
+    clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     vae = load_vae(Path(out) / "vae")
     config = WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
                               num_frames=clips.rgb.shape[1] - 1, **overrides)
@@ -187,7 +193,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     path = save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], header["meta"],
                            half=True)
     video, config, _ = load_world_model(path.with_suffix(""))  # grade what ships (float16 weights)
-    val = load_clips(cache, "val", count=_val_count(quick), progress=progress).subset(slice(0, val_clips))
+    val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress).subset(slice(0, val_clips))
     graded = competence(video, vae, config.tokenizer(), val)
     meta = {**header["meta"], "val": graded.summary(), "val_clips": len(val)}
     return save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], meta, half=True)
@@ -201,28 +207,30 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 3000, qui
                 progress: bool = True, only: list[str] | None = None) -> dict[str, float]:
     """Rebuild every shipped checkpoint in dependency order; prints and returns the wall time of each.
 
-    ``quick`` shrinks data and steps ~16x (a smoke run of the whole recipe). ``only`` restricts the
+    ``quick`` runs every recipe on a handful of clips for 3 steps (a smoke run). ``only`` restricts the
     run to the named checkpoints (e.g. ``["vae", "world_none_s0"]``); the others must exist.
     """
     import json
     import time
 
-    scale = 16 if quick else 1
+    def steps(full: int) -> int:
+        return QUICK_STEPS if quick else full
+
     jobs: list[tuple[str, object]] = [
-        ("vae", lambda: train_vae(cache, out, steps=2000 // scale, quick=quick, progress=progress)),
-        ("teacher_dynamic", lambda: train_teacher(cache, out, "dynamic", steps=1500 // scale, quick=quick,
+        ("vae", lambda: train_vae(cache, out, steps=steps(2000), quick=quick, progress=progress)),
+        ("teacher_dynamic", lambda: train_teacher(cache, out, "dynamic", steps=steps(1500), quick=quick,
                                                   progress=progress)),
-        ("teacher_static", lambda: train_teacher(cache, out, "static", steps=1500 // scale, quick=quick,
+        ("teacher_static", lambda: train_teacher(cache, out, "static", steps=steps(1500), quick=quick,
                                                  progress=progress)),
-        ("depth_estimator", lambda: train_depth_estimator(cache, out, steps=1500 // scale, quick=quick,
+        ("depth_estimator", lambda: train_depth_estimator(cache, out, steps=steps(1500), quick=quick,
                                                           progress=progress)),
     ]
     for variant, seed in WORLD_MODEL_PLAN:
         # none and dynamic keep 6 intermediate snapshots (in the cache) for the learning curves
-        snapshots = world_steps // scale // 6 if variant in ("none", "dynamic") else 0
+        snapshots = steps(world_steps) // 6 if variant in ("none", "dynamic") else 0
         jobs.append((f"world_{variant}_s{seed}",
                      lambda v=variant, s=seed, k=snapshots: train_world_model(
-                         cache, out, v, s, steps=world_steps // scale, snapshot_every=k, quick=quick,
+                         cache, out, v, s, steps=steps(world_steps), snapshot_every=k, quick=quick,
                          progress=progress)))
     names = [name for name, _ in jobs]
     unknown = sorted(set(only or []) - set(names))
@@ -240,4 +248,9 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 3000, qui
     log = Path(out) / "training_times.json"
     previous = json.loads(log.read_text()) if log.exists() else {}
     log.write_text(json.dumps({**previous, **times}, indent=1, sort_keys=True))
+    from gem4d_lite.tiny_data import write_manifest
+    from gem4d_lite.train.loaders import checkpoint_dir
+
+    if Path(out).resolve() == checkpoint_dir().resolve():
+        write_manifest()
     return times
