@@ -11,6 +11,13 @@ t = 1 noise) of a noised latent clip of ``num_frames`` FUTURE frames, given
   would confuse "the red block to the blue target" with "the blue block to the red target"),
   added to the timestep embedding; the sum is the adaLN condition of every block.
 
+Residual parameterization (``residual=True``): the flow runs over the CHANGE of each future
+latent from I_0's, ``x = (z_f - z_0) / residual_scale`` (``residual_scale`` (C,) a buffer set
+from the training data's per-channel std of z_f - z_0), so that "nothing changes" is the
+zero point of the data space and the model only has to learn what moves. Use
+:meth:`VideoDiT.to_flow_space` / :meth:`VideoDiT.from_flow_space` to go between latents and
+the flow's data space; without ``residual`` both are the identity.
+
 Tokens: each frame is cut into p x p latent patches (``patchify``), linearly embedded, plus
 frozen sin-cos (t, y, x) positions. ``m_t`` = the tokens after block ``mid_block``
 (1-indexed, as REPA's ``encoder_depth``), returned WITHOUT detaching so a geometry loss on
@@ -48,6 +55,7 @@ class VideoDiT(nn.Module):
         mid_block: m_t is the output of this block, 1 <= mid_block <= depth.
         instruction_length: L, token ids per instruction.
         word_dim: width of a word embedding.
+        residual: generate latent changes from I_0 instead of latents (see the module docstring).
     """
 
     def __init__(
@@ -63,6 +71,7 @@ class VideoDiT(nn.Module):
         mid_block: int = 2,
         instruction_length: int = 12,
         word_dim: int = 32,
+        residual: bool = False,
     ) -> None:
         super().__init__()
         height, width = (latent_size, latent_size) if isinstance(latent_size, int) else latent_size
@@ -78,6 +87,8 @@ class VideoDiT(nn.Module):
         self.mid_block = mid_block
         self.grid = (num_frames, height // patch, width // patch)
         self.num_tokens = num_frames * self.grid[1] * self.grid[2]
+        self.residual = residual
+        self.register_buffer("residual_scale", torch.ones(latent_channels))  # (C,), set from data
 
         # Input token = patch of [noisy frame, clean I_0] -> 2C channels per latent pixel.
         self.x_embedder = nn.Linear(patch * patch * 2 * latent_channels, hidden)
@@ -95,6 +106,18 @@ class VideoDiT(nn.Module):
 
         init_dit_weights(self)
         nn.init.normal_(self.instruction_embedder.weight, std=0.02)  # as DiT's label table
+
+    def to_flow_space(self, future_latents: torch.Tensor, first_latent: torch.Tensor) -> torch.Tensor:
+        """Latents (B, F, C, H, W) of the future frames -> the flow's data x (same shape)."""
+        if not self.residual:
+            return future_latents
+        return (future_latents - first_latent.unsqueeze(1)) / self.residual_scale.view(1, 1, -1, 1, 1)
+
+    def from_flow_space(self, x: torch.Tensor, first_latent: torch.Tensor) -> torch.Tensor:
+        """The flow's data x (B, F, C, H, W) -> latents of the future frames (inverse of to_flow_space)."""
+        if not self.residual:
+            return x
+        return x * self.residual_scale.view(1, 1, -1, 1, 1) + first_latent.unsqueeze(1)
 
     def condition(self, t: torch.Tensor, instruction_ids: torch.Tensor) -> torch.Tensor:
         """adaLN condition: t (B,), instruction_ids (B, L) long -> (B, hidden)."""

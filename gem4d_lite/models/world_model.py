@@ -41,7 +41,8 @@ def rollout(video: VideoDiT, vae: TinyVAE, first_images: torch.Tensor, instructi
     was_training = video.training
     video.eval()
     first_latent = vae.encode(first_images)
-    latents = sample(lambda x, t: video(x, t, first_latent, instruction_ids), noise, steps, method)
+    x = sample(lambda x_t, t: video(x_t, t, first_latent, instruction_ids), noise, steps, method)
+    latents = video.from_flow_space(x, first_latent)
     b, f = latents.shape[:2]
     frames = vae.decode(latents.flatten(0, 1)).unflatten(0, (b, f))
     video.train(was_training)

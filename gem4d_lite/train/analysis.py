@@ -106,7 +106,7 @@ def mid_features(video, vae, tokenizer, clips, t: float = 0.5, seed: int = 0) ->
     latents = encode_clips(vae, clips.rgb)
     noise = rollout_noise([seed + i for i in range(len(clips))], video)
     times = torch.full((len(clips),), float(t))
-    x_t = interpolate(latents[:, 1:], noise, times)
+    x_t = interpolate(video.to_flow_space(latents[:, 1:], latents[:, 0]), noise, times)
     _, m_t = video(x_t, times, latents[:, 0], tokenizer.encode(list(clips.instructions)), return_mid=True)
     frames = video.num_frames
     return m_t.view(len(clips), frames, -1, m_t.shape[-1]).numpy()

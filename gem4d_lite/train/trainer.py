@@ -11,8 +11,8 @@ last snapshot with the same schedule), and intermediate snapshots for learning c
 
 Distributed: launched with ``torchrun --nproc_per_node=N``, the same call initializes a
 process group (gloo on CPU, nccl on CUDA), wraps the module in DistributedDataParallel,
-gives each rank its own batch stream (seed + 1000 * rank) and lets rank 0 alone write files.
-``batch_size`` is per rank.
+gives each rank its own batch stream (seed + 1000 * rank), logs losses averaged over ranks and
+lets rank 0 alone write files. ``batch_size`` is per rank.
 """
 
 from __future__ import annotations
@@ -257,12 +257,18 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
             sums[key] = sums.get(key, 0.0) + value
         count += 1
         done = step + 1
-        if is_main and (done % loop.log_every == 0 or done == loop.steps):
-            seconds = elapsed_before + time.perf_counter() - t0
-            last_row = {"step": done, "seconds": round(seconds, 3), "lr": learning_rate(step, loop),
-                        **{k: v / count for k, v in sums.items()}}
-            logger.log(last_row)
-            bar.set_postfix(loss=f"{last_row['loss']:.4f}")
+        if done % loop.log_every == 0 or done == loop.steps:
+            means = {k: v / count for k, v in sums.items()}
+            if world > 1:  # log the mean over ranks, not rank 0's own batches
+                keys = sorted(means)
+                values = torch.tensor([means[k] for k in keys], dtype=torch.float64)
+                dist.all_reduce(values)
+                means = dict(zip(keys, (values / world).tolist()))
+            if is_main:
+                seconds = elapsed_before + time.perf_counter() - t0
+                last_row = {"step": done, "seconds": round(seconds, 3), "lr": learning_rate(step, loop), **means}
+                logger.log(last_row)
+                bar.set_postfix(loss=f"{last_row['loss']:.4f}")
             sums, count = {}, 0
         if loop.snapshot_every and done % loop.snapshot_every == 0 and done < loop.steps:
             seconds = elapsed_before + time.perf_counter() - t0

@@ -49,7 +49,8 @@ class WorldModelConfig:
     fraction of geometry tokens replaced by the mask token; loss_on_masked: L_geo on the masked
     tokens only (else on all); mid_block: the block whose output is m_t; hidden, depth, heads,
     patch: video DiT size; geo_hidden, geo_depth: geometry DiT size; time_mean, time_std: the
-    logit-normal training-time schedule; vocabulary, instruction_length: the tokenizer.
+    logit-normal training-time schedule; vocabulary, instruction_length: the tokenizer; residual:
+    the flow generates latent changes from I_0 (:class:`VideoDiT`'s residual parameterization).
     """
 
     variant: str = "none"
@@ -70,6 +71,7 @@ class WorldModelConfig:
     num_frames: int = 8
     vocabulary: list[str] = field(default_factory=list)
     instruction_length: int = 12
+    residual: bool = True
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -82,7 +84,7 @@ class WorldModelConfig:
     def build_video(self) -> VideoDiT:
         return VideoDiT(self.latent_channels, self.latent_size, self.num_frames, self.patch, self.hidden, self.depth,
                         self.heads, vocab_size=len(self.vocabulary) + 1, mid_block=self.mid_block,
-                        instruction_length=self.instruction_length)
+                        instruction_length=self.instruction_length, residual=self.residual)
 
     def tokenizer(self) -> WordTokenizer:
         return WordTokenizer(list(self.vocabulary), self.instruction_length)
@@ -175,22 +177,27 @@ class WorldModelJob:
                  geometry_targets: torch.Tensor | None = None) -> None:
         self.settings = config
         latents = encode_clips(vae, clips.rgb)
+        if latents.shape[1] - 1 != config.num_frames:
+            raise ValueError(f"clips have {latents.shape[1] - 1} future frames, the config says {config.num_frames}")
         self.first = latents[:, 0].contiguous()
-        self.latents = latents[:, 1:].contiguous()
-        if self.latents.shape[1] != config.num_frames:
-            raise ValueError(f"clips have {self.latents.shape[1]} future frames, the config says {config.num_frames}")
         self.ids = config.tokenizer().encode(list(clips.instructions))
         self.g0 = None
         geo_dim = 0
         if config.variant != "none":
             if geometry_targets is None:
                 raise ValueError(f"variant {config.variant!r} needs geometry_targets")
-            if geometry_targets.shape[:2] != (len(clips), self.latents.shape[1] * (config.latent_size // config.patch) ** 2):
+            if geometry_targets.shape[:2] != (len(clips), config.num_frames * (config.latent_size // config.patch) ** 2):
                 raise ValueError(f"geometry_targets has shape {tuple(geometry_targets.shape)}, "
                                  f"expected ({len(clips)}, tokens per clip, D)")
             self.g0, _, _ = standardize(geometry_targets.float())
             geo_dim = self.g0.shape[-1]
         self.module = JointObjective(config, geo_dim)
+        video = self.module.video
+        if config.residual:  # the scale of the data the flow sees: per-channel std of z_f - z_0
+            change = latents[:, 1:] - latents[:, :1]
+            video.residual_scale.copy_(change.transpose(0, 2).flatten(1).std(dim=1).clamp_min(1e-3))
+        with torch.no_grad():
+            self.latents = video.to_flow_space(latents[:, 1:], self.first).contiguous()
 
     def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:
         index = random_indices(generator, len(self.latents), batch_size)

@@ -211,7 +211,11 @@ def warmed_objective(clips: Clips, vae, alpha: float = 1.0, mask_ratio: float = 
     fresh batch: (JointObjective, batch). Past step 0 the geometry DiT's zero-initialized output layer
     has moved, so L_geo depends on m_t and the geometry-induced gradient is non-zero (for alpha > 0)."""
     from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
-    from gem4d_lite.train.world_model_job import WorldModelConfig, WorldModelJob, depth_tokens
+    from gem4d_lite.train.world_model_job import (
+        WorldModelConfig,
+        WorldModelJob,
+        depth_tokens,
+    )
 
     torch.manual_seed(seed)
     config = WorldModelConfig(variant="dep", alpha=float(alpha), mask_ratio=float(mask_ratio), mid_block=int(mid_block),
@@ -267,7 +271,7 @@ def probe_figure(reports: dict[str, dict[str, float]]) -> Figure:
     """Grouped bars: the held-out probe R^2 of each target (``analysis.probe_report``) for each model."""
     if not reports:
         raise ValueError("reports is empty")
-    fig = Figure(figsize=(7.0, 3.2), layout="constrained")
+    fig = Figure(figsize=(8.5, 3.2), layout="constrained")
     ax = fig.subplots()
     names = list(PROBE_TARGETS)
     width = 0.8 / len(reports)
@@ -280,7 +284,7 @@ def probe_figure(reports: dict[str, dict[str, float]]) -> Figure:
     ax.set_xticks(x, [PROBE_TARGETS[n] for n in names])
     ax.set_ylabel(r"held-out $R^2$ (linear probe on $m_t$)")
     ax.set_ylim(min(0.0, min(min(r.values()) for r in reports.values()) - 0.05), 1.05)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 

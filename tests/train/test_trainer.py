@@ -57,7 +57,7 @@ def _clips(n: int = 8, frames: int = 3, size: int = 16, seed: int = 0) -> Clips:
 def _world_config(variant: str = "none") -> WorldModelConfig:
     return WorldModelConfig(variant=variant, hidden=32, depth=2, heads=4, patch=2, latent_size=4, num_frames=2,
                             vocabulary=world_vocabulary(), instruction_length=12, mid_block=1,
-                            geo_hidden=16, geo_depth=1)
+                            geo_hidden=16, geo_depth=1, residual=False)  # random frames: no "change" to learn
 
 
 def _world_job(variant: str = "none", model_seed: int = 0) -> WorldModelJob:

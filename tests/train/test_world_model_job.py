@@ -306,7 +306,16 @@ def test_job_tensors_come_from_the_vae_and_tokenizer():
     assert latents.shape == (4, FRAMES + 1, 4, LATENT, LATENT)
     with torch.no_grad():
         assert torch.allclose(latents[2, 1], vae.encode(to_model_images(clips.rgb[2, 1:2]))[0], atol=1e-6)
-    assert torch.equal(job.first, latents[:, 0]) and torch.equal(job.latents, latents[:, 1:])
+    assert torch.equal(job.first, latents[:, 0])
+    # residual parameterization: the flow's data are the changes from I_0, scaled to unit std per channel
+    change = latents[:, 1:] - latents[:, :1]
+    scale = change.transpose(0, 2).flatten(1).std(dim=1)
+    assert torch.allclose(job.module.video.residual_scale, scale)
+    assert torch.allclose(job.latents, change / scale.view(1, 1, -1, 1, 1), atol=1e-6)
+    flat = job.latents.transpose(0, 2).flatten(1)
+    assert torch.allclose(flat.std(dim=1), torch.ones(4), atol=1e-5)
+    back = job.module.video.from_flow_space(job.latents, job.first)
+    assert torch.allclose(back, latents[:, 1:], atol=1e-5)
     assert torch.equal(job.ids, config.tokenizer().encode(list(clips.instructions)))
     assert torch.allclose(job.g0, standardize(targets)[0])
     assert job.g0.shape == (4, TOKENS, 4) and job.module.geometry.geo_dim == 4

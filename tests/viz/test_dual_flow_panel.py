@@ -6,14 +6,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import pytest
+import torch
 
-from gem4d_lite.metrics.video import psnr  # noqa: E402
-from gem4d_lite.models.vae import TinyVAE  # noqa: E402
-from gem4d_lite.train.clips import Clips  # noqa: E402
-from gem4d_lite.viz import dual_flow_panel as panel  # noqa: E402
+from gem4d_lite.metrics.video import psnr
+from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.train.clips import Clips
+from gem4d_lite.viz import dual_flow_panel as panel
 
 torch.set_num_threads(1)
 
@@ -51,7 +51,7 @@ def run(clips, vae):
 
 
 def test_update_rows_decompose_the_joint_gradient(run):
-    fig, rows = run
+    _, rows = run
     assert [r["step"] for r in rows] == list(range(6))
     assert max(r["decomposition_error"] for r in rows) < 1e-4  # grad L = appearance + geometry-induced
     assert rows[0]["geometry_norm"] == 0.0  # the geometry DiT's output layer starts at zero (adaLN-Zero)
@@ -89,7 +89,7 @@ def test_update_rejects_a_mid_block_past_the_depth(clips, vae):
 def test_gradient_through_m_t_is_joint_minus_appearance_and_stops_at_m_t(clips, vae):
     objective, batch = panel.warmed_objective(clips, vae, alpha=2.0, mid_block=1, steps=3, **SMALL)
     named = [(n, p) for n, p in objective.video.named_parameters() if p.requires_grad]
-    l_vid, m_t = objective.video_loss(batch)
+    _, m_t = objective.video_loss(batch)
     l_geo = objective.geometry_loss(batch, m_t)
     d_m = torch.autograd.grad(l_geo, m_t, retain_graph=True)[0]
     through = torch.autograd.grad(m_t, [p for _, p in named], grad_outputs=d_m, allow_unused=True)

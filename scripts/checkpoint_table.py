@@ -1,0 +1,49 @@
+"""Markdown tables of the shipped checkpoints, made from their own JSON headers (no numbers typed by hand).
+
+    python scripts/checkpoint_table.py > results/checkpoints.md
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from gem4d_lite.train.loaders import checkpoint_dir
+
+
+def _size(stem: Path) -> str:
+    return f"{stem.with_suffix('.safetensors').stat().st_size / 2**20:.2f} MiB"
+
+
+def main() -> None:
+    root = checkpoint_dir()
+    headers = {p.stem: json.loads(p.read_text()) for p in sorted(root.glob("*.json")) if p.stem != "training_times"}
+    times = json.loads((root / "training_times.json").read_text()) if (root / "training_times.json").exists() else {}
+
+    print("| checkpoint | size | steps | train time | held-out numbers |")
+    print("|---|---|---|---|---|")
+    for name, header in headers.items():
+        meta = header["meta"]
+        if header["kind"] == "vae":
+            numbers = f"reconstruction PSNR {meta['val_psnr_db']:.1f} dB on {meta['val_frames']} frames"
+        elif header["kind"] == "teacher":
+            v, s = meta["val"], meta["val_static"]
+            numbers = (f"depth AbsRel {v['depth_abs_rel']:.3f}, camera {v['rotation_error_deg']:.2f} deg / "
+                       f"{v['translation_error_cm']:.2f} cm, motion-mask IoU {v['motion_iou']:.2f} "
+                       f"(static twins: AbsRel {s['depth_abs_rel']:.3f}, {s['rotation_error_deg']:.2f} deg)")
+        elif header["kind"] == "depth_estimator":
+            v = meta["val"]
+            numbers = f"AbsRel {v['abs_rel']:.3f}, delta_1 {v['delta_1']:.3f} on {meta['val_frames']} frames"
+        else:
+            v = meta["val"]
+            numbers = (f"PSNR {v['psnr']:.2f} dB (copy-I_0 {v['copy_first_psnr']:.2f}); tracking delta_avg "
+                       f"{v['tracking']:.3f} (zero motion {v['zero_motion_tracking']:.3f}, true video "
+                       f"{v['true_video_tracking']:.3f}); moving points {v['tracking_moving']:.3f} "
+                       f"(zero motion {v['zero_motion_tracking_moving']:.3f})")
+        seconds = times.get(name, meta.get("seconds"))
+        print(f"| `{name}` | {_size(root / name)} | {meta.get('steps', '')} | "
+              f"{seconds / 60:.1f} min | {numbers} |")
+
+
+if __name__ == "__main__":
+    main()
