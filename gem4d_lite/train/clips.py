@@ -29,7 +29,7 @@ from gem4d_lite.geometry.se3 import invert_pose
 from gem4d_lite.world.dataset import open_dataset
 from gem4d_lite.world.episode import Episode
 
-CACHE_VERSION = 2
+CACHE_VERSION = 3
 MOVING_TOLERANCE_M = 1e-3  # an object "moves" when its origin travels more than 1 mm in the clip
 MOVING_TRACK_M = 5e-3  # a track "moves" when its surface point travels more than 5 mm in the clip
 
@@ -59,8 +59,14 @@ class Clips:
 
 
 def moving_mask(episode: Episode) -> np.ndarray:
-    """(F, H, W) bool: pixels showing the arm, the gripper or an object that moves in the clip."""
-    moving_names = {"arm", "gripper"}
+    """(F, H, W) bool: pixels showing the arm, the gripper or an object that moves in the clip.
+
+    The arm and the gripper count as moving only when their joints / opening change (in a static
+    twin, ``make_episode(..., freeze_scene=True)``, nothing but the camera moves and the mask is empty).
+    """
+    moving_names = set()
+    if np.ptp(episode.joints, axis=0).max() > 1e-6 or np.ptp(episode.gripper) > 1e-6:
+        moving_names |= {"arm", "gripper"}
     for name, poses in episode.object_poses.items():
         if np.linalg.norm(poses[:, :3, 3] - poses[:1, :3, 3], axis=-1).max() > MOVING_TOLERANCE_M:
             moving_names.add(name)

@@ -78,12 +78,13 @@ def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size:
 
 @torch.no_grad()
 def teacher_validation(teacher, clips, batch: int = 32) -> dict[str, float]:
-    """Held-out accuracy of a teacher: depth AbsRel, motion-mask IoU, camera rotation (deg) and
-    translation (cm) errors of frames 1..F-1 relative to frame 0."""
+    """Held-out accuracy of a teacher: depth AbsRel, motion-mask IoU (0 on static clips, whose true
+    mask is empty: read ``predicted_moving_fraction`` there), camera rotation (deg) and translation
+    (cm) errors of frames 1..F-1 relative to frame 0."""
     from gem4d_lite.geometry.se3 import geodesic_distance
     from gem4d_lite.metrics.depth import depth_metrics
 
-    absrel, iou_num, iou_den, rot, trans = [], 0.0, 0.0, [], []
+    absrel, iou_num, iou_den, predicted_moving, pixels, rot, trans = [], 0.0, 0.0, 0.0, 0, [], []
     for start in range(0, len(clips), batch):
         part = clips.subset(slice(start, start + batch))
         pred = teacher(to_model_images(part.rgb))
@@ -92,11 +93,14 @@ def teacher_validation(teacher, clips, batch: int = 32) -> dict[str, float]:
         moving = pred["motion_logits"].numpy() > 0
         iou_num += float((moving & part.moving).sum())
         iou_den += float((moving | part.moving).sum())
+        predicted_moving += float(moving.sum())
+        pixels += moving.size
         poses = pred["cam0_T_cam"].numpy()[:, 1:].astype(np.float64)
         truth = part.cam0_T_cam[:, 1:].astype(np.float64)
         rot.append(np.degrees(geodesic_distance(poses[..., :3, :3], truth[..., :3, :3])).ravel())
         trans.append(100 * np.linalg.norm(poses[..., :3, 3] - truth[..., :3, 3], axis=-1).ravel())
     return {"depth_abs_rel": float(np.mean(absrel)), "motion_iou": iou_num / max(iou_den, 1.0),
+            "predicted_moving_fraction": predicted_moving / max(pixels, 1),
             "rotation_error_deg": float(np.concatenate(rot).mean()),
             "translation_error_cm": float(np.concatenate(trans).mean()), "clips": len(clips)}
 

@@ -85,3 +85,15 @@ def test_generated_clips_keep_the_true_first_frame_and_pair_noise_across_batches
     assert np.abs(together.astype(int) - one_by_one.astype(int)).max() <= 1  # same noise per clip
     other_seed = generate_clips(video, vae, tokenizer, clips, noise_seed=100, steps=2, batch=4)
     assert not np.array_equal(other_seed, together)
+
+
+def test_static_twin_has_an_empty_motion_mask():
+    from gem4d_lite.world.episode import make_episode
+
+    twin = make_episode("pick_up_block", 5, freeze_scene=True)
+    assert not moving_mask(twin).any()
+    assert np.ptp(twin.joints, axis=0).max() == 0 and twin.meta["frozen_scene"]
+    moving = make_episode("pick_up_block", 5)
+    assert moving_mask(moving).any()
+    np.testing.assert_array_equal(twin.rgb[0], moving.rgb[0])  # same scene, textures and camera at frame 0
+    np.testing.assert_allclose(twin.world_T_cam, moving.world_T_cam)
