@@ -21,7 +21,7 @@ def _conv(in_channels: int, out_channels: int) -> nn.Sequential:
 class DepthEstimator(nn.Module):
     """U-Net with ``len(widths)`` resolutions, max-pool down, bilinear up, skip concatenation."""
 
-    def __init__(self, widths: tuple[int, ...] = (24, 48, 96, 128)) -> None:
+    def __init__(self, widths: tuple[int, ...] = (16, 32, 64, 96)) -> None:
         super().__init__()
         self.widths = tuple(widths)
         self.down = nn.ModuleList()

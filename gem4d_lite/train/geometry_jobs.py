@@ -69,7 +69,7 @@ class TeacherJob:
 class DepthEstimatorConfig:
     """Architecture of :class:`DepthEstimator`."""
 
-    widths: tuple[int, ...] = (24, 48, 96, 128)
+    widths: tuple[int, ...] = (16, 32, 64, 96)
 
     def build(self) -> DepthEstimator:
         return DepthEstimator(tuple(self.widths))

@@ -130,7 +130,7 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
                            half=True)
 
 
-def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 1500, batch_size: int = 32,
+def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 600, batch_size: int = 32,
                           seed: int = 1, quick: bool = False, progress: bool = True) -> Path:
     """Train the evaluation depth estimator (its own architecture and seed, never a teacher)."""
     from gem4d_lite.metrics.depth import depth_metrics
@@ -226,7 +226,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 6000, qui
                                                   progress=progress)),
         ("teacher_static", lambda: train_teacher(cache, out, "static", steps=steps(1500), quick=quick,
                                                  progress=progress)),
-        ("depth_estimator", lambda: train_depth_estimator(cache, out, steps=steps(1500), quick=quick,
+        ("depth_estimator", lambda: train_depth_estimator(cache, out, steps=steps(600), quick=quick,
                                                           progress=progress)),
     ]
     for variant, seed in WORLD_MODEL_PLAN:
