@@ -162,7 +162,7 @@ def cmd_train(args) -> int:
     from gem4d_lite.train import recipes
 
     common = {"quick": args.quick, "progress": not args.no_progress}
-    defaults = {"vae": 2000, "teacher": 1500, "depth": 600, "world-model": 6000, "all": 6000}
+    defaults = {"vae": 2000, "teacher": 1500, "depth": 600, "world-model": 5000, "all": 5000}
     steps = args.steps or (recipes.QUICK_STEPS if args.quick and args.model != "all" else defaults[args.model])
     start = time.perf_counter()
     if args.model == "all":

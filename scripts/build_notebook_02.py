@@ -200,6 +200,8 @@ dual_flow_panel.toy_figure(data, {"Euler, 2 steps": toy_samples["euler", 2], "He
 """)
 
 md(r"""
+Two different errors are on display: the 256-step solution against the data is the **model's** error (a tiny MLP,
+briefly trained), and each solver against the 256-step solution is the **solver's** discretization error.
 One step of Euler from $t = 1$ lands every noise sample at $\varepsilon - v_\theta(\varepsilon, 1)$, roughly the
 average of the data seen from there, so the modes are smeared together; more steps let the trajectories bend toward
 their mode. The world models below sample with Heun, 20 steps (`models.world_model.rollout`'s default).
@@ -241,8 +243,8 @@ dual_flow_panel.reconstruction_figure(shown, recon, recon_psnr)
 """)
 
 md(r"""
-The VAE is blurry (textures are low-frequency blobs on purpose, DESIGN.md section 9): its PSNR is the ceiling of
-every rollout below, since every generated frame is a decoded latent.
+The VAE is blurry (textures are low-frequency blobs on purpose, DESIGN.md section 9): its PSNR is roughly the
+ceiling of every rollout below, since every generated frame is a decoded latent.
 
 ## 3. The joint objective and the gradient decomposition (Eq. 8), live
 
@@ -313,9 +315,9 @@ fig
 md(r"""
 ## 4. What do the shipped world models' $m_t$ know? Linear probes
 
-The shipped world models (`tiny_data/checkpoints/world_<variant>_s0`) were trained by `train.recipes` for the
-same number of steps on the same clips: `none` ($\alpha = 0$, no geometry branch) and `dynamic` (the geometry
-flow on the dynamic teacher's tokens). `train.analysis.mid_features` runs each video DiT once on the held-out
+The shipped world models (`tiny_data/checkpoints/world_<variant>_s0`) were trained by the same recipe
+(`train.recipes.train_world_model`, same clips, same seed; their step counts are printed below): `none`
+($\alpha = 0$, no geometry branch) and `dynamic` (the geometry flow on the dynamic teacher's tokens). `train.analysis.mid_features` runs each video DiT once on the held-out
 clips, noised to $t = 0.5$ with per-clip seeded noise, and keeps $m_t$ (the output of block 2).
 `train.analysis.probe_report` fits a ridge regression from each $m_t$ token to three per-token quantities of the
 *true* clip (mean inverse depth, the horizontal pixel motion the camera alone would cause from the previous frame,
@@ -340,8 +342,10 @@ for variant in MODEL_VARIANTS:
     label = f"alpha = {alpha:g} ({variant})"
     models[label] = (video, config)
     val = meta.get("val", {})
-    print(f"{label}: {sum(p.numel() for p in video.parameters()) / 1e6:.2f} M parameters, {meta.get('steps', '?')} "
-          f"training steps; its checkpoint's own grading on {meta.get('val_clips', '?')} validation clips: "
+    print(f"{label}: {sum(p.numel() for p in video.parameters()) / 1e6:.2f} M parameters, m_t after block "
+          f"{config.mid_block} of {config.depth}, flow over "
+          f"{'latent changes from I_0 (residual)' if getattr(config, 'residual', False) else 'latents'}, "
+          f"{meta.get('steps', '?')} training steps; its checkpoint's own grading on {meta.get('val_clips', '?')} validation clips: "
           f"PSNR {val.get('psnr', float('nan')):.2f} dB (copy-I_0 floor {val.get('copy_first_psnr', float('nan')):.2f})")
 NONE_LABEL, GEO_LABEL = list(models)
 tokenizer = models[NONE_LABEL][1].tokenizer()
@@ -361,20 +365,20 @@ md(r"""
 How to read it: a higher $R^2$ for the geometry-enhanced model means its $m_t$ holds more of that quantity in a
 linearly readable form, which is what the geometry loss asks of $m_t$ (Eq. 8's second term acts on exactly these
 tokens). It says nothing yet about the samples: DESIGN.md section 9 records spikes where the probes changed a lot
-and the rollouts very little. A difference of a few hundredths on 8 test clips is within what another seed or
-another set of clips would change.
+and the rollouts very little. A difference of a few hundredths on 8 test clips can easily be within what another
+seed or another set of clips would change.
 
 ## 5. Rollouts beside the truth
 
 `eval.competence.generate_clips` samples the 8 future frames of each held-out clip from its true $I_0$ and its
 instruction (Heun, 20 steps), and decodes them with the VAE; each clip's starting noise comes from its own seed, so
 both models get **the same noise per clip** (a paired comparison). `eval.competence.clip_psnr` grades the future
-frames against the truth, beside the **copy-$I_0$ floor**: predicting every future frame as $I_0$. A model that does
-not beat that floor has learned nothing about the future yet.
+frames against the truth, beside the **copy-$I_0$ floor**: predicting every future frame as $I_0$. Until a model
+beats that floor, comparing variants means little (DESIGN.md section 9).
 """)
 
 code(r"""
-rollout_clips = val_clips.subset(slice(0, 4))
+rollout_clips = val_clips.subset(slice(0, 4 if QUICK else 16))
 generated = {label: generate_clips(video, vae, config.tokenizer(), rollout_clips) for label, (video, config) in models.items()}
 copy_floor = np.array([clip_psnr(np.repeat(c[:1], len(c), axis=0), c) for c in rollout_clips.rgb])
 rollout_psnr = {label: np.array([clip_psnr(g_, c) for g_, c in zip(frames, rollout_clips.rgb)])
@@ -392,7 +396,7 @@ dual_flow_panel.rollout_figure(rollout_clips.rgb, generated, rollout_clips.instr
 """)
 
 md(r"""
-Four clips are far too few to rank models (DESIGN.md section 9: differences of a tenth of a dB need dozens of clips
+Four clips (sixteen in full mode) are far too few to rank models (DESIGN.md section 9: differences of a tenth of a dB need dozens of clips
 and several seeds per arm, paired per clip); this is a look, not a table. Frame 0 of every row is the true $I_0$.
 
 ## 6. The geometry branch costs nothing at inference, measured
@@ -442,7 +446,8 @@ t_without, frames_without = dual_flow_panel.best_time(run_rollout, repeats)
 identical = torch.equal(frames_with, frames_without)
 print(f"parameters: video DiT {video_params / 1e6:.2f} M, geometry branch {branch_params / 1e6:.2f} M (training only)")
 print(f"rollout of {len(cost_clips)} clips (Heun, 20 steps = 40 video DiT passes): {t_with:.3f} s with the branch "
-      f"attached, {t_without:.3f} s without; ratio {t_with / t_without:.2f} (timing noise only); "
+      f"attached, {t_without:.3f} s without; ratio {t_with / t_without:.2f} (the same computation: any difference "
+      "is timing noise); "
       f"frames bit-identical: {identical}")
 print(f"one training step (forward + backward, batch {len(cost_clips)}): {t_joint:.3f} s with L_geo, {t_video:.3f} s "
       f"with L_vid alone; ratio {t_joint / t_video:.2f}")
@@ -538,8 +543,13 @@ _, rows_zero = dual_flow_panel.update(train_clips, vae, alpha=0.0, steps=10)
 print([round(r["geometry_norm"], 6) for r in rows_zero], "| L_geo:", [round(r["L_geo"], 3) for r in rows_zero])
 assert all(r["geometry_norm"] == my_geometry_norm_at_alpha_zero for r in rows_zero)
 assert max(r["decomposition_error"] for r in rows_zero) < 1e-4
-print("correct: with alpha = 0 the joint gradient is the appearance gradient exactly; the geometry DiT gets no "
-      "gradient either (its output layer stays at zero), so L_geo only moves because m_t and the batch change")
+zero_objective, _ = dual_flow_panel.warmed_objective(train_clips, vae, alpha=0.0, steps=5)
+head = zero_objective.geometry.final_layer.linear
+assert torch.count_nonzero(head.weight) == 0 and torch.count_nonzero(head.bias) == 0
+print("correct: with alpha = 0 the joint gradient is the appearance gradient exactly. The geometry DiT gets an "
+      "all-zero gradient too, so its zero-initialized output layer stays at zero (checked after 5 steps): it "
+      "predicts v = 0, and L_geo is just the mean of (noise - g_0)^2 over each batch, about 2 for standardized g_0 "
+      "and unit noise")
 """)
 
 md(r"""

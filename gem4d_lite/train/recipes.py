@@ -170,7 +170,7 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path) -> torch.
     return teacher_tokens(load_teacher(Path(checkpoints) / f"teacher_{TEACHER_OF[variant]}"), clips.rgb)
 
 
-def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0, steps: int = 6000,
+def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0, steps: int = 5000,
                       batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = 0, quick: bool = False,
                       progress: bool = True, val_clips: int = 32, name: str | None = None, **overrides) -> Path:
     """Train one world-model variant; grade it on validation clips beside the floors (meta["val"])."""
@@ -207,7 +207,7 @@ WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("
                     ("repa", 0), ("dep", 0), ("static", 0))
 
 
-def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 6000, quick: bool = False,
+def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 5000, quick: bool = False,
                 progress: bool = True, only: list[str] | None = None) -> dict[str, float]:
     """Rebuild every shipped checkpoint in dependency order; prints and returns the wall time of each.
 
