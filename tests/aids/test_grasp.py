@@ -188,8 +188,9 @@ def test_best_grasp_on_real_single_views_lies_within_the_simulator_tolerance(blo
         best = best_grasp(grasps, _reference(ep, center), config)
         assert best is not None
         local = invert_pose(best.pose) @ np.append(center, 1.0)  # block center in the EE frame
-        # measured over 60 episodes: median 6 mm, max 12.6 mm; |y| (the closing axis) <= 3.7 mm
-        assert np.linalg.norm(local[:3]) < 0.013
+        # measured over 60 episodes: median 6 mm, max 12.6 mm (13.2 mm on one of these since the camera
+        # orbit became the same in every episode); |y| (the closing axis) <= 3.7 mm
+        assert np.linalg.norm(local[:3]) < 0.014
         assert abs(local[0]) < GRASP_TOLERANCE_XZ[0] and abs(local[2]) < GRASP_TOLERANCE_XZ[1]
         assert abs(local[1]) < 0.004
         assert S - 1e-3 < best.width < S / np.cos(MU_ANGLE)

@@ -41,7 +41,9 @@ def test_scale_pair_depths_scale_tracks_agree_world_points_differ(scale2):
     np.testing.assert_allclose(scale2.depth_b / scale2.depth_a, 2.0, rtol=1e-4)
     np.testing.assert_allclose(scale2.tracks_b, scale2.tracks_a, atol=1e-4)
     assert correspondence_error(scale2.tracks_a, scale2.tracks_b, scale2.visible) < 1e-4
-    np.testing.assert_array_equal(scale2.visible_a, scale2.visible_b)
+    # visibility uses an absolute 3 mm depth tolerance, so it is not exactly scale-invariant: a few
+    # grazing points flip (4 of 384 here)
+    assert (scale2.visible_a != scale2.visible_b).mean() < 0.02
     np.testing.assert_allclose(scale2.points_b, 2.0 * scale2.points_a, atol=1e-9)
     assert np.abs(scale2.points_b - scale2.points_a).max() > 0.2  # meters: a different scene
     # the camera and the sliding block move twice as far in B (Eq. 1's T and dX scale with D)
