@@ -161,7 +161,7 @@ def cmd_aids_eval(args) -> int:
 def cmd_train(args) -> int:
     from gem4d_lite.train import recipes
 
-    common = {"quick": args.quick, "progress": not args.no_progress}
+    common = {"quick": args.quick, "progress": not args.no_progress, "device": args.device}
     defaults = {"vae": 2000, "teacher": 1500, "depth": 600, "world-model": 5000, "all": 5000}
     steps = args.steps or (recipes.QUICK_STEPS if args.quick and args.model != "all" else defaults[args.model])
     start = time.perf_counter()
@@ -248,6 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", help="world-model: checkpoint name (default world_<variant>_s<seed>)")
     p.add_argument("--only", nargs="+", help="all: rebuild only these checkpoints")
     p.add_argument("--quick", action="store_true", help="a few clips and 3 steps per model (a smoke run)")
+    p.add_argument("--device", default="cpu", help="torch device to train on, e.g. cuda")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
     return parser

@@ -61,16 +61,17 @@ def vae_validation_psnr(vae, rgb: np.ndarray, batch: int = 256) -> float:
 
 
 def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size: int = 16, seed: int = 0,
-              quick: bool = False, progress: bool = True) -> Path:
+              quick: bool = False, progress: bool = True, device: str = "cpu") -> Path:
     """Train the tiny VAE on training frames; report reconstruction PSNR on validation frames."""
     torch.manual_seed(seed)
     train_clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     val_clips = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     job = VAEJob(train_clips.rgb.reshape(-1, *train_clips.rgb.shape[2:]), VAEConfig())
-    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=100, seed=seed, progress=progress)
+    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=100, seed=seed, progress=progress,
+                      device=device)
     result = train(job, loop, Path(cache) / "runs" / "vae", name="vae")
     val_frames = val_clips.rgb.reshape(-1, *val_clips.rgb.shape[2:])
-    value = vae_validation_psnr(job.vae.eval(), val_frames)
+    value = vae_validation_psnr(job.vae.cpu().eval(), val_frames)
     header = read_header(result.checkpoint.with_suffix(""))
     meta = {**header["meta"], "val_psnr_db": round(value, 2), "val_frames": len(val_frames)}
     return save_checkpoint(Path(out) / "vae", job.vae.state_dict(), "vae", header["config"], meta)
@@ -106,7 +107,8 @@ def teacher_validation(teacher, clips, batch: int = 32) -> dict[str, float]:
 
 
 def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", steps: int = 1500,
-                  batch_size: int = 16, seed: int = 0, quick: bool = False, progress: bool = True) -> Path:
+                  batch_size: int = 16, seed: int = 0, quick: bool = False, progress: bool = True,
+                  device: str = "cpu") -> Path:
     """Train the ``dynamic`` (all training clips) or ``static`` (static twins) geometry teacher."""
     from gem4d_lite.train.geometry_jobs import TeacherConfig, TeacherJob
 
@@ -118,9 +120,9 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
     clips = load_clips(cache, "train", static=static, count=count, progress=progress)
     job = TeacherJob(clips, TeacherConfig(flavor=flavor))
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=5e-4, warmup_steps=100, weight_decay=0.01, seed=seed,
-                      progress=progress)
+                      progress=progress, device=device)
     result = train(job, loop, Path(cache) / "runs" / f"teacher_{flavor}", name="teacher")
-    teacher = job.teacher.eval()
+    teacher = job.teacher.cpu().eval()
     val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     val_static = load_clips(cache, "val", static=True, count=episode_count("val", True, quick),
                             progress=progress)
@@ -131,7 +133,7 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
 
 
 def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 600, batch_size: int = 32,
-                          seed: int = 1, quick: bool = False, progress: bool = True) -> Path:
+                          seed: int = 1, quick: bool = False, progress: bool = True, device: str = "cpu") -> Path:
     """Train the evaluation depth estimator (its own architecture and seed, never a teacher)."""
     from gem4d_lite.metrics.depth import depth_metrics
     from gem4d_lite.train.geometry_jobs import DepthEstimatorJob
@@ -139,8 +141,10 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 600, 
     torch.manual_seed(seed)
     clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     job = DepthEstimatorJob(clips)
-    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress)
+    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
+                      device=device)
     result = train(job, loop, Path(cache) / "runs" / "depth_estimator", name="depth_estimator")
+    job.estimator.cpu()  # grade on the CPU
     val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     frames = val.rgb.reshape(-1, *val.rgb.shape[2:])
     truth = val.depth.reshape(-1, *val.depth.shape[2:]).astype(np.float32)
@@ -172,7 +176,8 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path) -> torch.
 
 def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0, steps: int = 5000,
                       batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = 0, quick: bool = False,
-                      progress: bool = True, val_clips: int = 32, name: str | None = None, **overrides) -> Path:
+                      progress: bool = True, val_clips: int = 32, name: str | None = None, device: str = "cpu",
+                      **overrides) -> Path:
     """Train one world-model variant; grade it on validation clips beside the floors (meta["val"])."""
     from gem4d_lite.eval.competence import competence
     from gem4d_lite.train.loaders import load_vae
@@ -188,6 +193,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     torch.manual_seed(seed)
     job = WorldModelJob(clips, vae, config, targets)
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=100, ema_decay=0.998, seed=seed,
+                      device=device,
                       snapshot_every=snapshot_every, progress=progress)
     result = train(job, loop, Path(cache) / "runs" / name, name="world_model", resume=True)
     from gem4d_lite.train.loaders import load_world_model
@@ -208,7 +214,7 @@ WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("
 
 
 def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 5000, quick: bool = False,
-                progress: bool = True, only: list[str] | None = None) -> dict[str, float]:
+                progress: bool = True, only: list[str] | None = None, device: str = "cpu") -> dict[str, float]:
     """Rebuild every shipped checkpoint in dependency order; prints and returns the wall time of each.
 
     ``quick`` runs every recipe on a handful of clips for 3 steps (a smoke run). ``only`` restricts the
@@ -221,12 +227,12 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 5000, qui
         return QUICK_STEPS if quick else full
 
     jobs: list[tuple[str, object]] = [
-        ("vae", lambda: train_vae(cache, out, steps=steps(2000), quick=quick, progress=progress)),
-        ("teacher_dynamic", lambda: train_teacher(cache, out, "dynamic", steps=steps(1500), quick=quick,
+        ("vae", lambda: train_vae(cache, out, device=device, steps=steps(2000), quick=quick, progress=progress)),
+        ("teacher_dynamic", lambda: train_teacher(cache, out, "dynamic", device=device, steps=steps(1500), quick=quick,
                                                   progress=progress)),
-        ("teacher_static", lambda: train_teacher(cache, out, "static", steps=steps(1500), quick=quick,
+        ("teacher_static", lambda: train_teacher(cache, out, "static", device=device, steps=steps(1500), quick=quick,
                                                  progress=progress)),
-        ("depth_estimator", lambda: train_depth_estimator(cache, out, steps=steps(600), quick=quick,
+        ("depth_estimator", lambda: train_depth_estimator(cache, out, device=device, steps=steps(600), quick=quick,
                                                           progress=progress)),
     ]
     for variant, seed in WORLD_MODEL_PLAN:
@@ -234,7 +240,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 5000, qui
         snapshots = steps(world_steps) // 6 if variant in ("none", "dynamic") else 0
         jobs.append((f"world_{variant}_s{seed}",
                      lambda v=variant, s=seed, k=snapshots: train_world_model(
-                         cache, out, v, s, steps=steps(world_steps), snapshot_every=k, quick=quick,
+                         cache, out, v, s, steps=steps(world_steps), snapshot_every=k, quick=quick, device=device,
                          progress=progress)))
     names = [name for name, _ in jobs]
     unknown = sorted(set(only or []) - set(names))

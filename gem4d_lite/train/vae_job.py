@@ -58,8 +58,10 @@ class VAEJob:
     def export(self, module: nn.Module) -> dict[str, torch.Tensor]:
         vae = module.vae
         stride = max(1, len(self.frames) // 512)
+        device = next(vae.parameters()).device
         with torch.no_grad():
-            means = torch.cat([vae.encode_distribution(to_model_images(self.frames[i : i + 64 * stride : stride]))[0]
+            means = torch.cat([vae.encode_distribution(to_model_images(self.frames[i : i + 64 * stride : stride])
+                                                       .to(device))[0]
                                for i in range(0, min(len(self.frames), 512 * stride), 64 * stride)])
         vae.set_latent_stats(means)
         return vae.state_dict()
