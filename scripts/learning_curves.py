@@ -1,7 +1,7 @@
 """Learning curves of the world models against the two floors, from the runs' snapshots.
 
 Reads ``cache/runs/world_<variant>_s<seed>/snapshots`` (written by `gem4d-lite train all`) and the
-final checkpoints in tiny_data/checkpoints, grades each on the first 32 validation clips
+final checkpoints (the shipped one in tiny_data/checkpoints, else the run's own), grades each on the first 32 validation clips
 (held-out seeds) and writes results/learning_curves.json and docs/learning_curves.png.
 
     python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32]
@@ -35,7 +35,9 @@ def main() -> None:
     clips = load_clips(args.cache, "val", progress=False).subset(slice(0, args.clips))
     curves = {}
     for run in args.runs:
-        curves[run] = learning_curve(Path(args.cache) / "runs" / run, checkpoint_dir() / run, vae, clips)
+        shipped = checkpoint_dir() / run
+        final = shipped if shipped.with_suffix(".json").exists() else Path(args.cache) / "runs" / run / "world_model"
+        curves[run] = learning_curve(Path(args.cache) / "runs" / run, final, vae, clips)
         print(run, [(r["step"], round(r["psnr"], 2), round(r["tracking"], 3)) for r in curves[run]], flush=True)
     out = ROOT / "results" / "learning_curves.json"
     out.parent.mkdir(exist_ok=True)

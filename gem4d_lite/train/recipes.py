@@ -41,6 +41,10 @@ def episode_count(split: str, static: bool = False, quick: bool = False) -> int:
             "val_static": STATIC_VAL_EPISODES}[key]
 
 
+def _is_main_process() -> bool:
+    return not torch.distributed.is_initialized() or torch.distributed.get_rank() == 0
+
+
 def ensure_data(cache: str | Path, quick: bool = False, workers: int = 2) -> None:
     """Build (or reuse) the train / val splits and their static twins."""
     for split in ("train", "val"):
@@ -70,6 +74,8 @@ def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size:
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=100, seed=seed, progress=progress,
                       device=device)
     result = train(job, loop, Path(cache) / "runs" / "vae", name="vae")
+    if not _is_main_process():  # under torchrun only rank 0 grades and ships
+        return result.checkpoint
     val_frames = val_clips.rgb.reshape(-1, *val_clips.rgb.shape[2:])
     value = vae_validation_psnr(job.vae.cpu().eval(), val_frames)
     header = read_header(result.checkpoint.with_suffix(""))
@@ -122,6 +128,8 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=5e-4, warmup_steps=100, weight_decay=0.01, seed=seed,
                       progress=progress, device=device)
     result = train(job, loop, Path(cache) / "runs" / f"teacher_{flavor}", name="teacher")
+    if not _is_main_process():  # under torchrun only rank 0 grades and ships
+        return result.checkpoint
     teacher = job.teacher.cpu().eval()
     val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     val_static = load_clips(cache, "val", static=True, count=episode_count("val", True, quick),
@@ -144,6 +152,8 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 600, 
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
                       device=device)
     result = train(job, loop, Path(cache) / "runs" / "depth_estimator", name="depth_estimator")
+    if not _is_main_process():  # under torchrun only rank 0 grades and ships
+        return result.checkpoint
     job.estimator.cpu()  # grade on the CPU
     val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     frames = val.rgb.reshape(-1, *val.rgb.shape[2:])
@@ -196,6 +206,8 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                       device=device,
                       snapshot_every=snapshot_every, progress=progress)
     result = train(job, loop, Path(cache) / "runs" / name, name="world_model", resume=True)
+    if not _is_main_process():  # under torchrun only rank 0 grades and ships
+        return result.checkpoint
     from gem4d_lite.train.loaders import load_world_model
 
     header = read_header(result.checkpoint.with_suffix(""))
