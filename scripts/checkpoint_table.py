@@ -20,7 +20,7 @@ def main() -> None:
     headers = {p.stem: json.loads(p.read_text()) for p in sorted(root.glob("*.json")) if p.stem != "training_times"}
     times = json.loads((root / "training_times.json").read_text()) if (root / "training_times.json").exists() else {}
 
-    print("| checkpoint | size | steps | train time | held-out numbers |")
+    print("| checkpoint | size | steps | wall time | held-out numbers |")
     print("|---|---|---|---|---|")
     for name, header in headers.items():
         meta = header["meta"]
