@@ -4,9 +4,9 @@ Prints, with the machine's cores and torch's thread count:
 
 - the training step time of ``dynamic`` (joint objective, geometry DiT attached) divided by
   that of ``none`` (video only), same batch, same model size (goal <= 1.25);
-- the sampling time of a rollout from a model that holds a geometry branch divided by one
-  from the video DiT alone (goal 1.00: the sampler never calls the branch), and whether the
-  two rollouts are bit-identical;
+- the sampling time of a rollout from the joint model with its geometry branch attached divided
+  by the same model with the branch removed (goal 1.00: the sampler never calls the branch),
+  and whether the two rollouts are bit-identical;
 - the achieved training FLOP/s of the video DiT (forward + backward FLOPs counted by
   torch.utils.flop_counter) divided by fp32 ``torch.mm`` FLOP/s measured in the same run
   (goal >= 0.5).
@@ -97,19 +97,25 @@ def main() -> None:
     vae = TinyVAE().eval()
     first = torch.rand(8, 3, 64, 64) * 2 - 1
     ids = batch["ids"][:8]
-    noise = rollout_noise(list(range(8)), none.video)
-    video_only = none.video  # the same weights as dynamic.video
-    rollout(video_only, vae, first, ids, noise, steps=2)  # warm-up
+    noise = rollout_noise(list(range(8)), dynamic.video)
+    geometry = dynamic.geometry
 
-    def timed(model) -> tuple[float, torch.Tensor]:
+    def timed() -> tuple[float, torch.Tensor]:
         start = time.perf_counter()
-        frames = rollout(model, vae, first, ids, noise, steps=10)
+        frames = rollout(dynamic.video, vae, first, ids, noise, steps=10)
         return time.perf_counter() - start, frames
 
-    t_with, frames_with = timed(dynamic.video)
-    t_without, frames_without = timed(video_only)
-    t_with2, _ = timed(dynamic.video)
-    t_without2, _ = timed(video_only)
+    timed()  # warm-up
+    with_times, without_times = [], []
+    for _ in range(3):  # interleaved: the same model with its geometry branch attached, then removed
+        dynamic.geometry = geometry
+        t, frames_with = timed()
+        with_times.append(t)
+        dynamic.geometry = None
+        t, frames_without = timed()
+        without_times.append(t)
+    dynamic.geometry = geometry
+    t_with, t_without = sorted(with_times)[1], sorted(without_times)[1]
 
     print(f"machine: {os.cpu_count()} cores, torch threads {torch.get_num_threads()}, torch {torch.__version__}")
     print(f"video DiT: {sum(p.numel() for p in none.video.parameters()) / 1e6:.2f} M params, "
@@ -117,9 +123,8 @@ def main() -> None:
           f"batch {args.batch}")
     print(f"training step: none {t_none * 1e3:.0f} ms, dynamic {t_dynamic * 1e3:.0f} ms -> "
           f"ratio dynamic/none = {t_dynamic / t_none:.2f} (goal <= 1.25)")
-    sampling_ratio = (t_with + t_with2) / (t_without + t_without2)
-    print(f"sampling (8 clips, 10 Heun steps): with geometry branch {(t_with + t_with2) / 2:.3f} s, without "
-          f"{(t_without + t_without2) / 2:.3f} s -> ratio = {sampling_ratio:.2f} (goal 1.00); bit-identical: "
+    print(f"sampling (8 clips, 10 Heun steps, median of 3): with geometry branch {t_with:.3f} s, without "
+          f"{t_without:.3f} s -> ratio = {t_with / t_without:.2f} (goal 1.00); bit-identical: "
           f"{torch.equal(frames_with, frames_without)}")
     achieved = flops / t_none
     print(f"video DiT training: {flops / 1e9:.2f} GFLOP per step -> {achieved / 1e9:.1f} GFLOP/s; fp32 torch.mm "
