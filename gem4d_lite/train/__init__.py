@@ -1,0 +1,1 @@
+"""Training: clips, jobs (VAE, teachers, depth estimator, world model), the trainer, checkpoints, recipes."""
