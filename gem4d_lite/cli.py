@@ -91,7 +91,16 @@ def _aids_config(args):
         changes["gate"] = {"enabled": False}
     if getattr(args, "no_fallback", False):
         changes["pose"] = {"fallback": False}
-    return AIDSConfig(camera_source=args.camera).with_(**changes)
+    return AIDSConfig(camera_source=args.camera, depth_source=args.depth).with_(**changes)
+
+
+def _depth_fn(args):
+    """The shipped evaluation depth estimator as AIDS's depth, when --depth estimator."""
+    if args.depth != "estimator":
+        return None
+    from gem4d_lite.train.loaders import depth_function
+
+    return depth_function()
 
 
 def cmd_aids(args) -> int:
@@ -102,7 +111,8 @@ def cmd_aids(args) -> int:
     from gem4d_lite.world.episode import load_episode
 
     episode = load_episode(args.episode)
-    report = run_on_episode(episode, _aids_config(args), args.fault, args.strength, keep_result=True)
+    report = run_on_episode(episode, _aids_config(args), args.fault, args.strength, keep_result=True,
+                            depth_fn=_depth_fn(args))
     result = report.result
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -139,9 +149,9 @@ def cmd_aids_eval(args) -> int:
     start = time.perf_counter()
     config = _aids_config(args)
     episodes = [make_episode(t, SEED_START["test"] + 1000 + i) for t in TASKS for i in range(args.episodes)]
-    table, reports = evaluate(episodes, config, progress=True)
+    table, reports = evaluate(episodes, config, progress=True, depth_fn=_depth_fn(args))
     fault_eps = [ep for t in TASKS for ep in [e for e in episodes if e.task == t][: args.fault_episodes]]
-    faults = fault_table(fault_eps, list(FAULTS), config, progress=True)
+    faults = fault_table(fault_eps, list(FAULTS), config, progress=True, depth_fn=_depth_fn(args))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     seconds = time.perf_counter() - start
@@ -212,6 +222,8 @@ def build_parser() -> argparse.ArgumentParser:
     def aids_options(p):
         p.add_argument("--camera", choices=("estimated", "true"), default="estimated",
                        help="camera motion from the video (default) or the episode's true poses")
+        p.add_argument("--depth", choices=("true", "estimator"), default="true",
+                       help="the episode's depth (default) or the shipped evaluation depth estimator's")
         p.add_argument("--no-gate", action="store_true", help="ablation: no dual-criterion gate")
         p.add_argument("--no-fallback", action="store_true", help="ablation: no geometry-kinematics fallback")
 

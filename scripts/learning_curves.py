@@ -30,16 +30,17 @@ def main() -> None:
     parser.add_argument("--runs", nargs="+", default=["world_none_s0", "world_dynamic_s0"])
     parser.add_argument("--clips", type=int, default=32)
     parser.add_argument("--cache", default=str(ROOT / "cache"))
+    parser.add_argument("--add", action="store_true", help="keep the curves already in results/learning_curves.json")
     args = parser.parse_args()
     vae = load_vae()
     clips = load_clips(args.cache, "val", progress=False).subset(slice(0, args.clips))
-    curves = {}
+    out = ROOT / "results" / "learning_curves.json"
+    curves = json.loads(out.read_text())["curves"] if args.add and out.exists() else {}
     for run in args.runs:
         shipped = checkpoint_dir() / run
         final = shipped if shipped.with_suffix(".json").exists() else Path(args.cache) / "runs" / run / "world_model"
         curves[run] = learning_curve(Path(args.cache) / "runs" / run, final, vae, clips)
         print(run, [(r["step"], round(r["psnr"], 2), round(r["tracking"], 3)) for r in curves[run]], flush=True)
-    out = ROOT / "results" / "learning_curves.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"val_clips": args.clips, "curves": curves}, indent=1))
 

@@ -10,7 +10,7 @@ gate, no fallback).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -53,12 +53,22 @@ class EpisodeReport:
 
 
 def run_on_episode(episode: Episode, config: AIDSConfig = AIDSConfig(), fault: str = "none", strength: float = 1.0,
-                   fault_seed: int = 0, keep_result: bool = False) -> EpisodeReport:
-    """AIDS on one episode (its frames and depth, corrupted by `fault`), replayed in the simulator."""
+                   fault_seed: int = 0, keep_result: bool = False, depth_fn=None) -> EpisodeReport:
+    """AIDS on one episode (its frames and depth, corrupted by `fault`), replayed in the simulator.
+
+    With ``config.depth_source == "estimator"`` the depth AIDS sees is ``depth_fn(frames)`` of the
+    (corrupted) frames, uint8 (F, H, W, 3) -> meters (F, H, W), e.g. the shipped evaluation depth
+    estimator (`gem4d_lite.train.loaders.depth_function()`); aids does not load models itself.
+    """
     ee_masks = episode.instance == episode.instance_names.index("gripper")
     clip = inject_fault(episode.rgb, episode.depth, fault, strength, np.random.default_rng(fault_seed), ee_masks)
-    if config.depth_source != "true":
-        raise ValueError("depth_source='estimator' needs the evaluation depth estimator, which is not shipped yet")
+    if config.depth_source == "estimator":
+        if depth_fn is None:
+            raise ValueError("depth_source='estimator' needs depth_fn, e.g. gem4d_lite.train.loaders.depth_function()")
+        depth = np.asarray(depth_fn(clip.rgb), dtype=np.float32)
+        if depth.shape != clip.depth.shape:
+            raise ValueError(f"depth_fn returned shape {depth.shape}, expected {clip.depth.shape}")
+        clip = replace(clip, depth=depth)
     src = clip.source_frame
     cams = episode.world_T_cam[np.maximum(src, 0)]
     start = time.perf_counter()
@@ -96,9 +106,9 @@ def summarize(reports: list[EpisodeReport]) -> dict:
 
 
 def evaluate(episodes: list[Episode], config: AIDSConfig = AIDSConfig(), fault: str = "none",
-             strength: float = 1.0, progress: bool = False) -> tuple[dict, list[EpisodeReport]]:
+             strength: float = 1.0, progress: bool = False, depth_fn=None) -> tuple[dict, list[EpisodeReport]]:
     """Per-task and overall summaries of AIDS on the episodes; also the per-episode reports."""
-    reports = [run_on_episode(ep, config, fault, strength, fault_seed=ep.seed)
+    reports = [run_on_episode(ep, config, fault, strength, fault_seed=ep.seed, depth_fn=depth_fn)
                for ep in tqdm(episodes, desc=f"AIDS ({fault})", disable=not progress)]
     tasks = sorted({r.task for r in reports})
     table = {task: summarize([r for r in reports if r.task == task]) for task in tasks}
@@ -107,14 +117,14 @@ def evaluate(episodes: list[Episode], config: AIDSConfig = AIDSConfig(), fault: 
 
 
 def fault_table(episodes: list[Episode], faults: list[str], base: AIDSConfig = AIDSConfig(),
-                variants: dict = VARIANTS, strength: float = 1.0, progress: bool = False) -> dict:
-    """{variant: {fault: summary over all episodes}}."""
+                variants: dict = VARIANTS, strength: float = 1.0, progress: bool = False, depth_fn=None) -> dict:
+    """{variant: {fault: summary over all episodes}} (``depth_fn``: as in :func:`run_on_episode`)."""
     out = {}
     for name, changes in variants.items():
         config = base.with_(**changes)
         out[name] = {}
         for fault in faults:
-            summary, _ = evaluate(episodes, config, fault, strength, progress=progress)
+            summary, _ = evaluate(episodes, config, fault, strength, progress=progress, depth_fn=depth_fn)
             out[name][fault] = summary["all"]
     return out
 

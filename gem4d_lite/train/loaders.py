@@ -74,3 +74,24 @@ def load_world_model(stem: str | Path) -> tuple[VideoDiT, WorldModelConfig, dict
 
     video, header = _build(stem, "world_model", make)
     return video, holder["config"], header["meta"]
+
+
+def depth_function(stem: str | Path | None = None, batch: int = 64):
+    """The evaluation depth estimator as a plain function: uint8 frames (F, H, W, 3) -> meters (F, H, W).
+
+    For AIDS's ``depth_source="estimator"`` (``aids.evaluate.run_on_episode(..., depth_fn=...)``).
+    """
+    import numpy as np
+    import torch
+
+    from gem4d_lite.train.jobs import to_model_images
+
+    estimator = load_depth_estimator(stem)
+
+    def estimate(frames: np.ndarray) -> np.ndarray:
+        frames = np.asarray(frames)
+        with torch.no_grad():
+            out = [estimator.predict(to_model_images(frames[i : i + batch])) for i in range(0, len(frames), batch)]
+        return torch.cat(out).numpy().astype(np.float32)
+
+    return estimate

@@ -98,3 +98,51 @@ def test_bad_shapes_raise():
     with pytest.raises(ValueError, match="rgb must be"):
         extract_actions(np.zeros((3, 8, 8)), np.zeros((3, 8, 8)), np.eye(3), np.eye(4), "reach the red target",
                         np.zeros(6))
+
+
+def test_estimator_depth_source_uses_the_given_depth_function():
+    from gem4d_lite.aids.config import AIDSConfig
+    from gem4d_lite.aids.evaluate import run_on_episode
+    from gem4d_lite.tiny_data import sample_path
+    from gem4d_lite.world.episode import load_episode
+
+    episode = load_episode(sample_path("reach_target"))
+    config = AIDSConfig(depth_source="estimator")
+    with pytest.raises(ValueError, match="depth_fn"):
+        run_on_episode(episode, config)
+    with pytest.raises(ValueError, match="shape"):
+        run_on_episode(episode, config, depth_fn=lambda frames: np.ones((2, 2)))
+    seen = []
+
+    def true_depth(frames):
+        seen.append(frames.shape)
+        return episode.depth
+
+    # fed the true depth through the estimator path, AIDS gives the same report as depth_source="true"
+    via_fn = run_on_episode(episode, config, depth_fn=true_depth)
+    direct = run_on_episode(episode, AIDSConfig())
+    assert seen == [episode.rgb.shape]
+    assert via_fn.success == direct.success
+    np.testing.assert_allclose(via_fn.translation_error, direct.translation_error)
+
+
+def test_shipped_depth_estimator_drives_aids():
+    from gem4d_lite.aids.config import AIDSConfig
+    from gem4d_lite.aids.evaluate import run_on_episode
+    from gem4d_lite.metrics.depth import depth_metrics
+    from gem4d_lite.tiny_data import sample_path
+    from gem4d_lite.train.loaders import depth_function
+    from gem4d_lite.world.episode import load_episode
+
+    episode = load_episode(sample_path("pick_up_block"))
+    estimate = depth_function()
+    depth = estimate(episode.rgb)
+    assert depth.shape == episode.depth.shape and depth.dtype == np.float32
+    assert depth_metrics(depth[0], episode.depth[0])["abs_rel"] < 0.06  # held-out AbsRel is 0.027
+    report = run_on_episode(episode, AIDSConfig(depth_source="estimator"), depth_fn=estimate)
+    # measured on the 4 sample episodes: AIDS fails on all of them with estimated depth (2.7% AbsRel,
+    # about 2 cm at the table): the grasp sampler finds no antipodal pair, the EE error grows to 3-11 cm.
+    # Whatever the outcome, a failed extraction must say why, never fail silently.
+    if report.status != "ok":
+        assert report.reason
+    assert np.isfinite(report.translation_error).any()  # the EE was located in the frames it saw
