@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from gem4d_lite.geometry.camera import unproject
+from gem4d_lite.geometry.camera import project, transform_points, unproject
+from gem4d_lite.geometry.se3 import invert_pose
 from gem4d_lite.train.world_model_job import JointObjective
 
 
@@ -67,10 +68,9 @@ def probe_targets(depth: np.ndarray, moving: np.ndarray, cam0_T_cam: np.ndarray,
     out = []
     for frame in range(1, f):
         points = unproject(pixels, depth[frame - 1].astype(np.float64).ravel(), K)  # camera frame-1 coords
-        prev_T_cur = np.linalg.inv(cam0_T_cam[frame - 1]) @ cam0_T_cam[frame]
-        cur_T_prev = np.linalg.inv(prev_T_cur)
-        moved = points @ cur_T_prev[:3, :3].T + cur_T_prev[:3, 3]
-        du = (K[0, 0] * moved[:, 0] / moved[:, 2] + K[0, 2] - pixels[:, 0]).reshape(h, w)
+        cur_T_prev = invert_pose(cam0_T_cam[frame].astype(np.float64)) @ cam0_T_cam[frame - 1]
+        moved_pixels, _ = project(transform_points(cur_T_prev, points), K.astype(np.float64))
+        du = (moved_pixels[:, 0] - pixels[:, 0]).reshape(h, w)
         maps = np.stack([1.0 / depth[frame].astype(np.float64), du, moving[frame].astype(np.float64)])
         pooled = maps.reshape(3, h // patch, patch, w // patch, patch).mean(axis=(2, 4))
         out.append(pooled.reshape(3, -1).T)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import torch
 from torch import nn
 
 from gem4d_lite.models.depth_estimator import DepthEstimator
@@ -18,6 +20,7 @@ from gem4d_lite.train.checkpoint import (
     read_tensors,
 )
 from gem4d_lite.train.geometry_jobs import DepthEstimatorConfig, TeacherConfig
+from gem4d_lite.train.jobs import to_model_images
 from gem4d_lite.train.vae_job import VAEConfig
 from gem4d_lite.train.world_model_job import WorldModelConfig
 
@@ -81,11 +84,6 @@ def depth_function(stem: str | Path | None = None, batch: int = 64):
 
     For AIDS's ``depth_source="estimator"`` (``aids.evaluate.run_on_episode(..., depth_fn=...)``).
     """
-    import numpy as np
-    import torch
-
-    from gem4d_lite.train.jobs import to_model_images
-
     estimator = load_depth_estimator(stem)
 
     def estimate(frames: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ lets rank 0 alone write files. ``batch_size`` is per rank.
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import math
@@ -293,8 +294,6 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
 
 def _copy_with(module: nn.Module, values: list[torch.Tensor]) -> nn.Module:
     """A deep copy of ``module`` whose parameters are ``values`` (the EMA weights)."""
-    import copy
-
     shipped = copy.deepcopy(module)
     with torch.no_grad():
         for p, v in zip(shipped.parameters(), values):
