@@ -172,7 +172,8 @@ def cmd_train(args) -> int:
     from gem4d_lite.train import recipes
 
     common = {"quick": args.quick, "progress": not args.no_progress, "device": args.device}
-    defaults = {"vae": 2000, "teacher": 1500, "depth": 600, "world-model": 5000, "all": 5000}
+    defaults = {"vae": 2000, "teacher": 1500, "depth": 600, "world-model": recipes.WORLD_STEPS,
+                "all": recipes.WORLD_STEPS}
     steps = args.steps or (recipes.QUICK_STEPS if args.quick and args.model != "all" else defaults[args.model])
     start = time.perf_counter()
     if args.model == "all":
@@ -191,6 +192,24 @@ def cmd_train(args) -> int:
         path = recipes.train_world_model(args.cache, args.out, args.variant, args.seed, steps=steps,
                                          snapshot_every=args.snapshot_every, name=args.name, **overrides, **common)
     print(f"wrote {path} in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+def cmd_eval(args) -> int:
+    from gem4d_lite.eval.protocol import ProtocolConfig
+    from gem4d_lite.eval.tables import QUICK, run_table
+
+    if args.quick:
+        config = QUICK
+    else:
+        config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps,
+                                reference_clips=args.reference_clips)
+    variants = tuple(v for v in args.variants.split(",") if v) if args.variants else None
+    command = "gem4d-lite " + " ".join(args.argv)
+    result = run_table(args.table, args.cache, args.out, config, variants, checkpoints=args.checkpoints,
+                       progress=not args.no_progress, command=command, max_seeds=1 if args.quick else None)
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / f'table{args.table}.md'} and .json in {result['seconds']:.0f} s")
     return 0
 
 
@@ -243,6 +262,21 @@ def build_parser() -> argparse.ArgumentParser:
     aids_options(p)
     p.set_defaults(func=cmd_aids_eval)
 
+    p = sub.add_parser("eval", help="mini Table 1 / Table 3: grade shipped world models on held-out test episodes")
+    p.add_argument("--table", type=int, choices=(1, 3), default=1,
+                   help="1: none, repa, dynamic (+ none at equal compute); 3: none, dep, static, dynamic")
+    p.add_argument("--variants", help="comma-separated variants instead of the table's")
+    p.add_argument("--episodes", type=int, default=32, help="held-out test episodes")
+    p.add_argument("--k", type=int, default=4, help="generations per episode and model")
+    p.add_argument("--steps", type=int, default=20, help="sampler steps (Heun)")
+    p.add_argument("--reference-clips", type=int, default=128, help="real test clips FVD-lite compares against")
+    p.add_argument("--checkpoints", help="where the world models and graders are (default: tiny_data/checkpoints)")
+    p.add_argument("--cache", default="cache", help="where the test episodes are built")
+    p.add_argument("--out", default="results")
+    p.add_argument("--quick", action="store_true", help="8 episodes, k = 1, 10 steps, one seed per variant")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_eval)
+
     from gem4d_lite.train.world_model_job import VARIANTS
 
     p = sub.add_parser("train", help="train a model (or `all`: rebuild every shipped checkpoint)")
@@ -267,7 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
     try:
         return args.func(args)
     except (ValueError, FileNotFoundError) as err:

@@ -29,12 +29,19 @@ from gem4d_lite.train.jobs import to_model_images, to_uint8_images
 
 
 def generate_clips(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
-                   steps: int = 20, method: str = "heun", batch: int = 32) -> np.ndarray:
-    """Rollouts of every clip: uint8 (N, F, H, W, 3) with the TRUE I_0 as frame 0."""
+                   steps: int = 20, method: str = "heun", batch: int = 32,
+                   noise_seeds: list[int] | None = None) -> np.ndarray:
+    """Rollouts of every clip: uint8 (N, F, H, W, 3) with the TRUE I_0 as frame 0.
+
+    Clip i starts from the noise of seed ``noise_seeds[i]`` (default ``noise_seed + i``).
+    """
+    seeds = list(noise_seeds) if noise_seeds is not None else [noise_seed + i for i in range(len(clips))]
+    if len(seeds) != len(clips):
+        raise ValueError(f"{len(seeds)} noise seeds for {len(clips)} clips")
     out = []
     for start in range(0, len(clips), batch):
         part = clips.subset(slice(start, start + batch))
-        noise = rollout_noise([noise_seed + start + i for i in range(len(part))], video)
+        noise = rollout_noise(seeds[start : start + len(part)], video)
         frames = rollout(video, vae, to_model_images(part.rgb[:, 0]), tokenizer.encode(list(part.instructions)),
                          noise, steps, method)
         out.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))

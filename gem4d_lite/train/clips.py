@@ -29,7 +29,7 @@ from gem4d_lite.geometry.se3 import invert_pose
 from gem4d_lite.world.dataset import open_dataset
 from gem4d_lite.world.episode import Episode
 
-CACHE_VERSION = 3
+CACHE_VERSION = 4
 MOVING_TOLERANCE_M = 1e-3  # an object "moves" when its origin travels more than 1 mm in the clip
 MOVING_TRACK_M = 5e-3  # a track "moves" when its surface point travels more than 5 mm in the clip
 

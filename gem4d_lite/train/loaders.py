@@ -12,6 +12,7 @@ from gem4d_lite.models.depth_estimator import DepthEstimator
 from gem4d_lite.models.teacher import GeometryTeacher
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_dit import VideoDiT
+from gem4d_lite.models.video_encoder import VideoEncoder
 from gem4d_lite.paths import tiny_data_dir
 from gem4d_lite.train.checkpoint import (
     CheckpointError,
@@ -22,6 +23,7 @@ from gem4d_lite.train.checkpoint import (
 from gem4d_lite.train.geometry_jobs import DepthEstimatorConfig, TeacherConfig
 from gem4d_lite.train.jobs import to_model_images
 from gem4d_lite.train.vae_job import VAEConfig
+from gem4d_lite.train.video_encoder_job import VideoEncoderConfig
 from gem4d_lite.train.world_model_job import WorldModelConfig
 
 
@@ -60,6 +62,16 @@ def load_depth_estimator(stem: str | Path | None = None) -> DepthEstimator:
     """The evaluation depth estimator (default: the shipped one)."""
     stem = stem or checkpoint_dir() / "depth_estimator"
     return _build(stem, "depth_estimator", lambda c: DepthEstimatorConfig(tuple(c["widths"])).build())[0]
+
+
+def load_video_encoder(stem: str | Path | None = None) -> VideoEncoder:
+    """The FVD-lite feature extractor (default: the shipped one), frozen, in eval mode."""
+    stem = stem or checkpoint_dir() / "video_encoder"
+    module = _build(stem, "video_encoder", lambda c: VideoEncoderConfig(tuple(c["widths"]), c["hidden"],
+                                                                         c["feature_dim"]).build())[0]
+    for p in module.parameters():
+        p.requires_grad_(False)
+    return module
 
 
 def world_model_stem(variant: str, seed: int = 0) -> Path:

@@ -168,6 +168,32 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 600, 
                            header["config"], meta, half=True)
 
 
+def train_video_encoder(cache: str | Path, out: str | Path, steps: int = 800, batch_size: int = 32, seed: int = 2,
+                        quick: bool = False, progress: bool = True, device: str = "cpu") -> Path:
+    """Train the FVD-lite feature extractor (a task x color classifier); report validation accuracy."""
+    from gem4d_lite.models.video_encoder import clip_labels
+    from gem4d_lite.train.video_encoder_job import VideoEncoderJob
+
+    torch.manual_seed(seed)
+    clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
+    job = VideoEncoderJob(clips)
+    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
+                      device=device, weight_decay=0.01)
+    result = train(job, loop, Path(cache) / "runs" / "video_encoder", name="video_encoder")
+    if not _is_main_process():
+        return result.checkpoint
+    encoder = job.encoder.cpu().eval()
+    val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
+    with torch.no_grad():
+        predicted = torch.cat([encoder(to_model_images(val.rgb[i : i + 64])).argmax(-1)
+                               for i in range(0, len(val), 64)]).numpy()
+    accuracy = float((predicted == clip_labels(val.tasks, val.instructions)).mean())
+    header = read_header(result.checkpoint.with_suffix(""))
+    meta = {**header["meta"], "val": {"accuracy": accuracy, "chance": 1.0 / 16}, "val_clips": len(val)}
+    return save_checkpoint(Path(out) / "video_encoder", encoder.state_dict(), "video_encoder", header["config"],
+                           meta, half=True)
+
+
 def geometry_targets_for(variant: str, clips, checkpoints: str | Path) -> torch.Tensor | None:
     """g_0 of every clip for a variant: None, patchified depth, or frozen-teacher tokens."""
     from gem4d_lite.train.loaders import load_teacher
@@ -184,7 +210,11 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path) -> torch.
     return teacher_tokens(load_teacher(Path(checkpoints) / f"teacher_{TEACHER_OF[variant]}"), clips.rgb)
 
 
-def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0, steps: int = 5000,
+WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16)
+
+
+def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0,
+                      steps: int = WORLD_STEPS,
                       batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = 0, quick: bool = False,
                       progress: bool = True, val_clips: int = 32, name: str | None = None, device: str = "cpu",
                       **overrides) -> Path:
@@ -223,9 +253,21 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
 
 WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("none", 2), ("dynamic", 2),
                     ("repa", 0), ("dep", 0), ("static", 0))
+EQUAL_COMPUTE_NAME = "world_none_eqc_s0"  # `none` trained for the wall-clock time of `dynamic` (issue 4)
 
 
-def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 5000, quick: bool = False,
+def equal_compute_steps(out: str | Path, steps: int) -> int:
+    """Steps that give `none` (seed 0) the wall-clock time that `dynamic` (seed 0) took for ``steps``.
+
+    The ratio is read from the two shipped checkpoints' headers (meta["seconds"], the training loop's
+    own wall time), so it is the measured cost of the joint objective on this machine.
+    """
+    none = read_header(Path(out) / "world_none_s0")["meta"]["seconds"]
+    dynamic = read_header(Path(out) / "world_dynamic_s0")["meta"]["seconds"]
+    return max(steps, round(steps * dynamic / none))
+
+
+def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STEPS, quick: bool = False,
                 progress: bool = True, only: list[str] | None = None, device: str = "cpu") -> dict[str, float]:
     """Rebuild every shipped checkpoint in dependency order; prints and returns the wall time of each.
 
@@ -246,6 +288,8 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 5000, qui
                                                  progress=progress)),
         ("depth_estimator", lambda: train_depth_estimator(cache, out, device=device, steps=steps(600), quick=quick,
                                                           progress=progress)),
+        ("video_encoder", lambda: train_video_encoder(cache, out, device=device, steps=steps(800), quick=quick,
+                                                      progress=progress)),
     ]
     for variant, seed in WORLD_MODEL_PLAN:
         # none and dynamic keep 6 intermediate snapshots (in the cache) for the learning curves
@@ -254,6 +298,10 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = 5000, qui
                      lambda v=variant, s=seed, k=snapshots: train_world_model(
                          cache, out, v, s, steps=steps(world_steps), snapshot_every=k, quick=quick, device=device,
                          progress=progress)))
+        if (variant, seed) == ("dynamic", 0):
+            jobs.append((EQUAL_COMPUTE_NAME, lambda: train_world_model(
+                cache, out, "none", 0, steps=equal_compute_steps(out, steps(world_steps)), quick=quick,
+                device=device, progress=progress, name=EQUAL_COMPUTE_NAME)))
     names = [name for name, _ in jobs]
     unknown = sorted(set(only or []) - set(names))
     if unknown:

@@ -1,17 +1,22 @@
 """Camera trajectories: a slow orbit around the table with a little hand-held jitter.
 
 The relative motion between frames is what (R, T) in Eq. 1 describe, so it must not be
-trivial: the azimuth drifts by several degrees over an episode, the elevation a little,
-and eye and look-at point jitter by millimeters. `static` keeps the first pose.
+trivial: the azimuth sweeps 10 degrees over an episode (table points move ~3 px by the last of
+9 frames at 64 x 64), the elevation drifts a little and eye and look-at point jitter by half a
+millimeter. `static` keeps the first pose.
 
-The orbit's sweep is the SAME for every episode (+6 degrees of azimuth, counter-clockwise seen
-from above), and only the start pose and the jitter are random. A world model sees only I_0 and
-the instruction: with a random sweep direction the future camera path would be a coin flip that
-no model can predict, and even a perfect sampler would track the table worse than "nothing
-moves" (measured: the first world models plateaued below that floor). A fixed sweep keeps
-(R, T) non-trivial and makes the camera path a function of the start pose, which I_0 shows.
-`orbit_sweep_deg` = (low, high) with low < high and `random_sweep_sign=True` bring back the
-random orbit.
+A world model sees only I_0 and the instruction, so every part of the camera path that I_0 does
+not determine is a coin flip that even a perfect sampler gets wrong as often as not; a sampled
+coin flip then tracks the table WORSE than "nothing moves" (two independent draws differ by more
+than one draw differs from zero). Measured on this world: with a random sweep direction the first
+world models plateaued at delta_avg 0.39 against a zero-motion floor of 0.456; with a fixed +6 deg
+sweep but 3 mm of white per-frame jitter (~0.7 px, as large as the sweep itself over the first
+frames) and a +-3 deg random elevation drift, a 5000-step model still sat at 0.449 against 0.460,
+and its deterministic (zero-noise) sample at 0.50. So the sweep is the SAME for every episode
+(+10 deg of azimuth, counter-clockwise seen from above), only the start pose is random, and the
+unpredictable parts are kept below the tracking metric's finest threshold (0.25 px at 64 x 64).
+`orbit_sweep_deg` = (low, high) with low < high, `random_sweep_sign=True`, a larger
+`elevation_sweep_deg` and `jitter_m` bring the harder camera back.
 """
 
 from __future__ import annotations
@@ -31,10 +36,10 @@ class CameraMotion:
     radius: tuple[float, float] = (0.60, 0.66)  # meters from the look-at point
     azimuth_deg: tuple[float, float] = (-12.0, 12.0)  # 0 = in front of the table (-y side)
     elevation_deg: tuple[float, float] = (48.0, 56.0)
-    orbit_sweep_deg: tuple[float, float] = (6.0, 6.0)  # total azimuth change over the episode
+    orbit_sweep_deg: tuple[float, float] = (10.0, 10.0)  # total azimuth change over the episode
     random_sweep_sign: bool = False  # True: the sweep goes either way (unpredictable from I_0)
-    elevation_sweep_deg: float = 3.0
-    jitter_m: float = 0.003
+    elevation_sweep_deg: float = 0.5  # the elevation drifts uniformly within +- this (degrees)
+    jitter_m: float = 0.0005  # white per-frame noise of eye and look-at point (meters)
 
     def __post_init__(self):
         if self.mode not in ("orbit", "static"):

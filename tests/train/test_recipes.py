@@ -9,9 +9,17 @@ import pytest
 import torch
 
 from gem4d_lite import cli
+from gem4d_lite.eval.protocol import ProtocolConfig
+from gem4d_lite.eval.tables import run_table
 from gem4d_lite.train.checkpoint import read_header
-from gem4d_lite.train.loaders import load_depth_estimator, load_teacher, load_vae, load_world_model
-from gem4d_lite.train.recipes import WORLD_MODEL_PLAN
+from gem4d_lite.train.loaders import (
+    load_depth_estimator,
+    load_teacher,
+    load_vae,
+    load_video_encoder,
+    load_world_model,
+)
+from gem4d_lite.train.recipes import EQUAL_COMPUTE_NAME, WORLD_MODEL_PLAN
 
 torch.set_num_threads(1)
 
@@ -27,8 +35,8 @@ def rebuilt(tmp_path_factory):
 
 @pytest.mark.slow
 def test_train_all_quick_writes_every_checkpoint_with_its_time(rebuilt, capsys):
-    names = ["vae", "teacher_dynamic", "teacher_static", "depth_estimator"] + [
-        f"world_{v}_s{s}" for v, s in WORLD_MODEL_PLAN]
+    names = ["vae", "teacher_dynamic", "teacher_static", "depth_estimator", "video_encoder",
+             EQUAL_COMPUTE_NAME] + [f"world_{v}_s{s}" for v, s in WORLD_MODEL_PLAN]
     times = json.loads((rebuilt / "training_times.json").read_text())
     assert sorted(times) == sorted(names) and all(t > 0 for t in times.values())
     for name in names:
@@ -47,6 +55,10 @@ def test_rebuilt_checkpoints_load_and_carry_their_validation_numbers(rebuilt):
         assert {"depth_abs_rel", "rotation_error_deg", "translation_error_cm", "motion_iou"} <= set(meta["val"])
         assert meta["stored_dtype"] == "float16"
     load_depth_estimator(rebuilt / "depth_estimator")
+    assert not any(p.requires_grad for p in load_video_encoder(rebuilt / "video_encoder").parameters())
+    assert 0.0 <= read_header(rebuilt / "video_encoder")["meta"]["val"]["accuracy"] <= 1.0
+    eqc, none = read_header(rebuilt / EQUAL_COMPUTE_NAME)["meta"], read_header(rebuilt / "world_none_s0")["meta"]
+    assert eqc["steps"] >= none["steps"]  # none, given the wall-clock time of dynamic
     assert "abs_rel" in read_header(rebuilt / "depth_estimator")["meta"]["val"]
     video, config, meta = load_world_model(rebuilt / "world_dynamic_s0")
     assert config.variant == "dynamic" and meta["steps"] == 3
@@ -55,3 +67,27 @@ def test_rebuilt_checkpoints_load_and_carry_their_validation_numbers(rebuilt):
     assert video(torch.zeros(1, 8, 4, 16, 16), torch.ones(1), first, torch.zeros(1, 12, dtype=torch.long)).shape == (
         1, 8, 4, 16, 16)
     assert vae.latent_channels == config.latent_channels
+
+
+@pytest.mark.slow
+def test_eval_writes_table1_with_every_seed_and_the_paired_comparisons(rebuilt, tmp_path, capsys):
+    code = cli.main(["eval", "--table", "1", "--checkpoints", str(rebuilt), "--cache", str(rebuilt.parent / "cache"),
+                     "--out", str(tmp_path), "--episodes", "2", "--k", "2", "--steps", "2", "--reference-clips", "3",
+                     "--no-progress"])
+    assert code == 0
+    result = json.loads((tmp_path / "table1.json").read_text())
+    rows = {r["name"]: r for r in result["rows"]}
+    assert list(rows) == ["ground-truth video", "copy I_0", "zero motion", "none", "repa", "dynamic",
+                          "none (equal compute)"]
+    assert rows["none"]["seeds"] == [0, 1, 2] and len(rows["none"]["per_run"]["psnr"]) == 3  # per-seed values
+    assert all(len(per_seed) == 2 for per_seed in rows["dynamic"]["per_run"]["tracking"])  # k generations
+    assert len(rows["dynamic"]["per_clip"]["tracking"][0][0]) == 2  # per test episode
+    assert set(result["comparisons"]) == {"repa - none", "dynamic - none", "none (equal compute) - none",
+                                          "dynamic - none (equal compute)"}
+    assert min(result["test_seeds"]) >= 2_000_000 and not set(result["test_seeds"]) & set(result["reference_seeds"])
+    text = (tmp_path / "table1.md").read_text()
+    assert "FVD-lite" in text and "| dynamic |" in text and "gem4d-lite eval --table 1" in text
+    assert "Paired differences" in capsys.readouterr().out
+    with pytest.raises(FileNotFoundError, match="no shipped checkpoints"):
+        run_table(3, rebuilt.parent / "cache", tmp_path, ProtocolConfig(episodes=2, k=1, reference_clips=2),
+                  variants=("nonexistent",), checkpoints=rebuilt, progress=False)

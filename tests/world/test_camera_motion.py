@@ -1,4 +1,4 @@
-"""The camera orbit: the same +6 degree sweep in every episode (predictable from I_0), random start pose."""
+"""The camera orbit: the same +10 degree sweep in every episode (predictable from I_0), random start pose."""
 
 import numpy as np
 
@@ -16,8 +16,8 @@ def test_every_episode_sweeps_the_same_way():
         az = _azimuths(camera_trajectory(np.random.default_rng(seed), 9))
         sweeps.append(az[-1] - az[0])
         starts.append(az[0])
-    assert np.allclose(sweeps, 6.0, atol=1.5)  # the 3 mm jitter of eye and look-at point: about 1 deg
-    assert abs(np.mean(sweeps) - 6.0) < 0.5
+    assert np.allclose(sweeps, 10.0, atol=0.3)  # the 0.5 mm jitter of eye and look-at point: ~0.1 deg
+    assert abs(np.mean(sweeps) - 10.0) < 0.1
     assert np.ptp(starts) > 10.0  # the start pose is still random
 
 

@@ -1,0 +1,248 @@
+"""The evaluation protocol of mini Table 1 (4D scene prediction) and mini Table 3 (ablations).
+
+Paper section 4.1 on the toy world. For each held-out TEST episode (seeds disjoint from every
+training and validation seed) and each world model, ``k`` rollouts are generated from
+(I_0, instruction) and graded like the paper grades generated videos:
+
+- RGB against the true frames: PSNR, SSIM (future frames 1..F-1), and FVD-lite (the Frechet
+  distance in the features of the shipped video classifier, :mod:`gem4d_lite.models.video_encoder`,
+  of the N generated clips against a fixed reference set of real test clips of other seeds);
+- depth: the evaluation depth estimator run on the generated frames, against the true depth
+  (AbsRel, delta_1, delta_2; metric, no alignment);
+- points: the estimated depth back-projected with the true intrinsics, against the true point
+  cloud of the same frame (Chamfer-L1, meters; every second pixel in each direction);
+- tracking: the LK tracker run on the generated frames from the true frame-0 query points,
+  against the exact tracks (TAP-Vid delta_avg over ground-truth-visible points, all points and
+  the points that move).
+
+Reference rows use the same graders: the ground-truth video (each grader's own ceiling), "copy
+I_0" (every frame is the first one) and "zero motion" (tracking only: each point stays where it
+was queried). Rollout noise is a function of (test episode, generation index) only, so every
+model is sampled from the same noise and differences between rows are paired.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from gem4d_lite.eval.competence import clip_psnr, generate_clips, tracking_scores
+from gem4d_lite.geometry.camera import depth_to_points
+from gem4d_lite.metrics.depth import depth_metrics
+from gem4d_lite.metrics.points import chamfer_l1
+from gem4d_lite.metrics.video import frechet_distance, ssim
+from gem4d_lite.models.depth_estimator import DepthEstimator
+from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.models.video_encoder import VideoEncoder
+from gem4d_lite.train.clips import Clips
+from gem4d_lite.train.jobs import to_model_images
+
+CLIP_METRICS = ("psnr", "ssim", "depth_abs_rel", "depth_delta_1", "depth_delta_2", "chamfer_l1", "tracking",
+                "tracking_moving")
+HIGHER_IS_BETTER = {"psnr": True, "ssim": True, "fvd_lite": False, "depth_abs_rel": False, "depth_delta_1": True,
+                    "depth_delta_2": True, "chamfer_l1": False, "tracking": True, "tracking_moving": True}
+POINT_STRIDE = 2  # Chamfer uses every second pixel in each direction (1024 points per 64 x 64 frame)
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """episodes: graded test episodes; k: generations per episode and model; steps/method: the
+    ODE sampler; reference_clips: real test clips (seeds after the graded ones) that FVD-lite
+    compares against; bootstrap: resamples of the paired comparison; seed: offsets the noise."""
+
+    episodes: int = 32
+    k: int = 4
+    steps: int = 20
+    method: str = "heun"
+    reference_clips: int = 128
+    bootstrap: int = 2000
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("episodes", "k", "steps", "reference_clips", "bootstrap"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.episodes < 2 or self.reference_clips < 2:
+            raise ValueError("FVD-lite needs at least 2 graded episodes and 2 reference clips")
+
+
+@dataclass
+class Graders:
+    """The frozen networks the protocol grades with (never a distillation teacher)."""
+
+    depth_estimator: DepthEstimator
+    video_encoder: VideoEncoder
+
+
+def noise_seeds(clips: Clips, generation: int, config: ProtocolConfig) -> list[int]:
+    """The rollout noise seed of each clip for one generation index: the same for every model."""
+    return [int(config.seed) * 1_000_003 + int(s) * 16 + generation for s in clips.seeds]
+
+
+@torch.no_grad()
+def video_features(encoder: VideoEncoder, frames: np.ndarray, batch: int = 64) -> np.ndarray:
+    """FVD-lite features (N, D) float64 of uint8 clips (N, F, H, W, 3)."""
+    return torch.cat([encoder.features(to_model_images(frames[i : i + batch]))
+                      for i in range(0, len(frames), batch)]).double().numpy()
+
+
+@torch.no_grad()
+def estimate_depth(estimator: DepthEstimator, frames: np.ndarray, batch: int = 128) -> np.ndarray:
+    """Metric depth (..., H, W) float32 of uint8 frames (..., H, W, 3)."""
+    flat = frames.reshape(-1, *frames.shape[-3:])
+    depth = torch.cat([estimator.predict(to_model_images(flat[i : i + batch])) for i in range(0, len(flat), batch)])
+    return depth.numpy().astype(np.float32).reshape(frames.shape[:-1])
+
+
+def clip_chamfer(depth: np.ndarray, true_depth: np.ndarray, K: np.ndarray) -> float:
+    """Mean over frames of the Chamfer-L1 (m) between back-projected depth maps (F, H, W), camera frame."""
+    s = POINT_STRIDE
+    values = []
+    for predicted, truth in zip(depth, true_depth):
+        a = depth_to_points(predicted, K)[::s, ::s].reshape(-1, 3)
+        b = depth_to_points(truth, K)[::s, ::s].reshape(-1, 3)
+        values.append(chamfer_l1(a[np.isfinite(a).all(-1)], b[np.isfinite(b).all(-1)]))
+    return float(np.mean(values))
+
+
+def grade_clips(frames: np.ndarray, clips: Clips, graders: Graders, tracking_only: bool = False) -> dict:
+    """Every per-clip grade of rollouts ``frames`` (N, F, H, W, 3) uint8 (frame 0 = I_0) of ``clips``.
+
+    Returns {metric: (N,) float64} for CLIP_METRICS (NaN where not graded) and "features" (N, D).
+    ``tracking_only`` grades the tracking metrics only (frames may then be None: zero motion).
+    """
+    n = len(clips)
+    out = {name: np.full(n, np.nan) for name in CLIP_METRICS}
+    for i in range(n):
+        out["tracking"][i], out["tracking_moving"][i] = tracking_scores(
+            None if frames is None else frames[i], clips.tracks[i], clips.visible[i], clips.track_moving[i],
+            clips.rgb.shape[2:4])
+    if tracking_only:
+        return out
+    depth = estimate_depth(graders.depth_estimator, frames[:, 1:])
+    true_depth = clips.depth[:, 1:].astype(np.float32)
+    for i in range(n):
+        out["psnr"][i] = clip_psnr(frames[i], clips.rgb[i])
+        out["ssim"][i] = np.mean([ssim(g, t, data_range=255.0) for g, t in zip(frames[i, 1:], clips.rgb[i, 1:])])
+        d = depth_metrics(depth[i], true_depth[i])
+        out["depth_abs_rel"][i], out["depth_delta_1"][i], out["depth_delta_2"][i] = (
+            d["abs_rel"], d["delta_1"], d["delta_2"])
+        out["chamfer_l1"][i] = clip_chamfer(depth[i], true_depth[i], clips.K)
+    out["features"] = video_features(graders.video_encoder, frames)
+    return out
+
+
+@dataclass
+class Row:
+    """One table row: grades of S training seeds x K generations x N episodes.
+
+    per_clip: {metric: (S, K, N)}; fvd_lite: (S, K), one FVD-lite per set of N clips (NaN for
+    tracking-only rows); seeds: the training seeds; info: steps, training seconds, kind.
+    """
+
+    name: str
+    per_clip: dict[str, np.ndarray]
+    fvd_lite: np.ndarray
+    seeds: list[int] = field(default_factory=lambda: [0])
+    info: dict = field(default_factory=dict)
+
+    def run_means(self, metric: str) -> np.ndarray:
+        """(S, K) mean over episodes of one metric (FVD-lite: the set value itself)."""
+        if metric == "fvd_lite":
+            return self.fvd_lite
+        return np.nanmean(self.per_clip[metric], axis=-1) if not np.isnan(self.per_clip[metric]).all() else \
+            np.full(self.per_clip[metric].shape[:2], np.nan)
+
+    def summary(self, metric: str) -> tuple[float, float]:
+        """(mean, standard deviation over the S x K runs) of a metric; std 0 for a single run."""
+        runs = self.run_means(metric).ravel()
+        if np.isnan(runs).all():
+            return float("nan"), float("nan")
+        return float(np.nanmean(runs)), float(np.nanstd(runs, ddof=1)) if runs.size > 1 else 0.0
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "seeds": self.seeds, "info": self.info,
+                "per_run": {m: self.run_means(m).tolist() for m in (*CLIP_METRICS, "fvd_lite")},
+                "per_clip": {m: v.tolist() for m, v in self.per_clip.items()}}
+
+
+def _row_from_grades(name: str, grades: list[list[dict]], reference: np.ndarray | None, seeds: list[int],
+                     info: dict) -> Row:
+    """grades[s][g] from :func:`grade_clips` -> a Row (FVD-lite of each set against ``reference``)."""
+    per_clip = {m: np.array([[g[m] for g in per_seed] for per_seed in grades]) for m in CLIP_METRICS}
+    fvd = np.array([[frechet_distance(g["features"], reference) if reference is not None and "features" in g
+                     else np.nan for g in per_seed] for per_seed in grades])
+    return Row(name, per_clip, fvd, seeds, info)
+
+
+def reference_rows(clips: Clips, graders: Graders, reference: np.ndarray) -> list[Row]:
+    """The ground-truth, copy-I_0 and zero-motion rows."""
+    copy = np.repeat(clips.rgb[:, :1], clips.rgb.shape[1], axis=1)
+    return [_row_from_grades("ground-truth video", [[grade_clips(clips.rgb, clips, graders)]], reference, [0],
+                             {"kind": "ceiling"}),
+            _row_from_grades("copy I_0", [[grade_clips(copy, clips, graders)]], reference, [0], {"kind": "floor"}),
+            _row_from_grades("zero motion", [[grade_clips(None, clips, graders, tracking_only=True)]], None, [0],
+                             {"kind": "floor"})]
+
+
+def model_row(name: str, stems: list[Path], vae: TinyVAE, clips: Clips, graders: Graders, reference: np.ndarray,
+              config: ProtocolConfig, progress: bool = True) -> Row:
+    """Grade k rollouts per episode of every checkpoint in ``stems`` (one per training seed; ``vae``:
+    the autoencoder they were trained on)."""
+    from gem4d_lite.train.loaders import load_world_model
+
+    grades, seeds, steps, seconds = [], [], [], []
+    bar = tqdm(total=len(stems) * config.k, desc=f"grading {name}", disable=not progress)
+    for stem in stems:
+        video, model_config, meta = load_world_model(stem)
+        seeds.append(int(meta.get("loop", {}).get("seed", len(seeds))))
+        steps.append(meta.get("steps"))
+        seconds.append(meta.get("seconds"))
+        per_seed = []
+        for g in range(config.k):
+            frames = generate_clips(video, vae, model_config.tokenizer(), clips, steps=config.steps,
+                                    method=config.method, noise_seeds=noise_seeds(clips, g, config))
+            per_seed.append(grade_clips(frames, clips, graders))
+            bar.update()
+        grades.append(per_seed)
+    bar.close()
+    return _row_from_grades(name, grades, reference, seeds,
+                            {"kind": "model", "stems": [Path(s).name for s in stems], "train_steps": steps,
+                             "train_seconds": seconds})
+
+
+def paired_difference(a: Row, b: Row, metric: str, resamples: int = 2000, seed: int = 0) -> dict:
+    """Paired comparison of row ``a`` minus row ``b`` on the same test episodes.
+
+    Each bootstrap resample draws the episodes with replacement (shared by both rows: the
+    pairing) and, independently for each row, its training seeds with replacement; the
+    statistic is the difference of the means over (seeds, generations, episodes). Returns the
+    difference on the data, its 95 % percentile interval, whether the interval excludes 0 and
+    ``a`` is better, and the fraction of episodes on which ``a`` is better (means over seeds and
+    generations). FVD-lite is a set statistic: the interval then resamples seeds and generations.
+    """
+    rng = np.random.default_rng(seed)
+    sign = 1.0 if HIGHER_IS_BETTER[metric] else -1.0
+    if metric == "fvd_lite":
+        va, vb = a.fvd_lite.ravel(), b.fvd_lite.ravel()
+        diffs = [rng.choice(va, va.size).mean() - rng.choice(vb, vb.size).mean() for _ in range(resamples)]
+        difference, better = float(va.mean() - vb.mean()), float("nan")
+    else:
+        xa, xb = a.per_clip[metric], b.per_clip[metric]  # (S, K, N)
+        n = xa.shape[-1]
+        diffs = []
+        for _ in range(resamples):
+            episodes = rng.integers(0, n, n)
+            sa, sb = rng.integers(0, xa.shape[0], xa.shape[0]), rng.integers(0, xb.shape[0], xb.shape[0])
+            diffs.append(np.nanmean(xa[sa][:, :, episodes]) - np.nanmean(xb[sb][:, :, episodes]))
+        difference = float(np.nanmean(xa) - np.nanmean(xb))
+        per_episode = np.nanmean(xa, axis=(0, 1)) - np.nanmean(xb, axis=(0, 1))
+        better = float(np.mean(sign * per_episode[np.isfinite(per_episode)] > 0))
+    low, high = (float(v) for v in np.percentile(diffs, [2.5, 97.5]))
+    gain_low, gain_high = sorted((sign * low, sign * high))  # the interval of the improvement of a over b
+    return {"difference": difference, "ci95": [low, high], "fraction_of_episodes_better": better,
+            "significant_better": bool(gain_low > 0), "significant_worse": bool(gain_high < 0)}

@@ -1,0 +1,161 @@
+"""Mini Table 1 and mini Table 3: run the protocol over shipped world models, write Markdown + JSON.
+
+``gem4d-lite eval --table 1`` grades ``none, repa, dynamic`` (plus ``none`` trained for the
+wall-clock time of ``dynamic``, when shipped); ``--table 3`` grades the ablation ``none, dep,
+static, dynamic``. Every training seed shipped for a variant (``world_<variant>_s<seed>``) is
+used; the table shows mean +- standard deviation over (seed, generation) runs, and below it the
+paired comparison of every variant against ``none`` (bootstrap 95 % interval over test
+episodes and seeds).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gem4d_lite.eval.protocol import (
+    CLIP_METRICS,
+    HIGHER_IS_BETTER,
+    Graders,
+    ProtocolConfig,
+    Row,
+    model_row,
+    paired_difference,
+    reference_rows,
+    video_features,
+)
+from gem4d_lite.train.clips import Clips, load_clips
+from gem4d_lite.world.dataset import build_dataset
+
+TABLE_VARIANTS = {1: ("none", "repa", "dynamic"), 3: ("none", "dep", "static", "dynamic")}
+EQUAL_COMPUTE_STEM = "world_none_eqc_s0"
+EQUAL_COMPUTE_ROW = "none (equal compute)"
+COLUMNS = (("psnr", "PSNR", "{:.2f}"), ("ssim", "SSIM", "{:.3f}"), ("fvd_lite", "FVD-lite", "{:.2f}"),
+           ("depth_abs_rel", "AbsRel", "{:.3f}"), ("depth_delta_1", "delta_1", "{:.3f}"),
+           ("depth_delta_2", "delta_2", "{:.3f}"), ("chamfer_l1", "Chamfer (cm)", "{:.2f}"),
+           ("tracking", "delta_avg", "{:.3f}"), ("tracking_moving", "delta_avg moving", "{:.3f}"))
+QUICK = ProtocolConfig(episodes=8, k=1, steps=10, reference_clips=32, bootstrap=500)
+
+
+def shipped_stems(variant: str, checkpoints: Path, max_seed: int = 9) -> list[Path]:
+    """Stems of the shipped checkpoints of a variant, one per training seed (seed order)."""
+    return [checkpoints / f"world_{variant}_s{s}" for s in range(max_seed + 1)
+            if (checkpoints / f"world_{variant}_s{s}.safetensors").exists()]
+
+
+def load_test_clips(cache: str | Path, count: int, offset: int = 0, progress: bool = True) -> Clips:
+    """Test-split clips [offset, offset + count) (episodes built into the cache on first use)."""
+    build_dataset("test", offset + count, cache, workers=2, progress=progress)
+    return load_clips(cache, "test", count=offset + count, progress=progress).subset(slice(offset, offset + count))
+
+
+def _format(row: Row, metric: str, fmt: str) -> str:
+    mean, std = row.summary(metric)
+    if np.isnan(mean):
+        return "-"
+    scale = 100.0 if metric == "chamfer_l1" else 1.0
+    text = fmt.format(mean * scale)
+    return text + (" ± " + fmt.format(std * scale) if row.per_clip["psnr"].size > row.per_clip["psnr"].shape[-1] else "")
+
+
+def floor_flags(row: Row, floors: dict[str, Row]) -> list[str]:
+    """Names of the floors a model row does not beat (copy-I_0 PSNR, zero-motion tracking)."""
+    flags = []
+    if row.summary("psnr")[0] <= floors["copy I_0"].summary("psnr")[0]:
+        flags.append("PSNR below copy-I_0")
+    for metric in ("tracking", "tracking_moving"):
+        if row.summary(metric)[0] <= floors["zero motion"].summary(metric)[0]:
+            flags.append(f"{'moving-point ' if metric == 'tracking_moving' else ''}tracking below zero motion")
+    return flags
+
+
+def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command: str, seconds: float) -> str:
+    """The table, the paired comparisons and the protocol's settings as Markdown."""
+    floors = {r.name: r for r in rows if r.info.get("kind") in ("floor", "ceiling")}
+    header = "| row | seeds x gens | " + " | ".join(
+        f"{title} {'↑' if HIGHER_IS_BETTER[m] else '↓'}" for m, title, _ in COLUMNS) + " | below a floor |"
+    lines = [header, "|" + "---|" * (len(COLUMNS) + 3)]
+    for row in rows:
+        runs = f"{len(row.seeds)} x {row.per_clip['psnr'].shape[1]}" if row.info.get("kind") == "model" else "-"
+        flags = ", ".join(floor_flags(row, floors)) if row.info.get("kind") == "model" else ""
+        lines.append(f"| {row.name} | {runs} | " + " | ".join(_format(row, m, f) for m, _, f in COLUMNS)
+                     + f" | {flags or ('no' if row.info.get('kind') == 'model' else '')} |")
+    lines += ["", "Paired differences (row minus `none`, same test episodes and noise; 95 % bootstrap interval "
+              "over episodes and training seeds; `*` = the interval excludes 0):", "",
+              "| comparison | " + " | ".join(title for _, title, _ in COLUMNS) + " | episodes better (delta_avg) |",
+              "|" + "---|" * (len(COLUMNS) + 2)]
+    for name, by_metric in comparisons.items():
+        cells = []
+        for metric, _, fmt in COLUMNS:
+            c = by_metric[metric]
+            scale = 100.0 if metric == "chamfer_l1" else 1.0
+            mark = "*" if c["significant_better"] or c["significant_worse"] else ""
+            cells.append(f"{fmt.format(c['difference'] * scale)} [{fmt.format(c['ci95'][0] * scale)}, "
+                         f"{fmt.format(c['ci95'][1] * scale)}]{mark}")
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {by_metric['tracking']['fraction_of_episodes_better']:.0%} |")
+    lines += ["", f"{config.episodes} held-out test episodes (all tasks), k = {config.k} generations each, "
+              f"{config.method} sampler with {config.steps} steps, FVD-lite on the shipped video encoder's features "
+              f"against {config.reference_clips} real test clips of other seeds (N = {config.episodes} clips per set). "
+              f"Command: `{command}` ({seconds / 60:.1f} min)."]
+    return "\n".join(lines) + "\n"
+
+
+def run_table(table: int, cache: str | Path, out: str | Path, config: ProtocolConfig = ProtocolConfig(),
+              variants: tuple[str, ...] | None = None, checkpoints: str | Path | None = None,
+              progress: bool = True, command: str = "", max_seeds: int | None = None) -> dict:
+    """Grade the reference rows and every shipped seed of ``variants``; write table<N>.md/.json.
+
+    ``max_seeds`` keeps only the first seeds of each variant (the quick mode uses 1).
+    """
+    from gem4d_lite.train.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
+
+    start = time.perf_counter()
+    checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
+    variants = tuple(variants or TABLE_VARIANTS[table])
+    stems = {v: shipped_stems(v, checkpoints)[:max_seeds] for v in variants}
+    missing = [v for v, s in stems.items() if not s]
+    if missing:
+        raise FileNotFoundError(f"no shipped checkpoints for {missing} in {checkpoints}; "
+                                "train them with `gem4d-lite train world-model --variant ...`")
+    clips = load_test_clips(cache, config.episodes, progress=progress)
+    reference_set = load_test_clips(cache, config.reference_clips, offset=config.episodes, progress=progress)
+    graders = Graders(load_depth_estimator(checkpoints / "depth_estimator"),
+                      load_video_encoder(checkpoints / "video_encoder"))
+    vae = load_vae(checkpoints / "vae")
+    reference = video_features(graders.video_encoder, reference_set.rgb)
+    rows = reference_rows(clips, graders, reference)
+    by_name: dict[str, Row] = {}
+    for variant in variants:
+        by_name[variant] = model_row(variant, stems[variant], vae, clips, graders, reference, config, progress)
+    eqc = checkpoints / f"{EQUAL_COMPUTE_STEM}.safetensors"
+    if table == 1 and "none" in variants and "dynamic" in variants and eqc.exists():
+        by_name[EQUAL_COMPUTE_ROW] = model_row(EQUAL_COMPUTE_ROW, [eqc.with_suffix("")], vae, clips, graders, reference,
+                                               config, progress)
+    rows += list(by_name.values())
+    comparisons = {}
+    if "none" in by_name:
+        for name, row in by_name.items():
+            if name != "none":
+                comparisons[f"{name} - none"] = {m: paired_difference(row, by_name["none"], m, config.bootstrap)
+                                                 for m, _, _ in COLUMNS}
+        if EQUAL_COMPUTE_ROW in by_name and "dynamic" in by_name:
+            comparisons[f"dynamic - {EQUAL_COMPUTE_ROW}"] = {
+                m: paired_difference(by_name["dynamic"], by_name[EQUAL_COMPUTE_ROW], m, config.bootstrap)
+                for m, _, _ in COLUMNS}
+    seconds = time.perf_counter() - start
+    result = {"table": table, "config": vars(config), "command": command, "seconds": round(seconds, 1),
+              "test_seeds": clips.seeds.tolist(), "reference_seeds": reference_set.seeds.tolist(),
+              "rows": [r.to_dict() for r in rows], "comparisons": comparisons}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"table{table}.json").write_text(json.dumps(result, indent=1))
+    text = markdown(rows, comparisons, config, command, seconds)
+    (out / f"table{table}.md").write_text(text)
+    result["markdown"] = text
+    return result
+
+
+__all__ = ["CLIP_METRICS", "QUICK", "TABLE_VARIANTS", "run_table", "shipped_stems", "load_test_clips"]
