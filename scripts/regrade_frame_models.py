@@ -1,0 +1,50 @@
+"""Re-grade the shipped per-frame models (VAE, depth estimator) on the current world's validation split.
+
+They see one frame at a time, so a change of the camera path (not of the scenes) does not call for retraining;
+this rewrites their held-out numbers in the checkpoint headers and records why in meta["note"].
+Usage: python scripts/regrade_frame_models.py --note "..."
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+from gem4d_lite.metrics.depth import depth_metrics
+from gem4d_lite.tiny_data import write_manifest
+from gem4d_lite.train.checkpoint import read_header, read_tensors, save_checkpoint
+from gem4d_lite.train.clips import load_clips
+from gem4d_lite.train.jobs import to_model_images
+from gem4d_lite.train.loaders import checkpoint_dir, load_depth_estimator, load_vae
+from gem4d_lite.train.recipes import episode_count, vae_validation_psnr
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cache", default="cache")
+    parser.add_argument("--note", required=True)
+    args = parser.parse_args()
+    val = load_clips(args.cache, "val", count=episode_count("val"))
+    frames = val.rgb.reshape(-1, *val.rgb.shape[2:])
+    truth = val.depth.reshape(-1, *val.depth.shape[2:]).astype(np.float32)
+    with torch.no_grad():
+        estimator = load_depth_estimator()
+        predicted = torch.cat([estimator.predict(to_model_images(frames[i : i + 256]))
+                               for i in range(0, len(frames), 256)]).numpy()
+    scores = [depth_metrics(predicted[i], truth[i]) for i in range(len(frames))]
+    updates = {"vae": {"val_psnr_db": round(vae_validation_psnr(load_vae(), frames), 2)},
+               "depth_estimator": {"val": {k: float(np.mean([s[k] for s in scores])) for k in scores[0]}}}
+    for name, values in updates.items():
+        stem = checkpoint_dir() / name
+        header = read_header(stem)
+        meta = {**header["meta"], **values, "val_frames": len(frames), "note": args.note}
+        half = header["meta"].get("stored_dtype") == "float16"
+        save_checkpoint(stem, read_tensors(stem), header["kind"], header["config"], meta, half=half)
+        print(name, values)
+    write_manifest()
+
+
+if __name__ == "__main__":
+    main()
