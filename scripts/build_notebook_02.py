@@ -8,19 +8,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import nbformat
+from notebook_cells import NotebookCells
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "02_dual_flow_matching.ipynb"
 
-CELLS: list[tuple[str, str]] = []
-
-
-def md(text: str) -> None:
-    CELLS.append(("markdown", text.strip("\n")))
-
-
-def code(text: str) -> None:
-    CELLS.append(("code", text.strip("\n")))
+notebook = NotebookCells()
+md, code = notebook.md, notebook.code
 
 
 md(r"""
@@ -601,19 +594,5 @@ md(r"""
 """)
 
 
-def build() -> nbformat.NotebookNode:
-    cells = []
-    for i, (kind, text) in enumerate(CELLS):
-        cell = nbformat.v4.new_markdown_cell(text) if kind == "markdown" else nbformat.v4.new_code_cell(text)
-        cell["id"] = f"cell-{i:02d}"
-        cells.append(cell)
-    nb = nbformat.v4.new_notebook(cells=cells)
-    nb.metadata = {"kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python", "name": "python3"},
-                   "language_info": {"name": "python"}}
-    nbformat.validate(nb)
-    return nb
-
-
 if __name__ == "__main__":
-    NOTEBOOK.write_text(nbformat.writes(build()) + "\n")
-    print(f"wrote {NOTEBOOK} ({len(CELLS)} cells)")
+    notebook.write(NOTEBOOK)

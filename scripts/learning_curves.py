@@ -44,11 +44,13 @@ def main() -> None:
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"val_clips": args.clips, "curves": curves}, indent=1))
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
     first = next(iter(curves.values()))[0]
     for ax, key, floor, ceiling, label in (
         (axes[0], "psnr", "copy_first_psnr", None, "PSNR of future frames (dB)"),
         (axes[1], "tracking", "zero_motion_tracking", "true_video_tracking", "tracking delta_avg"),
+        (axes[2], "tracking_moving", "zero_motion_tracking_moving", "true_video_tracking_moving",
+         "tracking delta_avg, points that move"),
     ):
         for run, rows in curves.items():
             ax.plot([r["step"] for r in rows], [r[key] for r in rows], marker="o", label=run)

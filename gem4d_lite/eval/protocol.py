@@ -154,8 +154,10 @@ class Row:
         """(S, K) mean over episodes of one metric (FVD-lite: the set value itself)."""
         if metric == "fvd_lite":
             return self.fvd_lite
-        return np.nanmean(self.per_clip[metric], axis=-1) if not np.isnan(self.per_clip[metric]).all() else \
-            np.full(self.per_clip[metric].shape[:2], np.nan)
+        values = self.per_clip[metric]
+        if np.isnan(values).all():  # a metric this row does not have (zero motion has tracking only)
+            return np.full(values.shape[:2], np.nan)
+        return np.nanmean(values, axis=-1)
 
     def summary(self, metric: str) -> tuple[float, float]:
         """(mean, standard deviation over the S x K runs) of a metric; std 0 for a single run."""

@@ -91,3 +91,14 @@ def test_eval_writes_table1_with_every_seed_and_the_paired_comparisons(rebuilt, 
     with pytest.raises(FileNotFoundError, match="no shipped checkpoints"):
         run_table(3, rebuilt.parent / "cache", tmp_path, ProtocolConfig(episodes=2, k=1, reference_clips=2),
                   variants=("nonexistent",), checkpoints=rebuilt, progress=False)
+
+
+def test_equal_compute_steps_give_none_the_wall_clock_time_of_dynamic(tmp_path):
+    from gem4d_lite.train.checkpoint import save_checkpoint
+    from gem4d_lite.train.recipes import equal_compute_steps
+
+    for name, seconds in (("world_none_s0", 600.0), ("world_dynamic_s0", 750.0)):
+        save_checkpoint(tmp_path / name, {"w": torch.zeros(1)}, "world_model", {}, {"seconds": seconds})
+    assert equal_compute_steps(tmp_path, 3000) == 3750  # dynamic took 1.25x as long per step
+    save_checkpoint(tmp_path / "world_dynamic_s0", {"w": torch.zeros(1)}, "world_model", {}, {"seconds": 500.0})
+    assert equal_compute_steps(tmp_path, 3000) == 3000  # never fewer steps than the recipe
