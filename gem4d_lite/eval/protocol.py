@@ -225,14 +225,18 @@ def paired_difference(a: Row, b: Row, metric: str, resamples: int = 2000, seed: 
     statistic is the difference of the means over (seeds, generations, episodes). Returns the
     difference on the data, its 95 % percentile interval, whether the interval excludes 0 and
     ``a`` is better, and the fraction of episodes on which ``a`` is better (means over seeds and
-    generations). FVD-lite is a set statistic: the interval then resamples seeds and generations.
+    generations). FVD-lite is a set statistic: the interval then resamples the (seed, generation)
+    sets, and is NaN when a row has a single set.
     """
     rng = np.random.default_rng(seed)
     sign = 1.0 if HIGHER_IS_BETTER[metric] else -1.0
     if metric == "fvd_lite":
         va, vb = a.fvd_lite.ravel(), b.fvd_lite.ravel()
-        diffs = [rng.choice(va, va.size).mean() - rng.choice(vb, vb.size).mean() for _ in range(resamples)]
         difference, better = float(va.mean() - vb.mean()), float("nan")
+        if min(va.size, vb.size) < 2:  # one set per row: no spread to resample, no interval
+            return {"difference": difference, "ci95": [float("nan"), float("nan")],
+                    "fraction_of_episodes_better": better, "significant_better": False, "significant_worse": False}
+        diffs = [rng.choice(va, va.size).mean() - rng.choice(vb, vb.size).mean() for _ in range(resamples)]
     else:
         xa, xb = a.per_clip[metric], b.per_clip[metric]  # (S, K, N)
         n = xa.shape[-1]

@@ -93,8 +93,9 @@ def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command
             c = by_metric[metric]
             scale = 100.0 if metric == "chamfer_l1" else 1.0
             mark = "*" if c["significant_better"] or c["significant_worse"] else ""
-            cells.append(f"{fmt.format(c['difference'] * scale)} [{fmt.format(c['ci95'][0] * scale)}, "
-                         f"{fmt.format(c['ci95'][1] * scale)}]{mark}")
+            interval = ("" if np.isnan(c["ci95"]).any() else
+                        f" [{fmt.format(c['ci95'][0] * scale)}, {fmt.format(c['ci95'][1] * scale)}]")
+            cells.append(f"{fmt.format(c['difference'] * scale)}{interval}{mark}")
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {by_metric['tracking']['fraction_of_episodes_better']:.0%} |")
     lines += ["", f"{config.episodes} held-out test episodes (all tasks), k = {config.k} generations each, "
               f"{config.method} sampler with {config.steps} steps, FVD-lite on the shipped video encoder's features "

@@ -105,3 +105,10 @@ def test_paired_difference_of_noise_is_not_significant():
     result = paired_difference(_row(a), _row(b), "psnr", resamples=500)
     low, high = result["ci95"]
     assert low < 0.0 < high and not result["significant_better"] and not result["significant_worse"]
+
+
+def test_fvd_lite_of_single_sets_has_no_interval():
+    a, b = _row(np.full((1, 1, 4), 0.5)), _row(np.full((1, 1, 4), 0.4))
+    result = paired_difference(a, b, "fvd_lite", resamples=50)
+    assert result["difference"] == pytest.approx(0.1)
+    assert np.isnan(result["ci95"]).all() and not result["significant_better"] and not result["significant_worse"]
