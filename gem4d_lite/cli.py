@@ -206,8 +206,10 @@ def cmd_eval(args) -> int:
                                 reference_clips=args.reference_clips)
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else None
     command = "gem4d-lite " + " ".join(args.argv)
+    probe_clips = args.probe_clips if args.probe_clips is not None else (16 if args.quick else 64)
     result = run_table(args.table, args.cache, args.out, config, variants, checkpoints=args.checkpoints,
-                       progress=not args.no_progress, command=command, max_seeds=1 if args.quick else None)
+                       progress=not args.no_progress, command=command, max_seeds=1 if args.quick else None,
+                       probe_clip_count=probe_clips)
     print(result["markdown"])
     print(f"wrote {Path(args.out) / f'table{args.table}.md'} and .json in {result['seconds']:.0f} s")
     return 0
@@ -271,6 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=20, help="sampler steps (Heun)")
     p.add_argument("--reference-clips", type=int, default=128, help="real test clips FVD-lite compares against")
     p.add_argument("--checkpoints", help="where the world models and graders are (default: tiny_data/checkpoints)")
+    p.add_argument("--probe-clips", type=int, help="validation clips for the m_t probes (default 64, quick 16; 0: none)")
     p.add_argument("--cache", default="cache", help="where the test episodes are built")
     p.add_argument("--out", default="results")
     p.add_argument("--quick", action="store_true", help="8 episodes, k = 1, 10 steps, one seed per variant")

@@ -86,7 +86,8 @@ noisier than the full run's (read the intervals), but they come from the same co
 code(r"""
 live = ProtocolConfig(episodes=4 if QUICK else 8, k=1, steps=10, reference_clips=16 if QUICK else 32, bootstrap=500)
 out = Path(tempfile.mkdtemp(prefix="table1_"))
-result = run_table(1, CACHE, out, live, variants=("none", "dynamic"), max_seeds=1, command="notebook 02b, section 2")
+result = run_table(1, CACHE, out, live, variants=("none", "dynamic"), max_seeds=1, command="notebook 02b, section 2",
+                   probe_clip_count=0)  # notebook 02 shows the probes of m_t
 display(Markdown(result["markdown"]))
 """)
 

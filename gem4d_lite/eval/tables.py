@@ -72,7 +72,42 @@ def floor_flags(row: Row, floors: dict[str, Row]) -> list[str]:
     return flags
 
 
-def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command: str, seconds: float) -> str:
+PROBE_CLIPS = 64  # validation clips of the m_t probes (half fit the probe, half grade it)
+
+
+def probe_table(stems: dict[str, list[Path]], vae, clips: Clips) -> dict[str, list[dict[str, float]]]:
+    """name -> one linear-probe report of m_t per training seed (`train.analysis.probe_report`)."""
+    from gem4d_lite.train.analysis import mid_features, probe_report
+    from gem4d_lite.train.loaders import load_world_model
+
+    out = {}
+    for name, paths in stems.items():
+        out[name] = []
+        for stem in paths:
+            video, config, _ = load_world_model(stem)
+            out[name].append(probe_report(mid_features(video, vae, config.tokenizer(), clips), clips))
+    return out
+
+
+def probe_markdown(probes: dict[str, list[dict[str, float]]]) -> list[str]:
+    """Lines of the probe table: R^2 mean +- std over seeds."""
+    keys = (("inverse_depth", "inverse depth"), ("camera_motion_u", "camera motion (u)"),
+            ("moving_fraction", "moving pixels"))
+    lines = ["", f"What m_t knows: R^2 of linear probes from m_t (block-2 tokens at t = 0.5) to per-token quantities "
+             f"of the true clip, fitted on {PROBE_CLIPS // 2} validation clips and graded on {PROBE_CLIPS // 2} others "
+             "(mean +- std over seeds):", "", "| model | " + " | ".join(t for _, t in keys) + " |",
+             "|" + "---|" * (len(keys) + 1)]
+    for name, reports in probes.items():
+        cells = []
+        for key, _ in keys:
+            values = np.array([r[key] for r in reports])
+            cells.append(f"{values.mean():.3f}" + (f" ± {values.std(ddof=1):.3f}" if len(values) > 1 else ""))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command: str, seconds: float,
+             probes: dict | None = None) -> str:
     """The table, the paired comparisons and the protocol's settings as Markdown."""
     floors = {r.name: r for r in rows if r.info.get("kind") in ("floor", "ceiling")}
     header = "| row | seeds x gens | " + " | ".join(
@@ -97,6 +132,8 @@ def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command
                         f" [{fmt.format(c['ci95'][0] * scale)}, {fmt.format(c['ci95'][1] * scale)}]")
             cells.append(f"{fmt.format(c['difference'] * scale)}{interval}{mark}")
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {by_metric['tracking']['fraction_of_episodes_better']:.0%} |")
+    if probes:
+        lines += probe_markdown(probes)
     lines += ["", f"{config.episodes} held-out test episodes (all tasks), k = {config.k} generations each, "
               f"{config.method} sampler with {config.steps} steps, FVD-lite on the shipped video encoder's features "
               f"against {config.reference_clips} real test clips of other seeds (N = {config.episodes} clips per set). "
@@ -106,10 +143,13 @@ def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command
 
 def run_table(table: int, cache: str | Path, out: str | Path, config: ProtocolConfig = ProtocolConfig(),
               variants: tuple[str, ...] | None = None, checkpoints: str | Path | None = None,
-              progress: bool = True, command: str = "", max_seeds: int | None = None) -> dict:
+              progress: bool = True, command: str = "", max_seeds: int | None = None,
+              probe_clip_count: int = PROBE_CLIPS) -> dict:
     """Grade the reference rows and every shipped seed of ``variants``; write table<N>.md/.json.
 
-    ``max_seeds`` keeps only the first seeds of each variant (the quick mode uses 1).
+    ``max_seeds`` keeps only the first seeds of each variant (the quick mode uses 1);
+    ``probe_clip_count`` validation clips (built into ``cache`` when missing; 0: no probes) grade the
+    linear probes of m_t.
     """
     from gem4d_lite.train.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
 
@@ -146,14 +186,19 @@ def run_table(table: int, cache: str | Path, out: str | Path, config: ProtocolCo
             comparisons[f"dynamic - {EQUAL_COMPUTE_ROW}"] = {
                 m: paired_difference(by_name["dynamic"], by_name[EQUAL_COMPUTE_ROW], m, config.bootstrap)
                 for m, _, _ in COLUMNS}
+    probe_stems = {**stems, **({EQUAL_COMPUTE_ROW: [eqc.with_suffix("")]} if EQUAL_COMPUTE_ROW in by_name else {})}
+    probes = {}
+    if probe_clip_count:
+        build_dataset("val", probe_clip_count, cache, workers=2, progress=progress)
+        probes = probe_table(probe_stems, vae, load_clips(cache, "val", count=probe_clip_count, progress=progress))
     seconds = time.perf_counter() - start
-    result = {"table": table, "config": vars(config), "command": command, "seconds": round(seconds, 1),
+    result = {"table": table, "probes": probes, "config": vars(config), "command": command, "seconds": round(seconds, 1),
               "test_seeds": clips.seeds.tolist(), "reference_seeds": reference_set.seeds.tolist(),
               "rows": [r.to_dict() for r in rows], "comparisons": comparisons}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"table{table}.json").write_text(json.dumps(result, indent=1))
-    text = markdown(rows, comparisons, config, command, seconds)
+    text = markdown(rows, comparisons, config, command, seconds, probes)
     (out / f"table{table}.md").write_text(text)
     result["markdown"] = text
     return result

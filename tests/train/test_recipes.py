@@ -73,7 +73,7 @@ def test_rebuilt_checkpoints_load_and_carry_their_validation_numbers(rebuilt):
 def test_eval_writes_table1_with_every_seed_and_the_paired_comparisons(rebuilt, tmp_path, capsys):
     code = cli.main(["eval", "--table", "1", "--checkpoints", str(rebuilt), "--cache", str(rebuilt.parent / "cache"),
                      "--out", str(tmp_path), "--episodes", "2", "--k", "2", "--steps", "2", "--reference-clips", "3",
-                     "--no-progress"])
+                     "--probe-clips", "4", "--no-progress"])
     assert code == 0
     result = json.loads((tmp_path / "table1.json").read_text())
     rows = {r["name"]: r for r in result["rows"]}
@@ -88,9 +88,11 @@ def test_eval_writes_table1_with_every_seed_and_the_paired_comparisons(rebuilt, 
     text = (tmp_path / "table1.md").read_text()
     assert "FVD-lite" in text and "| dynamic |" in text and "gem4d-lite eval --table 1" in text
     assert "Paired differences" in capsys.readouterr().out
+    assert set(result["probes"]) == {"none", "repa", "dynamic", "none (equal compute)"}
+    assert len(result["probes"]["none"]) == 3 and "inverse_depth" in result["probes"]["none"][0]
     with pytest.raises(FileNotFoundError, match="no shipped checkpoints"):
         run_table(3, rebuilt.parent / "cache", tmp_path, ProtocolConfig(episodes=2, k=1, reference_clips=2),
-                  variants=("nonexistent",), checkpoints=rebuilt, progress=False)
+                  variants=("nonexistent",), checkpoints=rebuilt, progress=False, probe_clip_count=0)
 
 
 def test_equal_compute_steps_give_none_the_wall_clock_time_of_dynamic(tmp_path):
