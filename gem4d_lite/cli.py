@@ -215,6 +215,61 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_demo(args) -> int:
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from tqdm.auto import tqdm
+
+    from gem4d_lite.eval.closed_loop import closed_loop
+    from gem4d_lite.train.loaders import depth_function, load_vae, load_world_model, world_model_stem
+    from gem4d_lite.viz.aids_views import log_aids, write_aids_html
+    from gem4d_lite.world.dataset import SEED_START
+    from gem4d_lite.world.episode import make_episode
+
+    start = time.perf_counter()
+    bar = tqdm(total=4, desc="demo", disable=args.no_progress)
+    bar.set_postfix_str("held-out episode")
+    episode = make_episode(args.task, SEED_START["test"] + DEMO_SEED_OFFSET + args.seed)
+    bar.update()
+    bar.set_postfix_str(f"world model {args.variant}")
+    video, config, _ = load_world_model(world_model_stem(args.variant, args.model_seed))
+    vae, depth_fn = load_vae(), depth_function()
+    bar.update()
+    bar.set_postfix_str("rollout, AIDS, replay")
+    run = closed_loop(episode, video, vae, config.tokenizer(), depth_fn, noise_seed=args.noise_seed)
+    bar.update()
+    bar.set_postfix_str("recordings")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = run.report.result
+    summary = {**run.summary(), "variant": args.variant, "model_seed": args.model_seed, "noise_seed": args.noise_seed}
+    (out / "report.json").write_text(json.dumps(summary, indent=1))
+    seen = SimpleNamespace(rgb=run.generated, depth=run.depth)
+    written = [out / "report.json",
+               log_aids(seen, result, out / "recording.rrd", report=run.report, episode=episode,
+                        recording_name="gem4d_lite_demo"),
+               write_aids_html(replace(episode, rgb=run.generated, depth=run.depth), result, out / "scene.html")]
+    bar.update()
+    bar.close()
+    verdict = "SUCCESS" if run.report.success else "FAILURE"
+    print(f"{episode.task} (test seed {episode.seed}): \"{episode.instruction}\"")
+    print(f"  world model {args.variant} (seed {args.model_seed}): rollout PSNR {run.rollout['psnr_db']:.2f} dB, "
+          f"tracking delta_avg {run.rollout['tracking_delta_avg']:.3f}")
+    print(f"  AIDS on the rollout (estimated depth and camera): {run.report.status}"
+          f"{': ' + run.report.reason if run.report.reason else ''}; median EE error against the expert "
+          f"{summary['median_ee_translation_error_m'] * 1000:.1f} mm")
+    print(f"  replayed in the simulator: {verdict}")
+    for path in written:
+        print(f"  wrote {path}")
+    print(f"  {time.perf_counter() - start:.1f} s; open the recording with `rerun {out / 'recording.rrd'}` and the "
+          f"scene in a browser")
+    return 0
+
+
+DEMO_SEED_OFFSET = 900_000  # demo episodes: test-split seeds far from those the tables grade
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gem4d-lite", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -263,6 +318,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results")
     aids_options(p)
     p.set_defaults(func=cmd_aids_eval)
+
+    p = sub.add_parser("demo", help="a held-out instruction -> world-model rollout -> AIDS -> replay, with recordings")
+    p.add_argument("--task", choices=TASKS, default="reach_target")
+    p.add_argument("--seed", type=int, default=0, help="which held-out episode of the task")
+    p.add_argument("--variant", default="dynamic", help="world model: none, dep, static, dynamic, repa")
+    p.add_argument("--model-seed", type=int, default=0, help="training seed of the world model")
+    p.add_argument("--noise-seed", type=int, default=0, help="seed of the rollout noise")
+    p.add_argument("--out", default="demo_out")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("eval", help="mini Table 1 / Table 3: grade shipped world models on held-out test episodes")
     p.add_argument("--table", type=int, choices=(1, 3), default=1,

@@ -1,0 +1,78 @@
+"""The whole system (paper section 4.2): instruction -> world-model rollout -> AIDS -> replay.
+
+:func:`closed_loop` takes a held-out episode's first frame and instruction, generates the future
+frames with a world model (the video DiT and the VAE only), estimates their depth with the
+evaluation depth estimator (a generated video has no true depth), runs AIDS on them, and replays the
+extracted joint actions in the simulator from the episode's true start state. The episode's own
+frames and end-effector path are the truth the rollout and the extracted trajectory are compared with;
+AIDS never sees them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.aids.evaluate import EpisodeReport, run_on_episode
+from gem4d_lite.eval.competence import clip_psnr, generate_clips, tracking_scores
+from gem4d_lite.train.clips import clips_from_episodes
+from gem4d_lite.world.episode import Episode
+
+CLOSED_LOOP_AIDS = AIDSConfig(depth_source="estimator")  # camera estimated from the video, depth estimated
+
+
+@dataclass
+class ClosedLoopRun:
+    """episode: the held-out truth; generated: uint8 (F, H, W, 3), frame 0 = the true I_0;
+    depth: (F, H, W) meters estimated on the generated frames; report: AIDS on them, replayed;
+    rollout: PSNR / tracking of the rollout against the truth; seconds: per stage."""
+
+    episode: Episode
+    generated: np.ndarray
+    depth: np.ndarray
+    report: EpisodeReport
+    rollout: dict[str, float]
+    seconds: dict[str, float]
+
+    def summary(self) -> dict:
+        r = self.report
+        return {"task": self.episode.task, "seed": int(self.episode.seed), "instruction": self.episode.instruction,
+                "success": bool(r.success), "aids_status": r.status, "aids_reason": r.reason,
+                "median_ee_translation_error_m": _nan_median(r.translation_error),
+                "median_ee_rotation_error_deg": float(np.degrees(_nan_median(r.rotation_error))),
+                "rollout": self.rollout, "seconds": self.seconds, "events": r.events}
+
+
+def _nan_median(x: np.ndarray) -> float:
+    x = np.asarray(x, dtype=np.float64)
+    return float(np.median(x[np.isfinite(x)])) if np.isfinite(x).any() else float("nan")
+
+
+def closed_loop(episode: Episode, video, vae, tokenizer, depth_fn, noise_seed: int = 0, steps: int = 20,
+                aids_config: AIDSConfig = CLOSED_LOOP_AIDS) -> ClosedLoopRun:
+    """Generate, extract, replay one held-out episode (see the module docstring).
+
+    video, vae, tokenizer: a world model (``train.loaders.load_world_model`` + ``load_vae``);
+    depth_fn: uint8 (F, H, W, 3) -> meters (F, H, W), e.g. ``train.loaders.depth_function()``.
+    """
+    if aids_config.depth_source != "estimator":
+        raise ValueError("a generated video has no true depth: use an AIDSConfig with depth_source='estimator'")
+    clips = clips_from_episodes([episode])
+    start = time.perf_counter()
+    generated = generate_clips(video, vae, tokenizer, clips, steps=steps, noise_seeds=[noise_seed])[0]
+    rollout_seconds = time.perf_counter() - start
+    start = time.perf_counter()
+    depth = np.asarray(depth_fn(generated), dtype=np.float32)
+    depth_seconds = time.perf_counter() - start
+    dreamed = replace(episode, rgb=generated, depth=depth)  # what AIDS sees; the truth stays in `episode`
+    report = run_on_episode(dreamed, aids_config, keep_result=True, depth_fn=lambda frames: depth)
+    tracking, tracking_moving = tracking_scores(generated, clips.tracks[0], clips.visible[0], clips.track_moving[0],
+                                                generated.shape[1:3])
+    grades = {"psnr_db": clip_psnr(generated, episode.rgb), "tracking_delta_avg": tracking,
+              "tracking_delta_avg_moving": tracking_moving}
+    return ClosedLoopRun(episode, generated, depth, report, grades,
+                         {"rollout": round(rollout_seconds, 3), "depth": round(depth_seconds, 3),
+                          "aids_and_replay": round(report.seconds, 3)})

@@ -1,0 +1,61 @@
+"""The closed loop on a held-out episode: rollout -> estimated depth -> AIDS -> replay, and `gem4d-lite demo`."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from gem4d_lite import cli
+from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.eval.closed_loop import closed_loop
+from gem4d_lite.train.loaders import depth_function, load_vae, load_world_model, world_model_stem
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def world_model():
+    video, config, _ = load_world_model(world_model_stem("none", 0))
+    return video, load_vae(), config.tokenizer()
+
+
+def test_aids_sees_the_rollout_and_estimated_depth_while_the_truth_grades_it(episodes_by_task, world_model):
+    episode = episodes_by_task["reach_target"]
+    video, vae, tokenizer = world_model
+    calls = []
+    estimator = depth_function()
+
+    def depth_fn(frames):
+        calls.append(frames.copy())
+        return estimator(frames)
+
+    run = closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed=3, steps=4)
+    assert np.array_equal(run.generated[0], episode.rgb[0])  # the rollout starts from the true I_0
+    assert not np.array_equal(run.generated[1:], episode.rgb[1:])  # and the rest is generated
+    assert len(calls) == 1 and np.array_equal(calls[0], run.generated)  # depth of the generated frames only
+    assert run.depth.shape == episode.depth.shape and (run.depth > 0).all()
+    summary = run.summary()
+    assert summary["task"] == "reach_target" and isinstance(summary["success"], bool)
+    assert summary["rollout"]["psnr_db"] > 10 and 0 <= summary["rollout"]["tracking_delta_avg"] <= 1
+    assert len(run.report.translation_error) == episode.num_frames  # graded against the expert's EE path
+    again = closed_loop(episode, video, vae, tokenizer, estimator, noise_seed=3, steps=4)
+    assert np.array_equal(again.generated, run.generated)  # same noise seed, same rollout
+
+
+def test_closed_loop_refuses_true_depth(episodes_by_task, world_model):
+    video, vae, tokenizer = world_model
+    with pytest.raises(ValueError, match="no true depth"):
+        closed_loop(episodes_by_task["reach_target"], video, vae, tokenizer, depth_function(),
+                    aids_config=AIDSConfig(depth_source="true"))
+
+
+@pytest.mark.slow
+def test_demo_writes_the_recording_the_scene_and_the_report(tmp_path, capsys):
+    assert cli.main(["demo", "--task", "pick_up_block", "--variant", "none", "--out", str(tmp_path),
+                     "--no-progress"]) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["task"] == "pick_up_block" and report["variant"] == "none" and report["seed"] >= 2_000_000
+    assert (tmp_path / "recording.rrd").stat().st_size > 50_000 and (tmp_path / "scene.html").stat().st_size > 50_000
+    out = capsys.readouterr().out
+    assert "replayed in the simulator: " + ("SUCCESS" if report["success"] else "FAILURE") in out
