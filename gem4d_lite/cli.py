@@ -199,6 +199,8 @@ def cmd_eval(args) -> int:
     from gem4d_lite.eval.protocol import ProtocolConfig
     from gem4d_lite.eval.tables import QUICK, run_table
 
+    if args.table == 2:
+        return _eval_table2(args)
     if args.quick:
         config = QUICK
     else:
@@ -212,6 +214,21 @@ def cmd_eval(args) -> int:
                        probe_clip_count=probe_clips)
     print(result["markdown"])
     print(f"wrote {Path(args.out) / f'table{args.table}.md'} and .json in {result['seconds']:.0f} s")
+    return 0
+
+
+def _eval_table2(args) -> int:
+    from gem4d_lite.eval.task_success import TABLE2_VARIANTS, SuccessConfig, run_table2
+
+    if args.quick:
+        config = SuccessConfig(episodes_per_task=2, k=1, steps=10)
+    else:
+        config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps)
+    variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
+    result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
+                        command="gem4d-lite " + " ".join(args.argv), max_seeds=1 if args.quick else None)
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / 'table2.md'} and .json in {result['seconds']:.0f} s")
     return 0
 
 
@@ -330,10 +347,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("eval", help="mini Table 1 / Table 3: grade shipped world models on held-out test episodes")
-    p.add_argument("--table", type=int, choices=(1, 3), default=1,
-                   help="1: none, repa, dynamic (+ none at equal compute); 3: none, dep, static, dynamic")
+    p.add_argument("--table", type=int, choices=(1, 2, 3), default=1,
+                   help="1: none, repa, dynamic (+ none at equal compute); 2: task success of AIDS on true videos "
+                        "and rollouts; 3: none, dep, static, dynamic")
     p.add_argument("--variants", help="comma-separated variants instead of the table's")
-    p.add_argument("--episodes", type=int, default=32, help="held-out test episodes")
+    p.add_argument("--episodes", type=int, default=32, help="held-out test episodes (table 2: split over the tasks)")
     p.add_argument("--k", type=int, default=4, help="generations per episode and model")
     p.add_argument("--steps", type=int, default=20, help="sampler steps (Heun)")
     p.add_argument("--reference-clips", type=int, default=128, help="real test clips FVD-lite compares against")

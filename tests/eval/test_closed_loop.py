@@ -59,3 +59,21 @@ def test_demo_writes_the_recording_the_scene_and_the_report(tmp_path, capsys):
     assert (tmp_path / "recording.rrd").stat().st_size > 50_000 and (tmp_path / "scene.html").stat().st_size > 50_000
     out = capsys.readouterr().out
     assert "replayed in the simulator: " + ("SUCCESS" if report["success"] else "FAILURE") in out
+
+
+@pytest.mark.slow
+def test_table2_counts_successes_per_task_with_the_true_video_rows(tmp_path):
+    from gem4d_lite.eval.task_success import SuccessConfig, run_table2
+    from gem4d_lite.world.tasks import TASKS
+
+    result = run_table2(tmp_path, SuccessConfig(episodes_per_task=1, k=2, steps=2), variants=("none",),
+                        progress=False, max_seeds=1)
+    rows = result["rows"]
+    assert list(rows) == ["true video, true depth", "true video, estimated depth", "none"]
+    assert np.array(rows["none"]["success"]).shape == (1, 2, len(TASKS))  # seeds x k x episodes
+    for row in rows.values():
+        assert set(row["per_seed"]) == {*TASKS, "all"}
+        assert all(0.0 <= rate <= 1.0 for rates in row["per_seed"].values() for rate in rates)
+    ceiling = rows["true video, true depth"]["per_seed"]["all"][0]
+    assert ceiling >= 0.75  # AIDS on true frames with true depth (issue 5: 100 % on 100 test episodes)
+    assert "| none | 1 x 2 |" in (tmp_path / "table2.md").read_text()

@@ -1,0 +1,158 @@
+"""Mini Table 2: task success of AIDS on true videos and on world-model rollouts (paper section 4.2).
+
+For held-out test episodes of every task, AIDS extracts actions and the simulator replays them from
+the episode's true start state. Rows:
+
+- **true video, true depth**: the ceiling of the extraction itself (AIDS as issue 5 measured it);
+- **true video, estimated depth**: the same frames with the evaluation depth estimator's depth, the
+  depth every rollout row must use (a generated video has no true depth);
+- one row per world model: ``k`` rollouts per episode from the shared noise of
+  :func:`gem4d_lite.eval.protocol.noise_seeds`, every shipped training seed, depth estimated.
+
+Success is reported per task and overall, as the mean and standard deviation over training seeds of
+the per-seed success rate (each rate over episodes x generations).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.aids.evaluate import run_on_episode
+from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop
+from gem4d_lite.world.dataset import SEED_START
+from gem4d_lite.world.episode import Episode, make_episode
+from gem4d_lite.world.tasks import TASKS
+
+TABLE2_VARIANTS = ("none", "repa", "dynamic")
+TABLE2_SEED_OFFSET = 3000  # test-split seeds of Table 2's episodes (the other tables use the first few hundred)
+
+
+@dataclass(frozen=True)
+class SuccessConfig:
+    """episodes_per_task: held-out episodes of each task; k: rollouts per episode and model;
+    steps: sampler steps; seed: offsets the rollout noise (as ProtocolConfig.seed)."""
+
+    episodes_per_task: int = 8
+    k: int = 4
+    steps: int = 20
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("episodes_per_task", "k", "steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
+def table2_episodes(config: SuccessConfig) -> list[Episode]:
+    """The held-out episodes, task-major: test-split seeds from TABLE2_SEED_OFFSET on."""
+    return [make_episode(task, SEED_START["test"] + TABLE2_SEED_OFFSET + i)
+            for task in TASKS for i in range(config.episodes_per_task)]
+
+
+def rollout_seed(episode: Episode, generation: int, config: SuccessConfig) -> int:
+    """The noise seed of one rollout: the same for every model (as protocol.noise_seeds)."""
+    return int(config.seed) * 1_000_003 + int(episode.seed) * 16 + generation
+
+
+def _rates(success: np.ndarray, tasks: list[str]) -> dict[str, list[float]]:
+    """success (S, K, N) bool -> {task or "all": per-seed success rates (S,)}."""
+    tasks_array = np.array(tasks)
+    out = {task: success[:, :, tasks_array == task].mean(axis=(1, 2)).tolist() for task in TASKS}
+    out["all"] = success.mean(axis=(1, 2)).tolist()
+    return out
+
+
+def true_video_row(episodes: list[Episode], aids_config: AIDSConfig, depth_fn=None, progress: bool = True) -> dict:
+    """AIDS on the episodes' own frames (one 'seed', one 'generation')."""
+    success = np.array([[[run_on_episode(e, aids_config, depth_fn=depth_fn).success
+                          for e in tqdm(episodes, desc=f"AIDS on true video ({aids_config.depth_source} depth)",
+                                        disable=not progress)]]])
+    return {"success": success, "seeds": [0]}
+
+
+def model_success_row(name: str, stems: list[Path], vae, depth_fn, episodes: list[Episode], config: SuccessConfig,
+                      progress: bool = True) -> dict:
+    """AIDS on k rollouts per episode of every checkpoint in ``stems``; success (S, K, N)."""
+    from gem4d_lite.train.loaders import load_world_model
+
+    success, seeds, median_error = [], [], []
+    bar = tqdm(total=len(stems) * config.k * len(episodes), desc=f"closed loop {name}", disable=not progress)
+    for stem in stems:
+        video, model_config, meta = load_world_model(stem)
+        seeds.append(int(meta.get("loop", {}).get("seed", len(seeds))))
+        tokenizer = model_config.tokenizer()
+        per_seed = []
+        for g in range(config.k):
+            per_generation = []
+            for episode in episodes:
+                run = closed_loop(episode, video, vae, tokenizer, depth_fn, rollout_seed(episode, g, config),
+                                  config.steps, CLOSED_LOOP_AIDS)
+                per_generation.append(run.report.success)
+                median_error.append(run.summary()["median_ee_translation_error_m"])
+                bar.update()
+            per_seed.append(per_generation)
+        success.append(per_seed)
+    bar.close()
+    return {"success": np.array(success), "seeds": seeds, "median_ee_error_m": float(np.nanmedian(median_error))}
+
+
+def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, command: str, seconds: float) -> str:
+    """Success per task and overall: mean +- std over training seeds."""
+    columns = [*TASKS, "all"]
+    lines = ["| row | seeds x gens | " + " | ".join(columns) + " |", "|" + "---|" * (len(columns) + 2)]
+    for name, row in rows.items():
+        rates = _rates(row["success"], tasks)
+        cells = []
+        for column in columns:
+            values = np.array(rates[column])
+            cells.append(f"{values.mean():.0%}" + (f" ± {values.std(ddof=1):.0%}" if len(values) > 1 else ""))
+        runs = f"{row['success'].shape[0]} x {row['success'].shape[1]}"
+        lines.append(f"| {name} | {runs} | " + " | ".join(cells) + " |")
+    lines += ["", f"{config.episodes_per_task} held-out test episodes per task, k = {config.k} rollouts each "
+              f"({config.steps} Heun steps); AIDS with the camera estimated from the video; command: `{command}` "
+              f"({seconds / 60:.1f} min)."]
+    return "\n".join(lines) + "\n"
+
+
+def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variants: tuple[str, ...] = TABLE2_VARIANTS,
+               checkpoints: str | Path | None = None, progress: bool = True, command: str = "",
+               max_seeds: int | None = None) -> dict:
+    """Write table2.md / table2.json under ``out``; returns the result (with "markdown")."""
+    from gem4d_lite.eval.tables import shipped_stems
+    from gem4d_lite.train.loaders import checkpoint_dir, depth_function, load_vae
+
+    start = time.perf_counter()
+    checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
+    stems = {v: shipped_stems(v, checkpoints)[:max_seeds] for v in variants}
+    missing = [v for v, s in stems.items() if not s]
+    if missing:
+        raise FileNotFoundError(f"no shipped checkpoints for {missing} in {checkpoints}")
+    episodes = table2_episodes(config)
+    tasks = [e.task for e in episodes]
+    depth_fn = depth_function(checkpoints / "depth_estimator")
+    vae = load_vae(checkpoints / "vae")
+    rows = {"true video, true depth": true_video_row(episodes, AIDSConfig(), progress=progress),
+            "true video, estimated depth": true_video_row(episodes, CLOSED_LOOP_AIDS, depth_fn, progress)}
+    for variant in variants:
+        rows[variant] = model_success_row(variant, stems[variant], vae, depth_fn, episodes, config, progress)
+    seconds = time.perf_counter() - start
+    result = {"table": 2, "config": vars(config), "command": command, "seconds": round(seconds, 1),
+              "episodes": [{"task": e.task, "seed": int(e.seed)} for e in episodes],
+              "rows": {name: {"seeds": row["seeds"], "per_seed": _rates(row["success"], tasks),
+                              "success": row["success"].tolist(),
+                              **({"median_ee_error_m": row["median_ee_error_m"]} if "median_ee_error_m" in row else {})}
+                       for name, row in rows.items()}}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table2.json").write_text(json.dumps(result, indent=1))
+    text = markdown(rows, tasks, config, command, seconds)
+    (out / "table2.md").write_text(text)
+    result["markdown"] = text
+    return result
