@@ -223,8 +223,11 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
             grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
             result.grasp = grasp
         place = grounding.place.centroid if grounding.place is not None else None
-        waypoints = build_waypoints(task, result.trajectory, grasp.pose if grasp else None, result.grasp_frame,
-                                    place)
+        try:
+            waypoints = build_waypoints(task, result.trajectory, grasp.pose if grasp else None, result.grasp_frame,
+                                        place)
+        except ValueError as err:  # e.g. a video that reaches the block only in its last frame
+            return result.fail("waypoints", str(err))
         waypoints.world_T_ee[0] = start_pose  # the robot starts where it is
         result.waypoints = smooth(waypoints, SMOOTHING_SUBDIVISIONS)
 

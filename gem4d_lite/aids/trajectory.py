@@ -66,6 +66,8 @@ def closest_frame(world_T_ee: np.ndarray, point: np.ndarray, after: int = 0, pla
 
     With `tie` > 0 (meters), the earliest frame within `tie` of the closest distance wins.
     """
+    if not 0 <= after < len(world_T_ee):
+        raise ValueError(f"no frame at or after {after} in a trajectory of {len(world_T_ee)} frames")
     dims = slice(0, 2) if planar else slice(0, 3)
     dist = np.linalg.norm(world_T_ee[after:, :3, 3][:, dims] - point[dims], axis=1)
     return after + int(np.nonzero(dist <= dist.min() + tie)[0][0])
@@ -89,6 +91,9 @@ def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None 
             if place_point is None:
                 raise ValueError("put_block_in_bin needs the place point (the bin)")
             stacked = np.stack(poses)
+            if closed_from + 1 >= len(stacked):
+                raise ValueError("the gripper reaches the block only in the last frame: no frame is left to "
+                                 "carry it to the bin")
             release = closest_frame(stacked, place_point, after=closed_from + 1, planar=True, tie=0.01)
             # arrive above the place closed, then open in place
             poses.insert(release + 1, poses[release])

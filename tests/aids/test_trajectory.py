@@ -48,6 +48,15 @@ def test_put_opens_above_the_place_point():
     assert np.allclose(dense.world_T_ee[opening], wp.world_T_ee[release])  # not on the way there
 
 
+def test_put_refuses_a_grasp_in_the_last_frame_with_a_clear_error():
+    """A generated video that reaches the block only at its end leaves nothing to carry it to the bin."""
+    poses = _line(8)
+    with pytest.raises(ValueError, match="only in the last frame"):
+        build_waypoints("put_block_in_bin", poses, poses[7].copy(), 7, place_point=np.array([0.12, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="no frame at or after 8"):
+        closest_frame(poses, np.zeros(3), after=8)
+
+
 def test_slide_and_reach_commands():
     poses = _line()
     assert np.all(build_waypoints("slide_block_to_target", poses).gripper[1:] == CLOSED)
