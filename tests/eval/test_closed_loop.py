@@ -10,6 +10,7 @@ from gem4d_lite import cli
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.eval.closed_loop import closed_loop
 from gem4d_lite.train.loaders import depth_function, load_vae, load_world_model, world_model_stem
+from gem4d_lite.viz.closed_loop_views import summary_rows
 
 torch.set_num_threads(1)
 
@@ -39,6 +40,8 @@ def test_aids_sees_the_rollout_and_estimated_depth_while_the_truth_grades_it(epi
     assert summary["task"] == "reach_target" and isinstance(summary["success"], bool)
     assert summary["rollout"]["psnr_db"] > 10 and 0 <= summary["rollout"]["tracking_delta_avg"] <= 1
     assert len(run.report.translation_error) == episode.num_frames  # graded against the expert's EE path
+    table = summary_rows({"none": run})
+    assert table.count("\n") == 3 and "| none |" in table and ("success" in table or "failure" in table)
     again = closed_loop(episode, video, vae, tokenizer, estimator, noise_seed=3, steps=4)
     assert np.array_equal(again.generated, run.generated)  # same noise seed, same rollout
 
