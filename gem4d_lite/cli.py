@@ -234,6 +234,8 @@ def _eval_table2(args) -> int:
 
 def cmd_demo(args) -> int:
     from dataclasses import replace
+
+    import numpy as np
     from types import SimpleNamespace
 
     from tqdm.auto import tqdm
@@ -263,7 +265,12 @@ def cmd_demo(args) -> int:
     summary = {**run.summary(), "variant": args.variant, "model_seed": args.model_seed, "noise_seed": args.noise_seed}
     (out / "report.json").write_text(json.dumps(summary, indent=1))
     seen = SimpleNamespace(rgb=run.generated, depth=run.depth)
-    written = [out / "report.json",
+    arrays = {"true_rgb": episode.rgb, "generated_rgb": run.generated, "estimated_depth": run.depth,
+              "expert_world_T_ee": episode.world_T_ee}
+    if result.trajectory is not None:
+        arrays["aids_world_T_ee"] = result.trajectory
+    np.savez_compressed(out / "rollout.npz", **arrays)
+    written = [out / "report.json", out / "rollout.npz",
                log_aids(seen, result, out / "recording.rrd", report=run.report, episode=episode,
                         recording_name="gem4d_lite_demo"),
                write_aids_html(replace(episode, rgb=run.generated, depth=run.depth), result, out / "scene.html")]

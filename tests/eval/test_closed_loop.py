@@ -60,6 +60,9 @@ def test_demo_writes_the_recording_the_scene_and_the_report(tmp_path, capsys):
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["task"] == "pick_up_block" and report["variant"] == "none" and report["seed"] >= 2_000_000
     assert (tmp_path / "recording.rrd").stat().st_size > 50_000 and (tmp_path / "scene.html").stat().st_size > 50_000
+    arrays = np.load(tmp_path / "rollout.npz")
+    assert arrays["generated_rgb"].shape == arrays["true_rgb"].shape
+    assert np.array_equal(arrays["generated_rgb"][0], arrays["true_rgb"][0])
     out = capsys.readouterr().out
     assert "replayed in the simulator: " + ("SUCCESS" if report["success"] else "FAILURE") in out
 
