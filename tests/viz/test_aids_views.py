@@ -107,16 +107,17 @@ def test_a_collapse_changes_the_events_at_the_fake_frame(clean, collapsed):
 
 
 def test_the_kappa_floor_rejects_a_fit_the_jump_test_lets_through(episode):
-    """Fault seed 4 puts the fake frame where its registration scores ~0.38 but lands only ~10 cm from the
-    previous pose: under eps_t = 0.3 m and eps_R = 1 rad, so only the floor rejects it."""
-    floored = extract_with(episode, fault="collapse", fault_seed=4)
+    """Fault seed 1 puts the fake frame (frame 4) where its registration scores ~0.31 but lands within
+    eps_t = 0.3 m and eps_R = 1 rad of the previous pose, so only the floor rejects it (the seed comes from a scan
+    of fault seeds on the current camera; on others the fake pose also fails the jump test)."""
+    floored = extract_with(episode, fault="collapse", fault_seed=1)
     fake = int(np.nonzero(floored["clip"].source_frame < 0)[0][0])
     result = floored["result"]
     assert result.kappa[fake] < 0.5
     assert floored["floor_frames"] == [fake] and fake in floored["fallback_frames"]
     assert fake not in floored["checked_frames"]  # rejected before any jump is measured
     assert "floor" in result.recovered.reasons[fake]
-    no_floor = extract_with(episode, fault="collapse", fault_seed=4, kappa_floor=0.0)
+    no_floor = extract_with(episode, fault="collapse", fault_seed=1, kappa_floor=0.0)
     assert no_floor["config"].pose.kappa_floor == 0.0 and no_floor["floor_frames"] == []
     assert no_floor["result"].kappa[fake] == pytest.approx(result.kappa[fake])  # the same registration
     assert fake in no_floor["checked_frames"] and fake not in no_floor["fallback_frames"]
