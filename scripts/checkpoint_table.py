@@ -34,6 +34,10 @@ def main() -> None:
         elif header["kind"] == "depth_estimator":
             v = meta["val"]
             numbers = f"AbsRel {v['abs_rel']:.3f}, delta_1 {v['delta_1']:.3f} on {meta['val_frames']} frames"
+        elif header["kind"] == "video_encoder":
+            v = meta["val"]
+            numbers = (f"task x color accuracy {v['accuracy']:.1%} on {meta['val_clips']} clips "
+                       f"(chance {v['chance']:.1%}); the FVD-lite feature extractor")
         else:
             v = meta["val"]
             numbers = (f"PSNR {v['psnr']:.2f} dB (copy-I_0 {v['copy_first_psnr']:.2f}); tracking delta_avg "
