@@ -56,9 +56,10 @@ def _format(row: Row, metric: str, fmt: str) -> str:
     mean, std = row.summary(metric)
     if np.isnan(mean):
         return "-"
-    scale = 100.0 if metric == "chamfer_l1" else 1.0
+    scale = 100.0 if metric == "chamfer_l1" else 1.0  # Chamfer in cm
     text = fmt.format(mean * scale)
-    return text + (" ± " + fmt.format(std * scale) if row.per_clip["psnr"].size > row.per_clip["psnr"].shape[-1] else "")
+    several_runs = row.run_means(metric).size > 1  # the spread is over (seed, generation) runs
+    return text + (" ± " + fmt.format(std * scale) if several_runs else "")
 
 
 def floor_flags(row: Row, floors: dict[str, Row]) -> list[str]:
