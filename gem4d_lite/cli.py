@@ -210,11 +210,16 @@ def cmd_eval(args) -> int:
     command = "gem4d-lite " + " ".join(args.argv)
     probe_clips = args.probe_clips if args.probe_clips is not None else (16 if args.quick else 64)
     result = run_table(args.table, args.cache, args.out, config, variants, checkpoints=args.checkpoints,
-                       progress=not args.no_progress, command=command, max_seeds=1 if args.quick else None,
+                       progress=not args.no_progress, command=command, max_seeds=_max_seeds(args),
                        probe_clip_count=probe_clips)
     print(result["markdown"])
     print(f"wrote {Path(args.out) / f'table{args.table}.md'} and .json in {result['seconds']:.0f} s")
     return 0
+
+
+def _max_seeds(args) -> int | None:
+    """How many training seeds of each variant to grade: --max-seeds, 1 with --quick, else all."""
+    return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
 
 
 def _eval_table2(args) -> int:
@@ -226,7 +231,7 @@ def _eval_table2(args) -> int:
         config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps)
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
     result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
-                        command="gem4d-lite " + " ".join(args.argv), max_seeds=1 if args.quick else None)
+                        command="gem4d-lite " + " ".join(args.argv), max_seeds=_max_seeds(args))
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'table2.md'} and .json in {result['seconds']:.0f} s")
     return 0
@@ -363,6 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=20, help="sampler steps (Heun)")
     p.add_argument("--reference-clips", type=int, default=128, help="real test clips FVD-lite compares against")
     p.add_argument("--checkpoints", help="where the world models and graders are (default: tiny_data/checkpoints)")
+    p.add_argument("--max-seeds", type=int, help="grade only the first N training seeds of each variant")
     p.add_argument("--probe-clips", type=int, help="validation clips for the m_t probes (default 64, quick 16; 0: none)")
     p.add_argument("--cache", default="cache", help="where the test episodes are built")
     p.add_argument("--out", default="results")
