@@ -78,9 +78,15 @@ class Graders:
     video_encoder: VideoEncoder
 
 
+def noise_seed(episode_seed: int, generation: int, offset: int = 0) -> int:
+    """The rollout noise seed of one (episode, generation): a function of those only, so every model
+    is sampled from the same noise (``offset``: ProtocolConfig.seed / SuccessConfig.seed)."""
+    return int(offset) * 1_000_003 + int(episode_seed) * 16 + generation
+
+
 def noise_seeds(clips: Clips, generation: int, config: ProtocolConfig) -> list[int]:
     """The rollout noise seed of each clip for one generation index: the same for every model."""
-    return [int(config.seed) * 1_000_003 + int(s) * 16 + generation for s in clips.seeds]
+    return [noise_seed(s, generation, config.seed) for s in clips.seeds]
 
 
 @torch.no_grad()

@@ -26,6 +26,7 @@ from tqdm.auto import tqdm
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop
+from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import Episode, make_episode
 from gem4d_lite.world.tasks import TASKS
@@ -58,7 +59,7 @@ def table2_episodes(config: SuccessConfig) -> list[Episode]:
 
 def rollout_seed(episode: Episode, generation: int, config: SuccessConfig) -> int:
     """The noise seed of one rollout: the same for every model (as protocol.noise_seeds)."""
-    return int(config.seed) * 1_000_003 + int(episode.seed) * 16 + generation
+    return noise_seed(episode.seed, generation, config.seed)
 
 
 def _rates(success: np.ndarray, tasks: list[str]) -> dict[str, list[float]]:
