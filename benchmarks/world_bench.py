@@ -14,48 +14,12 @@ import os
 import tempfile
 import time
 
-import numpy as np
 import torch
 
+from gem4d_lite.bench.rendering import render_fps
 from gem4d_lite.world import episode as episode_mod
-from gem4d_lite.world.arm import default_arm
 from gem4d_lite.world.dataset import build_dataset
-from gem4d_lite.world.episode import WorldConfig, make_episode, run_expert
-from gem4d_lite.world.parts import episode_parts
-from gem4d_lite.world.renderer import EpisodeRenderer, _build_scene
-from gem4d_lite.world.tasks import get_task
-
-
-def render_fps(repeats: int = 20) -> tuple[float, float]:
-    """(frames/s of EpisodeRenderer.render, frames/s of a bare embree cast of H*W rays per frame)."""
-    config = WorldConfig()
-    arm = default_arm()
-    rng = np.random.default_rng([0, 0])
-    layout, _, _, states = run_expert(get_task("pick_up_block"), rng, config, arm)
-    joints = np.stack([s.joints for s in states])
-    gripper = np.array([s.gripper for s in states])
-    links = arm.link_poses(joints, gripper)
-    parts, _ = episode_parts(layout, arm, rng)
-    F = config.num_frames
-    eye = np.repeat(np.eye(4)[None], F, 0)
-    poses = {"room": eye, "table": eye, **{o.name: np.stack([s.object_poses[o.name] for s in states])
-                                           for o in layout.objects},
-             **{f"link/{n}": links[n] for n in arm.link_meshes}}
-    cams = make_episode("pick_up_block", 0).world_T_cam
-    renderer = EpisodeRenderer(parts, poses, make_episode("pick_up_block", 0).K, 64, 64)
-    start = time.perf_counter()
-    for _ in range(repeats):
-        renderer.render(cams)
-    fps = repeats * F / (time.perf_counter() - start)
-    mesh = parts[0].mesh
-    scene = _build_scene(mesh.vertices, mesh.faces)
-    origins = np.zeros((F * 4096, 3), np.float32)
-    dirs = np.random.default_rng(0).normal(size=(F * 4096, 3)).astype(np.float32)
-    start = time.perf_counter()
-    for _ in range(repeats):
-        scene.run(origins, dirs, output=1)
-    bare = repeats * F / (time.perf_counter() - start)
-    return fps, bare
+from gem4d_lite.world.episode import WorldConfig, make_episode
 
 
 def main() -> None:

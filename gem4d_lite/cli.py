@@ -217,6 +217,23 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_investigate(args) -> int:
+    from gem4d_lite.eval.investigation import DEFAULT, STUDIES, investigate
+    from gem4d_lite.eval.protocol import ProtocolConfig
+
+    if args.list:
+        for title, settings in STUDIES.items():
+            print(f"{title}: {settings}")
+        return 0
+    config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps, reference_clips=args.reference_clips)
+    titles = [t.strip() for t in args.only.split(";")] if args.only else None
+    result = investigate(args.cache, args.out, titles, config, checkpoints=args.checkpoints,
+                         progress=not args.no_progress, command="gem4d-lite " + " ".join(args.argv))
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / 'investigation.md'} and .json in {result['seconds']:.0f} s")
+    return 0
+
+
 def _max_seeds(args) -> int | None:
     """How many training seeds of each variant to grade: --max-seeds, 1 with --quick, else all."""
     return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
@@ -296,6 +313,18 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from gem4d_lite.bench.suite import as_json, format_table, run_bench
+
+    rows = run_bench(skip_tests=args.skip_tests, progress=not args.no_progress)
+    print(format_table(rows))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(as_json(rows), indent=1))
+        print(f"wrote {args.out}")
+    return 0
+
+
 DEMO_SEED_OFFSET = 900_000  # demo episodes: test-split seeds far from those the tables grade
 
 
@@ -358,6 +387,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_demo)
 
+    p = sub.add_parser("bench", help="speed of every part, printed as ratios measured side by side in one run")
+    p.add_argument("--skip-tests", action="store_true", help="leave out the test suite and notebooks (~5 min)")
+    p.add_argument("--out", help="also write the table as JSON here")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_bench)
+
     p = sub.add_parser("eval", help="mini Table 1 / Table 3: grade shipped world models on held-out test episodes")
     p.add_argument("--table", type=int, choices=(1, 2, 3), default=1,
                    help="1: none, repa, dynamic (+ none at equal compute); 2: task success of AIDS on true videos "
@@ -375,6 +410,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="8 episodes, k = 1, 10 steps, one seed per variant")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
+
+    from gem4d_lite.eval.investigation import DEFAULT as STUDY_DEFAULT
+
+    p = sub.add_parser("investigate", help="one-factor studies of the dynamic recipe (alpha, m_t block, mask, data "
+                                           "size), trained and graded on validation beside the shipped seeds")
+    p.add_argument("--only", help="';'-separated study titles (see --list)")
+    p.add_argument("--list", action="store_true", help="print the studies and exit")
+    p.add_argument("--episodes", type=int, default=STUDY_DEFAULT.episodes, help="graded validation episodes")
+    p.add_argument("--k", type=int, default=STUDY_DEFAULT.k, help="generations per episode and model")
+    p.add_argument("--steps", type=int, default=STUDY_DEFAULT.steps, help="sampler steps (Heun)")
+    p.add_argument("--reference-clips", type=int, default=STUDY_DEFAULT.reference_clips,
+                   help="validation clips (after the graded ones) FVD-lite compares against")
+    p.add_argument("--checkpoints", help="shipped checkpoints (default: tiny_data/checkpoints)")
+    p.add_argument("--cache", default="cache", help="dataset cache; the studies are trained into cache/studies")
+    p.add_argument("--out", default="results")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_investigate)
 
     from gem4d_lite.train.world_model_job import VARIANTS
 

@@ -217,15 +217,22 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                       steps: int = WORLD_STEPS,
                       batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = 0, quick: bool = False,
                       progress: bool = True, val_clips: int = 32, name: str | None = None, device: str = "cpu",
-                      **overrides) -> Path:
-    """Train one world-model variant; grade it on validation clips beside the floors (meta["val"])."""
+                      train_episodes: int | None = None, **overrides) -> Path:
+    """Train one world-model variant; grade it on validation clips beside the floors (meta["val"]).
+
+    ``train_episodes``: use only the first N training episodes (default: the recipe's 1536);
+    ``overrides``: fields of WorldModelConfig (alpha, mid_block, mask_ratio, ...).
+    """
     from gem4d_lite.eval.competence import competence
     from gem4d_lite.train.loaders import load_vae
     from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
     from gem4d_lite.train.world_model_job import WorldModelConfig, WorldModelJob
 
     name = name or f"world_{variant}_s{seed}"
-    clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
+    available = episode_count("train", quick=quick)
+    if train_episodes is not None and not 1 <= train_episodes <= available:
+        raise ValueError(f"train_episodes must lie in [1, {available}], got {train_episodes}")
+    clips = load_clips(cache, "train", count=train_episodes or available, progress=progress)
     vae = load_vae(Path(out) / "vae")
     config = WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
                               num_frames=clips.rgb.shape[1] - 1, **overrides)

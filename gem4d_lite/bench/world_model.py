@@ -1,0 +1,128 @@
+"""World-model speed: training step, FLOP/s against ``torch.mm``, sampling with / without the branch."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.models.world_model import rollout, rollout_noise
+from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
+from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig
+
+TEACHER_DIM = 128  # channels of the dynamic teacher's tokens (the geometry DiT's target width)
+
+
+def random_batch(config: WorldModelConfig, batch: int, geo_dim: int, generator: torch.Generator) -> dict:
+    """A batch with the shapes of WorldModelJob.batch (random values; speed does not depend on them)."""
+    video = config.build_video()
+    tokens = video.num_tokens
+    shape = (batch, config.num_frames, config.latent_channels, config.latent_size, config.latent_size)
+    return {"latents": torch.randn(shape, generator=generator), "noise": torch.randn(shape, generator=generator),
+            "first": torch.randn(shape[:1] + shape[2:], generator=generator),
+            "ids": torch.randint(1, len(config.vocabulary), (batch, MAX_WORDS), generator=generator),
+            "t": torch.rand(batch, generator=generator),
+            "g0": torch.randn(batch, tokens, geo_dim, generator=generator),
+            "g_noise": torch.randn(batch, tokens, geo_dim, generator=generator),
+            "mask_scores": torch.rand(batch, tokens, generator=generator)}
+
+
+def step_seconds(objective: JointObjective, batch: dict, steps: int) -> float:
+    """Median wall time (s) of a full optimizer step (forward, backward, AdamW) after 2 warm-up steps."""
+    optimizer = torch.optim.AdamW(objective.parameters(), lr=1e-4)
+    times = []
+    for _ in range(steps + 2):
+        start = time.perf_counter()
+        loss, _ = objective(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        times.append(time.perf_counter() - start)
+    times = sorted(times[2:])
+    return times[len(times) // 2]
+
+
+def mm_flops_per_second(size: int = 512, repeats: int = 20) -> float:
+    """fp32 ``torch.mm`` FLOP/s on size x size matrices (2 n^3 FLOPs per product)."""
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    for _ in range(3):
+        a @ b
+    start = time.perf_counter()
+    for _ in range(repeats):
+        torch.mm(a, b)
+    return 2 * size**3 * repeats / (time.perf_counter() - start)
+
+
+def video_training_flops(objective: JointObjective, batch: dict) -> float:
+    """FLOPs of one forward + backward of the video loss (counted by torch.utils.flop_counter)."""
+    with FlopCounterMode(display=False) as counter:
+        loss, _ = objective.video_loss(batch)
+        loss.backward()
+    return float(counter.get_total_flops())
+
+
+@dataclass
+class WorldModelSpeed:
+    """Seconds per training step (none / dynamic), FLOPs per step, fp32 mm FLOP/s, and sampling
+    seconds of the same joint model with its geometry branch attached / removed."""
+
+    step_none_s: float
+    step_dynamic_s: float
+    video_flops_per_step: float
+    mm_flops_per_s: float
+    sample_with_branch_s: float
+    sample_without_branch_s: float
+    bit_identical: bool
+    video_params: int
+    geometry_params: int
+    batch: int
+    sample_clips: int
+    sample_steps: int
+
+
+def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8, sample_steps: int = 10,
+                        repeats: int = 3) -> WorldModelSpeed:
+    """Measure the shipped world-model architecture (random weights: speed does not depend on them)."""
+    torch.manual_seed(0)
+    generator = torch.Generator().manual_seed(0)
+    base = dict(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS)
+    none = JointObjective(WorldModelConfig(variant="none", **base))
+    dynamic = JointObjective(WorldModelConfig(variant="dynamic", **base), geo_dim=TEACHER_DIM)
+    dynamic.video.load_state_dict(none.video.state_dict())
+    data = random_batch(none.config, batch, TEACHER_DIM, generator)
+    t_none = step_seconds(none, data, steps)
+    t_dynamic = step_seconds(dynamic, data, steps)
+    flops = video_training_flops(none, data)
+    mm = mm_flops_per_second()
+
+    vae = TinyVAE().eval()
+    first = torch.rand(sample_clips, 3, 64, 64) * 2 - 1
+    ids = torch.randint(1, len(none.config.vocabulary), (sample_clips, MAX_WORDS), generator=generator)
+    noise = rollout_noise(list(range(sample_clips)), dynamic.video)
+    geometry = dynamic.geometry
+
+    def timed() -> tuple[float, torch.Tensor]:
+        start = time.perf_counter()
+        frames = rollout(dynamic.video, vae, first, ids, noise, steps=sample_steps)
+        return time.perf_counter() - start, frames
+
+    timed()  # warm-up
+    with_times, without_times, identical = [], [], True
+    for _ in range(repeats):  # interleaved: the same model with its geometry branch attached, then removed
+        dynamic.geometry = geometry
+        t, frames_with = timed()
+        with_times.append(t)
+        dynamic.geometry = None
+        t, frames_without = timed()
+        without_times.append(t)
+        identical &= torch.equal(frames_with, frames_without)
+    dynamic.geometry = geometry
+    return WorldModelSpeed(
+        step_none_s=t_none, step_dynamic_s=t_dynamic, video_flops_per_step=flops, mm_flops_per_s=mm,
+        sample_with_branch_s=sorted(with_times)[repeats // 2], sample_without_branch_s=sorted(without_times)[repeats // 2],
+        bit_identical=bool(identical), video_params=sum(p.numel() for p in none.video.parameters()),
+        geometry_params=sum(p.numel() for p in geometry.parameters()), batch=batch, sample_clips=sample_clips,
+        sample_steps=sample_steps)

@@ -1,0 +1,139 @@
+"""Why does geometry distillation not help on the toy world? One-factor changes, graded on validation.
+
+Each study changes ONE setting of the shipped recipe (the weight alpha of L_geo, the block whose
+output is m_t, the mask ratio of M, the size of the training set) and trains one seed for the shipped
+number of steps. Every study and every shipped seed of ``none`` and ``dynamic`` is then graded with the
+Table-1 protocol (same graders, same noise per episode and generation) on VALIDATION episodes, so the
+test split is never used to choose anything. The shipped seeds' spread is the yardstick: a change
+matters only if its paired difference to ``dynamic`` is outside the noise.
+
+``gem4d-lite investigate`` trains the missing studies (into the cache; they are not shipped) and
+writes ``results/investigation.md`` + ``.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from gem4d_lite.eval.protocol import Graders, ProtocolConfig, Row, model_row, paired_difference, reference_rows, video_features
+from gem4d_lite.eval.tables import COLUMNS, _format, shipped_stems
+from gem4d_lite.train.clips import load_clips
+from gem4d_lite.world.dataset import build_dataset
+
+STUDIES: dict[str, dict] = {
+    "dynamic, alpha 4": {"variant": "dynamic", "alpha": 4.0},
+    "dynamic, m_t after block 4": {"variant": "dynamic", "mid_block": 4},
+    "dynamic, mask ratio 0.75": {"variant": "dynamic", "mask_ratio": 0.75},
+    "none, 1/4 of the data": {"variant": "none", "train_fraction": 0.25},
+    "dynamic, 1/4 of the data": {"variant": "dynamic", "train_fraction": 0.25},
+}
+SHOWN = ("psnr", "ssim", "fvd_lite", "depth_abs_rel", "tracking", "tracking_moving")
+
+
+def study_name(title: str) -> str:
+    """Checkpoint name of a study: ``study_`` + the title's words."""
+    return "study_" + "".join(c if c.isalnum() else "_" for c in title).strip("_").replace("__", "_")
+
+
+def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick: bool = False,
+                  progress: bool = True) -> dict[str, Path]:
+    """Train (or resume, or reuse) each study with the shipped recipe (``quick``: its smoke sizes);
+    returns title -> checkpoint stem under ``cache/studies`` (the VAE and teachers are linked there
+    from ``checkpoints``)."""
+    from gem4d_lite.train.recipes import QUICK_STEPS, WORLD_STEPS, episode_count, train_world_model
+
+    out = Path(cache) / "studies"
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("vae", "teacher_dynamic", "teacher_static"):  # what the recipe reads beside its output
+        for suffix in (".json", ".safetensors"):
+            link = out / f"{name}{suffix}"
+            if not link.exists():
+                link.symlink_to((checkpoints / f"{name}{suffix}").resolve())
+    stems = {}
+    for title in titles:
+        settings = dict(STUDIES[title])
+        variant = settings.pop("variant")
+        fraction = settings.pop("train_fraction", 1.0)
+        episodes = max(1, round(fraction * episode_count("train", quick=quick)))
+        name = study_name(title)
+        if not (out / f"{name}.safetensors").exists():
+            train_world_model(cache, out, variant, seed=0, steps=QUICK_STEPS if quick else WORLD_STEPS, name=name,
+                              quick=quick, progress=progress, train_episodes=episodes, **settings)
+        stems[title] = out / name
+    return stems
+
+
+DEFAULT = ProtocolConfig(episodes=64, k=2, reference_clips=64)
+
+
+def investigate(cache: str | Path, out: str | Path, titles: list[str] | None = None,
+                config: ProtocolConfig = DEFAULT, checkpoints: str | Path | None = None, quick: bool = False,
+                progress: bool = True, command: str = "") -> dict:
+    """Train the studies, grade them beside the shipped ``none`` / ``dynamic`` seeds on validation
+    episodes (the first ``config.episodes``; the next ``config.reference_clips`` are FVD-lite's
+    reference set). Writes investigation.md / .json under ``out``."""
+    from gem4d_lite.train.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
+
+    start = time.perf_counter()
+    titles = list(titles or STUDIES)
+    unknown = sorted(set(titles) - set(STUDIES))
+    if unknown:
+        raise ValueError(f"unknown studies {unknown}; known: {list(STUDIES)}")
+    checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
+    studies = train_studies(cache, checkpoints, titles, quick, progress)
+    build_dataset("val", config.episodes + config.reference_clips, cache, workers=2, progress=progress)
+    val = load_clips(cache, "val", count=config.episodes + config.reference_clips, progress=progress)
+    clips, reference_set = val.subset(slice(0, config.episodes)), val.subset(slice(config.episodes, None))
+    graders = Graders(load_depth_estimator(checkpoints / "depth_estimator"),
+                      load_video_encoder(checkpoints / "video_encoder"))
+    vae = load_vae(checkpoints / "vae")
+    reference = video_features(graders.video_encoder, reference_set.rgb)
+    rows = reference_rows(clips, graders, reference)
+    baselines = {v: model_row(f"{v} (shipped seeds)", shipped_stems(v, checkpoints), vae, clips, graders, reference,
+                              config, progress) for v in ("none", "dynamic")}
+    graded = {t: model_row(t, [stem], vae, clips, graders, reference, config, progress) for t, stem in studies.items()}
+    comparisons = {}
+    for title, row in graded.items():
+        against = baselines[STUDIES[title]["variant"]]
+        comparisons[f"{title} - {against.name}"] = {m: paired_difference(row, against, m, config.bootstrap)
+                                                    for m in SHOWN}
+    comparisons["dynamic - none (shipped seeds)"] = {
+        m: paired_difference(baselines["dynamic"], baselines["none"], m, config.bootstrap) for m in SHOWN}
+    all_rows = rows + list(baselines.values()) + list(graded.values())
+    seconds = time.perf_counter() - start
+    text = investigation_markdown(all_rows, comparisons, config, command, seconds)
+    result = {"config": vars(config), "studies": {t: STUDIES[t] for t in titles}, "command": command,
+              "seconds": round(seconds, 1), "validation_seeds": clips.seeds.tolist(),
+              "rows": [r.to_dict() for r in all_rows], "comparisons": comparisons, "markdown": text}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "investigation.json").write_text(json.dumps(result, indent=1))
+    (out / "investigation.md").write_text(text)
+    return result
+
+
+def investigation_markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command: str,
+                           seconds: float) -> str:
+    """The graded rows and the paired differences (95 % bootstrap interval; `*`: it excludes 0)."""
+    columns = [c for c in COLUMNS if c[0] in SHOWN]
+    lines = ["| row | seeds x gens | " + " | ".join(title for _, title, _ in columns) + " |",
+             "|" + "---|" * (len(columns) + 2)]
+    for row in rows:
+        runs = f"{len(row.seeds)} x {row.per_clip['psnr'].shape[1]}" if row.info.get("kind") == "model" else "-"
+        lines.append(f"| {row.name} | {runs} | " + " | ".join(_format(row, m, f) for m, _, f in columns) + " |")
+    lines += ["", "| paired difference | " + " | ".join(title for _, title, _ in columns) + " |",
+              "|" + "---|" * (len(columns) + 1)]
+    for name, by_metric in comparisons.items():
+        cells = []
+        for metric, _, fmt in columns:
+            c = by_metric[metric]
+            mark = "*" if c["significant_better"] or c["significant_worse"] else ""
+            interval = "" if any(v != v for v in c["ci95"]) else f" [{fmt.format(c['ci95'][0])}, {fmt.format(c['ci95'][1])}]"
+            cells.append(f"{fmt.format(c['difference'])}{interval}{mark}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", f"{config.episodes} validation episodes, k = {config.k} generations, {config.method} sampler with "
+              f"{config.steps} steps, FVD-lite against {config.reference_clips} other validation clips. "
+              f"Command: `{command}` ({seconds / 60:.1f} min)."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,48 @@
+"""The benchmark's parts run and return sensible measurements (no timing is asserted)."""
+
+import json
+
+import numpy as np
+
+from gem4d_lite.bench.aids_speed import aids_seconds
+from gem4d_lite.bench.suite import Row, as_json, format_table, notebook_seconds, world_model_rows
+from gem4d_lite.bench.world_model import measure_world_model
+
+
+def test_world_model_measurements_are_positive_and_sampling_ignores_the_branch():
+    speed = measure_world_model(steps=1, batch=2, sample_clips=2, sample_steps=2, repeats=1)
+    assert speed.bit_identical
+    assert min(speed.step_none_s, speed.step_dynamic_s, speed.sample_with_branch_s, speed.sample_without_branch_s) > 0
+    assert speed.video_flops_per_step > 1e6 and speed.mm_flops_per_s > 1e6
+    assert speed.geometry_params > 0 and speed.video_params > speed.geometry_params
+
+
+def test_aids_stage_split_covers_every_stage_of_the_pipeline():
+    totals, stages = aids_seconds(episodes_per_task=1)
+    assert len(totals) == 4 and np.all(totals > 0)
+    assert {"grounding", "IK"} <= set(stages)
+    assert sum(stages.values()) <= totals.mean() * 1.001  # the stages are parts of the whole
+
+
+def test_notebook_times_are_read_from_junit_xml(tmp_path):
+    xml = tmp_path / "junit.xml"
+    xml.write_text('<testsuites><testsuite name="pytest">'
+                   '<testcase classname="tests.notebooks" name="test_notebook_runs_without_errors[01_world.ipynb]" time="12.5"/>'
+                   '<testcase classname="tests.notebooks" name="test_there_are_notebooks" time="0.01"/>'
+                   '<testcase classname="tests.notebooks" name="test_notebook_runs_without_errors[04_loop.ipynb]" time="30"/>'
+                   '</testsuite></testsuites>')
+    assert notebook_seconds(xml) == {"01_world.ipynb": 12.5, "04_loop.ipynb": 30.0}
+
+
+def test_table_prints_ratios_and_json_round_trips():
+    rows = [Row("training step dynamic", 150.0, "ms", 120.0, "step none, ms", "<= 1.25")]
+    text = format_table(rows)
+    assert "1.25" in text and "training step dynamic" in text and "cores" in text.splitlines()[0]
+    data = json.loads(json.dumps(as_json(rows)))
+    assert data["rows"][0]["ratio"] == 1.25
+
+
+def test_world_model_rows_name_their_references():
+    rows = world_model_rows(steps=1, batch=2, sample_clips=2, sample_steps=2, repeats=1)
+    assert [r.goal for r in rows] == [">= 0.5", "<= 1.25", "1.00"]
+    assert all(r.value > 0 and r.reference > 0 for r in rows)
