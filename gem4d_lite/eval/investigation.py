@@ -1,7 +1,8 @@
 """Why does geometry distillation not help on the toy world? One-factor changes, graded on validation.
 
 Each study changes ONE setting of the shipped recipe (the weight alpha of L_geo, the block whose
-output is m_t, the mask ratio of M, the size of the training set) and trains one seed for the shipped
+output is m_t, the mask ratio of M, the size of the training set, and, for the pixel-only model, the
+training-time distribution) and trains one seed for the shipped
 number of steps. Every study and every shipped seed of ``none`` and ``dynamic`` is then graded with the
 Table-1 protocol (same graders, same noise per episode and generation) on VALIDATION episodes, so the
 test split is never used to choose anything. The shipped seeds' spread is the yardstick: a change
@@ -23,6 +24,9 @@ from gem4d_lite.train.clips import load_clips
 from gem4d_lite.world.dataset import build_dataset
 
 STUDIES: dict[str, dict] = {
+    # what limits motion learning: logit-normal(0.8, 0.8) times put only ~2 % of the steps below t = 0.3,
+    # where the fine detail (a sharp gripper) forms
+    "none, times logit-normal(0, 1)": {"variant": "none", "time_mean": 0.0, "time_std": 1.0},
     "dynamic, alpha 4": {"variant": "dynamic", "alpha": 4.0},
     "dynamic, m_t after block 4": {"variant": "dynamic", "mid_block": 4},
     "dynamic, mask ratio 0.75": {"variant": "dynamic", "mask_ratio": 0.75},
