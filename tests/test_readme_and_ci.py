@@ -17,7 +17,7 @@ def _readme_commands() -> list[str]:
 def test_readme_opens_with_exactly_two_setup_commands():
     commands = _readme_commands()
     assert len(commands) == 2, commands
-    assert "gem4d-lite" in commands[0] and "pytest" in commands[1]
+    assert commands[0].strip().endswith("gem4d-lite demo") and "pytest" in commands[1]  # the demo comes first
 
 
 def test_ci_runs_the_readme_test_command_verbatim():
@@ -41,7 +41,7 @@ def test_cli_reports_bad_input_without_a_traceback(tmp_path):
 
 
 def test_cli_world_then_aids_writes_every_output(tmp_path):
-    """The README's first command, then AIDS on its episode: files exist and the report says success."""
+    """`gem4d-lite world`, then AIDS on its episode: files exist and the report says success."""
     import json
 
     run = [sys.executable, "-m", "gem4d_lite.cli"]
