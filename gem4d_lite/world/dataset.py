@@ -72,10 +72,12 @@ def build_dataset(split: str, count: int, cache_dir: str | Path, config: WorldCo
     root = Path(cache_dir) / (f"{split}_static" if static else split)
     root.mkdir(parents=True, exist_ok=True)
     index_path = root / "index.json"
+    indexed: list[str] = []
     if index_path.exists():
         index = json.loads(index_path.read_text())
         if index.get("config") != json.loads(json.dumps(config.to_dict())):
             raise ValueError(f"{index_path}: the cache was built with another world config; use a new cache_dir")
+        indexed = index.get("files", [])
     ids = episode_ids(split, count, tasks)
     files = [root / f"{i:06d}_{task}_{seed}.npz" for i, (task, seed) in enumerate(ids)]
     todo = [(task, seed, config.to_dict(), str(path), static) for (task, seed), path in zip(ids, files) if not path.exists()]
@@ -89,7 +91,10 @@ def build_dataset(split: str, count: int, cache_dir: str | Path, config: WorldCo
             _build_one(job)
             bar.update()
     bar.close()
-    index = {"config": config.to_dict(), "split": split, "static": static, "files": [f.name for f in files]}
+    names = [f.name for f in files]
+    if len(indexed) > len(names) and indexed[: len(names)] == names:
+        names = indexed  # a smaller request never shrinks the index of a larger cache
+    index = {"config": config.to_dict(), "split": split, "static": static, "files": names}
     tmp = index_path.with_suffix(".tmp")
     tmp.write_text(json.dumps(index, indent=1))
     os.replace(tmp, index_path)

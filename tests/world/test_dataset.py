@@ -37,3 +37,11 @@ def test_build_twice_gives_the_same_bits_and_reuses_files(tmp_path):
     assert len(open_dataset(tmp_path / "a", "val")) == 4
     with pytest.raises(ValueError, match="another world config"):
         build_dataset("val", 4, tmp_path / "a", WorldConfig(num_frames=6, width=32, height=32), progress=False)
+
+
+def test_a_smaller_request_does_not_shrink_the_cache(tmp_path):
+    config = WorldConfig(num_frames=6, num_tracks=8, width=32, height=32)
+    build_dataset("val", 3, tmp_path, config, progress=False)
+    small = build_dataset("val", 1, tmp_path, config, progress=False)
+    assert len(small) == 1  # what was asked for
+    assert len(open_dataset(tmp_path, "val")) == 3  # and the cache still lists every episode it holds
