@@ -77,6 +77,18 @@ for table in (1, 3):
 """)
 
 md(r"""
+The paper's direction does not show in these tables, so `gem4d-lite investigate` changed one setting of the recipe
+at a time (alpha, the m_t block, the data size, and for `none` the training-time distribution), trained one seed of
+each and graded them on **validation** episodes beside every shipped seed: the test episodes choose nothing.
+Compare each study's paired difference with the seed spread of the shipped rows.
+""")
+
+code(r"""
+path = RESULTS / "investigation.md"
+display(Markdown(path.read_text()) if path.exists() else Markdown(f"`{path}` is missing: run `gem4d-lite investigate`"))
+""")
+
+md(r"""
 ## 2. The same protocol, live and small
 
 A few test episodes, one generation, one seed per variant, 10 Heun steps: a couple of minutes. The numbers are
