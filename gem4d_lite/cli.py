@@ -207,7 +207,7 @@ def cmd_eval(args) -> int:
         config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps,
                                 reference_clips=args.reference_clips)
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else None
-    command = "gem4d-lite " + " ".join(args.argv)
+    command = _command_line(args)
     probe_clips = args.probe_clips if args.probe_clips is not None else (16 if args.quick else 64)
     result = run_table(args.table, args.cache, args.out, config, variants, checkpoints=args.checkpoints,
                        progress=not args.no_progress, command=command, max_seeds=_max_seeds(args),
@@ -215,6 +215,13 @@ def cmd_eval(args) -> int:
     print(result["markdown"])
     print(f"wrote {Path(args.out) / f'table{args.table}.md'} and .json in {result['seconds']:.0f} s")
     return 0
+
+
+def _command_line(args) -> str:
+    """The command as typed, quoted so that it can be pasted back into a shell (for the results files)."""
+    import shlex
+
+    return shlex.join(["gem4d-lite", *args.argv])
 
 
 def cmd_investigate(args) -> int:
@@ -228,7 +235,7 @@ def cmd_investigate(args) -> int:
     config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps, reference_clips=args.reference_clips)
     titles = [t.strip() for t in args.only.split(";")] if args.only else None
     result = investigate(args.cache, args.out, titles, config, checkpoints=args.checkpoints,
-                         progress=not args.no_progress, command="gem4d-lite " + " ".join(args.argv))
+                         progress=not args.no_progress, command=_command_line(args))
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'investigation.md'} and .json in {result['seconds']:.0f} s")
     return 0
@@ -248,7 +255,7 @@ def _eval_table2(args) -> int:
         config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps)
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
     result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
-                        command="gem4d-lite " + " ".join(args.argv), max_seeds=_max_seeds(args))
+                        command=_command_line(args), max_seeds=_max_seeds(args))
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'table2.md'} and .json in {result['seconds']:.0f} s")
     return 0
