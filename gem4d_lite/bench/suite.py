@@ -100,10 +100,22 @@ def test_rows() -> list[Row]:
                        cwd=REPO_ROOT, check=False, capture_output=True)
         seconds = time.perf_counter() - start
         notebooks = notebook_seconds(xml)
-    rows = [Row("test suite (python -m pytest)", seconds, "s", SUITE_GOAL_S, "goal, s", "<= 1")]
-    rows += [Row(f"  notebook {name} (quick mode)", value, "s", NOTEBOOK_GOAL_S, "goal, s", "<= 1")
+        outcome = suite_outcome(xml)
+    rows = [Row(f"test suite (python -m pytest; {outcome})", seconds, "s", SUITE_GOAL_S, "goal, s", "<= 1")]
+    rows += [Row(f"  notebook {Path(name).stem} (quick mode)", value, "s", NOTEBOOK_GOAL_S, "goal, s", "<= 1")
              for name, value in notebooks.items()]
     return rows
+
+
+def suite_outcome(junit_xml: str | Path) -> str:
+    """'N passed' or 'N passed, M failed' (failures + errors) from a JUnit XML report."""
+    root = ET.parse(junit_xml).getroot()
+    suites = [root] if root.tag == "testsuite" else list(root.iter("testsuite"))
+    total = sum(int(x.get("tests", 0)) for x in suites)
+    bad = sum(int(x.get("failures", 0)) + int(x.get("errors", 0)) for x in suites)
+    skipped = sum(int(x.get("skipped", 0)) for x in suites)
+    passed = total - bad - skipped
+    return f"{passed} passed" + (f", {bad} failed" if bad else "") + (f", {skipped} skipped" if skipped else "")
 
 
 def notebook_seconds(junit_xml: str | Path) -> dict[str, float]:
@@ -133,10 +145,10 @@ def machine_line() -> str:
 def format_table(rows: list[Row]) -> str:
     """Fixed-width text: measurement, value, what it is compared with, ratio, goal of the ratio."""
     lines = [machine_line(), "",
-             f"{'measurement':50s} {'value':>17s}   {'against':52s} {'ratio':>6s}  goal"]
+             f"{'measurement':54s} {'value':>17s}   {'against':52s} {'ratio':>6s}  goal"]
     for r in rows:
         against = f"{r.reference:.4g} {r.reference_name}"
-        lines.append(f"{r.name:50s} {r.value:9.4g} {r.unit:7s}   {against:52s} {r.ratio:6.2f}  {r.goal}")
+        lines.append(f"{r.name:54s} {r.value:9.4g} {r.unit:7s}   {against:52s} {r.ratio:6.2f}  {r.goal}")
     return "\n".join(lines)
 
 

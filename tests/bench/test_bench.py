@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from gem4d_lite.bench.aids_speed import aids_seconds
-from gem4d_lite.bench.suite import Row, as_json, format_table, notebook_seconds, world_model_rows
+from gem4d_lite.bench.suite import Row, as_json, format_table, notebook_seconds, suite_outcome, world_model_rows
 from gem4d_lite.bench.world_model import measure_world_model
 
 
@@ -32,6 +32,14 @@ def test_notebook_times_are_read_from_junit_xml(tmp_path):
                    '<testcase classname="tests.notebooks" name="test_notebook_runs_without_errors[04_loop.ipynb]" time="30"/>'
                    '</testsuite></testsuites>')
     assert notebook_seconds(xml) == {"01_world.ipynb": 12.5, "04_loop.ipynb": 30.0}
+
+
+def test_suite_outcome_counts_failures_and_errors(tmp_path):
+    xml = tmp_path / "junit.xml"
+    xml.write_text('<testsuites><testsuite name="pytest" tests="10" failures="1" errors="1" skipped="2"/></testsuites>')
+    assert suite_outcome(xml) == "6 passed, 2 failed, 2 skipped"
+    xml.write_text('<testsuites><testsuite name="pytest" tests="5" failures="0" errors="0" skipped="0"/></testsuites>')
+    assert suite_outcome(xml) == "5 passed"
 
 
 def test_table_prints_ratios_and_json_round_trips():
