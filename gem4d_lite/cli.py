@@ -225,7 +225,7 @@ def _command_line(args) -> str:
 
 
 def cmd_investigate(args) -> int:
-    from gem4d_lite.eval.investigation import DEFAULT, STUDIES, investigate
+    from gem4d_lite.eval.investigation import STUDIES, investigate
     from gem4d_lite.eval.protocol import ProtocolConfig
 
     if args.list:

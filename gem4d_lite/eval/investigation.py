@@ -69,7 +69,7 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
     return stems
 
 
-DEFAULT = ProtocolConfig(episodes=64, k=2, reference_clips=64)
+DEFAULT = ProtocolConfig(episodes=64, k=1, reference_clips=64)  # the shipped run (results/investigation.md)
 
 
 def investigate(cache: str | Path, out: str | Path, titles: list[str] | None = None,
