@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from gem4d_lite.eval.protocol import Graders, ProtocolConfig, Row, model_row, paired_difference, reference_rows, video_features
-from gem4d_lite.eval.tables import COLUMNS, _format, shipped_stems
+from gem4d_lite.eval.tables import COLUMNS, difference_cell, runs_cell, shipped_stems, summary_cell
 from gem4d_lite.train.clips import load_clips
 from gem4d_lite.world.dataset import build_dataset
 
@@ -125,18 +125,12 @@ def investigation_markdown(rows: list[Row], comparisons: dict, config: ProtocolC
     lines = ["| row | seeds x gens | " + " | ".join(title for _, title, _ in columns) + " |",
              "|" + "---|" * (len(columns) + 2)]
     for row in rows:
-        runs = f"{len(row.seeds)} x {row.per_clip['psnr'].shape[1]}" if row.info.get("kind") == "model" else "-"
-        lines.append(f"| {row.name} | {runs} | " + " | ".join(_format(row, m, f) for m, _, f in columns) + " |")
+        lines.append(f"| {row.name} | {runs_cell(row)} | " + " | ".join(summary_cell(row, m, f) for m, _, f in columns)
+                     + " |")
     lines += ["", "| paired difference | " + " | ".join(title for _, title, _ in columns) + " |",
               "|" + "---|" * (len(columns) + 1)]
     for name, by_metric in comparisons.items():
-        cells = []
-        for metric, _, fmt in columns:
-            c = by_metric[metric]
-            mark = "*" if c["significant_better"] or c["significant_worse"] else ""
-            interval = "" if any(v != v for v in c["ci95"]) else f" [{fmt.format(c['ci95'][0])}, {fmt.format(c['ci95'][1])}]"
-            cells.append(f"{fmt.format(c['difference'])}{interval}{mark}")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {name} | " + " | ".join(difference_cell(by_metric[m], m, f) for m, _, f in columns) + " |")
     lines += ["", f"{config.episodes} validation episodes, k = {config.k} generations, {config.method} sampler with "
               f"{config.steps} steps, FVD-lite against {config.reference_clips} other validation clips. "
               f"Command: `{command}` ({seconds / 60:.1f} min)."]

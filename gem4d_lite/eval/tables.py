@@ -52,14 +52,33 @@ def load_test_clips(cache: str | Path, count: int, offset: int = 0, progress: bo
     return load_clips(cache, "test", count=offset + count, progress=progress).subset(slice(offset, offset + count))
 
 
-def _format(row: Row, metric: str, fmt: str) -> str:
+def _scale(metric: str) -> float:
+    return 100.0 if metric == "chamfer_l1" else 1.0  # Chamfer in cm
+
+
+def summary_cell(row: Row, metric: str, fmt: str) -> str:
+    """A table cell: the row's mean of ``metric`` (+- the spread when it has several runs; "-" if none)."""
     mean, std = row.summary(metric)
     if np.isnan(mean):
         return "-"
-    scale = 100.0 if metric == "chamfer_l1" else 1.0  # Chamfer in cm
+    scale = _scale(metric)
     text = fmt.format(mean * scale)
     several_runs = row.run_means(metric).size > 1  # the spread is over (seed, generation) runs
     return text + (" ± " + fmt.format(std * scale) if several_runs else "")
+
+
+def runs_cell(row: Row) -> str:
+    """"S x K" (training seeds x generations) for a model row, "-" for the reference rows."""
+    return f"{len(row.seeds)} x {row.per_clip['psnr'].shape[1]}" if row.info.get("kind") == "model" else "-"
+
+
+def difference_cell(comparison: dict, metric: str, fmt: str) -> str:
+    """A paired difference from :func:`paired_difference`: value [95 % interval], `*` when it excludes 0."""
+    scale = _scale(metric)
+    mark = "*" if comparison["significant_better"] or comparison["significant_worse"] else ""
+    low, high = comparison["ci95"]
+    interval = "" if np.isnan([low, high]).any() else f" [{fmt.format(low * scale)}, {fmt.format(high * scale)}]"
+    return f"{fmt.format(comparison['difference'] * scale)}{interval}{mark}"
 
 
 def floor_flags(row: Row, floors: dict[str, Row]) -> list[str]:
@@ -115,23 +134,15 @@ def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command
         f"{title} {'↑' if HIGHER_IS_BETTER[m] else '↓'}" for m, title, _ in COLUMNS) + " | below a floor |"
     lines = [header, "|" + "---|" * (len(COLUMNS) + 3)]
     for row in rows:
-        runs = f"{len(row.seeds)} x {row.per_clip['psnr'].shape[1]}" if row.info.get("kind") == "model" else "-"
         flags = ", ".join(floor_flags(row, floors)) if row.info.get("kind") == "model" else ""
-        lines.append(f"| {row.name} | {runs} | " + " | ".join(_format(row, m, f) for m, _, f in COLUMNS)
+        lines.append(f"| {row.name} | {runs_cell(row)} | " + " | ".join(summary_cell(row, m, f) for m, _, f in COLUMNS)
                      + f" | {flags or ('no' if row.info.get('kind') == 'model' else '')} |")
     lines += ["", "Paired differences (row minus `none`, same test episodes and noise; 95 % bootstrap interval "
               "over episodes and training seeds; `*` = the interval excludes 0):", "",
               "| comparison | " + " | ".join(title for _, title, _ in COLUMNS) + " | episodes better (delta_avg) |",
               "|" + "---|" * (len(COLUMNS) + 2)]
     for name, by_metric in comparisons.items():
-        cells = []
-        for metric, _, fmt in COLUMNS:
-            c = by_metric[metric]
-            scale = 100.0 if metric == "chamfer_l1" else 1.0
-            mark = "*" if c["significant_better"] or c["significant_worse"] else ""
-            interval = ("" if np.isnan(c["ci95"]).any() else
-                        f" [{fmt.format(c['ci95'][0] * scale)}, {fmt.format(c['ci95'][1] * scale)}]")
-            cells.append(f"{fmt.format(c['difference'] * scale)}{interval}{mark}")
+        cells = [difference_cell(by_metric[metric], metric, fmt) for metric, _, fmt in COLUMNS]
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {by_metric['tracking']['fraction_of_episodes_better']:.0%} |")
     if probes:
         lines += probe_markdown(probes)
