@@ -4,7 +4,7 @@ Reads ``cache/runs/world_<variant>_s<seed>/snapshots`` (written by `gem4d-lite t
 final checkpoints (the shipped one in tiny_data/checkpoints, else the run's own), grades each on the first 32 validation clips
 (held-out seeds) and writes results/learning_curves.json and docs/learning_curves.png.
 
-    python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32]
+    python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32] [--add] [--plot-only]
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -25,16 +26,61 @@ from gem4d_lite.train.loaders import checkpoint_dir, load_vae  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def by_variant(curves: dict[str, list[dict]]) -> dict[str, list[list[dict]]]:
+    """Group runs ``world_<variant>_s<seed>`` by variant (the equal-compute run is its own group)."""
+    groups: dict[str, list[list[dict]]] = {}
+    for run, rows in curves.items():
+        groups.setdefault(run.removeprefix("world_").rsplit("_s", 1)[0], []).append(rows)
+    return groups
+
+
+def plot_curves(curves: dict[str, list[dict]], clips: int) -> None:
+    """Per variant: the mean over seeds at each snapshot and the seeds' range (shaded), beside the
+    floors and the tracker's ceiling, into docs/learning_curves.png."""
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    first = next(iter(curves.values()))[0]
+    for ax, key, floor, ceiling, label in (
+        (axes[0], "psnr", "copy_first_psnr", None, "PSNR of future frames (dB)"),
+        (axes[1], "tracking", "zero_motion_tracking", "true_video_tracking", "tracking delta_avg"),
+        (axes[2], "tracking_moving", "zero_motion_tracking_moving", "true_video_tracking_moving",
+         "tracking delta_avg, points that move"),
+    ):
+        for variant, runs in by_variant(curves).items():
+            steps = [r["step"] for r in runs[0]]
+            if any([r["step"] for r in rows] != steps for rows in runs):
+                raise ValueError(f"the {variant} runs have different snapshot steps")
+            values = np.array([[r[key] for r in rows] for rows in runs])  # (seeds, snapshots)
+            line, = ax.plot(steps, values.mean(0), marker="o", label=f"{variant} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
+            if len(runs) > 1:
+                ax.fill_between(steps, values.min(0), values.max(0), color=line.get_color(), alpha=0.2)
+        ax.axhline(first[floor], color="k", ls="--", label=floor.replace("_", " ") + " (floor)")
+        if ceiling:
+            ax.axhline(first[ceiling], color="g", ls=":", label="tracker on true video (ceiling)")
+        ax.set_xlabel("training step")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"world models on {clips} held-out clips (validation seeds): mean over seeds, shaded: seed range")
+    fig.tight_layout()
+    (ROOT / "docs").mkdir(exist_ok=True)
+    fig.savefig(ROOT / "docs" / "learning_curves.png", dpi=110)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", nargs="+", default=["world_none_s0", "world_dynamic_s0"])
     parser.add_argument("--clips", type=int, default=32)
     parser.add_argument("--cache", default=str(ROOT / "cache"))
     parser.add_argument("--add", action="store_true", help="keep the curves already in results/learning_curves.json")
+    parser.add_argument("--plot-only", action="store_true", help="redraw the figure from results/learning_curves.json")
     args = parser.parse_args()
+    out = ROOT / "results" / "learning_curves.json"
+    if args.plot_only:
+        saved = json.loads(out.read_text())
+        plot_curves(saved["curves"], saved["val_clips"])
+        print("wrote docs/learning_curves.png")
+        return
     vae = load_vae()
     clips = load_clips(args.cache, "val", progress=False).subset(slice(0, args.clips))
-    out = ROOT / "results" / "learning_curves.json"
     curves = json.loads(out.read_text())["curves"] if args.add and out.exists() else {}
     for run in args.runs:
         shipped = checkpoint_dir() / run
@@ -43,27 +89,7 @@ def main() -> None:
         print(run, [(r["step"], round(r["psnr"], 2), round(r["tracking"], 3)) for r in curves[run]], flush=True)
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"val_clips": args.clips, "curves": curves}, indent=1))
-
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
-    first = next(iter(curves.values()))[0]
-    for ax, key, floor, ceiling, label in (
-        (axes[0], "psnr", "copy_first_psnr", None, "PSNR of future frames (dB)"),
-        (axes[1], "tracking", "zero_motion_tracking", "true_video_tracking", "tracking delta_avg"),
-        (axes[2], "tracking_moving", "zero_motion_tracking_moving", "true_video_tracking_moving",
-         "tracking delta_avg, points that move"),
-    ):
-        for run, rows in curves.items():
-            ax.plot([r["step"] for r in rows], [r[key] for r in rows], marker="o", label=run)
-        ax.axhline(first[floor], color="k", ls="--", label=floor.replace("_", " ") + " (floor)")
-        if ceiling:
-            ax.axhline(first[ceiling], color="g", ls=":", label="tracker on true video (ceiling)")
-        ax.set_xlabel("training step")
-        ax.set_ylabel(label)
-        ax.legend(fontsize=7)
-    fig.suptitle(f"world models on {args.clips} held-out clips (validation seeds)")
-    fig.tight_layout()
-    (ROOT / "docs").mkdir(exist_ok=True)
-    fig.savefig(ROOT / "docs" / "learning_curves.png", dpi=110)
+    plot_curves(curves, args.clips)
     print("wrote", out, "and docs/learning_curves.png")
 
 

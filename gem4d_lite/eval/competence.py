@@ -95,6 +95,38 @@ def tracking_scores(frames: np.ndarray | None, tracks: np.ndarray, visible: np.n
             _delta_avg(queries, tracks, visible, predicted_tracks, predicted_visible, frame_size, rows_moving))
 
 
+PARTS = ("scene", "arm", "object")  # see tracking_by_part
+
+
+def track_parts(owner: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """(P,) part of each track: ``"arm"`` (a moving point on a ``link/*`` part), ``"object"`` (a
+    moving point on anything else: the manipulated object, or what it pushes), ``"scene"`` (a point
+    that does not move in the world; its pixels move with the camera only). owner (P,) part names
+    (``Episode.track_owner``), moving (P,) bool (``Clips.track_moving``)."""
+    owner, moving = np.asarray(owner).astype(str), np.asarray(moving, dtype=bool)
+    if owner.shape != moving.shape:
+        raise ValueError(f"owner {owner.shape} and moving {moving.shape} must both be (P,)")
+    arm = np.char.startswith(owner, "link/")
+    return np.where(~moving, "scene", np.where(arm, "arm", "object"))
+
+
+def tracking_by_part(frames: np.ndarray | None, tracks: np.ndarray, visible: np.ndarray, parts: np.ndarray,
+                     frame_size: tuple[int, int]) -> dict[str, float]:
+    """TAP-Vid delta_avg of the LK tracker on ``frames`` (None: the zero-motion floor) for each part
+    of :data:`PARTS` (NaN for a part with no point visible in frame 0). parts (P,) from
+    :func:`track_parts`; the other arguments as :func:`tracking_scores`."""
+    queries, keep = first_frame_queries(tracks, visible)
+    tracks, visible, parts = tracks[:, keep], visible[:, keep], np.asarray(parts)[keep]
+    if frames is None:
+        predicted_tracks = zero_motion_tracks(queries, tracks.shape[0])
+        predicted_visible = np.ones(predicted_tracks.shape[:2], bool)
+    else:
+        predicted = track_points(frames, queries)
+        predicted_tracks, predicted_visible = predicted.tracks, predicted.visible
+    return {part: _delta_avg(queries, tracks, visible, predicted_tracks, predicted_visible, frame_size,
+                             np.flatnonzero(parts == part)) for part in PARTS}
+
+
 @dataclass
 class Competence:
     """Per-clip arrays (N,) and their means (``*_moving``: only the points that move; NaN for a

@@ -1,7 +1,7 @@
 """Why does geometry distillation not help on the toy world? One-factor changes, graded on validation.
 
 Each study changes ONE setting of the shipped recipe (the weight alpha of L_geo, the block whose
-output is m_t, the mask ratio of M, the size of the training set, and, for the pixel-only model, the
+output is m_t, the mask ratio of M, the teacher block that gives g_0, the size of the training set, and, for the pixel-only model, the
 training-time distribution) and trains one seed for the shipped
 number of steps. Every study and every shipped seed of ``none`` and ``dynamic`` is then graded with the
 Table-1 protocol (same graders, same noise per episode and generation) on VALIDATION episodes, so the
@@ -30,6 +30,8 @@ STUDIES: dict[str, dict] = {
     "dynamic, alpha 4": {"variant": "dynamic", "alpha": 4.0},
     "dynamic, m_t after block 4": {"variant": "dynamic", "mid_block": 4},
     "dynamic, mask ratio 0.75": {"variant": "dynamic", "mask_ratio": 0.75},
+    # g_0 from the teacher's block 2 of 4 (after one frame-wise and one global attention) instead of its last
+    "dynamic, teacher layer 2": {"variant": "dynamic", "teacher_layer": 2},
     "none, 1/4 of the data": {"variant": "none", "train_fraction": 0.25},
     "dynamic, 1/4 of the data": {"variant": "dynamic", "train_fraction": 0.25},
 }

@@ -75,27 +75,50 @@ class DepthEstimatorConfig:
         return DepthEstimator(tuple(self.widths))
 
 
+def gradient_matching_loss(residual: torch.Tensor, scales: int = 3) -> torch.Tensor:
+    """Multi-scale gradient matching (MegaDepth / MiDaS) of a log-depth residual (B, H, W).
+
+    Mean |d/dx r| + |d/dy r| of r = log d_pred - log d_true, at full resolution and subsampled by
+    2, 4, ... (``scales`` levels), averaged over the levels. It is 0 for any constant r (a global
+    scale error of the depth) and punishes edges that are blurred or misplaced, which a per-pixel
+    L1 barely notices because edges are few pixels.
+    """
+    if residual.ndim != 3:
+        raise ValueError(f"residual must be (B, H, W), got shape {tuple(residual.shape)}")
+    total = residual.new_zeros(())
+    for level in range(scales):
+        r = residual[:, :: 2**level, :: 2**level]
+        total = total + (r[:, :, 1:] - r[:, :, :-1]).abs().mean() + (r[:, 1:] - r[:, :-1]).abs().mean()
+    return total / scales
+
+
 class _DepthLoss(nn.Module):
-    def __init__(self, estimator: DepthEstimator) -> None:
+    def __init__(self, estimator: DepthEstimator, gradient_weight: float = 0.0) -> None:
         super().__init__()
         self.estimator = estimator
+        self.gradient_weight = gradient_weight
 
     def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
-        error = (self.estimator(batch["images"]) - batch["depth"].clamp_min(1e-3).log()).abs().mean()
-        return error, {"depth_l1_log": error.item()}
+        residual = self.estimator(batch["images"]) - batch["depth"].clamp_min(1e-3).log()
+        error = residual.abs().mean()
+        if not self.gradient_weight:
+            return error, {"depth_l1_log": error.item()}
+        gradient = gradient_matching_loss(residual)
+        return error + self.gradient_weight * gradient, {"depth_l1_log": error.item(), "gradient": gradient.item()}
 
 
 class DepthEstimatorJob:
-    """Single frames -> a monocular metric depth estimator (L1 on log depth)."""
+    """Single frames -> a monocular metric depth estimator: L1 on log depth, plus
+    ``gradient_weight`` x :func:`gradient_matching_loss` (sharper object edges)."""
 
     kind = "depth_estimator"
 
-    def __init__(self, clips: Clips, config: DepthEstimatorConfig | None = None) -> None:
+    def __init__(self, clips: Clips, config: DepthEstimatorConfig | None = None, gradient_weight: float = 0.0) -> None:
         self.settings = config or DepthEstimatorConfig()
         self.rgb = clips.rgb.reshape(-1, *clips.rgb.shape[2:])
         self.depth = clips.depth.reshape(-1, *clips.depth.shape[2:])
         self.estimator = self.settings.build()
-        self.module = _DepthLoss(self.estimator)
+        self.module = _DepthLoss(self.estimator, gradient_weight)
 
     def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:
         index = random_indices(generator, len(self.rgb), batch_size).numpy()

@@ -140,18 +140,23 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
                            half=True)
 
 
-def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 600, batch_size: int = 32,
-                          seed: int = 1, quick: bool = False, progress: bool = True, device: str = "cpu") -> Path:
+DEPTH_STEPS = 600  # training steps of the shipped evaluation depth estimator (batch 32)
+DEPTH_GRADIENT_WEIGHT = 0.0  # weight of its gradient-matching loss
+
+
+def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = DEPTH_STEPS, batch_size: int = 32,
+                          seed: int = 1, quick: bool = False, progress: bool = True, device: str = "cpu",
+                          gradient_weight: float = DEPTH_GRADIENT_WEIGHT, name: str = "depth_estimator") -> Path:
     """Train the evaluation depth estimator (its own architecture and seed, never a teacher)."""
     from gem4d_lite.metrics.depth import depth_metrics
     from gem4d_lite.train.geometry_jobs import DepthEstimatorJob
 
     torch.manual_seed(seed)
     clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
-    job = DepthEstimatorJob(clips)
+    job = DepthEstimatorJob(clips, gradient_weight=gradient_weight)
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
                       device=device)
-    result = train(job, loop, Path(cache) / "runs" / "depth_estimator", name="depth_estimator")
+    result = train(job, loop, Path(cache) / "runs" / name, name="depth_estimator")
     if not _is_main_process():  # under torchrun only rank 0 grades and ships
         return result.checkpoint
     job.estimator.cpu()  # grade on the CPU
@@ -163,8 +168,8 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = 600, 
     scores = [depth_metrics(predicted[i], truth[i]) for i in range(len(frames))]
     header = read_header(result.checkpoint.with_suffix(""))
     meta = {**header["meta"], "val": {k: float(np.mean([s[k] for s in scores])) for k in scores[0]},
-            "val_frames": len(frames)}
-    return save_checkpoint(Path(out) / "depth_estimator", job.estimator.state_dict(), "depth_estimator",
+            "val_frames": len(frames), "gradient_weight": gradient_weight}
+    return save_checkpoint(Path(out) / name, job.estimator.state_dict(), "depth_estimator",
                            header["config"], meta, half=True)
 
 
@@ -194,8 +199,13 @@ def train_video_encoder(cache: str | Path, out: str | Path, steps: int = 800, ba
                            meta, half=True)
 
 
-def geometry_targets_for(variant: str, clips, checkpoints: str | Path) -> torch.Tensor | None:
-    """g_0 of every clip for a variant: None, patchified depth, or frozen-teacher tokens."""
+def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
+                         teacher_layer: int | None = None) -> torch.Tensor | None:
+    """g_0 of every clip for a variant: None, patchified depth, or frozen-teacher tokens.
+
+    ``teacher_layer``: read the teacher's tokens after this block (1-indexed) instead of its
+    ``feature_layer`` (the last block); only for the teacher variants (static, dynamic, repa).
+    """
     from gem4d_lite.train.loaders import load_teacher
     from gem4d_lite.train.world_model_job import (
         TEACHER_OF,
@@ -203,11 +213,18 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path) -> torch.
         teacher_tokens,
     )
 
+    if teacher_layer is not None and variant not in TEACHER_OF:
+        raise ValueError(f"teacher_layer applies to the teacher variants {sorted(TEACHER_OF)}, not {variant!r}")
     if variant == "none":
         return None
     if variant == "dep":
         return depth_tokens(clips.depth[:, 1:])
-    return teacher_tokens(load_teacher(Path(checkpoints) / f"teacher_{TEACHER_OF[variant]}"), clips.rgb)
+    teacher = load_teacher(Path(checkpoints) / f"teacher_{TEACHER_OF[variant]}")
+    if teacher_layer is not None:
+        if not 1 <= teacher_layer <= len(teacher.blocks):
+            raise ValueError(f"teacher_layer must lie in [1, {len(teacher.blocks)}], got {teacher_layer}")
+        teacher.feature_layer = teacher_layer
+    return teacher_tokens(teacher, clips.rgb)
 
 
 WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16)
@@ -217,10 +234,11 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                       steps: int = WORLD_STEPS,
                       batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = 0, quick: bool = False,
                       progress: bool = True, val_clips: int = 32, name: str | None = None, device: str = "cpu",
-                      train_episodes: int | None = None, **overrides) -> Path:
+                      train_episodes: int | None = None, teacher_layer: int | None = None, **overrides) -> Path:
     """Train one world-model variant; grade it on validation clips beside the floors (meta["val"]).
 
     ``train_episodes``: use only the first N training episodes (default: the recipe's 1536);
+    ``teacher_layer``: g_0 from this teacher block instead of the last (recorded in meta);
     ``overrides``: fields of WorldModelConfig (alpha, mid_block, mask_ratio, ...).
     """
     from gem4d_lite.eval.competence import competence
@@ -236,7 +254,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     vae = load_vae(Path(out) / "vae")
     config = WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
                               num_frames=clips.rgb.shape[1] - 1, **overrides)
-    targets = geometry_targets_for(variant, clips, out)
+    targets = geometry_targets_for(variant, clips, out, teacher_layer)
     torch.manual_seed(seed)
     job = WorldModelJob(clips, vae, config, targets)
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=100, ema_decay=0.998, seed=seed,
@@ -255,6 +273,8 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress).subset(slice(0, val_clips))
     graded = competence(video, vae, config.tokenizer(), val)
     meta = {**header["meta"], "val": graded.summary(), "val_clips": len(val)}
+    if teacher_layer is not None:
+        meta["teacher_layer"] = teacher_layer
     return save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], meta, half=True)
 
 
@@ -293,7 +313,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
                                                   progress=progress)),
         ("teacher_static", lambda: train_teacher(cache, out, "static", device=device, steps=steps(1500), quick=quick,
                                                  progress=progress)),
-        ("depth_estimator", lambda: train_depth_estimator(cache, out, device=device, steps=steps(600), quick=quick,
+        ("depth_estimator", lambda: train_depth_estimator(cache, out, device=device, steps=steps(DEPTH_STEPS), quick=quick,
                                                           progress=progress)),
         ("video_encoder", lambda: train_video_encoder(cache, out, device=device, steps=steps(800), quick=quick,
                                                       progress=progress)),

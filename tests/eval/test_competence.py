@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from gem4d_lite.eval.competence import clip_psnr, floors, generate_clips, tracking_scores
+from gem4d_lite.eval.competence import (
+    clip_psnr,
+    floors,
+    generate_clips,
+    track_parts,
+    tracking_by_part,
+    tracking_scores,
+)
 from gem4d_lite.metrics.video import psnr
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.tiny_data import sample_path
@@ -67,6 +74,25 @@ def test_tracking_scores_on_hand_made_tracks():
     assert moving_points == pytest.approx(within.mean())
     assert all_points == pytest.approx((1.0 + within.mean()) / 2)
     assert np.isnan(tracking_scores(None, tracks, visible, np.zeros(points, bool), (64, 64))[1])
+
+
+def test_tracking_by_part_scores_scene_arm_and_object_separately():
+    owner = np.array(["table", "red_block", "link/hand", "link/forearm", "red_block", "cup"])
+    moving = np.array([False, False, True, True, True, False])
+    parts = track_parts(owner, moving)
+    assert parts.tolist() == ["scene", "scene", "arm", "arm", "object", "scene"]
+    frames = 4
+    tracks = np.tile(np.array([[10.0, 20.0]]), (frames, len(owner), 1)).astype(np.float32)
+    tracks[:, 2:4, 0] += np.arange(frames)[:, None] * 1.0  # the arm: 1 px per frame
+    tracks[:, 4, 1] += np.arange(frames) * 8.0  # the object: 8 px per frame, beyond every threshold
+    scores = tracking_by_part(None, tracks, np.ones(tracks.shape[:2], bool), parts, (64, 64))
+    assert scores["scene"] == 1.0
+    assert scores["arm"] == pytest.approx(4 / 15)  # as in test_tracking_scores_on_hand_made_tracks
+    assert scores["object"] == 0.0
+    no_object = tracking_by_part(None, tracks[:, :4], np.ones((frames, 4), bool), parts[:4], (64, 64))
+    assert np.isnan(no_object["object"])
+    with pytest.raises(ValueError, match="must both be"):
+        track_parts(owner, moving[:3])
 
 
 def test_generated_clips_keep_the_true_first_frame_and_pair_noise_across_batches(clips):

@@ -122,3 +122,29 @@ def test_investigation_trains_a_study_and_grades_it_beside_the_shipped_seeds(reb
     assert (tmp_path / "investigation.md").read_text() == result["markdown"]
     header = read_header(cache / "studies" / study_name(title))
     assert header["config"]["variant"] == "dynamic"
+
+
+@pytest.mark.slow
+def test_teacher_layer_study_reads_g0_from_an_earlier_teacher_block(rebuilt):
+    from gem4d_lite.eval.investigation import study_name, train_studies
+    from gem4d_lite.train.clips import load_clips
+    from gem4d_lite.train.jobs import to_model_images
+    from gem4d_lite.train.recipes import geometry_targets_for
+
+    cache = rebuilt.parent / "cache"
+    clips = load_clips(cache, "train", count=2, progress=False)
+    last = geometry_targets_for("dynamic", clips, rebuilt)
+    second = geometry_targets_for("dynamic", clips, rebuilt, teacher_layer=2)
+    teacher = load_teacher(rebuilt / "teacher_dynamic").eval()
+    with torch.no_grad():
+        _, block_2 = teacher._tokens(to_model_images(clips.rgb), stop_at=2)
+    assert torch.allclose(second, block_2[:, 1:].flatten(1, 2))  # frames 1.. of block 2's output
+    assert second.shape == last.shape and not torch.allclose(second, last)
+    with pytest.raises(ValueError, match="teacher variants"):
+        geometry_targets_for("none", clips, rebuilt, teacher_layer=2)
+    with pytest.raises(ValueError, match=rf"\[1, {len(teacher.blocks)}\]"):
+        geometry_targets_for("dynamic", clips, rebuilt, teacher_layer=len(teacher.blocks) + 1)
+
+    title = "dynamic, teacher layer 2"
+    train_studies(cache, rebuilt, [title], quick=True, progress=False)
+    assert read_header(cache / "studies" / study_name(title))["meta"]["teacher_layer"] == 2

@@ -1,0 +1,71 @@
+"""Where AIDS fails when it sees estimated instead of true depth, on true frames of VALIDATION episodes.
+
+For each depth estimator given (checkpoint stems; default the shipped one), runs AIDS with the camera
+estimated from the video (the closed loop's settings) on the first ``--per-task`` validation episodes of
+every task, replays the actions, and prints per estimator: the depth error on those frames, successes,
+and the failures grouped by stage and reason. Validation seeds only, so nothing here is tuned on the
+test episodes of Table 2.
+
+    python scripts/aids_depth_diagnosis.py [--per-task 6] [--estimators STEM ...] [--out results/aids_depth.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from gem4d_lite.aids.evaluate import run_on_episode
+from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS
+from gem4d_lite.metrics.depth import depth_metrics
+from gem4d_lite.train.loaders import checkpoint_dir, depth_function
+from gem4d_lite.world.dataset import SEED_START
+from gem4d_lite.world.episode import make_episode
+from gem4d_lite.world.tasks import TASKS
+
+
+def diagnose(stem: Path, episodes: list, progress: bool = True) -> dict:
+    """AIDS on ``episodes`` with the depth of estimator ``stem``: successes, failures by stage, AbsRel."""
+    depth_fn = depth_function(stem)
+    outcomes, abs_rel = [], []
+    for episode in tqdm(episodes, desc=stem.name, disable=not progress):
+        depth = depth_fn(episode.rgb)
+        abs_rel.append(np.mean([depth_metrics(depth[f], episode.depth[f])["abs_rel"] for f in range(len(depth))]))
+        report = run_on_episode(episode, CLOSED_LOOP_AIDS, depth_fn=lambda frames, d=depth: d, keep_result=True)
+        result = report.result
+        stage = "replay" if result.ok else result.stage  # "replay": every stage passed, the replay failed
+        outcomes.append({"task": episode.task, "seed": int(episode.seed), "success": bool(report.success),
+                         "stage": "success" if report.success else stage,
+                         "reason": "" if result.ok else result.reason})
+    failures = collections.Counter(o["stage"] for o in outcomes if not o["success"])
+    return {"estimator": str(stem), "episodes": len(episodes), "successes": sum(o["success"] for o in outcomes),
+            "abs_rel": float(np.mean(abs_rel)), "failures_by_stage": dict(failures), "outcomes": outcomes}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--per-task", type=int, default=6)
+    parser.add_argument("--estimators", nargs="+", default=[str(checkpoint_dir() / "depth_estimator")])
+    parser.add_argument("--out", default="", help="also write the outcomes as JSON here")
+    args = parser.parse_args()
+    episodes = [make_episode(task, SEED_START["val"] + i) for task in TASKS for i in range(args.per_task)]
+    results = []
+    for stem in args.estimators:
+        result = diagnose(Path(stem), episodes)
+        results.append(result)
+        print(f"{stem}: {result['successes']}/{result['episodes']} succeed, AbsRel {result['abs_rel']:.4f}, "
+              f"failures by stage {result['failures_by_stage']}")
+        reasons = collections.Counter(o["reason"].split(":")[-1].strip() for o in result["outcomes"] if o["reason"])
+        for reason, count in reasons.most_common():
+            print(f"    {count} x {reason}")
+    if args.out:
+        Path(args.out).write_text(json.dumps(results, indent=1))
+        print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,95 @@
+"""Which motion do the world models learn? Tracking split into the static scene, the arm and the object.
+
+"Points that move" (the moving-point column of the tables) mixes the arm, which the expert drives
+toward the named object, with the object the arm then moves. This splits the tracks of the first
+``--clips`` VALIDATION episodes by part (`eval.competence.track_parts`) and grades, per part, the LK
+tracker on: the true frames (the tracker's ceiling), zero motion (the floor), and one rollout per
+episode of every shipped seed of each variant (the protocol's noise for generation 0). It also prints
+how far each part's points travel in the true tracks (median over points of the largest displacement
+from frame 0, in pixels), so the floor can be read as "how much motion there is to get right".
+
+    python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--out results/motion_by_part.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
+from gem4d_lite.eval.protocol import noise_seed
+from gem4d_lite.eval.tables import shipped_stems
+from gem4d_lite.train.clips import clips_from_episodes
+from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model
+from gem4d_lite.world.dataset import open_dataset
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def by_part(frames: np.ndarray | None, clips, parts: list[np.ndarray]) -> np.ndarray:
+    """(N, len(PARTS)) delta_avg per clip and part; frames (N, F, H, W, 3) or None (zero motion)."""
+    size = clips.rgb.shape[2:4]
+    return np.array([[tracking_by_part(None if frames is None else frames[i], clips.tracks[i], clips.visible[i],
+                                       parts[i], size)[p] for p in PARTS] for i in range(len(clips))])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clips", type=int, default=32)
+    parser.add_argument("--variants", nargs="+", default=["none", "dynamic"])
+    parser.add_argument("--cache", default=str(ROOT / "cache"))
+    parser.add_argument("--out", default=str(ROOT / "results" / "motion_by_part.json"))
+    args = parser.parse_args()
+    start = time.perf_counter()
+    dataset = open_dataset(args.cache, "val")
+    episodes = [dataset[i] for i in range(args.clips)]
+    clips = clips_from_episodes(episodes)
+    parts = [track_parts(e.track_owner, clips.track_moving[i]) for i, e in enumerate(episodes)]
+    largest = [np.linalg.norm(clips.tracks[i] - clips.tracks[i, :1], axis=-1).max(0) for i in range(len(clips))]
+    travel = {p: float(np.median(np.concatenate([d[part == p] for d, part in zip(largest, parts)]))) for p in PARTS}
+    rows = {"true video (tracker ceiling)": by_part(clips.rgb, clips, parts),
+            "zero motion (floor)": by_part(None, clips, parts)}
+    vae = load_vae()
+    seeds = [noise_seed(e.seed, 0) for e in episodes]
+    per_seed = {}
+    for variant in args.variants:
+        values = []
+        for stem in tqdm(shipped_stems(variant, checkpoint_dir()), desc=variant):
+            video, config, _ = load_world_model(stem)
+            with torch.no_grad():
+                frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds)
+            values.append(by_part(frames, clips, parts))
+        per_seed[variant] = [np.nanmean(v, axis=0).tolist() for v in values]
+        rows[f"{variant} ({len(values)} seeds)"] = np.stack(values)
+    lines = ["| row | " + " | ".join(PARTS) + " |", "|---|" + "---|" * len(PARTS),
+             "| points (median travel, px) | " + " | ".join(
+                 f"{sum((part == p).sum() for part in parts)} ({travel[p]:.1f})" for p in PARTS) + " |"]
+    for name, values in rows.items():
+        if values.ndim == 2:
+            cells = [f"{np.nanmean(values[:, j]):.3f}" for j in range(len(PARTS))]
+        else:  # (seeds, clips, parts): mean over clips per seed, then mean +- sd over seeds
+            means = np.nanmean(values, axis=1)
+            cells = [f"{means[:, j].mean():.3f} ± {means[:, j].std(ddof=1) if len(means) > 1 else 0:.3f}"
+                     for j in range(len(PARTS))]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    seconds = time.perf_counter() - start
+    lines.append(f"\ndelta_avg per part on {args.clips} validation clips, one rollout each (20 Heun steps); "
+                 f"`python scripts/motion_by_part.py --clips {args.clips}` ({seconds / 60:.1f} min).")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    result = {"clips": args.clips, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
+              "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()}, "markdown": text,
+              "seconds": round(seconds, 1)}
+    Path(args.out).write_text(json.dumps(result, indent=1))
+    Path(args.out).with_suffix(".md").write_text(text)
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()
