@@ -2,7 +2,8 @@
 
 Reads ``cache/runs/world_<variant>_s<seed>/snapshots`` (written by `gem4d-lite train all`) and the
 final checkpoints (the shipped one in tiny_data/checkpoints, else the run's own), grades each on the first 32 validation clips
-(held-out seeds) and writes results/learning_curves.json and docs/learning_curves.png.
+(held-out seeds) and writes results/learning_curves.json, docs/learning_curves.png and, when both
+``none`` and ``dynamic`` runs are there, results/learning_curves.md (their per-step paired difference).
 
     python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32] [--add] [--plot-only]
 """
@@ -32,6 +33,25 @@ def by_variant(curves: dict[str, list[dict]]) -> dict[str, list[list[dict]]]:
     for run, rows in curves.items():
         groups.setdefault(run.removeprefix("world_").rsplit("_s", 1)[0], []).append(rows)
     return groups
+
+
+def difference_table(curves: dict[str, list[dict]], a: str = "none", b: str = "dynamic") -> str:
+    """Markdown: per snapshot step, mean +- sd over seeds of ``a`` and ``b`` and the mean paired
+    (same seed index) difference b - a, with how many seed pairs favor ``b``, per metric."""
+    groups = by_variant(curves)
+    if a not in groups or b not in groups:
+        return ""
+    seeds = min(len(groups[a]), len(groups[b]))
+    steps = [r["step"] for r in groups[a][0]]
+    lines = [f"| step | metric | {a} ({seeds} seeds) | {b} ({seeds} seeds) | {b} - {a} | seeds where {b} is better |",
+             "|---|---|---|---|---|---|"]
+    for i, step in enumerate(steps):
+        for key, fmt in (("psnr", ".2f"), ("tracking", ".3f"), ("tracking_moving", ".3f")):
+            x = np.array([rows[i][key] for rows in groups[a][:seeds]])
+            y = np.array([rows[i][key] for rows in groups[b][:seeds]])
+            lines.append(f"| {step} | {key} | {x.mean():{fmt}} ± {x.std(ddof=1):{fmt}} | {y.mean():{fmt}} ± "
+                         f"{y.std(ddof=1):{fmt}} | {(y - x).mean():+{fmt}} | {int(((y - x) > 0).sum())} of {seeds} |")
+    return "\n".join(lines) + "\n"
 
 
 def plot_curves(curves: dict[str, list[dict]], clips: int) -> None:
@@ -77,7 +97,8 @@ def main() -> None:
     if args.plot_only:
         saved = json.loads(out.read_text())
         plot_curves(saved["curves"], saved["val_clips"])
-        print("wrote docs/learning_curves.png")
+        out.with_suffix(".md").write_text(difference_table(saved["curves"]))
+        print("wrote docs/learning_curves.png and", out.with_suffix(".md"))
         return
     vae = load_vae()
     clips = load_clips(args.cache, "val", progress=False).subset(slice(0, args.clips))
@@ -90,7 +111,8 @@ def main() -> None:
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"val_clips": args.clips, "curves": curves}, indent=1))
     plot_curves(curves, args.clips)
-    print("wrote", out, "and docs/learning_curves.png")
+    out.with_suffix(".md").write_text(difference_table(curves))
+    print("wrote", out, out.with_suffix(".md"), "and docs/learning_curves.png")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Which motion do the world models learn? Tracking split into the static scene, the arm and the object.
+"""Which motion do the world models learn? Tracking split by part, and the gripper and object followed by color.
 
 "Points that move" (the moving-point column of the tables) mixes the arm, which the expert drives
 toward the named object, with the object the arm then moves. This splits the tracks of the first
@@ -7,6 +7,10 @@ tracker on: the true frames (the tracker's ceiling), zero motion (the floor), an
 episode of every shipped seed of each variant (the protocol's noise for generation 0). It also prints
 how far each part's points travel in the true tracks (median over points of the largest displacement
 from frame 0, in pixels), so the floor can be read as "how much motion there is to get right".
+
+The second table is tracker-free (`eval.part_motion`): the gripper's and the moved block's image
+centroid, followed by color in each video, against their true centroids from the instance masks
+(mean error over frames 1..8 in pixels, and the fraction of frames where the part was found).
 
     python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--out results/motion_by_part.json]
 """
@@ -23,6 +27,7 @@ import torch
 from tqdm.auto import tqdm
 
 from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
+from gem4d_lite.eval.part_motion import part_errors
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.train.clips import clips_from_episodes
@@ -37,6 +42,19 @@ def by_part(frames: np.ndarray | None, clips, parts: list[np.ndarray]) -> np.nda
     size = clips.rgb.shape[2:4]
     return np.array([[tracking_by_part(None if frames is None else frames[i], clips.tracks[i], clips.visible[i],
                                        parts[i], size)[p] for p in PARTS] for i in range(len(clips))])
+
+
+FOLLOWED = ("gripper", "object")
+
+
+def centroid_errors(frames: np.ndarray | None, episodes: list) -> np.ndarray:
+    """(N, len(FOLLOWED), 2) [error_px, found] per episode and part (NaN where the episode has no
+    such part, e.g. the object of a reach); frames (N, F, H, W, 3) or None (zero motion)."""
+    out = np.full((len(episodes), len(FOLLOWED), 2), np.nan)
+    for i, episode in enumerate(episodes):
+        for part, value in part_errors(None if frames is None else frames[i], episode).items():
+            out[i, FOLLOWED.index(part)] = value["error_px"], value["found"]
+    return out
 
 
 def main() -> None:
@@ -55,18 +73,22 @@ def main() -> None:
     travel = {p: float(np.median(np.concatenate([d[part == p] for d, part in zip(largest, parts)]))) for p in PARTS}
     rows = {"true video (tracker ceiling)": by_part(clips.rgb, clips, parts),
             "zero motion (floor)": by_part(None, clips, parts)}
+    followed = {"true video (follower ceiling)": centroid_errors(clips.rgb, episodes),
+                "zero motion (floor)": centroid_errors(None, episodes)}
     vae = load_vae()
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     per_seed = {}
     for variant in args.variants:
-        values = []
+        values, errors = [], []
         for stem in tqdm(shipped_stems(variant, checkpoint_dir()), desc=variant):
             video, config, _ = load_world_model(stem)
             with torch.no_grad():
                 frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds)
             values.append(by_part(frames, clips, parts))
+            errors.append(centroid_errors(frames, episodes))
         per_seed[variant] = [np.nanmean(v, axis=0).tolist() for v in values]
         rows[f"{variant} ({len(values)} seeds)"] = np.stack(values)
+        followed[f"{variant} ({len(values)} seeds)"] = np.stack(errors)
     lines = ["| row | " + " | ".join(PARTS) + " |", "|---|" + "---|" * len(PARTS),
              "| points (median travel, px) | " + " | ".join(
                  f"{sum((part == p).sum() for part in parts)} ({travel[p]:.1f})" for p in PARTS) + " |"]
@@ -78,13 +100,26 @@ def main() -> None:
             cells = [f"{means[:, j].mean():.3f} ± {means[:, j].std(ddof=1) if len(means) > 1 else 0:.3f}"
                      for j in range(len(PARTS))]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "| row | " + " | ".join(f"{part} error (px) | {part} found" for part in FOLLOWED) + " |",
+              "|---|" + "---|" * 2 * len(FOLLOWED)]
+    for name, values in followed.items():
+        seeds = values if values.ndim == 4 else values[None]  # (seeds, clips, parts, [error, found])
+        means = np.nanmean(seeds, axis=1)  # (seeds, parts, 2)
+        spread = means.std(axis=0, ddof=1) if len(means) > 1 else None
+        cells = []
+        for j in range(len(FOLLOWED)):
+            for q, fmt in ((0, "{:.1f}"), (1, "{:.0%}")):
+                cell = fmt.format(means[:, j, q].mean())
+                cells.append(cell + (f" ± {fmt.format(spread[j, q])}" if spread is not None else ""))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     seconds = time.perf_counter() - start
     lines.append(f"\ndelta_avg per part on {args.clips} validation clips, one rollout each (20 Heun steps); "
                  f"`python scripts/motion_by_part.py --clips {args.clips}` ({seconds / 60:.1f} min).")
     text = "\n".join(lines) + "\n"
     print(text)
     result = {"clips": args.clips, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
-              "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()}, "markdown": text,
+              "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()},
+              "followed": {k: np.nanmean(v, axis=-3).tolist() for k, v in followed.items()}, "markdown": text,
               "seconds": round(seconds, 1)}
     Path(args.out).write_text(json.dumps(result, indent=1))
     Path(args.out).with_suffix(".md").write_text(text)

@@ -1,0 +1,59 @@
+"""The tracker-free part follower: colored squares with known paths, and the true episodes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gem4d_lite.eval.part_motion import follow_part, part_errors, true_centroids
+from gem4d_lite.tiny_data import sample_path
+from gem4d_lite.world.assets import FIXED_COLORS, PALETTE
+from gem4d_lite.world.episode import load_episode
+
+GRAY = (120, 120, 120)
+
+
+def _frames(squares: list[list[tuple[tuple[float, float, float], int, int]]]) -> np.ndarray:
+    """One 32 x 32 gray frame per list of (color in [0, 1], u, v) 3 x 3 squares centered at (u, v)."""
+    frames = np.full((len(squares), 32, 32, 3), GRAY, np.uint8)
+    for f, items in enumerate(squares):
+        for color, u, v in items:
+            frames[f, v - 1 : v + 2, u - 1 : u + 2] = np.round(np.array(color) * 255)
+    return frames
+
+
+def test_the_gripper_is_followed_wherever_it_jumps():
+    path = [(5, 5), (10, 6), (28, 20), (4, 28)]  # a 24 px jump between frames 1 and 2
+    frames = _frames([[(FIXED_COLORS["gripper"], u, v)] for u, v in path])
+    followed = follow_part(frames, "gripper", np.array(path[0], float), max_jump_px=None)
+    assert np.allclose(followed, path)
+
+
+def test_a_block_is_the_nearest_component_of_its_color_and_is_lost_when_it_jumps_too_far():
+    red = PALETTE["red"]
+    # a red target disk sits still at (25, 25) while the red block moves 2 px per frame from (5, 5)
+    frames = _frames([[(red, 5 + 2 * f, 5), (red, 25, 25)] for f in range(4)])
+    followed = follow_part(frames, "red", np.array([5.0, 5.0]), max_jump_px=6)
+    assert np.allclose(followed, [(5 + 2 * f, 5) for f in range(4)])
+    far = _frames([[(red, 5, 5)], [(red, 25, 25)], [(red, 25, 25)]])
+    lost = follow_part(far, "red", np.array([5.0, 5.0]), max_jump_px=6)
+    assert np.isnan(lost[1:]).all()  # the only red component is 28 px away: lost, search stays at (5, 5)
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError, match=r"\(F, H, W, 3\)"):
+        follow_part(np.zeros((4, 32, 32)), "red", np.zeros(2))
+    with pytest.raises(ValueError, match="finite"):
+        follow_part(np.zeros((2, 32, 32, 3), np.uint8), "red", np.array([np.nan, 1.0]))
+
+
+def test_on_true_frames_the_follower_matches_the_instance_masks_and_beats_zero_motion():
+    episode = load_episode(sample_path("put_block_in_bin"))
+    on_truth, floor = part_errors(episode.rgb, episode), part_errors(None, episode)
+    assert set(on_truth) == {"gripper", "object"}
+    for part in on_truth:
+        assert on_truth[part]["found"] == 1.0
+        assert on_truth[part]["error_px"] < 0.5  # the color mask and the instance mask agree
+        assert floor[part]["error_px"] > 3.0  # both move in this task: standing still is wrong
+    gripper = true_centroids(episode.instance, episode.instance_names.index("gripper"))
+    assert floor["gripper"]["error_px"] == pytest.approx(np.linalg.norm(gripper[1:] - gripper[0], axis=-1).mean())
