@@ -389,6 +389,43 @@ dual_flow_panel.rollout_figure(rollout_clips.rgb, generated, rollout_clips.instr
 """)
 
 md(r"""
+### Does the gripper go where it should? The motion, measured without a tracker
+
+PSNR rewards a blurry average, and the LK tracker loses even the TRUE arm (it moves ~20 px in a clip).
+`eval.part_motion.part_errors` asks the plain question instead: follow the gripper (the only magenta part) and the
+block the task moves by their color in each video, the way AIDS grounds them, and measure how far their image
+centroid lands from the TRUE centroid (from the episode's instance masks), averaged over frames 1-8. The follower on
+the true frames is its own ceiling (about 0 px); holding the frame-0 centroid still is the zero-motion floor. A
+model whose gripper error is well below the floor has learned where the arm goes; one at the floor has not.
+""")
+
+code(r"""
+from gem4d_lite.eval.part_motion import part_errors
+from gem4d_lite.world.dataset import open_dataset
+
+val_episodes = open_dataset(CACHE, "val")
+rows = {"true frames (ceiling)": [], "zero motion (floor)": [], **{label: [] for label in generated}}
+for i in range(len(rollout_clips)):
+    episode = val_episodes[i]
+    assert episode.seed == rollout_clips.seeds[i]  # the same held-out clip
+    rows["true frames (ceiling)"].append(part_errors(episode.rgb, episode))
+    rows["zero motion (floor)"].append(part_errors(None, episode))
+    for label, frames in generated.items():
+        rows[label].append(part_errors(frames[i], episode))
+for part in ("gripper", "object"):
+    print(f"{part}: mean centroid error over frames 1-8 (px), and the share of frames where it was found")
+    for name, per_clip in rows.items():
+        errors = [r[part]["error_px"] for r in per_clip if part in r]
+        found = [r[part]["found"] for r in per_clip if part in r]
+        print(f"  {name:>32s}: {np.nanmean(errors):5.1f} px, found {np.mean(found):4.0%}  ({len(errors)} clips)")
+""")
+
+md(r"""
+The same measurement on 32 validation clips and every shipped seed is in `results/motion_by_part.md`
+(`python scripts/motion_by_part.py`), with the LK tracking split by part beside it.
+""")
+
+md(r"""
 Four clips (sixteen in full mode) are far too few to rank models (DESIGN.md section 9: differences of a tenth of a dB need dozens of clips
 and several seeds per arm, paired per clip); this is a look, not a table. Frame 0 of every row is the true $I_0$.
 

@@ -61,6 +61,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clips", type=int, default=32)
     parser.add_argument("--variants", nargs="+", default=["none", "dynamic"])
+    parser.add_argument("--extra", nargs="*", default=[], metavar="NAME=STEM",
+                        help="more rows: single checkpoints (e.g. a study under cache/studies)")
     parser.add_argument("--cache", default=str(ROOT / "cache"))
     parser.add_argument("--out", default=str(ROOT / "results" / "motion_by_part.json"))
     args = parser.parse_args()
@@ -78,17 +80,24 @@ def main() -> None:
     vae = load_vae()
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     per_seed = {}
-    for variant in args.variants:
+    models = {f"{v} ({len(shipped_stems(v, checkpoint_dir()))} seeds)": shipped_stems(v, checkpoint_dir())
+              for v in args.variants}
+    for extra in args.extra:
+        name, _, stem = extra.partition("=")
+        if not stem or not Path(stem).with_suffix(".json").exists():
+            raise SystemExit(f"--extra wants NAME=STEM with STEM.json present, got {extra!r}")
+        models[name] = [Path(stem)]
+    for name, stems in models.items():
         values, errors = [], []
-        for stem in tqdm(shipped_stems(variant, checkpoint_dir()), desc=variant):
+        for stem in tqdm(stems, desc=name):
             video, config, _ = load_world_model(stem)
             with torch.no_grad():
                 frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds)
             values.append(by_part(frames, clips, parts))
             errors.append(centroid_errors(frames, episodes))
-        per_seed[variant] = [np.nanmean(v, axis=0).tolist() for v in values]
-        rows[f"{variant} ({len(values)} seeds)"] = np.stack(values)
-        followed[f"{variant} ({len(values)} seeds)"] = np.stack(errors)
+        per_seed[name] = [np.nanmean(v, axis=0).tolist() for v in values]
+        rows[name] = np.stack(values)
+        followed[name] = np.stack(errors)
     lines = ["| row | " + " | ".join(PARTS) + " |", "|---|" + "---|" * len(PARTS),
              "| points (median travel, px) | " + " | ".join(
                  f"{sum((part == p).sum() for part in parts)} ({travel[p]:.1f})" for p in PARTS) + " |"]

@@ -32,6 +32,8 @@ STUDIES: dict[str, dict] = {
     "dynamic, mask ratio 0.75": {"variant": "dynamic", "mask_ratio": 0.75},
     # g_0 from the teacher's block 2 of 4 (after one frame-wise and one global attention) instead of its last
     "dynamic, teacher layer 2": {"variant": "dynamic", "teacher_layer": 2},
+    # capacity: a video DiT twice as wide (5.8 M parameters instead of 1.5 M, ~2.5x the step time), same steps
+    "none, width 224": {"variant": "none", "hidden": 224},
     "none, 1/4 of the data": {"variant": "none", "train_fraction": 0.25},
     "dynamic, 1/4 of the data": {"variant": "dynamic", "train_fraction": 0.25},
 }
@@ -45,7 +47,8 @@ def study_name(title: str) -> str:
 
 def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick: bool = False,
                   progress: bool = True) -> dict[str, Path]:
-    """Train (or resume, or reuse) each study with the shipped recipe (``quick``: its smoke sizes);
+    """Train (or resume, or reuse) each study with the shipped recipe and the study's changes (a
+    ``steps`` key changes the training length; ``quick``: the smoke sizes);
     returns title -> checkpoint stem under ``cache/studies`` (the VAE and teachers are linked there
     from ``checkpoints``)."""
     from gem4d_lite.train.recipes import QUICK_STEPS, WORLD_STEPS, episode_count, train_world_model
@@ -62,10 +65,12 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
         settings = dict(STUDIES[title])
         variant = settings.pop("variant")
         fraction = settings.pop("train_fraction", 1.0)
+        steps = settings.pop("steps", WORLD_STEPS)
+        steps = QUICK_STEPS if quick else steps
         episodes = max(1, round(fraction * episode_count("train", quick=quick)))
         name = study_name(title)
         if not (out / f"{name}.safetensors").exists():
-            train_world_model(cache, out, variant, seed=0, steps=QUICK_STEPS if quick else WORLD_STEPS, name=name,
+            train_world_model(cache, out, variant, seed=0, steps=steps, name=name,
                               quick=quick, progress=progress, train_episodes=episodes, **settings)
         stems[title] = out / name
     return stems

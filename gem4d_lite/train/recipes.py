@@ -140,8 +140,11 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
                            half=True)
 
 
-DEPTH_STEPS = 600  # training steps of the shipped evaluation depth estimator (batch 32)
-DEPTH_GRADIENT_WEIGHT = 0.0  # weight of its gradient-matching loss
+DEPTH_STEPS = 3000  # training steps of the shipped evaluation depth estimator (batch 32)
+# weight of its gradient-matching loss: with it and 5x the steps of the first estimator (600 steps,
+# L1 only), validation AbsRel went from 0.027 to 0.012 and AIDS on estimated depth from 2 to 12 of
+# 24 validation episodes (scripts/aids_depth_diagnosis.py)
+DEPTH_GRADIENT_WEIGHT = 1.0
 
 
 def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = DEPTH_STEPS, batch_size: int = 32,
