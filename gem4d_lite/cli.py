@@ -420,8 +420,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     from gem4d_lite.eval.investigation import DEFAULT as STUDY_DEFAULT
 
-    p = sub.add_parser("investigate", help="one-factor studies of the dynamic recipe (alpha, m_t block, mask, data "
-                                           "size), trained and graded on validation beside the shipped seeds")
+    p = sub.add_parser("investigate", help="one-factor studies of the recipe (alpha, m_t block, mask ratio, teacher "
+                                           "layer, data size, time distribution, width), trained and graded on "
+                                           "validation beside the shipped seeds")
     p.add_argument("--only", help="';'-separated study titles (see --list)")
     p.add_argument("--list", action="store_true", help="print the studies and exit")
     p.add_argument("--episodes", type=int, default=STUDY_DEFAULT.episodes, help="graded validation episodes")

@@ -63,6 +63,16 @@ def first_frame_queries(tracks: np.ndarray, visible: np.ndarray) -> tuple[np.nda
     return queries, keep
 
 
+def _predicted_tracks(frames: np.ndarray | None, queries: np.ndarray, num_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """(tracks (F, Q, 2), visible (F, Q)) of the LK tracker on ``frames`` from ``queries`` (Q, 3), or
+    with ``frames=None`` the zero-motion floor (every query stays put and visible)."""
+    if frames is None:
+        tracks = zero_motion_tracks(queries, num_frames)
+        return tracks, np.ones(tracks.shape[:2], bool)
+    predicted = track_points(frames, queries)
+    return predicted.tracks, predicted.visible
+
+
 def _delta_avg(queries, tracks, visible, predicted_tracks, predicted_visible, frame_size, rows) -> float:
     """delta_avg over the query rows ``rows`` (NaN when there are none)."""
     if len(rows) == 0:
@@ -83,12 +93,7 @@ def tracking_scores(frames: np.ndarray | None, tracks: np.ndarray, visible: np.n
     """
     queries, keep = first_frame_queries(tracks, visible)
     tracks, visible = tracks[:, keep], visible[:, keep]
-    if frames is None:
-        predicted_tracks = zero_motion_tracks(queries, tracks.shape[0])
-        predicted_visible = np.ones(predicted_tracks.shape[:2], bool)
-    else:
-        predicted = track_points(frames, queries)
-        predicted_tracks, predicted_visible = predicted.tracks, predicted.visible
+    predicted_tracks, predicted_visible = _predicted_tracks(frames, queries, tracks.shape[0])
     rows_all = np.arange(len(keep))
     rows_moving = np.flatnonzero(moving[keep])
     return (_delta_avg(queries, tracks, visible, predicted_tracks, predicted_visible, frame_size, rows_all),
@@ -117,12 +122,7 @@ def tracking_by_part(frames: np.ndarray | None, tracks: np.ndarray, visible: np.
     :func:`track_parts`; the other arguments as :func:`tracking_scores`."""
     queries, keep = first_frame_queries(tracks, visible)
     tracks, visible, parts = tracks[:, keep], visible[:, keep], np.asarray(parts)[keep]
-    if frames is None:
-        predicted_tracks = zero_motion_tracks(queries, tracks.shape[0])
-        predicted_visible = np.ones(predicted_tracks.shape[:2], bool)
-    else:
-        predicted = track_points(frames, queries)
-        predicted_tracks, predicted_visible = predicted.tracks, predicted.visible
+    predicted_tracks, predicted_visible = _predicted_tracks(frames, queries, tracks.shape[0])
     return {part: _delta_avg(queries, tracks, visible, predicted_tracks, predicted_visible, frame_size,
                              np.flatnonzero(parts == part)) for part in PARTS}
 

@@ -138,10 +138,11 @@ def test_shipped_depth_estimator_drives_aids():
     estimate = depth_function()
     depth = estimate(episode.rgb)
     assert depth.shape == episode.depth.shape and depth.dtype == np.float32
-    assert depth_metrics(depth[0], episode.depth[0])["abs_rel"] < 0.06  # held-out AbsRel is 0.027
+    assert depth_metrics(depth[0], episode.depth[0])["abs_rel"] < 0.03  # held-out AbsRel is 0.012
     report = run_on_episode(episode, AIDSConfig(depth_source="estimator"), depth_fn=estimate)
-    # measured on the 4 sample episodes: AIDS fails on all of them with estimated depth (2.7% AbsRel,
-    # about 2 cm at the table): the grasp sampler finds no antipodal pair, the EE error grows to 3-11 cm.
+    # measured on the 4 sample episodes with the shipped estimator (AbsRel 0.010-0.013 on their frame 0):
+    # reach and slide succeed; pick up (this one) and put in bin fail at the grasp, the block's cloud
+    # looking wider than the open jaws (edge pixels smeared along the viewing rays).
     # Whatever the outcome, a failed extraction must say why, never fail silently.
     if report.status != "ok":
         assert report.reason
