@@ -1,12 +1,13 @@
 """Why does geometry distillation not help on the toy world? One-factor changes, graded on validation.
 
 Each study changes ONE setting of the shipped recipe (the weight alpha of L_geo, the block whose
-output is m_t, the mask ratio of M, the teacher block that gives g_0, the size of the training set, and, for the pixel-only model, the
-training-time distribution) and trains one seed for the shipped
-number of steps. Every study and every shipped seed of ``none`` and ``dynamic`` is then graded with the
-Table-1 protocol (same graders, same noise per episode and generation) on VALIDATION episodes, so the
-test split is never used to choose anything. The shipped seeds' spread is the yardstick: a change
-matters only if its paired difference to ``dynamic`` is outside the noise.
+output is m_t, the mask ratio of M, the teacher block that gives g_0, the size of the training set,
+and, for the pixel-only model, the training-time distribution and the width of the video DiT) and
+trains one seed for the shipped number of steps. Every study and every shipped seed of ``none`` and
+``dynamic`` is then graded with the Table-1 protocol (same graders, same noise per episode and
+generation) on VALIDATION episodes, so the test split is never used to choose anything. The shipped
+seeds' spread is the yardstick: a change matters only if its paired difference to the shipped seeds
+of its own variant is outside the noise.
 
 ``gem4d-lite investigate`` trains the missing studies (into the cache; they are not shipped) and
 writes ``results/investigation.md`` + ``.json``.
