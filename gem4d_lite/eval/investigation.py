@@ -35,6 +35,7 @@ STUDIES: dict[str, dict] = {
     "dynamic, teacher layer 2": {"variant": "dynamic", "teacher_layer": 2},
     # capacity: a video DiT twice as wide (5.8 M parameters instead of 1.5 M, ~2.5x the step time), same steps
     "none, width 224": {"variant": "none", "hidden": 224},
+    "dynamic, width 224": {"variant": "dynamic", "hidden": 224},
     "none, 1/4 of the data": {"variant": "none", "train_fraction": 0.25},
     "dynamic, 1/4 of the data": {"variant": "dynamic", "train_fraction": 0.25},
 }
@@ -113,6 +114,11 @@ def investigate(cache: str | Path, out: str | Path, titles: list[str] | None = N
                                                     for m in SHOWN}
     comparisons["dynamic - none (shipped seeds)"] = {
         m: paired_difference(baselines["dynamic"], baselines["none"], m, config.bootstrap) for m in SHOWN}
+    for title in graded:  # the same change made to both variants: does geometry help under it?
+        twin = title.replace("dynamic, ", "none, ", 1)
+        if title.startswith("dynamic, ") and twin in graded:
+            comparisons[f"{title} - {twin}"] = {m: paired_difference(graded[title], graded[twin], m, config.bootstrap)
+                                                for m in SHOWN}
     all_rows = rows + list(baselines.values()) + list(graded.values())
     seconds = time.perf_counter() - start
     text = investigation_markdown(all_rows, comparisons, config, command, seconds)

@@ -110,15 +110,17 @@ def test_equal_compute_steps_give_none_the_wall_clock_time_of_dynamic(tmp_path):
 def test_investigation_trains_a_study_and_grades_it_beside_the_shipped_seeds(rebuilt, tmp_path):
     from gem4d_lite.eval.investigation import investigate, study_name
 
-    title = "dynamic, 1/4 of the data"
+    title, twin = "dynamic, 1/4 of the data", "none, 1/4 of the data"
     config = ProtocolConfig(episodes=2, k=1, steps=2, reference_clips=2, bootstrap=20)
     cache = rebuilt.parent / "cache"
-    result = investigate(cache, tmp_path, [title], config, checkpoints=rebuilt, quick=True, progress=False)
+    result = investigate(cache, tmp_path, [title, twin], config, checkpoints=rebuilt, quick=True, progress=False)
     assert (cache / "studies" / f"{study_name(title)}.safetensors").exists()
     names = [r["name"] for r in result["rows"]]
-    assert names[3:] == ["none (shipped seeds)", "dynamic (shipped seeds)", title]
+    assert names[3:] == ["none (shipped seeds)", "dynamic (shipped seeds)", title, twin]
     assert len(result["rows"][4]["seeds"]) == 3  # every shipped seed of dynamic is a baseline
     assert f"{title} - dynamic (shipped seeds)" in result["comparisons"]
+    assert f"{twin} - none (shipped seeds)" in result["comparisons"]
+    assert f"{title} - {twin}" in result["comparisons"]  # the same change made to both variants
     assert (tmp_path / "investigation.md").read_text() == result["markdown"]
     header = read_header(cache / "studies" / study_name(title))
     assert header["config"]["variant"] == "dynamic"
