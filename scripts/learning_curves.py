@@ -1,9 +1,10 @@
 """Learning curves of the world models against the two floors, from the runs' snapshots.
 
 Reads ``cache/runs/world_<variant>_s<seed>/snapshots`` (written by `gem4d-lite train all`) and the
-final checkpoints (the shipped one in tiny_data/checkpoints, else the run's own), grades each on the first 32 validation clips
-(held-out seeds) and writes results/learning_curves.json, docs/learning_curves.png and, when both
-``none`` and ``dynamic`` runs are there, results/learning_curves.md (their per-step paired difference).
+final checkpoints (the shipped one in tiny_data/checkpoints, else the run's own), grades each on the
+first 32 validation clips (held-out seeds) and writes results/learning_curves.json,
+docs/learning_curves.png and, when both ``none`` and ``dynamic`` runs are there,
+results/learning_curves.md (their per-step paired difference).
 
     python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32] [--add] [--plot-only]
 """
@@ -70,7 +71,8 @@ def plot_curves(curves: dict[str, list[dict]], clips: int) -> None:
             if any([r["step"] for r in rows] != steps for rows in runs):
                 raise ValueError(f"the {variant} runs have different snapshot steps")
             values = np.array([[r[key] for r in rows] for rows in runs])  # (seeds, snapshots)
-            line, = ax.plot(steps, values.mean(0), marker="o", label=f"{variant} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
+            seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
+            line, = ax.plot(steps, values.mean(0), marker="o", label=f"{variant} ({seeds})")
             if len(runs) > 1:
                 ax.fill_between(steps, values.min(0), values.max(0), color=line.get_color(), alpha=0.2)
         ax.axhline(first[floor], color="k", ls="--", label=floor.replace("_", " ") + " (floor)")

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -106,7 +108,7 @@ def main() -> None:
             cells = [f"{np.nanmean(values[:, j]):.3f}" for j in range(len(PARTS))]
         else:  # (seeds, clips, parts): mean over clips per seed, then mean +- sd over seeds
             means = np.nanmean(values, axis=1)
-            cells = [f"{means[:, j].mean():.3f} ± {means[:, j].std(ddof=1) if len(means) > 1 else 0:.3f}"
+            cells = [f"{means[:, j].mean():.3f}" + (f" ± {means[:, j].std(ddof=1):.3f}" if len(means) > 1 else "")
                      for j in range(len(PARTS))]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "| row | " + " | ".join(f"{part} error (px) | {part} found" for part in FOLLOWED) + " |",
@@ -122,8 +124,9 @@ def main() -> None:
                 cells.append(cell + (f" ± {fmt.format(spread[j, q])}" if spread is not None else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     seconds = time.perf_counter() - start
-    lines.append(f"\ndelta_avg per part on {args.clips} validation clips, one rollout each (20 Heun steps); "
-                 f"`python scripts/motion_by_part.py --clips {args.clips}` ({seconds / 60:.1f} min).")
+    lines.append(f"\nFirst table: LK delta_avg per part; second: the followed centroids. {args.clips} validation "
+                 f"clips, one rollout per clip and model (20 Heun steps), mean (± sd over seeds); "
+                 f"`python {shlex.join(['scripts/motion_by_part.py'] + sys.argv[1:])}` ({seconds / 60:.1f} min).")
     text = "\n".join(lines) + "\n"
     print(text)
     result = {"clips": args.clips, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
