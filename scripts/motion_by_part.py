@@ -34,7 +34,7 @@ from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.train.clips import clips_from_episodes
 from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model
-from gem4d_lite.world.dataset import open_dataset
+from gem4d_lite.world.dataset import build_dataset, open_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,6 +69,7 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "results" / "motion_by_part.json"))
     args = parser.parse_args()
     start = time.perf_counter()
+    build_dataset("val", args.clips, args.cache, workers=2, progress=False)  # a no-op when the cache has them
     dataset = open_dataset(args.cache, "val")
     episodes = [dataset[i] for i in range(args.clips)]
     clips = clips_from_episodes(episodes)
