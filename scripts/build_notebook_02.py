@@ -391,7 +391,7 @@ dual_flow_panel.rollout_figure(rollout_clips.rgb, generated, rollout_clips.instr
 md(r"""
 ### Does the gripper go where it should? The motion, measured without a tracker
 
-PSNR rewards a blurry average, and the LK tracker loses even the TRUE arm (it moves ~20 px in a clip).
+PSNR rewards a blurry average, and the LK tracker loses even the TRUE arm (it moves ~24 px in a clip).
 `eval.part_motion.part_errors` asks the plain question instead: follow the gripper (the only magenta part) and the
 block the task moves by their color in each video, the way AIDS grounds them, and measure how far their image
 centroid lands from the TRUE centroid (from the episode's instance masks), averaged over frames 1-8. The follower on

@@ -5,8 +5,8 @@ every frame, found by its color the way AIDS grounds it (`aids.segmentation.colo
 is magenta, each block one palette color), against the part's TRUE centroid from the episode's
 instance masks. The same follower runs on the true frames (its own ceiling), on a rollout, and the
 zero-motion floor holds the frame-0 centroid still. The LK tracker cannot replace this: on the true
-frames it keeps only ~23 % of the arm's points within the TAP-Vid thresholds, because the arm moves
-~20 px in a clip of 9 frames.
+frames it keeps only ~16 % of the arm's points within the TAP-Vid thresholds, because the arm moves
+~24 px in a clip of 9 frames (`scripts/motion_by_part.py`, 32 validation clips).
 
 `follow_part` starts at the part's true frame-0 centroid and, in each later frame, takes the
 connected component of the part's color whose centroid is nearest to the previous estimate (within
@@ -70,7 +70,7 @@ def follow_part(frames: np.ndarray, color: str, start_uv: np.ndarray, max_jump_p
     return out
 
 
-def episode_parts(episode: Episode) -> dict[str, tuple[str, int, float | None]]:
+def followed_parts(episode: Episode) -> dict[str, tuple[str, int, float | None]]:
     """The parts to follow in an episode: name -> (color, instance index, max_jump_px): the gripper
     always (largest magenta component), the moved block when the task moves one."""
     parts = {"gripper": ("gripper", episode.instance_names.index("gripper"), None)}
@@ -86,7 +86,7 @@ def part_errors(frames: np.ndarray | None, episode: Episode) -> dict[str, dict[s
     or, with ``frames=None``, the zero-motion floor (frame 0's true centroid held in every frame).
     Only frames where the part is visible in the true video count."""
     out = {}
-    for name, (color, index, max_jump_px) in episode_parts(episode).items():
+    for name, (color, index, max_jump_px) in followed_parts(episode).items():
         truth = true_centroids(episode.instance, index)
         if np.isnan(truth[0]).any():  # not visible in I_0: nothing to start from
             continue
