@@ -20,8 +20,8 @@ def main() -> None:
     headers = {p.stem: json.loads(p.read_text()) for p in sorted(root.glob("*.json")) if p.stem != "training_times"}
     times = json.loads((root / "training_times.json").read_text()) if (root / "training_times.json").exists() else {}
 
-    print("| checkpoint | size | steps | wall time | held-out numbers |")
-    print("|---|---|---|---|---|")
+    print("| checkpoint | size | stored as | steps | wall time | held-out numbers |")
+    print("|---|---|---|---|---|---|")
     for name, header in headers.items():
         meta = header["meta"]
         if header["kind"] == "vae":
@@ -45,7 +45,7 @@ def main() -> None:
                        f"{v['true_video_tracking']:.3f}); moving points {v['tracking_moving']:.3f} "
                        f"(zero motion {v['zero_motion_tracking_moving']:.3f})")
         seconds = times.get(name, meta.get("seconds"))
-        print(f"| `{name}` | {_size(root / name)} | {meta.get('steps', '')} | "
+        print(f"| `{name}` | {_size(root / name)} | {meta.get('stored_dtype', '')} | {meta.get('steps', '')} | "
               f"{seconds / 60:.1f} min | {numbers} |")
 
 

@@ -14,7 +14,7 @@ import torch
 
 from gem4d_lite.metrics.depth import depth_metrics
 from gem4d_lite.tiny_data import write_manifest
-from gem4d_lite.train.checkpoint import read_header, read_tensors, save_checkpoint
+from gem4d_lite.train.checkpoint import read_header, read_tensors, save_checkpoint, stored_precision
 from gem4d_lite.train.clips import load_clips
 from gem4d_lite.train.jobs import to_model_images
 from gem4d_lite.train.loaders import checkpoint_dir, load_depth_estimator, load_vae
@@ -40,8 +40,8 @@ def main() -> None:
         stem = checkpoint_dir() / name
         header = read_header(stem)
         meta = {**header["meta"], **values, "val_frames": len(frames), "note": args.note}
-        half = header["meta"].get("stored_dtype") == "float16"
-        save_checkpoint(stem, read_tensors(stem), header["kind"], header["config"], meta, half=half)
+        save_checkpoint(stem, read_tensors(stem), header["kind"], header["config"], meta,
+                        precision=stored_precision(header))
         print(name, values)
     write_manifest()
 

@@ -84,7 +84,7 @@ class WorldModelSpeed:
 
 
 def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8, sample_steps: int = 10,
-                        repeats: int = 3) -> WorldModelSpeed:
+                        repeats: int = 6) -> WorldModelSpeed:
     """Measure the shipped world-model architecture (random weights: speed does not depend on them)."""
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
@@ -110,16 +110,17 @@ def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8,
         return time.perf_counter() - start, frames
 
     timed()  # warm-up
-    with_times, without_times, identical = [], [], True
-    for _ in range(repeats):  # interleaved: the same model with its geometry branch attached, then removed
-        dynamic.geometry = geometry
-        t, frames_with = timed()
-        with_times.append(t)
-        dynamic.geometry = None
-        t, frames_without = timed()
-        without_times.append(t)
-        identical &= torch.equal(frames_with, frames_without)
+    times: dict[bool, list[float]] = {True: [], False: []}
+    frames: dict[bool, torch.Tensor] = {}
+    identical = True
+    for i in range(repeats):  # the same model with its branch attached / removed, in ABBA order so
+        for attached in ((True, False) if i % 2 == 0 else (False, True)):  # neither always runs first
+            dynamic.geometry = geometry if attached else None
+            t, frames[attached] = timed()
+            times[attached].append(t)
+        identical &= torch.equal(frames[True], frames[False])
     dynamic.geometry = geometry
+    with_times, without_times = times[True], times[False]
     return WorldModelSpeed(
         step_none_s=t_none, step_dynamic_s=t_dynamic, video_flops_per_step=flops, mm_flops_per_s=mm,
         sample_with_branch_s=sorted(with_times)[repeats // 2], sample_without_branch_s=sorted(without_times)[repeats // 2],

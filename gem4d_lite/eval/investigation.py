@@ -33,7 +33,9 @@ STUDIES: dict[str, dict] = {
     "dynamic, mask ratio 0.75": {"variant": "dynamic", "mask_ratio": 0.75},
     # g_0 from the teacher's block 2 of 4 (after one frame-wise and one global attention) instead of its last
     "dynamic, teacher layer 2": {"variant": "dynamic", "teacher_layer": 2},
-    # capacity: a video DiT twice as wide (5.8 M parameters instead of 1.5 M, ~2.5x the step time), same steps
+    # capacity: the shipped width is 160 (3.1 M parameters, the widest whose ten int8 world models fit
+    # tiny_data); 112 (1.5 M) was the width before, 224 (5.8 M) is the next step up, ~2x the step time
+    "none, width 112": {"variant": "none", "hidden": 112},
     "none, width 224": {"variant": "none", "hidden": 224},
     "dynamic, width 224": {"variant": "dynamic", "hidden": 224},
     "none, 1/4 of the data": {"variant": "none", "train_fraction": 0.25},
@@ -45,6 +47,27 @@ SHOWN = ("psnr", "ssim", "fvd_lite", "depth_abs_rel", "tracking", "tracking_movi
 def study_name(title: str) -> str:
     """Checkpoint name of a study: ``study_`` + the title's words."""
     return "study_" + "".join(c if c.isalnum() else "_" for c in title).strip("_").replace("__", "_")
+
+
+def check_study_recipe(stem: Path, variant: str, settings: dict, steps: int) -> None:
+    """Raise if a cached study was trained with another recipe than the study asks for today (say,
+    before the shipped width changed): its config must equal WorldModelConfig(variant, **settings)
+    field by field, and its step count must be ``steps``."""
+    from dataclasses import asdict
+
+    from gem4d_lite.train.checkpoint import read_header
+    from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
+    from gem4d_lite.train.world_model_job import WorldModelConfig
+
+    header = read_header(stem, "world_model")
+    fields = {k: v for k, v in settings.items() if k != "teacher_layer"}
+    expected = asdict(WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
+                                       **fields))
+    expected["steps"], header["config"]["steps"] = steps, header["meta"].get("steps")
+    for field, value in expected.items():
+        if header["config"].get(field) != value:
+            raise ValueError(f"{stem}.json: field '{field}' is {header['config'].get(field)!r}, the study's recipe "
+                             f"gives {value!r}; move the stale study away (or delete it) to retrain it")
 
 
 def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick: bool = False,
@@ -71,7 +94,9 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
         steps = QUICK_STEPS if quick else steps
         episodes = max(1, round(fraction * episode_count("train", quick=quick)))
         name = study_name(title)
-        if not (out / f"{name}.safetensors").exists():
+        if (out / f"{name}.safetensors").exists():
+            check_study_recipe(out / name, variant, settings, steps)
+        else:
             train_world_model(cache, out, variant, seed=0, steps=steps, name=name,
                               quick=quick, progress=progress, train_episodes=episodes, **settings)
         stems[title] = out / name

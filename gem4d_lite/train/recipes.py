@@ -137,7 +137,7 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
     header = read_header(result.checkpoint.with_suffix(""))
     meta = {**header["meta"], "val": teacher_validation(teacher, val), "val_static": teacher_validation(teacher, val_static)}
     return save_checkpoint(Path(out) / f"teacher_{flavor}", teacher.state_dict(), "teacher", header["config"], meta,
-                           half=True)
+                           precision="float16")
 
 
 DEPTH_STEPS = 3000  # training steps of the shipped evaluation depth estimator (batch 32)
@@ -173,7 +173,7 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = DEPTH
     meta = {**header["meta"], "val": {k: float(np.mean([s[k] for s in scores])) for k in scores[0]},
             "val_frames": len(frames), "gradient_weight": gradient_weight}
     return save_checkpoint(Path(out) / name, job.estimator.state_dict(), "depth_estimator",
-                           header["config"], meta, half=True)
+                           header["config"], meta, precision="float16")
 
 
 def train_video_encoder(cache: str | Path, out: str | Path, steps: int = 800, batch_size: int = 32, seed: int = 2,
@@ -199,7 +199,7 @@ def train_video_encoder(cache: str | Path, out: str | Path, steps: int = 800, ba
     header = read_header(result.checkpoint.with_suffix(""))
     meta = {**header["meta"], "val": {"accuracy": accuracy, "chance": 1.0 / 16}, "val_clips": len(val)}
     return save_checkpoint(Path(out) / "video_encoder", encoder.state_dict(), "video_encoder", header["config"],
-                           meta, half=True)
+                           meta, precision="float16")
 
 
 def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
@@ -231,6 +231,7 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
 
 
 WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16)
+WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
 
 def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0,
@@ -271,14 +272,15 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     header = read_header(result.checkpoint.with_suffix(""))
     video, config, _ = load_world_model(result.checkpoint.with_suffix(""))
     path = save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], header["meta"],
-                           half=True)
-    video, config, _ = load_world_model(path.with_suffix(""))  # grade what ships (float16 weights)
+                           precision=WORLD_PRECISION)
+    video, config, _ = load_world_model(path.with_suffix(""))  # grade what ships (the stored weights)
     val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress).subset(slice(0, val_clips))
     graded = competence(video, vae, config.tokenizer(), val)
     meta = {**header["meta"], "val": graded.summary(), "val_clips": len(val)}
     if teacher_layer is not None:
         meta["teacher_layer"] = teacher_layer
-    return save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], meta, half=True)
+    return save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], meta,
+                           precision=WORLD_PRECISION)  # int8 rounding is idempotent: the same bytes again
 
 
 WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("none", 2), ("dynamic", 2),

@@ -6,10 +6,12 @@ import json
 
 import pytest
 import torch
+from safetensors.torch import load_file, save_file
 from torch import nn
 
 from gem4d_lite.train.checkpoint import (
     FORMAT_VERSION,
+    SCALE_SUFFIX,
     CheckpointError,
     checkpoint_paths,
     load_state,
@@ -17,6 +19,7 @@ from gem4d_lite.train.checkpoint import (
     read_header,
     read_tensors,
     save_checkpoint,
+    stored_precision,
 )
 
 torch.set_num_threads(1)
@@ -106,7 +109,7 @@ def test_writes_are_atomic_and_overwrite_in_place(tmp_path):
 def test_half_stores_float16_and_loads_back_in_the_module_dtype(tmp_path):
     source = _randomized(seed=6)
     save_checkpoint(tmp_path / "full", source.state_dict(), "vae", {})
-    save_checkpoint(tmp_path / "half", source.state_dict(), "vae", {}, half=True)
+    save_checkpoint(tmp_path / "half", source.state_dict(), "vae", {}, precision="float16")
     stored = read_tensors(tmp_path / "half")
     assert stored["linear.weight"].dtype == torch.float16
     assert stored["table"].dtype == torch.int64 and torch.equal(stored["table"], source.table)
@@ -119,6 +122,31 @@ def test_half_stores_float16_and_loads_back_in_the_module_dtype(tmp_path):
     assert target.linear.weight.dtype == torch.float32
     torch.testing.assert_close(target.linear.weight, source.linear.weight, rtol=1e-3, atol=1e-3)
     assert not torch.equal(target.linear.weight, source.linear.weight)  # rounded, so not bit-exact
+
+
+def test_int8_rows_are_within_half_a_step_and_read_back_as_float(tmp_path):
+    weight = torch.randn(64, 48) * torch.logspace(-3, 1, 64)[:, None]  # rows of very different scales
+    module = torch.nn.Linear(48, 64)
+    module.weight.data.copy_(weight)
+    save_checkpoint(tmp_path / "q", module.state_dict(), "vae", {}, precision="int8")
+    raw = load_file(str(tmp_path / "q.safetensors"))
+    assert raw["weight"].dtype == torch.int8 and raw["weight"].abs().amax(dim=1).eq(127).all()
+    assert raw["bias"].dtype == torch.float16  # a vector: too small to be worth quantizing
+    step = weight.abs().amax(dim=1, keepdim=True) / 127
+    loaded = read_tensors(tmp_path / "q")
+    assert sorted(loaded) == ["bias", "weight"] and loaded["weight"].dtype == torch.float32
+    assert ((loaded["weight"] - weight).abs() <= step / 2 + 1e-7).all()
+    assert read_header(tmp_path / "q")["meta"]["stored_dtype"] == "int8 rows + float16"
+    assert stored_precision(read_header(tmp_path / "q")) == "int8"
+    assert (tmp_path / "q.safetensors").stat().st_size < 64 * 48 * 1.2  # about one byte per weight
+
+
+def test_int8_scales_that_do_not_fit_are_named(tmp_path):
+    save_file({"w": torch.zeros(4, 4, dtype=torch.int8), "w" + SCALE_SUFFIX: torch.ones(3)}, str(tmp_path / "bad.safetensors"))
+    with pytest.raises(CheckpointError, match=r"bad.safetensors.*'w'.*scales"):
+        read_tensors(tmp_path / "bad")
+    with pytest.raises(ValueError, match="precision"):
+        save_checkpoint(tmp_path / "x", {"w": torch.ones(2)}, "vae", {}, precision="int4")
 
 
 def test_tensors_are_detached_and_moved_to_cpu(tmp_path):
@@ -247,3 +275,23 @@ def test_extra_tensors_in_the_file_are_ignored(tmp_path):
     target = _randomized(seed=1)
     load_state(target, read_tensors(tmp_path / "extra"), "extra")
     assert torch.equal(target.linear.bias, source.linear.bias)
+
+
+def test_an_int8_stored_video_dit_predicts_almost_the_same_velocity(tmp_path):
+    from gem4d_lite.models.video_dit import VideoDiT
+
+    torch.manual_seed(0)
+    model = VideoDiT(4, 8, 3, hidden=64, depth=3, heads=4, mid_block=2).eval()
+    with torch.no_grad():  # leave adaLN-Zero's zero init: give every weight a trained-looking spread
+        for p in model.parameters():
+            p.add_(torch.randn_like(p) * 0.05)
+    save_checkpoint(tmp_path / "q", model.state_dict(), "world_model", {}, precision="int8")
+    copy = VideoDiT(4, 8, 3, hidden=64, depth=3, heads=4, mid_block=2).eval()
+    load_state(copy, read_tensors(tmp_path / "q"), "q")
+    g = torch.Generator().manual_seed(1)
+    inputs = (torch.randn(2, 3, 4, 8, 8, generator=g), torch.rand(2, generator=g), torch.randn(2, 4, 8, 8, generator=g),
+              torch.randint(0, 64, (2, 12), generator=g))
+    with torch.no_grad():
+        exact, stored = model(*inputs), copy(*inputs)
+    relative = float((stored - exact).norm() / exact.norm())
+    assert 0 < relative < 0.01, relative

@@ -150,3 +150,20 @@ def test_teacher_layer_study_reads_g0_from_an_earlier_teacher_block(rebuilt):
     title = "dynamic, teacher layer 2"
     train_studies(cache, rebuilt, [title], quick=True, progress=False)
     assert read_header(cache / "studies" / study_name(title))["meta"]["teacher_layer"] == 2
+
+
+@pytest.mark.slow
+def test_a_cached_study_from_another_recipe_is_refused_by_name(rebuilt):
+    from gem4d_lite.eval.investigation import study_name, train_studies
+    from gem4d_lite.train.checkpoint import read_tensors, save_checkpoint
+
+    cache = rebuilt.parent / "cache"
+    title = "none, width 224"
+    train_studies(cache, rebuilt, [title], quick=True, progress=False)
+    stem = cache / "studies" / study_name(title)
+    train_studies(cache, rebuilt, [title], quick=True, progress=False)  # the same recipe: reused as it is
+    header = read_header(stem)
+    stale = {**header["config"], "hidden": 112}  # as if trained before the shipped width changed
+    save_checkpoint(stem, read_tensors(stem), "world_model", stale, header["meta"])
+    with pytest.raises(ValueError, match=r"study_none_width_224\.json: field 'hidden' is 112.*224"):
+        train_studies(cache, rebuilt, [title], quick=True, progress=False)
