@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -57,3 +59,25 @@ def test_cli_world_then_aids_writes_every_output(tmp_path):
     assert max(e for e in report["translation_error_m"] if e is not None) < 0.02
     for name in ("trajectory.npz", "aids.rrd", "aids.html"):
         assert (tmp_path / "a" / name).exists(), name
+
+
+def test_the_readme_tables_are_the_result_files():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from sync_readme import MARKER, synced
+
+    readme = (ROOT / "README.md").read_text()
+    names = [name for name, _ in MARKER.findall(readme)]
+    assert {"results/table1.md", "results/table2.md", "results/table3.md", "results/checkpoints.md"} <= set(names)
+    assert synced(readme, ROOT) == readme, "README.md differs from results/: run python scripts/sync_readme.py"
+
+
+def test_sync_readme_replaces_only_what_is_between_markers(tmp_path):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from sync_readme import synced
+
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "t.md").write_text("| a |\n|---|\n| 2 |\n")
+    text = "intro\n<!-- results/t.md -->\n| a |\n|---|\n| 1 |\n<!-- /results/t.md -->\nafter\n"
+    assert synced(text, tmp_path) == "intro\n<!-- results/t.md -->\n| a |\n|---|\n| 2 |\n<!-- /results/t.md -->\nafter\n"
+    with pytest.raises(FileNotFoundError, match="results/u.md"):
+        synced(text.replace("t.md", "u.md"), tmp_path)
