@@ -12,7 +12,8 @@ The second table is tracker-free (`eval.part_motion`): the gripper's and the mov
 centroid, followed by color in each video, against their true centroids from the instance masks
 (mean error over frames 1..8 in pixels, and the fraction of frames where the part was found).
 
-    python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--out results/motion_by_part.json]
+    python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--checkpoints DIR]
+                                     [--out results/motion_by_part.json]
 """
 
 from __future__ import annotations
@@ -65,9 +66,11 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", default=["none", "dynamic"])
     parser.add_argument("--extra", nargs="*", default=[], metavar="NAME=STEM",
                         help="more rows: single checkpoints (e.g. a study under cache/studies)")
+    parser.add_argument("--checkpoints", default=str(checkpoint_dir()), help="where the shipped seeds are")
     parser.add_argument("--cache", default=str(ROOT / "cache"))
     parser.add_argument("--out", default=str(ROOT / "results" / "motion_by_part.json"))
     args = parser.parse_args()
+    checkpoints = Path(args.checkpoints)
     start = time.perf_counter()
     build_dataset("val", args.clips, args.cache, workers=2, progress=False)  # a no-op when the cache has them
     dataset = open_dataset(args.cache, "val")
@@ -80,11 +83,10 @@ def main() -> None:
             "zero motion (floor)": by_part(None, clips, parts)}
     followed = {"true video (follower ceiling)": centroid_errors(clips.rgb, episodes),
                 "zero motion (floor)": centroid_errors(None, episodes)}
-    vae = load_vae()
+    vae = load_vae(checkpoints / "vae")
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     per_seed = {}
-    models = {f"{v} ({len(shipped_stems(v, checkpoint_dir()))} seeds)": shipped_stems(v, checkpoint_dir())
-              for v in args.variants}
+    models = {f"{v} ({len(shipped_stems(v, checkpoints))} seeds)": shipped_stems(v, checkpoints) for v in args.variants}
     for extra in args.extra:
         name, _, stem = extra.partition("=")
         if not stem or not Path(stem).with_suffix(".json").exists():
