@@ -38,6 +38,8 @@ STUDIES: dict[str, dict] = {
     "none, width 112": {"variant": "none", "hidden": 112},
     "none, width 224": {"variant": "none", "hidden": 224},
     "dynamic, width 224": {"variant": "dynamic", "hidden": 224},
+    # training length: twice the steps (the same cosine schedule, stretched); the 112-wide curves still rose at 3000
+    "none, 6000 steps": {"variant": "none", "steps": 6000},
     "none, 1/4 of the data": {"variant": "none", "train_fraction": 0.25},
     "dynamic, 1/4 of the data": {"variant": "dynamic", "train_fraction": 0.25},
 }
