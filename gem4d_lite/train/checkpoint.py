@@ -87,7 +87,8 @@ def save_checkpoint(stem: str | Path, tensors: dict[str, torch.Tensor], kind: st
     """Write ``tensors`` and the JSON header atomically; returns the weights path.
 
     ``precision`` (one of PRECISIONS) narrows the stored floating tensors to keep tiny_data small:
-    ``"float16"`` (teachers, VAE), ``"int8"`` (the shipped world models); :func:`read_tensors`
+    ``"float16"`` (teachers, depth estimator, video encoder), ``"int8"`` (the shipped world models);
+    :func:`read_tensors`
     widens them back. ``meta["stored_dtype"]`` records the choice.
     """
     if precision not in PRECISIONS:
