@@ -88,8 +88,7 @@ def save_checkpoint(stem: str | Path, tensors: dict[str, torch.Tensor], kind: st
 
     ``precision`` (one of PRECISIONS) narrows the stored floating tensors to keep tiny_data small:
     ``"float16"`` (teachers, depth estimator, video encoder), ``"int8"`` (the shipped world models);
-    :func:`read_tensors`
-    widens them back. ``meta["stored_dtype"]`` records the choice.
+    :func:`read_tensors` widens them back. ``meta["stored_dtype"]`` records the choice.
     """
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
