@@ -65,10 +65,10 @@ def check_study_recipe(stem: Path, variant: str, settings: dict, steps: int) -> 
     fields = {k: v for k, v in settings.items() if k != "teacher_layer"}
     expected = asdict(WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
                                        **fields))
-    expected["steps"], header["config"]["steps"] = steps, header["meta"].get("steps")
-    for field, value in expected.items():
-        if header["config"].get(field) != value:
-            raise ValueError(f"{stem}.json: field '{field}' is {header['config'].get(field)!r}, the study's recipe "
+    recorded = {**header["config"], "steps": header["meta"].get("steps")}
+    for field, value in {**expected, "steps": steps}.items():
+        if recorded.get(field) != value:
+            raise ValueError(f"{stem}.json: field '{field}' is {recorded.get(field)!r}, the study's recipe "
                              f"gives {value!r}; move the stale study away (or delete it) to retrain it")
 
 
