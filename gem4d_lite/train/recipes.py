@@ -289,14 +289,23 @@ EQUAL_COMPUTE_NAME = "world_none_eqc_s0"  # `none` trained for the wall-clock ti
 
 
 def equal_compute_steps(out: str | Path, steps: int) -> int:
-    """Steps that give `none` (seed 0) the wall-clock time that `dynamic` (seed 0) took for ``steps``.
+    """Steps that give `none` (seed 0) the wall-clock time that `dynamic` took for ``steps``.
 
-    The ratio is read from the two shipped checkpoints' headers (meta["seconds"], the training loop's
-    own wall time), so it is the measured cost of the joint objective on this machine.
+    The cost ratio is read from the shipped checkpoints' headers (meta["seconds"], the training loop's
+    own wall time) as the median over the seeds for which both `none` and `dynamic` exist, so one run
+    slowed by a busy host does not set it. It is the measured cost of the joint objective on this machine.
     """
-    none = read_header(Path(out) / "world_none_s0")["meta"]["seconds"]
-    dynamic = read_header(Path(out) / "world_dynamic_s0")["meta"]["seconds"]
-    return max(steps, round(steps * dynamic / none))
+    import statistics
+
+    ratios = []
+    for none_path in sorted(Path(out).glob("world_none_s[0-9]*.safetensors")):
+        dynamic_path = none_path.with_name(none_path.name.replace("world_none_", "world_dynamic_"))
+        if dynamic_path.exists():
+            none, dynamic = (read_header(p.with_suffix(""))["meta"]["seconds"] for p in (none_path, dynamic_path))
+            ratios.append(dynamic / none)
+    if not ratios:
+        raise FileNotFoundError(f"{out}: no world_none_sN / world_dynamic_sN pair to measure the cost ratio from")
+    return max(steps, round(steps * statistics.median(ratios)))
 
 
 def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STEPS, quick: bool = False,
@@ -330,10 +339,10 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
                      lambda v=variant, s=seed, k=snapshots: train_world_model(
                          cache, out, v, s, steps=steps(world_steps), snapshot_every=k, quick=quick, device=device,
                          progress=progress)))
-        if (variant, seed) == ("dynamic", 0):
-            jobs.append((EQUAL_COMPUTE_NAME, lambda: train_world_model(
-                cache, out, "none", 0, steps=equal_compute_steps(out, steps(world_steps)), quick=quick,
-                device=device, progress=progress, name=EQUAL_COMPUTE_NAME)))
+    # last, so that the cost ratio is the median over every none / dynamic seed pair
+    jobs.append((EQUAL_COMPUTE_NAME, lambda: train_world_model(
+        cache, out, "none", 0, steps=equal_compute_steps(out, steps(world_steps)), quick=quick,
+        device=device, progress=progress, name=EQUAL_COMPUTE_NAME)))
     names = [name for name, _ in jobs]
     unknown = sorted(set(only or []) - set(names))
     if unknown:

@@ -99,10 +99,21 @@ def test_equal_compute_steps_give_none_the_wall_clock_time_of_dynamic(tmp_path):
     from gem4d_lite.train.checkpoint import save_checkpoint
     from gem4d_lite.train.recipes import equal_compute_steps
 
-    for name, seconds in (("world_none_s0", 600.0), ("world_dynamic_s0", 750.0)):
+    def ship(name: str, seconds: float) -> None:
         save_checkpoint(tmp_path / name, {"w": torch.zeros(1)}, "world_model", {}, {"seconds": seconds})
+
+    with pytest.raises(FileNotFoundError, match="no world_none_sN"):
+        equal_compute_steps(tmp_path, 3000)
+    ship("world_none_s0", 600.0)
+    ship("world_dynamic_s0", 750.0)
     assert equal_compute_steps(tmp_path, 3000) == 3750  # dynamic took 1.25x as long per step
-    save_checkpoint(tmp_path / "world_dynamic_s0", {"w": torch.zeros(1)}, "world_model", {}, {"seconds": 500.0})
+    ship("world_none_s1", 600.0)
+    ship("world_dynamic_s1", 660.0)
+    ship("world_none_s2", 500.0)
+    ship("world_dynamic_s2", 1000.0)  # a busy host doubled this one
+    assert equal_compute_steps(tmp_path, 3000) == 3750  # the median ratio of 1.1, 1.25, 2.0
+    ship("world_dynamic_s0", 500.0)
+    ship("world_dynamic_s1", 500.0)
     assert equal_compute_steps(tmp_path, 3000) == 3000  # never fewer steps than the recipe
 
 
