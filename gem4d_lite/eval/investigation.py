@@ -33,7 +33,7 @@ STUDIES: dict[str, dict] = {
     "dynamic, mask ratio 0.75": {"variant": "dynamic", "mask_ratio": 0.75},
     # g_0 from the teacher's block 2 of 4 (after one frame-wise and one global attention) instead of its last
     "dynamic, teacher layer 2": {"variant": "dynamic", "teacher_layer": 2},
-    # capacity: the shipped width is 160 (3.1 M parameters, the widest whose ten int8 world models fit
+    # capacity: the shipped width is 160 (3.0 M parameters, the widest whose ten int8 world models fit
     # tiny_data); 112 (1.5 M) was the width before, 224 (5.8 M) is the next step up, ~2x the step time
     "none, width 112": {"variant": "none", "hidden": 112},
     "none, width 224": {"variant": "none", "hidden": 224},

@@ -58,7 +58,7 @@ class WorldModelConfig:
     mask_ratio: float = 0.25
     loss_on_masked: bool = False
     mid_block: int = 2
-    hidden: int = 160  # 3.1 M parameters; 112 (1.5 M) learned too little motion (README, investigation)
+    hidden: int = 160  # 3.0 M parameters; 112 (1.5 M) learned too little motion (README, investigation)
     depth: int = 6
     heads: int = 4
     patch: int = 4
