@@ -99,7 +99,8 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
         if (out / f"{name}.safetensors").exists():
             check_study_recipe(out / name, variant, settings, steps)
         else:
-            train_world_model(cache, out, variant, seed=0, steps=steps, name=name,
+            # snapshots every 500 steps, so that an interrupted `investigate` resumes each study where it stopped
+            train_world_model(cache, out, variant, seed=0, steps=steps, name=name, snapshot_every=500,
                               quick=quick, progress=progress, train_episodes=episodes, **settings)
         stems[title] = out / name
     return stems
