@@ -10,7 +10,9 @@ from frame 0, in pixels), so the floor can be read as "how much motion there is 
 
 The second table is tracker-free (`eval.part_motion`): the gripper's and the moved block's image
 centroid, followed by color in each video, against their true centroids from the instance masks
-(mean error over frames 1..8 in pixels, and the fraction of frames where the part was found).
+(mean error over frames 1..8 in pixels, the fraction of frames where the part was found, and the
+median over clips of how far along its true path the part got by the last frame: 0 = stood still,
+1 = arrived).
 
     python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--checkpoints DIR]
                                      [--out results/motion_by_part.json]
@@ -48,15 +50,27 @@ def by_part(frames: np.ndarray | None, clips, parts: list[np.ndarray]) -> np.nda
 
 
 FOLLOWED = ("gripper", "object")
+# (part_errors key, column title, format); progress is a median over clips (one lost or confused
+# follower must not set it), the others are means
+FOLLOWED_COLUMNS = (("error_px", "error (px)", "{:.1f}"), ("found", "found", "{:.0%}"),
+                    ("progress", "path progress", "{:.2f}"))
 
 
 def centroid_errors(frames: np.ndarray | None, episodes: list) -> np.ndarray:
-    """(N, len(FOLLOWED), 2) [error_px, found] per episode and part (NaN where the episode has no
-    such part, e.g. the object of a reach); frames (N, F, H, W, 3) or None (zero motion)."""
-    out = np.full((len(episodes), len(FOLLOWED), 2), np.nan)
+    """(N, len(FOLLOWED), 3) [error_px, found, progress] per episode and part (NaN where the episode
+    has no such part, e.g. the object of a reach); frames (N, F, H, W, 3) or None (zero motion)."""
+    out = np.full((len(episodes), len(FOLLOWED), len(FOLLOWED_COLUMNS)), np.nan)
     for i, episode in enumerate(episodes):
         for part, value in part_errors(None if frames is None else frames[i], episode).items():
-            out[i, FOLLOWED.index(part)] = value["error_px"], value["found"]
+            out[i, FOLLOWED.index(part)] = [value[key] for key, _, _ in FOLLOWED_COLUMNS]
+    return out
+
+
+def summarize_followed(values: np.ndarray) -> np.ndarray:
+    """(seeds, clips, parts, columns) -> (seeds, parts, columns): mean over clips, median for progress."""
+    out = np.nanmean(values, axis=1)
+    progress = [key for key, _, _ in FOLLOWED_COLUMNS].index("progress")
+    out[..., progress] = np.nanmedian(values[..., progress], axis=1)
     return out
 
 
@@ -114,15 +128,15 @@ def main() -> None:
             cells = [f"{means[:, j].mean():.3f}" + (f" ± {means[:, j].std(ddof=1):.3f}" if len(means) > 1 else "")
                      for j in range(len(PARTS))]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", "| row | " + " | ".join(f"{part} error (px) | {part} found" for part in FOLLOWED) + " |",
-              "|---|" + "---|" * 2 * len(FOLLOWED)]
+    lines += ["", "| row | " + " | ".join(f"{part} {title}" for part in FOLLOWED for _, title, _ in FOLLOWED_COLUMNS)
+              + " |", "|---|" + "---|" * len(FOLLOWED_COLUMNS) * len(FOLLOWED)]
     for name, values in followed.items():
-        seeds = values if values.ndim == 4 else values[None]  # (seeds, clips, parts, [error, found])
-        means = np.nanmean(seeds, axis=1)  # (seeds, parts, 2)
+        seeds = values if values.ndim == 4 else values[None]  # (seeds, clips, parts, columns)
+        means = summarize_followed(seeds)  # (seeds, parts, columns)
         spread = means.std(axis=0, ddof=1) if len(means) > 1 else None
         cells = []
         for j in range(len(FOLLOWED)):
-            for q, fmt in ((0, "{:.1f}"), (1, "{:.0%}")):
+            for q, (_, _, fmt) in enumerate(FOLLOWED_COLUMNS):
                 cell = fmt.format(means[:, j, q].mean())
                 cells.append(cell + (f" ± {fmt.format(spread[j, q])}" if spread is not None else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
@@ -134,7 +148,9 @@ def main() -> None:
     print(text)
     result = {"clips": args.clips, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
               "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()},
-              "followed": {k: np.nanmean(v, axis=-3).tolist() for k, v in followed.items()}, "markdown": text,
+              "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
+              "followed": {k: summarize_followed(v if v.ndim == 4 else v[None]).tolist() for k, v in followed.items()},
+              "markdown": text,
               "seconds": round(seconds, 1)}
     Path(args.out).write_text(json.dumps(result, indent=1))
     Path(args.out).with_suffix(".md").write_text(text)

@@ -25,6 +25,7 @@ from gem4d_lite.aids.segmentation import color_mask, components
 from gem4d_lite.world.episode import Episode
 
 MOVED_OBJECT_ROLE = "block"  # the task object the expert moves (pick up, slide, put in the bin)
+MIN_TRAVEL_PX = 2.0  # a part whose true centroid ends closer than this to where it started has no path to follow
 
 
 def true_centroids(instance: np.ndarray, index: int) -> np.ndarray:
@@ -80,10 +81,23 @@ def followed_parts(episode: Episode) -> dict[str, tuple[str, int, float | None]]
     return parts
 
 
+def path_progress(followed: np.ndarray, truth: np.ndarray, min_travel_px: float = MIN_TRAVEL_PX) -> float:
+    """How far along its true path a part got by the last frame: the followed displacement from
+    frame 0 projected on the true one, over the true one's length (0: stood still, 1: arrived,
+    < 0: went the other way). followed, truth (F, 2) pixels; NaN when the last frame is lost or not
+    visible, or when the true part travels less than ``min_travel_px``."""
+    true_step = truth[-1] - truth[0]
+    length = float(np.linalg.norm(true_step))
+    if not np.isfinite(length) or length < min_travel_px or np.isnan(followed[-1]).any():
+        return float("nan")
+    return float((followed[-1] - truth[0]) @ true_step / length**2)
+
+
 def part_errors(frames: np.ndarray | None, episode: Episode) -> dict[str, dict[str, float]]:
-    """Per part: ``error_px`` (mean over frames 1.. where both are found of |followed - true| centroid)
-    and ``found`` (fraction of frames 1.. where the follower found the part) on ``frames`` (F, H, W, 3),
-    or, with ``frames=None``, the zero-motion floor (frame 0's true centroid held in every frame).
+    """Per part: ``error_px`` (mean over frames 1.. where both are found of |followed - true| centroid),
+    ``found`` (fraction of frames 1.. where the follower found the part) and ``progress``
+    (`path_progress` at the last frame) on ``frames`` (F, H, W, 3), or, with ``frames=None``, the
+    zero-motion floor (frame 0's true centroid held in every frame; progress 0).
     Only frames where the part is visible in the true video count."""
     out = {}
     for name, (color, index, max_jump_px) in followed_parts(episode).items():
@@ -98,5 +112,6 @@ def part_errors(frames: np.ndarray | None, episode: Episode) -> dict[str, dict[s
         found = visible & ~np.isnan(followed[1:, 0])
         error = np.linalg.norm(followed[1:] - truth[1:], axis=-1)[found]
         out[name] = {"error_px": float(error.mean()) if len(error) else float("nan"),
-                     "found": float(found.sum() / max(visible.sum(), 1))}
+                     "found": float(found.sum() / max(visible.sum(), 1)),
+                     "progress": path_progress(followed, truth)}
     return out

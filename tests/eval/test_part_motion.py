@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gem4d_lite.eval.part_motion import follow_part, part_errors, true_centroids
+from gem4d_lite.eval.part_motion import follow_part, part_errors, path_progress, true_centroids
 from gem4d_lite.tiny_data import sample_path
 from gem4d_lite.world.assets import FIXED_COLORS, PALETTE
 from gem4d_lite.world.episode import load_episode
@@ -57,3 +57,14 @@ def test_on_true_frames_the_follower_matches_the_instance_masks_and_beats_zero_m
         assert floor[part]["error_px"] > 3.0  # both move in this task: standing still is wrong
     gripper = true_centroids(episode.instance, episode.instance_names.index("gripper"))
     assert floor["gripper"]["error_px"] == pytest.approx(np.linalg.norm(gripper[1:] - gripper[0], axis=-1).mean())
+    for part in on_truth:  # the true video arrives, zero motion stands still
+        assert on_truth[part]["progress"] == pytest.approx(1.0, abs=0.05)
+        assert floor[part]["progress"] == 0.0
+
+
+def test_path_progress_projects_on_the_true_path():
+    truth = np.array([[10.0, 10.0], [14.0, 10.0], [20.0, 10.0]])  # 10 px to the right
+    assert path_progress(np.array([[10.0, 10], [11, 10], [15.0, 13.0]]), truth) == pytest.approx(0.5)
+    assert path_progress(np.array([[10.0, 10], [9, 10], [5.0, 10.0]]), truth) == pytest.approx(-0.5)
+    assert np.isnan(path_progress(np.array([[10.0, 10], [11, 10], [np.nan, np.nan]]), truth))  # lost at the end
+    assert np.isnan(path_progress(truth, np.array([[10.0, 10], [10.5, 10], [11.0, 10.0]])))  # under 2 px: no path
