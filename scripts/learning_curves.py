@@ -6,7 +6,8 @@ first 32 validation clips (held-out seeds) and writes results/learning_curves.js
 docs/learning_curves.png and, when both ``none`` and ``dynamic`` runs are there,
 results/learning_curves.md (their per-step paired difference).
 
-    python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32] [--add] [--plot-only]
+    python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32] [--every 1000]
+                                     [--add] [--plot-only]
 """
 
 from __future__ import annotations
@@ -91,6 +92,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", nargs="+", default=["world_none_s0", "world_dynamic_s0"])
     parser.add_argument("--clips", type=int, default=32)
+    parser.add_argument("--every", type=int, default=1000, help="grade the snapshots at multiples of this step")
     parser.add_argument("--cache", default=str(ROOT / "cache"))
     parser.add_argument("--add", action="store_true", help="keep the curves already in results/learning_curves.json")
     parser.add_argument("--plot-only", action="store_true", help="redraw the figure from results/learning_curves.json")
@@ -108,7 +110,7 @@ def main() -> None:
     for run in args.runs:
         shipped = checkpoint_dir() / run
         final = shipped if shipped.with_suffix(".json").exists() else Path(args.cache) / "runs" / run / "world_model"
-        curves[run] = learning_curve(Path(args.cache) / "runs" / run, final, vae, clips)
+        curves[run] = learning_curve(Path(args.cache) / "runs" / run, final, vae, clips, every=args.every)
         print(run, [(r["step"], round(r["psnr"], 2), round(r["tracking"], 3)) for r in curves[run]], flush=True)
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"val_clips": args.clips, "curves": curves}, indent=1))

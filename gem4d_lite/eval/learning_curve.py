@@ -12,12 +12,21 @@ from gem4d_lite.train.clips import Clips
 from gem4d_lite.train.loaders import load_world_model
 
 
+def snapshot_stems(run_dir: str | Path, every: int = 1) -> list[Path]:
+    """The stems ``run_dir/snapshots/step_NNNNNN`` whose step is a multiple of ``every``, by step."""
+    if every < 1:
+        raise ValueError(f"every must be a positive step count, got {every}")
+    stems = [p.with_suffix("") for p in (Path(run_dir) / "snapshots").glob("step_*.json")]
+    return sorted((s for s in stems if int(s.name.removeprefix("step_")) % every == 0),
+                  key=lambda s: int(s.name.removeprefix("step_")))
+
+
 def learning_curve(run_dir: str | Path, final_stem: str | Path | None, vae: TinyVAE, clips: Clips,
-                   steps: int = 20) -> list[dict]:
-    """One row per snapshot (``run_dir/snapshots/step_*``) and the final checkpoint:
-    ``{"step", "seconds", "psnr", "tracking", "copy_first_psnr", "zero_motion_tracking",
-    "true_video_tracking"}`` (means over ``clips``; floors computed once)."""
-    stems = sorted(p.with_suffix("") for p in (Path(run_dir) / "snapshots").glob("step_*.json"))
+                   steps: int = 20, every: int = 1) -> list[dict]:
+    """One row per snapshot (``run_dir/snapshots/step_*``) whose step is a multiple of ``every``, and
+    the final checkpoint: ``{"step", "seconds", "psnr", "tracking", "copy_first_psnr",
+    "zero_motion_tracking", "true_video_tracking"}`` (means over ``clips``; floors computed once)."""
+    stems = snapshot_stems(run_dir, every)
     if final_stem is not None:
         stems.append(Path(final_stem))
     floor_values = floors(clips)
