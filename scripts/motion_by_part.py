@@ -74,6 +74,34 @@ def summarize_followed(values: np.ndarray) -> np.ndarray:
     return out
 
 
+def task_table(followed_per_clip: dict[str, list], tasks: list[str]) -> list[str]:
+    """Markdown lines: the gripper's and the object's path progress per task (median over the task's
+    clips, then mean ± sd over seeds); followed_per_clip: row -> (seeds, clips, parts, columns)."""
+    progress = [key for key, _, _ in FOLLOWED_COLUMNS].index("progress")
+    names = sorted(set(tasks))
+    lines = ["| row | " + " | ".join(f"{task}: gripper / object" for task in names) + " |",
+             "|---|" + "---|" * len(names)]
+    tasks = np.array(tasks)
+    for name, values in followed_per_clip.items():
+        values = np.asarray(values, dtype=float)
+        cells = []
+        for task in names:
+            cell = []
+            for j in range(len(FOLLOWED)):
+                chosen = values[:, tasks == task, j, progress]
+                if np.isnan(chosen).all():
+                    cell.append("-")
+                    continue
+                medians = np.nanmedian(chosen, axis=1)
+                cell.append(f"{np.nanmean(medians):.2f}" + (f" ± {np.nanstd(medians, ddof=1):.2f}" if len(medians) > 1 else ""))
+            cells.append(" / ".join(cell))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+FOOTNOTE = "First table: LK delta_avg per part; second: the followed centroids; third: path progress by task."
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clips", type=int, default=32)
@@ -83,7 +111,19 @@ def main() -> None:
     parser.add_argument("--checkpoints", default=str(checkpoint_dir()), help="where the shipped seeds are")
     parser.add_argument("--cache", default=str(ROOT / "cache"))
     parser.add_argument("--out", default=str(ROOT / "results" / "motion_by_part.json"))
+    parser.add_argument("--tasks-only", action="store_true",
+                        help="redo only the per-task table from the per-clip values in --out")
     args = parser.parse_args()
+    if args.tasks_only:
+        saved = json.loads(Path(args.out).read_text())
+        blocks = saved["markdown"].strip().split("\n\n")  # the tables, then the footnote
+        rest = blocks[-1].split(" validation clips", 1)[1]
+        saved["markdown"] = "\n\n".join([*blocks[:2], "\n".join(task_table(saved["followed_per_clip"], saved["tasks"])),
+                                         f"{FOOTNOTE} {saved['clips']} validation clips{rest}"]) + "\n"
+        Path(args.out).write_text(json.dumps(saved, indent=1))
+        Path(args.out).with_suffix(".md").write_text(saved["markdown"])
+        print(saved["markdown"])
+        return
     checkpoints = Path(args.checkpoints)
     start = time.perf_counter()
     build_dataset("val", args.clips, args.cache, workers=2, progress=False)  # a no-op when the cache has them
@@ -140,15 +180,18 @@ def main() -> None:
                 cell = fmt.format(means[:, j, q].mean())
                 cells.append(cell + (f" ± {fmt.format(spread[j, q])}" if spread is not None else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", *task_table({k: v if v.ndim == 4 else v[None] for k, v in followed.items()},
+                              [e.task for e in episodes])]
     seconds = time.perf_counter() - start
-    lines.append(f"\nFirst table: LK delta_avg per part; second: the followed centroids. {args.clips} validation "
+    lines.append(f"\n{FOOTNOTE} {args.clips} validation "
                  f"clips, one rollout per clip and model (20 Heun steps), mean (± sd over seeds); "
                  f"`python {shlex.join(['scripts/motion_by_part.py'] + sys.argv[1:])}` ({seconds / 60:.1f} min).")
     text = "\n".join(lines) + "\n"
     print(text)
     result = {"clips": args.clips, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
               "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()},
-              "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
+              "tasks": [e.task for e in episodes], "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
+              "followed_per_clip": {k: (v if v.ndim == 4 else v[None]).tolist() for k, v in followed.items()},
               "followed": {k: summarize_followed(v if v.ndim == 4 else v[None]).tolist() for k, v in followed.items()},
               "markdown": text,
               "seconds": round(seconds, 1)}
