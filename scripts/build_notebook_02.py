@@ -397,6 +397,8 @@ block the task moves by their color in each video, the way AIDS grounds them, an
 centroid lands from the TRUE centroid (from the episode's instance masks), averaged over frames 1-8. The follower on
 the true frames is its own ceiling (about 0 px); holding the frame-0 centroid still is the zero-motion floor. A
 model whose gripper error is well below the floor has learned where the arm goes; one at the floor has not.
+The path progress says how far along its true path a part got by the last frame (its displacement from frame 0
+projected on the true one, over the true one's length): 0 for standing still, 1 for arriving.
 """)
 
 code(r"""
@@ -413,16 +415,20 @@ for i in range(len(rollout_clips)):
     for label, frames in generated.items():
         rows[label].append(part_errors(frames[i], episode))
 for part in ("gripper", "object"):
-    print(f"{part}: mean centroid error over frames 1-8 (px), and the share of frames where it was found")
+    print(f"{part}: mean centroid error over frames 1-8 (px), the share of frames where it was found, "
+          "and the median path progress")
     for name, per_clip in rows.items():
         errors = [r[part]["error_px"] for r in per_clip if part in r]
         found = [r[part]["found"] for r in per_clip if part in r]
-        print(f"  {name:>32s}: {np.nanmean(errors):5.1f} px, found {np.mean(found):4.0%}  ({len(errors)} clips)")
+        progress = [r[part]["progress"] for r in per_clip if part in r]
+        print(f"  {name:>32s}: {np.nanmean(errors):5.1f} px, found {np.mean(found):4.0%}, "
+              f"progress {np.nanmedian(progress):5.2f}  ({len(errors)} clips)")
 """)
 
 md(r"""
 The same measurement on 32 validation clips and every shipped seed is in `results/motion_by_part.md`
-(`python scripts/motion_by_part.py`), with the LK tracking split by part beside it.
+(`python scripts/motion_by_part.py`), with the LK tracking split by part beside it and the path progress by task:
+the gripper covers about 0.9 of its path, the block moves only when it is carried to the bin.
 """)
 
 md(r"""
