@@ -12,10 +12,11 @@ The second table is tracker-free (`eval.part_motion`): the gripper's and the mov
 centroid, followed by color in each video, against their true centroids from the instance masks
 (mean error over frames 1..8 in pixels, the fraction of frames where the part was found, and the
 median over clips of how far along its true path the part got by the last frame: 0 = stood still,
-1 = arrived).
+1 = arrived). The third table splits the path progress by task (the block only moves when the
+task moves it; `--tasks-only` redraws that table from the per-clip values in the JSON).
 
     python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--checkpoints DIR]
-                                     [--out results/motion_by_part.json]
+                                     [--out results/motion_by_part.json] [--tasks-only]
 """
 
 from __future__ import annotations
