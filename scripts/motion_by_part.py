@@ -55,6 +55,7 @@ FOLLOWED = ("gripper", "object")
 # follower must not set it), the others are means
 FOLLOWED_COLUMNS = (("error_px", "error (px)", "{:.1f}"), ("found", "found", "{:.0%}"),
                     ("progress", "path progress", "{:.2f}"))
+PROGRESS = [key for key, _, _ in FOLLOWED_COLUMNS].index("progress")
 
 
 def centroid_errors(frames: np.ndarray | None, episodes: list) -> np.ndarray:
@@ -70,15 +71,13 @@ def centroid_errors(frames: np.ndarray | None, episodes: list) -> np.ndarray:
 def summarize_followed(values: np.ndarray) -> np.ndarray:
     """(seeds, clips, parts, columns) -> (seeds, parts, columns): mean over clips, median for progress."""
     out = np.nanmean(values, axis=1)
-    progress = [key for key, _, _ in FOLLOWED_COLUMNS].index("progress")
-    out[..., progress] = np.nanmedian(values[..., progress], axis=1)
+    out[..., PROGRESS] = np.nanmedian(values[..., PROGRESS], axis=1)
     return out
 
 
 def task_table(followed_per_clip: dict[str, list], tasks: list[str]) -> list[str]:
     """Markdown lines: the gripper's and the object's path progress per task (median over the task's
     clips, then mean ± sd over seeds); followed_per_clip: row -> (seeds, clips, parts, columns)."""
-    progress = [key for key, _, _ in FOLLOWED_COLUMNS].index("progress")
     names = sorted(set(tasks))
     lines = ["| row | " + " | ".join(f"{task}: gripper / object" for task in names) + " |",
              "|---|" + "---|" * len(names)]
@@ -89,7 +88,7 @@ def task_table(followed_per_clip: dict[str, list], tasks: list[str]) -> list[str
         for task in names:
             cell = []
             for j in range(len(FOLLOWED)):
-                chosen = values[:, tasks == task, j, progress]
+                chosen = values[:, tasks == task, j, PROGRESS]
                 if np.isnan(chosen).all():
                     cell.append("-")
                     continue
@@ -171,8 +170,8 @@ def main() -> None:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "| row | " + " | ".join(f"{part} {title}" for part in FOLLOWED for _, title, _ in FOLLOWED_COLUMNS)
               + " |", "|---|" + "---|" * len(FOLLOWED_COLUMNS) * len(FOLLOWED)]
-    for name, values in followed.items():
-        seeds = values if values.ndim == 4 else values[None]  # (seeds, clips, parts, columns)
+    followed = {k: v if v.ndim == 4 else v[None] for k, v in followed.items()}  # (seeds, clips, parts, columns)
+    for name, seeds in followed.items():
         means = summarize_followed(seeds)  # (seeds, parts, columns)
         spread = means.std(axis=0, ddof=1) if len(means) > 1 else None
         cells = []
@@ -181,8 +180,7 @@ def main() -> None:
                 cell = fmt.format(means[:, j, q].mean())
                 cells.append(cell + (f" ± {fmt.format(spread[j, q])}" if spread is not None else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", *task_table({k: v if v.ndim == 4 else v[None] for k, v in followed.items()},
-                              [e.task for e in episodes])]
+    lines += ["", *task_table(followed, [e.task for e in episodes])]
     seconds = time.perf_counter() - start
     lines.append(f"\n{FOOTNOTE} {args.clips} validation "
                  f"clips, one rollout per clip and model (20 Heun steps), mean (± sd over seeds); "
@@ -192,8 +190,8 @@ def main() -> None:
     result = {"clips": args.clips, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
               "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()},
               "tasks": [e.task for e in episodes], "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
-              "followed_per_clip": {k: (v if v.ndim == 4 else v[None]).tolist() for k, v in followed.items()},
-              "followed": {k: summarize_followed(v if v.ndim == 4 else v[None]).tolist() for k, v in followed.items()},
+              "followed_per_clip": {k: v.tolist() for k, v in followed.items()},
+              "followed": {k: summarize_followed(v).tolist() for k, v in followed.items()},
               "markdown": text,
               "seconds": round(seconds, 1)}
     Path(args.out).write_text(json.dumps(result, indent=1))
