@@ -78,7 +78,7 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
     ``steps`` key changes the training length; ``quick``: the smoke sizes);
     returns title -> checkpoint stem under ``cache/studies`` (the VAE and teachers are linked there
     from ``checkpoints``)."""
-    from gem4d_lite.train.recipes import QUICK_STEPS, WORLD_STEPS, episode_count, train_world_model
+    from gem4d_lite.train.recipes import QUICK_STEPS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS, episode_count, train_world_model
 
     out = Path(cache) / "studies"
     out.mkdir(parents=True, exist_ok=True)
@@ -100,7 +100,7 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
             check_study_recipe(out / name, variant, settings, steps)
         else:
             # snapshots every 500 steps, so that an interrupted `investigate` resumes each study where it stopped
-            train_world_model(cache, out, variant, seed=0, steps=steps, name=name, snapshot_every=500,
+            train_world_model(cache, out, variant, seed=0, steps=steps, name=name, snapshot_every=WORLD_SNAPSHOT_EVERY,
                               quick=quick, progress=progress, train_episodes=episodes, **settings)
         stems[title] = out / name
     return stems

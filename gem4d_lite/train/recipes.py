@@ -230,7 +230,8 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
     return teacher_tokens(teacher, clips.rgb)
 
 
-WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16)
+WORLD_STEPS = 6000  # training steps of every shipped world model (batch 16): ~25 min on 2 cores
+WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in the cache): learning curves, resume
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
 
@@ -333,8 +334,8 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
                                                       progress=progress)),
     ]
     for variant, seed in WORLD_MODEL_PLAN:
-        # none and dynamic keep 6 intermediate snapshots (in the cache) for the learning curves
-        snapshots = steps(world_steps) // 6 if variant in ("none", "dynamic") else 0
+        # intermediate snapshots (in the cache): the learning curves, and a resume point for an interrupted rebuild
+        snapshots = 0 if quick else WORLD_SNAPSHOT_EVERY
         jobs.append((f"world_{variant}_s{seed}",
                      lambda v=variant, s=seed, k=snapshots: train_world_model(
                          cache, out, v, s, steps=steps(world_steps), snapshot_every=k, quick=quick, device=device,
@@ -342,7 +343,8 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
     # last, so that the cost ratio is the median over every none / dynamic seed pair
     jobs.append((EQUAL_COMPUTE_NAME, lambda: train_world_model(
         cache, out, "none", 0, steps=equal_compute_steps(out, steps(world_steps)), quick=quick,
-        device=device, progress=progress, name=EQUAL_COMPUTE_NAME)))
+        snapshot_every=0 if quick else WORLD_SNAPSHOT_EVERY, device=device, progress=progress,
+        name=EQUAL_COMPUTE_NAME)))
     names = [name for name, _ in jobs]
     unknown = sorted(set(only or []) - set(names))
     if unknown:
