@@ -398,11 +398,13 @@ centroid lands from the TRUE centroid (from the episode's instance masks), avera
 the true frames is its own ceiling (about 0 px); holding the frame-0 centroid still is the zero-motion floor. A
 model whose gripper error is well below the floor has learned where the arm goes; one at the floor has not.
 The path progress says how far along its true path a part got by the last frame (its displacement from frame 0
-projected on the true one, over the true one's length): 0 for standing still, 1 for arriving.
+projected on the true one, over the true one's length): 0 for standing still, 1 for arriving. And since a block only
+moves once the gripper is there, `closest_approach_px` asks how close the followed gripper ever comes to the
+followed block (about 4 px on the true frames).
 """)
 
 code(r"""
-from gem4d_lite.eval.part_motion import part_errors
+from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
 from gem4d_lite.world.dataset import open_dataset
 
 val_episodes = open_dataset(CACHE, "val")
@@ -423,6 +425,13 @@ for part in ("gripper", "object"):
         progress = [r[part]["progress"] for r in per_clip if part in r]
         print(f"  {name:>32s}: {np.nanmean(errors):5.1f} px, found {np.mean(found):4.0%}, "
               f"progress {np.nanmedian(progress):5.2f}  ({len(errors)} clips)")
+videos = {"true frames (ceiling)": rollout_clips.rgb, "zero motion (floor)": None, **generated}
+print("the gripper's closest approach to the block it should move (px, median over the clips that move one)")
+for name, frames in videos.items():
+    gaps = np.array([closest_approach_px(None if frames is None else frames[i], val_episodes[i])
+                     for i in range(len(rollout_clips))])
+    gaps = gaps[np.isfinite(gaps)]  # reaches move no block
+    print(f"  {name:>32s}: " + (f"{np.median(gaps):5.1f} px  ({len(gaps)} clips)" if len(gaps) else "no clip moves a block"))
 """)
 
 md(r"""

@@ -13,7 +13,11 @@ centroid, followed by color in each video, against their true centroids from the
 (mean error over frames 1..8 in pixels, the fraction of frames where the part was found, and the
 median over clips of how far along its true path the part got by the last frame: 0 = stood still,
 1 = arrived). The third table splits the path progress by task (the block only moves when the
-task moves it; `--tasks-only` redraws that table from the per-clip values in the JSON).
+task moves it). The fourth gives, per task that moves a block, the gripper's closest approach to it
+(`eval.part_motion.closest_approach_px`): the block only moves once the gripper gets there.
+`--tasks-only` redraws the last two from the per-clip values in the JSON. Beside the true frames,
+every table grades the VAE's reconstruction of them: what the latent grid keeps of the motion, the
+ceiling of any world model decoded by that VAE.
 
     python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--checkpoints DIR]
                                      [--out results/motion_by_part.json] [--tasks-only]
@@ -33,10 +37,11 @@ import torch
 from tqdm.auto import tqdm
 
 from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
-from gem4d_lite.eval.part_motion import part_errors
+from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.train.clips import clips_from_episodes
+from gem4d_lite.train.jobs import to_model_images, to_uint8_images
 from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model
 from gem4d_lite.world.dataset import build_dataset, open_dataset
 
@@ -68,11 +73,25 @@ def centroid_errors(frames: np.ndarray | None, episodes: list) -> np.ndarray:
     return out
 
 
+def closest_approaches(frames: np.ndarray | None, episodes: list) -> np.ndarray:
+    """(N,) the gripper's closest approach (px) to the moved block per episode (NaN: no block)."""
+    return np.array([closest_approach_px(None if frames is None else frames[i], e) for i, e in enumerate(episodes)])
+
+
 def summarize_followed(values: np.ndarray) -> np.ndarray:
     """(seeds, clips, parts, columns) -> (seeds, parts, columns): mean over clips, median for progress."""
     out = np.nanmean(values, axis=1)
     out[..., PROGRESS] = np.nanmedian(values[..., PROGRESS], axis=1)
     return out
+
+
+def seed_median_cell(values: np.ndarray, fmt: str = "{:.2f}") -> str:
+    """(seeds, clips) -> "median over clips, mean ± sd over seeds" ("-" when every value is NaN)."""
+    if np.isnan(values).all():
+        return "-"
+    medians = np.nanmedian(values, axis=1)
+    medians = medians[np.isfinite(medians)]  # a seed whose follower lost the part in every clip has none
+    return fmt.format(medians.mean()) + (f" ± {fmt.format(medians.std(ddof=1))}" if len(medians) > 1 else "")
 
 
 def task_table(followed_per_clip: dict[str, list], tasks: list[str]) -> list[str]:
@@ -84,22 +103,29 @@ def task_table(followed_per_clip: dict[str, list], tasks: list[str]) -> list[str
     tasks = np.array(tasks)
     for name, values in followed_per_clip.items():
         values = np.asarray(values, dtype=float)
-        cells = []
-        for task in names:
-            cell = []
-            for j in range(len(FOLLOWED)):
-                chosen = values[:, tasks == task, j, PROGRESS]
-                if np.isnan(chosen).all():
-                    cell.append("-")
-                    continue
-                medians = np.nanmedian(chosen, axis=1)
-                cell.append(f"{np.nanmean(medians):.2f}" + (f" ± {np.nanstd(medians, ddof=1):.2f}" if len(medians) > 1 else ""))
-            cells.append(" / ".join(cell))
+        cells = [" / ".join(seed_median_cell(values[:, tasks == task, j, PROGRESS]) for j in range(len(FOLLOWED)))
+                 for task in names]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
 
-FOOTNOTE = "First table: LK delta_avg per part; second: the followed centroids; third: path progress by task."
+def approach_table(approach_per_clip: dict[str, list], tasks: list[str]) -> list[str]:
+    """Markdown lines: the gripper's closest approach to the moved block (px) per task that moves one
+    (median over the task's clips, then mean ± sd over seeds); approach_per_clip: row -> (seeds, clips)."""
+    tasks = np.array(tasks)
+    names = [task for task in sorted(set(tasks))
+             if not np.isnan(np.asarray(next(iter(approach_per_clip.values())), dtype=float)[:, tasks == task]).all()]
+    lines = ["| row | " + " | ".join(f"{task}: closest approach (px)" for task in names) + " |",
+             "|---|" + "---|" * len(names)]
+    for name, values in approach_per_clip.items():
+        values = np.asarray(values, dtype=float)
+        lines.append(f"| {name} | " + " | ".join(seed_median_cell(values[:, tasks == task], "{:.1f}") for task in names)
+                     + " |")
+    return lines
+
+
+FOOTNOTE = ("First table: LK delta_avg per part; second: the followed centroids; third: path progress by task; "
+            "fourth: the gripper's closest approach to the block it should move.")
 
 
 def main() -> None:
@@ -116,9 +142,13 @@ def main() -> None:
     args = parser.parse_args()
     if args.tasks_only:
         saved = json.loads(Path(args.out).read_text())
+        if "approach_per_clip" not in saved:
+            raise SystemExit(f"{args.out} predates the closest-approach table: run once without --tasks-only")
         blocks = saved["markdown"].strip().split("\n\n")  # the tables, then the footnote
         rest = blocks[-1].split(" validation clips", 1)[1]
-        saved["markdown"] = "\n\n".join([*blocks[:2], "\n".join(task_table(saved["followed_per_clip"], saved["tasks"])),
+        tables = [task_table(saved["followed_per_clip"], saved["tasks"]),
+                  approach_table(saved["approach_per_clip"], saved["tasks"])]
+        saved["markdown"] = "\n\n".join([*blocks[:2], *("\n".join(t) for t in tables),
                                          f"{FOOTNOTE} {saved['clips']} validation clips{rest}"]) + "\n"
         Path(args.out).write_text(json.dumps(saved, indent=1))
         Path(args.out).with_suffix(".md").write_text(saved["markdown"])
@@ -133,11 +163,15 @@ def main() -> None:
     parts = [track_parts(e.track_owner, clips.track_moving[i]) for i, e in enumerate(episodes)]
     largest = [np.linalg.norm(clips.tracks[i] - clips.tracks[i, :1], axis=-1).max(0) for i in range(len(clips))]
     travel = {p: float(np.median(np.concatenate([d[part == p] for d, part in zip(largest, parts)]))) for p in PARTS}
-    rows = {"true video (tracker ceiling)": by_part(clips.rgb, clips, parts),
-            "zero motion (floor)": by_part(None, clips, parts)}
-    followed = {"true video (follower ceiling)": centroid_errors(clips.rgb, episodes),
-                "zero motion (floor)": centroid_errors(None, episodes)}
     vae = load_vae(checkpoints / "vae")
+    with torch.no_grad():  # what the latent grid keeps of the motion: every generation is decoded by this VAE
+        reconstructed = to_uint8_images(vae.decode(vae.encode(to_model_images(
+            clips.rgb.reshape(-1, *clips.rgb.shape[2:]))))).reshape(clips.rgb.shape)
+    references = {"true video (ceiling)": clips.rgb, "VAE reconstruction (latent ceiling)": reconstructed,
+                  "zero motion (floor)": None}
+    rows = {name: by_part(frames, clips, parts) for name, frames in references.items()}
+    followed = {name: centroid_errors(frames, episodes) for name, frames in references.items()}
+    approach = {name: closest_approaches(frames, episodes) for name, frames in references.items()}
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     per_seed = {}
     models = {f"{v} ({len(shipped_stems(v, checkpoints))} seeds)": shipped_stems(v, checkpoints) for v in args.variants}
@@ -147,16 +181,18 @@ def main() -> None:
             raise SystemExit(f"--extra wants NAME=STEM with STEM.json present, got {extra!r}")
         models[name] = [Path(stem)]
     for name, stems in models.items():
-        values, errors = [], []
+        values, errors, closest = [], [], []
         for stem in tqdm(stems, desc=name):
             video, config, _ = load_world_model(stem)
             with torch.no_grad():
                 frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds)
             values.append(by_part(frames, clips, parts))
             errors.append(centroid_errors(frames, episodes))
+            closest.append(closest_approaches(frames, episodes))
         per_seed[name] = [np.nanmean(v, axis=0).tolist() for v in values]
         rows[name] = np.stack(values)
         followed[name] = np.stack(errors)
+        approach[name] = np.stack(closest)
     lines = ["| row | " + " | ".join(PARTS) + " |", "|---|" + "---|" * len(PARTS),
              "| points (median travel, px) | " + " | ".join(
                  f"{sum((part == p).sum() for part in parts)} ({travel[p]:.1f})" for p in PARTS) + " |"]
@@ -180,7 +216,9 @@ def main() -> None:
                 cell = fmt.format(means[:, j, q].mean())
                 cells.append(cell + (f" ± {fmt.format(spread[j, q])}" if spread is not None else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", *task_table(followed, [e.task for e in episodes])]
+    approach = {k: v if v.ndim == 2 else v[None] for k, v in approach.items()}  # (seeds, clips)
+    tasks = [e.task for e in episodes]
+    lines += ["", *task_table(followed, tasks), "", *approach_table(approach, tasks)]
     seconds = time.perf_counter() - start
     lines.append(f"\n{FOOTNOTE} {args.clips} validation "
                  f"clips, one rollout per clip and model (20 Heun steps), mean (± sd over seeds); "
@@ -189,9 +227,10 @@ def main() -> None:
     print(text)
     result = {"clips": args.clips, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
               "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()},
-              "tasks": [e.task for e in episodes], "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
+              "tasks": tasks, "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
               "followed_per_clip": {k: v.tolist() for k, v in followed.items()},
               "followed": {k: summarize_followed(v).tolist() for k, v in followed.items()},
+              "approach_per_clip": {k: v.tolist() for k, v in approach.items()},
               "markdown": text,
               "seconds": round(seconds, 1)}
     Path(args.out).write_text(json.dumps(result, indent=1))

@@ -93,12 +93,10 @@ def path_progress(followed: np.ndarray, truth: np.ndarray, min_travel_px: float 
     return float((followed[-1] - truth[0]) @ true_step / length**2)
 
 
-def part_errors(frames: np.ndarray | None, episode: Episode) -> dict[str, dict[str, float]]:
-    """Per part: ``error_px`` (mean over frames 1.. where both are found of |followed - true| centroid),
-    ``found`` (fraction of frames 1.. where the follower found the part) and ``progress``
-    (`path_progress` at the last frame) on ``frames`` (F, H, W, 3), or, with ``frames=None``, the
-    zero-motion floor (frame 0's true centroid held in every frame; progress 0).
-    Only frames where the part is visible in the true video count."""
+def followed_centroids(frames: np.ndarray | None, episode: Episode) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per followed part (`followed_parts`, when visible in I_0): (true, followed) centroids, each
+    (F, 2) pixels; the followed ones found in ``frames`` (F, H, W, 3), or, with ``frames=None``,
+    frame 0's true centroid held still (zero motion)."""
     out = {}
     for name, (color, index, max_jump_px) in followed_parts(episode).items():
         truth = true_centroids(episode.instance, index)
@@ -108,6 +106,31 @@ def part_errors(frames: np.ndarray | None, episode: Episode) -> dict[str, dict[s
             followed = np.repeat(truth[:1], len(truth), axis=0)
         else:
             followed = follow_part(frames, color, truth[0], max_jump_px)
+        out[name] = (truth, followed)
+    return out
+
+
+def closest_approach_px(frames: np.ndarray | None, episode: Episode) -> float:
+    """How close the gripper comes to the moved block in ``frames`` (F, H, W, 3): the smallest
+    distance (pixels) between the two followed centroids over the frames where both are found
+    (``None``: zero motion, frame 0's distance). A block only moves once the gripper reaches it
+    (~5 px on the true frames), so a rollout whose gripper stays farther cannot move it. NaN when
+    the task moves no block or the two are never found together."""
+    parts = followed_centroids(frames, episode)
+    if "gripper" not in parts or "object" not in parts:
+        return float("nan")
+    distance = np.linalg.norm(parts["gripper"][1] - parts["object"][1], axis=-1)
+    return float(np.nanmin(distance)) if np.isfinite(distance).any() else float("nan")
+
+
+def part_errors(frames: np.ndarray | None, episode: Episode) -> dict[str, dict[str, float]]:
+    """Per part: ``error_px`` (mean over frames 1.. where both are found of |followed - true| centroid),
+    ``found`` (fraction of frames 1.. where the follower found the part) and ``progress``
+    (`path_progress` at the last frame) on ``frames`` (F, H, W, 3), or, with ``frames=None``, the
+    zero-motion floor (frame 0's true centroid held in every frame; progress 0).
+    Only frames where the part is visible in the true video count."""
+    out = {}
+    for name, (truth, followed) in followed_centroids(frames, episode).items():
         visible = ~np.isnan(truth[1:, 0])
         found = visible & ~np.isnan(followed[1:, 0])
         error = np.linalg.norm(followed[1:] - truth[1:], axis=-1)[found]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gem4d_lite.eval.part_motion import follow_part, part_errors, path_progress, true_centroids
+from gem4d_lite.eval.part_motion import closest_approach_px, follow_part, part_errors, path_progress, true_centroids
 from gem4d_lite.tiny_data import sample_path
 from gem4d_lite.world.assets import FIXED_COLORS, PALETTE
 from gem4d_lite.world.episode import load_episode
@@ -68,3 +68,18 @@ def test_path_progress_projects_on_the_true_path():
     assert path_progress(np.array([[10.0, 10], [9, 10], [5.0, 10.0]]), truth) == pytest.approx(-0.5)
     assert np.isnan(path_progress(np.array([[10.0, 10], [11, 10], [np.nan, np.nan]]), truth))  # lost at the end
     assert np.isnan(path_progress(truth, np.array([[10.0, 10], [10.5, 10], [11.0, 10.0]])))  # under 2 px: no path
+
+
+def test_the_true_gripper_reaches_the_block_and_a_still_video_does_not():
+    for task in ("pick_up_block", "slide_block_to_target"):
+        episode = load_episode(sample_path(task))
+        names = episode.instance_names
+        gripper = true_centroids(episode.instance, names.index("gripper"))
+        block = true_centroids(episode.instance, names.index(episode.task_objects["block"]))
+        start = float(np.linalg.norm(gripper[0] - block[0]))
+        assert closest_approach_px(episode.rgb, episode) < 8.0 < start  # the expert comes in contact
+        assert closest_approach_px(None, episode) == pytest.approx(start)  # zero motion: frame 0's distance
+        still = np.repeat(episode.rgb[:1], len(episode.rgb), axis=0)
+        assert closest_approach_px(still, episode) == pytest.approx(start, abs=0.5)
+    reach = load_episode(sample_path("reach_target"))
+    assert np.isnan(closest_approach_px(reach.rgb, reach))  # a reach moves no block
