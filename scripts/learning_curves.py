@@ -7,7 +7,8 @@ docs/learning_curves.png and, when both ``none`` and ``dynamic`` runs are there,
 results/learning_curves.md (their per-step paired difference).
 
     python scripts/learning_curves.py [--runs world_none_s0 world_dynamic_s0] [--clips 32] [--every 1000]
-                                     [--add] [--plot-only]
+                                     [--checkpoints DIR] [--out results/learning_curves.json]
+                                     [--figure docs/learning_curves.png] [--add] [--plot-only]
 """
 
 from __future__ import annotations
@@ -56,9 +57,9 @@ def difference_table(curves: dict[str, list[dict]], a: str = "none", b: str = "d
     return "\n".join(lines) + "\n"
 
 
-def plot_curves(curves: dict[str, list[dict]], clips: int) -> None:
+def plot_curves(curves: dict[str, list[dict]], clips: int, figure: Path) -> None:
     """Per variant: the mean over seeds at each snapshot and the seeds' range (shaded), beside the
-    floors and the tracker's ceiling, into docs/learning_curves.png."""
+    floors and the tracker's ceiling, into ``figure`` (a PNG)."""
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
     first = next(iter(curves.values()))[0]
     for ax, key, floor, ceiling, label in (
@@ -84,8 +85,8 @@ def plot_curves(curves: dict[str, list[dict]], clips: int) -> None:
         ax.legend(fontsize=7)
     fig.suptitle(f"world models on {clips} held-out clips (validation seeds): mean over seeds, shaded: seed range")
     fig.tight_layout()
-    (ROOT / "docs").mkdir(exist_ok=True)
-    fig.savefig(ROOT / "docs" / "learning_curves.png", dpi=110)
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figure, dpi=110)
 
 
 def main() -> None:
@@ -94,29 +95,33 @@ def main() -> None:
     parser.add_argument("--clips", type=int, default=32)
     parser.add_argument("--every", type=int, default=1000, help="grade the snapshots at multiples of this step")
     parser.add_argument("--cache", default=str(ROOT / "cache"))
-    parser.add_argument("--add", action="store_true", help="keep the curves already in results/learning_curves.json")
-    parser.add_argument("--plot-only", action="store_true", help="redraw the figure from results/learning_curves.json")
+    parser.add_argument("--checkpoints", default=str(checkpoint_dir()),
+                        help="where the runs' final checkpoints are (else the run's own is graded)")
+    parser.add_argument("--out", default=str(ROOT / "results" / "learning_curves.json"), help="the JSON; the .md beside it")
+    parser.add_argument("--figure", default=str(ROOT / "docs" / "learning_curves.png"))
+    parser.add_argument("--add", action="store_true", help="keep the curves already in --out")
+    parser.add_argument("--plot-only", action="store_true", help="redraw the figure and the table from --out")
     args = parser.parse_args()
-    out = ROOT / "results" / "learning_curves.json"
+    out, figure = Path(args.out), Path(args.figure)
     if args.plot_only:
         saved = json.loads(out.read_text())
-        plot_curves(saved["curves"], saved["val_clips"])
+        plot_curves(saved["curves"], saved["val_clips"], figure)
         out.with_suffix(".md").write_text(difference_table(saved["curves"]))
-        print("wrote docs/learning_curves.png and", out.with_suffix(".md"))
+        print("wrote", figure, "and", out.with_suffix(".md"))
         return
     vae = load_vae()
     clips = load_clips(args.cache, "val", progress=False).subset(slice(0, args.clips))
     curves = json.loads(out.read_text())["curves"] if args.add and out.exists() else {}
     for run in args.runs:
-        shipped = checkpoint_dir() / run
+        shipped = Path(args.checkpoints) / run
         final = shipped if shipped.with_suffix(".json").exists() else Path(args.cache) / "runs" / run / "world_model"
         curves[run] = learning_curve(Path(args.cache) / "runs" / run, final, vae, clips, every=args.every)
         print(run, [(r["step"], round(r["psnr"], 2), round(r["tracking"], 3)) for r in curves[run]], flush=True)
-    out.parent.mkdir(exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"val_clips": args.clips, "curves": curves}, indent=1))
-    plot_curves(curves, args.clips)
+    plot_curves(curves, args.clips, figure)
     out.with_suffix(".md").write_text(difference_table(curves))
-    print("wrote", out, out.with_suffix(".md"), "and docs/learning_curves.png")
+    print("wrote", out, out.with_suffix(".md"), "and", figure)
 
 
 if __name__ == "__main__":
