@@ -188,23 +188,7 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
 
     resume_stem = out / "resume"
     if resume and resume_stem.with_suffix(".json").exists():
-        header = read_header(resume_stem, kind=f"{job.kind}_resume")
-        def schedule(settings: dict | None) -> dict | None:  # a run may be extended: steps may grow
-            return None if settings is None else {k: v for k, v in settings.items() if k not in ("steps", "progress")}
-
-        for field, ours, theirs in (("config", job.config(), header["config"]),
-                                    ("loop", schedule(asdict(loop)), schedule(header["meta"].get("loop")))):
-            if json.loads(json.dumps(ours)) != theirs:
-                raise CheckpointError(f"{resume_stem}.json: field '{field}' differs from this run's; "
-                                      f"delete {out} to start afresh")
-        tensors = read_tensors(resume_stem)
-        load_state(module, tensors, resume_stem, prefix="model/")
-        _restore_optimizer(optimizer, tensors, header["meta"]["param_groups"])
-        if ema is not None:
-            for index, value in enumerate(ema):
-                value.copy_(tensors[f"ema/{index}"])
-        generator.set_state(tensors[f"rng/{rank}"] if f"rng/{rank}" in tensors else tensors["rng/0"])
-        start_step, elapsed_before = header["meta"]["step"], header["meta"]["seconds"]
+        start_step, elapsed_before = _restore(resume_stem, job, loop, module, optimizer, ema, generator, rank)
 
     model = module
     if world > 1:
@@ -214,10 +198,7 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
     logger = _Logger(out, job.kind, append=start_step > 0) if is_main else None
 
     def export_module() -> nn.Module:
-        if ema is None:
-            return module
-        shipped = _copy_with(module, ema)
-        return shipped
+        return module if ema is None else _copy_with(module, ema)
 
     def save_resume(step: int, seconds: float) -> None:
         tensors, groups = _optimizer_tensors(optimizer)
@@ -290,6 +271,31 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
         dist.barrier()
     module.eval()
     return TrainResult(path, seconds, loop.steps, last_row)
+
+
+def _restore(stem: Path, job: TrainJob, loop: LoopConfig, module: nn.Module, optimizer: torch.optim.Optimizer,
+             ema: list[torch.Tensor] | None, generator: torch.Generator, rank: int) -> tuple[int, float]:
+    """Load a resume state (weights, optimizer, EMA, this rank's batch stream) in place; returns the
+    step it was saved at and the training seconds spent so far. Refuses a state written by another
+    config or loop schedule (the step count may differ: a run may be extended)."""
+    header = read_header(stem, kind=f"{job.kind}_resume")
+
+    def schedule(settings: dict | None) -> dict | None:
+        return None if settings is None else {k: v for k, v in settings.items() if k not in ("steps", "progress")}
+
+    for field, ours, theirs in (("config", job.config(), header["config"]),
+                                ("loop", schedule(asdict(loop)), schedule(header["meta"].get("loop")))):
+        if json.loads(json.dumps(ours)) != theirs:
+            raise CheckpointError(f"{stem}.json: field '{field}' differs from this run's; "
+                                  f"delete {stem.parent} to start afresh")
+    tensors = read_tensors(stem)
+    load_state(module, tensors, stem, prefix="model/")
+    _restore_optimizer(optimizer, tensors, header["meta"]["param_groups"])
+    if ema is not None:
+        for index, value in enumerate(ema):
+            value.copy_(tensors[f"ema/{index}"])
+    generator.set_state(tensors[f"rng/{rank}"] if f"rng/{rank}" in tensors else tensors["rng/0"])
+    return header["meta"]["step"], header["meta"]["seconds"]
 
 
 def _copy_with(module: nn.Module, values: list[torch.Tensor]) -> nn.Module:
