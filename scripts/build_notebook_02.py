@@ -437,7 +437,9 @@ for name, frames in videos.items():
 md(r"""
 The same measurement on 32 validation clips and every shipped seed is in `results/motion_by_part.md`
 (`python scripts/motion_by_part.py`), with the LK tracking split by part beside it and the path progress by task:
-the gripper covers about 0.9 of its path, the block moves only when it is carried to the bin.
+the gripper covers about 0.9 of its path, the block moves only when it is carried to the bin. In the lifts and slides
+it stays even in the rollouts where the gripper gets within 7 px of it; the bin drop is the one task where the block
+travels farther (23 px) than one of the video DiT's 16-pixel tokens, the lifts and slides move it 11-13 px.
 """)
 
 md(r"""

@@ -109,23 +109,37 @@ def task_table(followed_per_clip: dict[str, list], tasks: list[str]) -> list[str
     return lines
 
 
-def approach_table(approach_per_clip: dict[str, list], tasks: list[str]) -> list[str]:
-    """Markdown lines: the gripper's closest approach to the moved block (px) per task that moves one
-    (median over the task's clips, then mean ± sd over seeds); approach_per_clip: row -> (seeds, clips)."""
+CONTACT_PX = 7.0  # "the gripper got to the block": within this of it (true frames: 4-6 px; VAE reconstructions: 6-7)
+
+
+def approach_table(approach_per_clip: dict[str, list], followed_per_clip: dict[str, list], tasks: list[str]) -> list[str]:
+    """Markdown lines, per task that moves a block: the gripper's closest approach to it (px; median
+    over the task's clips, then mean ± sd over seeds) and the block's path progress in the rollouts
+    where the gripper came within CONTACT_PX (median over those clips of every seed, and how many).
+    approach_per_clip: row -> (seeds, clips); followed_per_clip: row -> (seeds, clips, parts, columns)."""
     tasks = np.array(tasks)
     names = [task for task in sorted(set(tasks))
              if not np.isnan(np.asarray(next(iter(approach_per_clip.values())), dtype=float)[:, tasks == task]).all()]
-    lines = ["| row | " + " | ".join(f"{task}: closest approach (px)" for task in names) + " |",
+    lines = ["| row | " + " | ".join(f"{task}: closest approach (px) / block progress within {CONTACT_PX:.0f} px"
+                                      for task in names) + " |",
              "|---|" + "---|" * len(names)]
+    object_index = FOLLOWED.index("object")
     for name, values in approach_per_clip.items():
         values = np.asarray(values, dtype=float)
-        lines.append(f"| {name} | " + " | ".join(seed_median_cell(values[:, tasks == task], "{:.1f}") for task in names)
-                     + " |")
+        progress = np.asarray(followed_per_clip[name], dtype=float)[:, :, object_index, PROGRESS]
+        cells = []
+        for task in names:
+            reached = progress[:, tasks == task][values[:, tasks == task] < CONTACT_PX]
+            reached = reached[np.isfinite(reached)]
+            after = f"{np.median(reached):.2f} (n = {len(reached)})" if len(reached) else "- (n = 0)"
+            cells.append(f"{seed_median_cell(values[:, tasks == task], '{:.1f}')} / {after}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
 
 FOOTNOTE = ("First table: LK delta_avg per part; second: the followed centroids; third: path progress by task; "
-            "fourth: the gripper's closest approach to the block it should move.")
+            "fourth: the gripper's closest approach to the block it should move, and how far the block got "
+            "where the gripper reached it.")
 
 
 def main() -> None:
@@ -147,7 +161,7 @@ def main() -> None:
         blocks = saved["markdown"].strip().split("\n\n")  # the tables, then the footnote
         rest = blocks[-1].split(" validation clips", 1)[1]
         tables = [task_table(saved["followed_per_clip"], saved["tasks"]),
-                  approach_table(saved["approach_per_clip"], saved["tasks"])]
+                  approach_table(saved["approach_per_clip"], saved["followed_per_clip"], saved["tasks"])]
         saved["markdown"] = "\n\n".join([*blocks[:2], *("\n".join(t) for t in tables),
                                          f"{FOOTNOTE} {saved['clips']} validation clips{rest}"]) + "\n"
         Path(args.out).write_text(json.dumps(saved, indent=1))
@@ -218,7 +232,7 @@ def main() -> None:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     approach = {k: v if v.ndim == 2 else v[None] for k, v in approach.items()}  # (seeds, clips)
     tasks = [e.task for e in episodes]
-    lines += ["", *task_table(followed, tasks), "", *approach_table(approach, tasks)]
+    lines += ["", *task_table(followed, tasks), "", *approach_table(approach, followed, tasks)]
     seconds = time.perf_counter() - start
     lines.append(f"\n{FOOTNOTE} {args.clips} validation "
                  f"clips, one rollout per clip and model (20 Heun steps), mean (± sd over seeds); "

@@ -44,8 +44,8 @@ class Row:
 
 
 def world_model_rows(**measure) -> list[Row]:
-    """Training FLOP/s / torch.mm, joint step / video step, sampling with / without the branch
-    (``measure``: keyword arguments of :func:`measure_world_model`)."""
+    """Training FLOP/s / torch.mm, joint step / video step, sampling with / without the branch, and
+    the step with 4x finer tokens / the shipped step (``measure``: keyword arguments of :func:`measure_world_model`)."""
     from gem4d_lite.bench.world_model import measure_world_model
 
     s = measure_world_model(**measure)
@@ -58,6 +58,8 @@ def world_model_rows(**measure) -> list[Row]:
             "step none, ms", "<= 1.25"),
         Row(f"sampling with geometry branch ({s.sample_clips} clips)", s.sample_with_branch_s, "s",
             s.sample_without_branch_s, f"branch removed, s ({identical})", "1.00"),
+        Row(f"training step none, {s.fine_tokens_per_frame} tokens per frame", s.step_fine_tokens_s * 1e3, "ms",
+            s.step_none_s * 1e3, "step none (shipped tokens), ms", "(cost of finer tokens)"),
     ]
 
 

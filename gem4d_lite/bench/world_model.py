@@ -66,11 +66,14 @@ def video_training_flops(objective: JointObjective, batch: dict) -> float:
 
 @dataclass
 class WorldModelSpeed:
-    """Seconds per training step (none / dynamic), FLOPs per step, fp32 mm FLOP/s, and sampling
-    seconds of the same joint model with its geometry branch attached / removed."""
+    """Seconds per training step (none / dynamic / none with 8 x 8-pixel tokens), FLOPs per step,
+    fp32 mm FLOP/s, and sampling seconds of the same joint model with its geometry branch attached /
+    removed."""
 
     step_none_s: float
     step_dynamic_s: float
+    step_fine_tokens_s: float
+    fine_tokens_per_frame: int
     video_flops_per_step: float
     mm_flops_per_s: float
     sample_with_branch_s: float
@@ -85,7 +88,9 @@ class WorldModelSpeed:
 
 def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8, sample_steps: int = 10,
                         repeats: int = 6) -> WorldModelSpeed:
-    """Measure the shipped world-model architecture (random weights: speed does not depend on them)."""
+    """Measure the shipped world-model architecture (random weights: speed does not depend on them),
+    and, for the lever the README's roadmap names, the same `none` model with latent patch 2 (8 x 8-pixel
+    tokens, 4x as many), timed for a quarter of ``steps`` (at least 1)."""
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
     base = dict(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS)
@@ -95,6 +100,8 @@ def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8,
     data = random_batch(none.config, batch, TEACHER_DIM, generator)
     t_none = step_seconds(none, data, steps)
     t_dynamic = step_seconds(dynamic, data, steps)
+    fine = JointObjective(WorldModelConfig(variant="none", patch=none.config.patch // 2, **base))
+    t_fine = step_seconds(fine, random_batch(fine.config, batch, TEACHER_DIM, generator), max(1, steps // 4))
     flops = video_training_flops(none, data)
     mm = mm_flops_per_second()
 
@@ -122,7 +129,9 @@ def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8,
     dynamic.geometry = geometry
     with_times, without_times = times[True], times[False]
     return WorldModelSpeed(
-        step_none_s=t_none, step_dynamic_s=t_dynamic, video_flops_per_step=flops, mm_flops_per_s=mm,
+        step_none_s=t_none, step_dynamic_s=t_dynamic, step_fine_tokens_s=t_fine,
+        fine_tokens_per_frame=fine.video.num_tokens // fine.config.num_frames, video_flops_per_step=flops,
+        mm_flops_per_s=mm,
         sample_with_branch_s=sorted(with_times)[repeats // 2], sample_without_branch_s=sorted(without_times)[repeats // 2],
         bit_identical=bool(identical), video_params=sum(p.numel() for p in none.video.parameters()),
         geometry_params=sum(p.numel() for p in geometry.parameters()), batch=batch, sample_clips=sample_clips,

@@ -12,7 +12,9 @@ from gem4d_lite.bench.world_model import measure_world_model
 def test_world_model_measurements_are_positive_and_sampling_ignores_the_branch():
     speed = measure_world_model(steps=1, batch=2, sample_clips=2, sample_steps=2, repeats=1)
     assert speed.bit_identical
-    assert min(speed.step_none_s, speed.step_dynamic_s, speed.sample_with_branch_s, speed.sample_without_branch_s) > 0
+    assert min(speed.step_none_s, speed.step_dynamic_s, speed.step_fine_tokens_s, speed.sample_with_branch_s,
+               speed.sample_without_branch_s) > 0
+    assert speed.fine_tokens_per_frame == 64  # 8 x 8 tokens of 8 x 8 pixels instead of 4 x 4 of 16 x 16
     assert speed.video_flops_per_step > 1e6 and speed.mm_flops_per_s > 1e6
     assert speed.geometry_params > 0 and speed.video_params > speed.geometry_params
 
@@ -52,5 +54,5 @@ def test_table_prints_ratios_and_json_round_trips():
 
 def test_world_model_rows_name_their_references():
     rows = world_model_rows(steps=1, batch=2, sample_clips=2, sample_steps=2, repeats=1)
-    assert [r.goal for r in rows] == [">= 0.5", "<= 1.25", "1.00"]
+    assert [r.goal for r in rows] == [">= 0.5", "<= 1.25", "1.00", "(cost of finer tokens)"]
     assert all(r.value > 0 and r.reference > 0 for r in rows)
