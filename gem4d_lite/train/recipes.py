@@ -230,7 +230,7 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
     return teacher_tokens(teacher, clips.rgb)
 
 
-WORLD_STEPS = 6000  # training steps of every shipped world model (batch 16): ~25 min on 2 cores
+WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16); 6000 (~30 min) once that rebuild ships
 WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in the cache): learning curves, resume
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
