@@ -41,8 +41,8 @@ from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.train.clips import clips_from_episodes
-from gem4d_lite.train.jobs import to_model_images, to_uint8_images
 from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model
+from gem4d_lite.viz.dual_flow_panel import vae_reconstructions
 from gem4d_lite.world.dataset import build_dataset, open_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -178,9 +178,8 @@ def main() -> None:
     largest = [np.linalg.norm(clips.tracks[i] - clips.tracks[i, :1], axis=-1).max(0) for i in range(len(clips))]
     travel = {p: float(np.median(np.concatenate([d[part == p] for d, part in zip(largest, parts)]))) for p in PARTS}
     vae = load_vae(checkpoints / "vae")
-    with torch.no_grad():  # what the latent grid keeps of the motion: every generation is decoded by this VAE
-        reconstructed = to_uint8_images(vae.decode(vae.encode(to_model_images(
-            clips.rgb.reshape(-1, *clips.rgb.shape[2:]))))).reshape(clips.rgb.shape)
+    # what the latent grid keeps of the motion: every generation is decoded by this VAE
+    reconstructed = vae_reconstructions(vae, clips.rgb.reshape(-1, *clips.rgb.shape[2:]))[0].reshape(clips.rgb.shape)
     references = {"true video (ceiling)": clips.rgb, "VAE reconstruction (latent ceiling)": reconstructed,
                   "zero motion (floor)": None}
     rows = {name: by_part(frames, clips, parts) for name, frames in references.items()}
