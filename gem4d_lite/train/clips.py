@@ -8,7 +8,8 @@ built split once, keeps only what training and grading need, and caches it as on
 Fields (N clips, F frames, H x W pixels, P tracks):
     rgb (N, F, H, W, 3) uint8; depth (N, F, H, W) float16 meters; moving (N, F, H, W) bool
     (pixels of the arm, the gripper and every object that moves during the clip, the motion
-    mask the teacher learns); cam0_T_cam (N, F, 4, 4) float32 (camera pose of frame f in the
+    mask the teacher learns); moved_objects (N, F, H, W) bool (the same but objects only, no arm or
+    gripper: where the manipulated block is, for the world model's ``object_weight``); cam0_T_cam (N, F, 4, 4) float32 (camera pose of frame f in the
     camera frame of frame 0; identity at f = 0); K (3, 3); tracks (N, F, P, 2) float32 and
     visible (N, F, P) bool (exact tracks, for grading); track_moving (N, P) bool (the track's surface
     point travels more than 5 mm in the world during the clip: arm, gripper, moved objects);
@@ -29,7 +30,7 @@ from gem4d_lite.geometry.se3 import invert_pose
 from gem4d_lite.world.dataset import open_dataset
 from gem4d_lite.world.episode import Episode
 
-CACHE_VERSION = 4
+CACHE_VERSION = 5
 MOVING_TOLERANCE_M = 1e-3  # an object "moves" when its origin travels more than 1 mm in the clip
 MOVING_TRACK_M = 5e-3  # a track "moves" when its surface point travels more than 5 mm in the clip
 
@@ -41,6 +42,7 @@ class Clips:
     rgb: np.ndarray
     depth: np.ndarray
     moving: np.ndarray
+    moved_objects: np.ndarray
     cam0_T_cam: np.ndarray
     K: np.ndarray
     tracks: np.ndarray
@@ -58,14 +60,15 @@ class Clips:
         return Clips(**{name: (value if name == "K" else value[index]) for name, value in vars(self).items()})
 
 
-def moving_mask(episode: Episode) -> np.ndarray:
+def moving_mask(episode: Episode, objects_only: bool = False) -> np.ndarray:
     """(F, H, W) bool: pixels showing the arm, the gripper or an object that moves in the clip.
 
     The arm and the gripper count as moving only when their joints / opening change (in a static
     twin, ``make_episode(..., freeze_scene=True)``, nothing but the camera moves and the mask is empty).
+    ``objects_only``: leave the arm and the gripper out (the moved blocks alone).
     """
     moving_names = set()
-    if np.ptp(episode.joints, axis=0).max() > 1e-6 or np.ptp(episode.gripper) > 1e-6:
+    if not objects_only and (np.ptp(episode.joints, axis=0).max() > 1e-6 or np.ptp(episode.gripper) > 1e-6):
         moving_names |= {"arm", "gripper"}
     for name, poses in episode.object_poses.items():
         if np.linalg.norm(poses[:, :3, 3] - poses[:1, :3, 3], axis=-1).max() > MOVING_TOLERANCE_M:
@@ -81,6 +84,7 @@ def clip_arrays(episode: Episode) -> dict[str, np.ndarray]:
         "rgb": episode.rgb,
         "depth": episode.depth.astype(np.float16),
         "moving": moving_mask(episode),
+        "moved_objects": moving_mask(episode, objects_only=True),
         "cam0_T_cam": (cam0_T_world[None] @ episode.world_T_cam).astype(np.float32),
         "tracks": episode.tracks.astype(np.float32),
         "visible": episode.visible,

@@ -310,11 +310,14 @@ def equal_compute_steps(out: str | Path, steps: int) -> int:
 
 
 def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STEPS, quick: bool = False,
-                progress: bool = True, only: list[str] | None = None, device: str = "cpu") -> dict[str, float]:
+                progress: bool = True, only: list[str] | None = None, device: str = "cpu",
+                world_settings: dict | None = None) -> dict[str, float]:
     """Rebuild every shipped checkpoint in dependency order; prints and returns the wall time of each.
 
     ``quick`` runs every recipe on a handful of clips for 3 steps (a smoke run). ``only`` restricts the
     run to the named checkpoints (e.g. ``["vae", "world_none_s0"]``); the others must exist.
+    ``world_settings``: WorldModelConfig fields for every world model (a recipe change being rebuilt,
+    e.g. ``{"object_weight": 20.0}``).
     """
     import json
     import time
@@ -339,12 +342,12 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
         jobs.append((f"world_{variant}_s{seed}",
                      lambda v=variant, s=seed, k=snapshots: train_world_model(
                          cache, out, v, s, steps=steps(world_steps), snapshot_every=k, quick=quick, device=device,
-                         progress=progress)))
+                         progress=progress, **(world_settings or {}))))
     # last, so that the cost ratio is the median over every none / dynamic seed pair
     jobs.append((EQUAL_COMPUTE_NAME, lambda: train_world_model(
         cache, out, "none", 0, steps=equal_compute_steps(out, steps(world_steps)), quick=quick,
         snapshot_every=0 if quick else WORLD_SNAPSHOT_EVERY, device=device, progress=progress,
-        name=EQUAL_COMPUTE_NAME)))
+        name=EQUAL_COMPUTE_NAME, **(world_settings or {}))))
     names = [name for name, _ in jobs]
     unknown = sorted(set(only or []) - set(names))
     if unknown:

@@ -50,7 +50,9 @@ class WorldModelConfig:
     tokens only (else on all); mid_block: the block whose output is m_t; hidden, depth, heads,
     patch: video DiT size; geo_hidden, geo_depth: geometry DiT size; time_mean, time_std: the
     logit-normal training-time schedule; vocabulary, instruction_length: the tokenizer; residual:
-    the flow generates latent changes from I_0 (:class:`VideoDiT`'s residual parameterization).
+    the flow generates latent changes from I_0 (:class:`VideoDiT`'s residual parameterization);
+    object_weight: extra weight of L_vid on the latent cells that show a moved object in frame f or
+    in I_0 (:func:`object_weights`; 0 = the plain flow-matching mean, the shipped recipe).
     """
 
     variant: str = "none"
@@ -72,10 +74,13 @@ class WorldModelConfig:
     vocabulary: list[str] = field(default_factory=list)
     instruction_length: int = 12
     residual: bool = True
+    object_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        if not self.object_weight >= 0:
+            raise ValueError(f"object_weight must be >= 0, got {self.object_weight}")
 
     @property
     def uses_geometry_dit(self) -> bool:
@@ -111,7 +116,10 @@ class JointObjective(nn.Module):
         """(L_vid, m_t) of a batch."""
         x_t = interpolate(batch["latents"], batch["noise"], batch["t"])
         velocity, m_t = self.video(x_t, batch["t"], batch["first"], batch["ids"], return_mid=True)
-        return flow_matching_loss(velocity, batch["latents"], batch["noise"]), m_t
+        weights = batch.get("weights")
+        if weights is not None:
+            weights = weights.expand_as(velocity)
+        return flow_matching_loss(velocity, batch["latents"], batch["noise"], mask=weights), m_t
 
     def geometry_loss(self, batch: dict, m_t: torch.Tensor) -> torch.Tensor:
         """L_geo given m_t: geometry flow matching (dep/static/dynamic) or REPA alignment."""
@@ -161,6 +169,22 @@ def teacher_tokens(teacher: GeometryTeacher, rgb: np.ndarray, batch: int = 64) -
     return torch.cat(out)
 
 
+def object_weights(moved_objects: np.ndarray, latent_size: int, weight: float) -> torch.Tensor:
+    """Per-latent-cell weights of L_vid: (N, F+1, H, W) bool -> (N, F, 1, h, w) float32, h = w = latent_size.
+
+    ``1 + weight * c``, where c in [0, 1] is the fraction of the cell's pixels that show a moved
+    object in frame f or in frame 0: the residual flow's target ``z_f - z_0`` changes at both
+    places, where the block is and where it was. The manipulated block covers a few of the 256
+    cells of a frame, so in the plain mean its motion is a sliver of the loss, next to the camera's
+    orbit over the whole table.
+    """
+    mask = torch.from_numpy(np.asarray(moved_objects, dtype=bool))
+    either = (mask[:, 1:] | mask[:, :1]).float()
+    n, f, h, w = either.shape
+    covered = F.adaptive_avg_pool2d(either.view(n * f, 1, h, w), latent_size)
+    return (1.0 + weight * covered).view(n, f, 1, latent_size, latent_size)
+
+
 def standardize(tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Per-channel standardization over all clips and tokens: (standardized, mean (D,), std (D,))."""
     mean = tokens.mean(dim=(0, 1))
@@ -198,6 +222,8 @@ class WorldModelJob:
             video.residual_scale.copy_(change.transpose(0, 2).flatten(1).std(dim=1).clamp_min(1e-3))
         with torch.no_grad():
             self.latents = video.to_flow_space(latents[:, 1:], self.first).contiguous()
+        self.weights = (object_weights(clips.moved_objects, config.latent_size, config.object_weight)
+                        if config.object_weight > 0 else None)
 
     def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:
         index = random_indices(generator, len(self.latents), batch_size)
@@ -205,6 +231,8 @@ class WorldModelJob:
         out = {"latents": latents, "first": self.first[index], "ids": self.ids[index],
                "t": sample_times(batch_size, generator, mean=self.settings.time_mean, std=self.settings.time_std),
                "noise": torch.randn(latents.shape, generator=generator)}
+        if self.weights is not None:
+            out["weights"] = self.weights[index]
         if self.g0 is not None:
             g0 = self.g0[index]
             out.update(g0=g0, g_noise=torch.randn(g0.shape, generator=generator),

@@ -178,3 +178,19 @@ def test_a_cached_study_from_another_recipe_is_refused_by_name(rebuilt):
     save_checkpoint(stem, read_tensors(stem), "world_model", stale, header["meta"])
     with pytest.raises(ValueError, match=r"study_none_width_224\.json: field 'hidden' is 112.*224"):
         train_studies(cache, rebuilt, [title], quick=True, progress=False)
+
+
+@pytest.mark.slow
+def test_world_settings_reach_every_rebuilt_world_model(rebuilt, tmp_path):
+    from gem4d_lite.train.recipes import rebuild_all
+
+    out = tmp_path / "ckpt"
+    out.mkdir()
+    for name in ("vae", "teacher_dynamic", "teacher_static"):  # what the world models read beside them
+        for suffix in (".json", ".safetensors"):
+            (out / f"{name}{suffix}").symlink_to(rebuilt / f"{name}{suffix}")
+    rebuild_all(tmp_path / "cache", out, quick=True, progress=False, only=["world_none_s0", "world_dynamic_s0"],
+                world_settings={"object_weight": 20.0})
+    for name in ("world_none_s0", "world_dynamic_s0"):
+        assert read_header(out / name)["config"]["object_weight"] == 20.0
+    assert read_header(rebuilt / "world_none_s0")["config"]["object_weight"] == 0.0  # the shipped recipe

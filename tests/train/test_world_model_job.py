@@ -24,6 +24,7 @@ from gem4d_lite.train.world_model_job import (
     WorldModelJob,
     depth_tokens,
     encode_clips,
+    object_weights,
     standardize,
     teacher_tokens,
 )
@@ -85,6 +86,7 @@ def _clips(n=4, frames=FRAMES + 1, size=16, tracks=5, seed=0) -> Clips:
         rgb=rng.integers(0, 256, (n, frames, size, size, 3), dtype=np.uint8),
         depth=rng.uniform(0.5, 3.0, (n, frames, size, size)).astype(np.float16),
         moving=rng.random((n, frames, size, size)) > 0.8,
+        moved_objects=rng.random((n, frames, size, size)) > 0.9,
         cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (n, frames, 1, 1)),
         K=np.array([[20.0, 0, 8], [0, 20.0, 8], [0, 0, 1]], dtype=np.float32),
         tracks=rng.uniform(0, size, (n, frames, tracks, 2)).astype(np.float32),
@@ -373,6 +375,50 @@ def test_variant_none_job_exports_only_the_video_dit():
     assert set(job.module.state_dict()) == {f"video.{key}" for key in reference}
     assert all(torch.equal(exported[k], v) for k, v in job.module.video.state_dict().items())
     assert job.config()["variant"] == "none" and job.config()["hidden"] == 32
+
+
+def test_object_weights_mark_the_cells_where_a_moved_object_is_or_was():
+    # 16 x 16 pixels, 4 x 4 latent cells of 4 x 4 pixels; frames 0, 1, 2 (1 and 2 are generated)
+    mask = np.zeros((1, 3, 16, 16), bool)
+    mask[0, 0, 0:4, 0:4] = True  # the block in I_0: cell (0, 0), in every future frame's weight
+    mask[0, 2, 8:10, 12:16] = True  # half of cell (2, 3) in frame 2 only
+    weights = object_weights(mask, latent_size=4, weight=10.0)
+    assert weights.shape == (1, 2, 1, 4, 4) and weights.dtype == torch.float32
+    expected = torch.ones(1, 2, 1, 4, 4)
+    expected[0, :, 0, 0, 0] = 11.0
+    expected[0, 1, 0, 2, 3] = 6.0
+    assert torch.equal(weights, expected)
+    assert torch.equal(object_weights(mask, 4, 0.0), torch.ones(1, 2, 1, 4, 4))
+
+
+def test_object_weight_reweights_only_the_video_loss():
+    clips = _clips()
+    plain = WorldModelJob(clips, _vae(), _config("dynamic"), _targets(clips))
+    weighted = WorldModelJob(clips, _vae(), _config("dynamic", object_weight=5.0), _targets(clips))
+    assert plain.weights is None
+    assert torch.equal(weighted.weights, object_weights(clips.moved_objects, LATENT, 5.0))
+    weighted.module.load_state_dict(plain.module.state_dict())
+    _perturb(plain.module)
+    _perturb(weighted.module)
+    a = plain.batch(torch.Generator().manual_seed(0), 3, torch.device("cpu"))
+    b = weighted.batch(torch.Generator().manual_seed(0), 3, torch.device("cpu"))
+    assert set(b) == set(a) | {"weights"} and b["weights"].shape == (3, FRAMES, 1, LATENT, LATENT)
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    _, logs_a = plain.module(a)
+    _, logs_b = weighted.module(b)
+    assert logs_a["L_geo"] == logs_b["L_geo"]  # the geometry loss is not reweighted
+    # L_vid is the weighted mean of the squared velocity error over latent elements
+    x_t = interpolate(b["latents"], b["noise"], b["t"])
+    with torch.no_grad():
+        velocity = weighted.module.video(x_t, b["t"], b["first"], b["ids"])
+    squared = (velocity - (b["noise"] - b["latents"])) ** 2
+    w = b["weights"].expand_as(squared)
+    assert logs_b["L_vid"] == pytest.approx(((w * squared).sum() / w.sum()).item(), rel=1e-5)
+    assert logs_a["L_vid"] == pytest.approx(squared.mean().item(), rel=1e-5)
+    assert b["weights"].min() == 1.0 and b["weights"].max() > 1.0  # the batch holds moved-object cells
+    with pytest.raises(ValueError, match="object_weight"):
+        _config("none", object_weight=-1.0)
 
 
 def test_bad_variant_and_missing_or_wrong_targets_raise():
