@@ -483,3 +483,19 @@ def test_standardize_gives_zero_mean_unit_std_per_channel():
     constant = torch.ones(2, 3, 1)
     out, _, std = standardize(constant)
     assert torch.isfinite(out).all() and std.item() == pytest.approx(1e-6)
+
+
+def test_a_checkpoint_from_before_object_weight_loads_as_the_plain_mean(tmp_path):
+    from dataclasses import asdict
+
+    from gem4d_lite.train.checkpoint import save_checkpoint
+    from gem4d_lite.train.loaders import load_world_model
+
+    config = _config("none", object_weight=20.0)
+    video = config.build_video()
+    recorded = asdict(config)
+    save_checkpoint(tmp_path / "new", video.state_dict(), "world_model", recorded)
+    assert load_world_model(tmp_path / "new")[1].object_weight == 20.0
+    del recorded["object_weight"]  # as written before the field existed
+    save_checkpoint(tmp_path / "old", video.state_dict(), "world_model", recorded)
+    assert load_world_model(tmp_path / "old")[1].object_weight == 0.0
