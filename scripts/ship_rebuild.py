@@ -1,0 +1,74 @@
+"""Move a finished world-model rebuild into tiny_data: all ten at once, or nothing.
+
+A rebuild of the world models under a changed recipe (``rebuild_all(..., world_settings=...)``) is
+trained into its own folder and committed there model by model, because it takes longer than one
+session. Once the folder holds every world model of the plan, this copies them into
+``tiny_data/checkpoints``, merges their wall times into ``training_times.json`` and rewrites the
+manifest. It refuses a folder that lacks one of them or whose models disagree on the recipe (every
+field but the variant), so the shipped tables never mix two recipes.
+
+    python scripts/ship_rebuild.py rebuild/object_weight_20 [--check]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from gem4d_lite.tiny_data import SIZE_LIMIT_BYTES, write_manifest
+from gem4d_lite.train.checkpoint import read_header
+from gem4d_lite.train.loaders import checkpoint_dir
+from gem4d_lite.train.recipes import EQUAL_COMPUTE_NAME, WORLD_MODEL_PLAN
+
+NAMES = [f"world_{variant}_s{seed}" for variant, seed in WORLD_MODEL_PLAN] + [EQUAL_COMPUTE_NAME]
+
+
+def check_rebuild(folder: Path) -> dict[str, float]:
+    """Raise unless ``folder`` holds every world model of the plan with one recipe; returns their wall times."""
+    missing = [name for name in NAMES if not (folder / f"{name}.safetensors").exists()]
+    if missing:
+        raise FileNotFoundError(f"{folder}: missing {missing}; the rebuild is not finished")
+    recipes = {}
+    for name in NAMES:
+        config = dict(read_header(folder / name, "world_model")["config"])
+        config.pop("variant")
+        recipes[name] = json.dumps(config, sort_keys=True)
+    if len(set(recipes.values())) > 1:
+        first = NAMES[0]
+        other = next(name for name in NAMES if recipes[name] != recipes[first])
+        raise ValueError(f"{folder}: {other} was trained with another recipe than {first}")
+    times = json.loads((folder / "training_times.json").read_text())
+    return {name: times[name] for name in NAMES}
+
+
+def ship(folder: Path, target: Path) -> None:
+    times = check_rebuild(folder)
+    for name in NAMES:
+        for suffix in (".json", ".safetensors"):
+            shutil.copyfile(folder / f"{name}{suffix}", target / f"{name}{suffix}")
+    log = target / "training_times.json"
+    log.write_text(json.dumps({**json.loads(log.read_text()), **times}, indent=1, sort_keys=True))
+    write_manifest()
+    size = sum(p.stat().st_size for p in target.parent.rglob("*") if p.is_file())
+    print(f"shipped {len(NAMES)} world models from {folder}; tiny_data is {size / 2**20:.1f} MiB"
+          f" (limit {SIZE_LIMIT_BYTES / 2**20:.0f})")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", type=Path)
+    parser.add_argument("--check", action="store_true", help="only check that the rebuild is complete")
+    args = parser.parse_args()
+    if args.check:
+        check_rebuild(args.folder)
+        print(f"{args.folder}: all {len(NAMES)} world models, one recipe")
+    else:
+        ship(args.folder, checkpoint_dir())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""scripts/ship_rebuild.py: a rebuild folder ships only whole and under one recipe."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import pytest
+import torch
+
+from gem4d_lite.train.checkpoint import save_checkpoint
+from gem4d_lite.train.vocabulary import world_vocabulary
+from gem4d_lite.train.world_model_job import WorldModelConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+from ship_rebuild import NAMES, check_rebuild, ship  # noqa: E402
+
+
+def _write(folder: Path, name: str, **settings) -> None:
+    variant = name.split("_")[1]
+    config = WorldModelConfig(variant=variant, hidden=16, depth=1, heads=2, patch=4, latent_size=4, num_frames=1,
+                              vocabulary=world_vocabulary(), **settings)
+    save_checkpoint(folder / name, {"w": torch.zeros(2)}, "world_model", asdict(config), {"steps": 3})
+
+
+def _rebuild(folder: Path, **settings) -> Path:
+    folder.mkdir()
+    for name in NAMES:
+        _write(folder, name, **settings)
+    (folder / "training_times.json").write_text(json.dumps({name: 60.0 + i for i, name in enumerate(NAMES)}))
+    return folder
+
+
+def test_a_complete_rebuild_of_one_recipe_ships_with_its_times(tmp_path, monkeypatch):
+    folder = _rebuild(tmp_path / "rebuild", object_weight=20.0)
+    assert check_rebuild(folder) == {name: 60.0 + i for i, name in enumerate(NAMES)}
+    target = tmp_path / "tiny_data" / "checkpoints"
+    target.mkdir(parents=True)
+    (target / "training_times.json").write_text(json.dumps({"vae": 420.0, NAMES[0]: 1.0}))
+    monkeypatch.setattr("ship_rebuild.write_manifest", lambda: None)
+    ship(folder, target)
+    for name in NAMES:
+        assert (target / f"{name}.safetensors").read_bytes() == (folder / f"{name}.safetensors").read_bytes()
+    times = json.loads((target / "training_times.json").read_text())
+    assert times["vae"] == 420.0 and times[NAMES[0]] == 60.0  # the rebuild's time replaces the old one
+
+
+def test_an_unfinished_or_mixed_rebuild_is_refused(tmp_path):
+    folder = _rebuild(tmp_path / "rebuild", object_weight=20.0)
+    (folder / f"{NAMES[3]}.safetensors").unlink()
+    with pytest.raises(FileNotFoundError, match=NAMES[3]):
+        check_rebuild(folder)
+    _write(folder, NAMES[3])  # the plain recipe beside nine weighted ones
+    with pytest.raises(ValueError, match=f"{NAMES[3]} was trained with another recipe"):
+        check_rebuild(folder)
