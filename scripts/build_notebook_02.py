@@ -440,6 +440,35 @@ The same measurement on 32 validation clips and every shipped seed is in `result
 the gripper covers about 0.9 of its path, the block moves only when it is carried to the bin. In the lifts and slides
 it stays even in the rollouts where the gripper gets within 7 px of it; the bin drop is the one task where the block
 travels farther (23 px) than one of the video DiT's 16-pixel tokens, the lifts and slides move it 11-13 px.
+
+What did move it is the loss. The block covers about 4 of the 256 latent cells of a frame, so in the plain mean of
+$\mathcal L^{vid}_{FM}$ its motion weighs under 2 %, next to the camera's orbit over the textured table.
+`WorldModelConfig(object_weight=20)` weights each latent cell's squared velocity error by $1 + 20\,c$, $c$ the
+fraction of its pixels showing a moved object now or in $I_0$ (`train.world_model_job.object_weights`, from the
+simulator's masks at training time only). On 128 validation clips that one change takes the block's median path
+progress from 0.10 to 0.53 (bin drops 0.83, slides 0.29, lifts 0.14) and costs 0.4 dB of PSNR
+(`results/motion_object_weight.md`); the shipped models above were trained without it, and their retraining with
+it is underway (README, *Roadmap*). The cell below shows the weights of one lift.
+""")
+
+code(r"""
+import matplotlib.pyplot as plt
+
+from gem4d_lite.train.world_model_job import object_weights
+
+lift = int(np.flatnonzero(train_clips.tasks == "pick_up_block")[0])
+weights = object_weights(train_clips.moved_objects[lift : lift + 1], latent_size=16, weight=20.0)[0, :, 0]
+fig, axes = plt.subplots(2, 4, figsize=(10, 5))
+for f, ax in enumerate(axes.flat):
+    ax.imshow(train_clips.rgb[lift, f + 1])
+    moved = np.ma.masked_equal(weights[f].numpy(), 1.0)  # the table's cells (weight 1) stay clear
+    ax.imshow(moved, cmap="viridis", alpha=0.5, vmin=1, vmax=21, extent=(-0.5, 63.5, 63.5, -0.5))
+    ax.set_title(f"frame {f + 1}: weights up to {weights[f].max():.0f}", fontsize=8)
+    ax.axis("off")
+fig.suptitle(f'object weights of L_vid, "{train_clips.instructions[lift]}" (clear: 1; a cell full of block: 21)')
+plt.show()
+print(f"share of the loss weight on moved-object cells in this clip: "
+      f"{((weights - 1).sum() / weights.sum()).item():.0%}")
 """)
 
 md(r"""
