@@ -447,8 +447,8 @@ $\mathcal L^{vid}_{FM}$ its motion weighs under 2 %, next to the camera's orbit 
 fraction of its pixels showing a moved object now or in $I_0$ (`train.world_model_job.object_weights`, from the
 simulator's masks at training time only). On 128 validation clips that one change takes the block's median path
 progress from 0.10 to 0.53 (bin drops 0.83, slides 0.29, lifts 0.14) and costs 0.4 dB of PSNR
-(`results/motion_object_weight.md`); the shipped models above were trained without it, and their retraining with
-it is underway (README, *Roadmap*). The cell below shows the weights of one lift.
+(`results/motion_object_weight.md`); the shipped models above were trained without it; their retrained
+twins wait in `rebuild/object_weight_20/` to be graded and shipped (README, *Roadmap*). The cell below shows the weights of one lift.
 """)
 
 code(r"""
