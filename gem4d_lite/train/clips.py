@@ -10,7 +10,8 @@ Fields (N clips, F frames, H x W pixels, P tracks):
     (pixels of the arm, the gripper and every object that moves during the clip, the motion
     mask the teacher learns); moved_objects (N, F, H, W) bool (the same, objects only, without the
     arm and the gripper: where the manipulated block is, for the world model's ``object_weight``);
-    cam0_T_cam (N, F, 4, 4) float32 (camera pose of frame f in the camera frame of frame 0; identity at f = 0); K (3, 3); tracks (N, F, P, 2) float32 and
+    cam0_T_cam (N, F, 4, 4) float32 (camera pose of frame f in the camera frame of frame 0;
+    identity at f = 0); K (3, 3); tracks (N, F, P, 2) float32 and
     visible (N, F, P) bool (exact tracks, for grading); track_moving (N, P) bool (the track's surface
     point travels more than 5 mm in the world during the clip: arm, gripper, moved objects);
     instructions, tasks (N,) str; seeds (N,).
