@@ -40,9 +40,9 @@ STUDIES: dict[str, dict] = {
     "dynamic, width 224": {"variant": "dynamic", "hidden": 224},
     # training length: twice the steps (the same cosine schedule, stretched); the 112-wide curves still rose at 3000
     "none, 6000 steps": {"variant": "none", "steps": 6000},
-    # a lever aimed at the block itself: L_vid weighted 1 + 20 c on the latent cells a fraction c of which
-    # shows a moved object (now or in I_0); in the plain mean the block is a sliver next to the table's orbit
-    "none, object weight 20": {"variant": "none", "object_weight": 20.0},
+    # the lever aimed at the block: the shipped recipe weights L_vid 1 + 20 c on the latent cells a fraction c
+    # of which shows a moved object (now or in I_0); in the plain mean the block is a sliver next to the orbit
+    "none, plain L_vid": {"variant": "none", "object_weight": 0.0},
     "none, 1/4 of the data": {"variant": "none", "train_fraction": 0.25},
     "dynamic, 1/4 of the data": {"variant": "dynamic", "train_fraction": 0.25},
 }

@@ -317,7 +317,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
     ``quick`` runs every recipe on a handful of clips for 3 steps (a smoke run). ``only`` restricts the
     run to the named checkpoints (e.g. ``["vae", "world_none_s0"]``); the others must exist.
     ``world_settings``: WorldModelConfig fields for every world model (a recipe change being rebuilt,
-    e.g. ``{"object_weight": 20.0}``).
+    e.g. ``{"object_weight": 0.0}`` for the plain flow-matching mean).
     """
     import json
     import time

@@ -52,7 +52,8 @@ class WorldModelConfig:
     logit-normal training-time schedule; vocabulary, instruction_length: the tokenizer; residual:
     the flow generates latent changes from I_0 (:class:`VideoDiT`'s residual parameterization);
     object_weight: extra weight of L_vid on the latent cells that show a moved object in frame f or
-    in I_0 (:func:`object_weights`; 0 = the plain flow-matching mean, the shipped recipe).
+    in I_0 (:func:`object_weights`; 0 = the plain flow-matching mean; the shipped recipe is 20, which
+    moves the block in every task, README *Which motion is learned*).
     """
 
     variant: str = "none"
@@ -74,7 +75,7 @@ class WorldModelConfig:
     vocabulary: list[str] = field(default_factory=list)
     instruction_length: int = 12
     residual: bool = True
-    object_weight: float = 0.0
+    object_weight: float = 20.0  # 0 (the plain mean) moved the block only when it was carried to the bin
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:

@@ -190,7 +190,7 @@ def test_world_settings_reach_every_rebuilt_world_model(rebuilt, tmp_path):
         for suffix in (".json", ".safetensors"):
             (out / f"{name}{suffix}").symlink_to(rebuilt / f"{name}{suffix}")
     rebuild_all(tmp_path / "cache", out, quick=True, progress=False, only=["world_none_s0", "world_dynamic_s0"],
-                world_settings={"object_weight": 20.0})
+                world_settings={"object_weight": 0.0})
     for name in ("world_none_s0", "world_dynamic_s0"):
-        assert read_header(out / name)["config"]["object_weight"] == 20.0
-    assert read_header(rebuilt / "world_none_s0")["config"]["object_weight"] == 0.0  # the shipped recipe
+        assert read_header(out / name)["config"]["object_weight"] == 0.0
+    assert read_header(rebuilt / "world_none_s0")["config"]["object_weight"] == 20.0  # the shipped recipe

@@ -52,6 +52,6 @@ def test_an_unfinished_or_mixed_rebuild_is_refused(tmp_path):
     (folder / f"{NAMES[3]}.safetensors").unlink()
     with pytest.raises(FileNotFoundError, match=NAMES[3]):
         check_rebuild(folder)
-    _write(folder, NAMES[3])  # the plain recipe beside nine weighted ones
+    _write(folder, NAMES[3], object_weight=0.0)  # the plain recipe beside nine weighted ones
     with pytest.raises(ValueError, match=f"{NAMES[3]} was trained with another recipe"):
         check_rebuild(folder)
