@@ -20,6 +20,7 @@ every table grades the VAE's reconstruction of them: what the latent grid keeps 
 ceiling of any world model decoded by that VAE.
 
     python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--checkpoints DIR]
+                                     [--extra 'NAME=STEM[,STEM...]' ...]
                                      [--out results/motion_by_part.json] [--tasks-only]
 """
 
@@ -146,8 +147,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clips", type=int, default=32)
     parser.add_argument("--variants", nargs="+", default=["none", "dynamic"])
-    parser.add_argument("--extra", nargs="*", default=[], metavar="NAME=STEM",
-                        help="more rows: single checkpoints (e.g. a study under cache/studies)")
+    parser.add_argument("--extra", nargs="*", default=[], metavar="NAME=STEM[,STEM...]",
+                        help="more rows: a checkpoint (e.g. a study under cache/studies), or the seeds of one "
+                             "model separated by commas (graded like the shipped seeds, mean ± sd)")
     parser.add_argument("--checkpoints", default=str(checkpoint_dir()), help="where the shipped seeds are")
     parser.add_argument("--cache", default=str(ROOT / "cache"))
     parser.add_argument("--out", default=str(ROOT / "results" / "motion_by_part.json"))
@@ -189,10 +191,11 @@ def main() -> None:
     per_seed = {}
     models = {f"{v} ({len(shipped_stems(v, checkpoints))} seeds)": shipped_stems(v, checkpoints) for v in args.variants}
     for extra in args.extra:
-        name, _, stem = extra.partition("=")
-        if not stem or not Path(stem).with_suffix(".json").exists():
-            raise SystemExit(f"--extra wants NAME=STEM with STEM.json present, got {extra!r}")
-        models[name] = [Path(stem)]
+        name, _, stems = extra.partition("=")
+        stems = [Path(stem) for stem in stems.split(",") if stem]
+        if not stems or not all(stem.with_suffix(".json").exists() for stem in stems):
+            raise SystemExit(f"--extra wants NAME=STEM[,STEM...] with every STEM.json present, got {extra!r}")
+        models[name] = stems
     for name, stems in models.items():
         values, errors, closest = [], [], []
         for stem in tqdm(stems, desc=name):

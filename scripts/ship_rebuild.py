@@ -7,7 +7,7 @@ session. Once the folder holds every world model of the plan, this copies them i
 manifest. It refuses a folder that lacks one of them or whose models disagree on the recipe (every
 field but the variant), so the shipped tables never mix two recipes.
 
-    python scripts/ship_rebuild.py rebuild/object_weight_20 [--check]
+    python scripts/ship_rebuild.py rebuild/<name> [--check]
 """
 
 from __future__ import annotations
