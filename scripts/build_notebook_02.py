@@ -435,20 +435,19 @@ for name, frames in videos.items():
 """)
 
 md(r"""
-The same measurement on 32 validation clips and every shipped seed is in `results/motion_by_part.md`
-(`python scripts/motion_by_part.py`), with the LK tracking split by part beside it and the path progress by task:
-the gripper covers about 0.9 of its path, the block moves only when it is carried to the bin. In the lifts and slides
-it stays even in the rollouts where the gripper gets within 7 px of it; the bin drop is the one task where the block
-travels farther (23 px) than one of the video DiT's 16-pixel tokens, the lifts and slides move it 11-13 px.
+The same measurement on 128 validation clips and every shipped seed is in `results/motion_by_part.md`
+(`python scripts/motion_by_part.py`), with the LK tracking split by part beside it, the path progress by task, and
+the plain-loss models shipped before as a baseline. The gripper gets 0.8 of its way; the block gets 0.54 of its way
+over all clips: 0.83 in the bin drops, 0.23-0.35 in the slides, 0.27-0.30 in the lifts.
 
-What did move it is the loss. The block covers about 4 of the 256 latent cells of a frame, so in the plain mean of
-$\mathcal L^{vid}_{FM}$ its motion weighs under 2 %, next to the camera's orbit over the textured table.
-`WorldModelConfig(object_weight=20)` weights each latent cell's squared velocity error by $1 + 20\,c$, $c$ the
-fraction of its pixels showing a moved object now or in $I_0$ (`train.world_model_job.object_weights`, from the
-simulator's masks at training time only). On 128 validation clips that one change takes the block's median path
-progress from 0.10 to 0.53 (bin drops 0.83, slides 0.29, lifts 0.14) and costs 0.4 dB of PSNR
-(`results/motion_object_weight.md`); the shipped models above were trained without it; their retrained
-twins wait in `rebuild/object_weight_20/` to be graded and shipped (README, *Roadmap*). The cell below shows the weights of one lift.
+The block moves because of the loss. It covers about 4 of the 256 latent cells of a frame, so in the plain mean of
+$\mathcal L^{vid}_{FM}$ its motion weighs under 2 %, next to the camera's orbit over the textured table, and the
+models trained on that plain mean moved it only when they carried it to the bin (path progress 0.08-0.10 over all
+clips, 0.03-0.04 in the lifts). The shipped recipe, `WorldModelConfig(object_weight=20)`, weights each latent
+cell's squared velocity error by $1 + 20\,c$, $c$ the fraction of its pixels showing a moved object now or in
+$I_0$ (`train.world_model_job.object_weights`, from the simulator's masks at training time only; the sampler never
+sees them). It costs scene: 0.4 dB of validation PSNR and a scene tracking that only just clears zero motion
+(0.45 against 0.43). The cell below shows the weights of one lift.
 """)
 
 code(r"""

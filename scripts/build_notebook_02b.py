@@ -77,10 +77,13 @@ for table in (1, 3):
 """)
 
 md(r"""
-The paper's direction does not show in these tables, so `gem4d-lite investigate` changed one setting of the recipe
-at a time (alpha, the m_t block, the data size, and for `none` the training-time distribution), trained one seed of
-each and graded them on **validation** episodes beside every shipped seed: the test episodes choose nothing.
-Compare each study's paired difference with the seed spread of the shipped rows.
+In these tables the paper's direction shows only in part: at equal steps the geometry variants gain a little PSNR
+over `none` (the best is `static`, not `dynamic`), and at equal compute `none` wins (the README reads them row by
+row). With the plain flow loss shipped before, it did not show at all, so `gem4d-lite investigate` changed one
+setting of that recipe at a time (alpha, the m_t block, the data size, and for `none` the training-time
+distribution), trained one seed of each and graded them on **validation** episodes beside every shipped seed of the
+time: the test episodes choose nothing. Compare each study's paired difference with the seed spread of the shipped
+rows; the studies below are that earlier record (hidden 112, plain loss).
 """)
 
 code(r"""
