@@ -22,7 +22,9 @@ def test_shipped_sample_episode_is_regenerated_from_its_seed():
     task, seed = SAMPLE_EPISODES[1]
     shipped, fresh = load_episode(sample_path(task)), make_episode(task, seed)
     assert shipped.seed == seed and shipped.instruction == fresh.instruction
-    assert np.array_equal(shipped.joints, fresh.joints)
+    # the IK's float64 math may round differently on another CPU (up to 8e-16 rad on an AMD EPYC host against the
+    # host that wrote the samples); on one machine the same seed gives the same bits (tests/world/test_dataset.py)
+    np.testing.assert_allclose(shipped.joints, fresh.joints, rtol=0, atol=1e-12)
     # embree may round differently on another CPU: allow a rare off-by-one intensity and float32 depth noise
     diff = np.abs(shipped.rgb.astype(int) - fresh.rgb)
     assert diff.max() <= 1 or (diff > 0).mean() < 1e-3
