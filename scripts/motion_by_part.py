@@ -138,6 +138,15 @@ def approach_table(approach_per_clip: dict[str, list], followed_per_clip: dict[s
     return lines
 
 
+def parse_extra(extra: str) -> tuple[str, list[Path]]:
+    """``"NAME=STEM[,STEM...]"`` -> (row name, checkpoint stems: one model's seeds); every STEM.json must exist."""
+    name, _, stems = extra.partition("=")
+    paths = [Path(stem) for stem in stems.split(",") if stem]
+    if not name or not paths or not all(path.with_suffix(".json").exists() for path in paths):
+        raise SystemExit(f"--extra wants NAME=STEM[,STEM...] with every STEM.json present, got {extra!r}")
+    return name, paths
+
+
 FOOTNOTE = ("First table: LK delta_avg per part; second: the followed centroids; third: path progress by task; "
             "fourth: the gripper's closest approach to the block it should move, and how far the block got "
             "where the gripper reached it.")
@@ -190,12 +199,7 @@ def main() -> None:
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     per_seed = {}
     models = {f"{v} ({len(shipped_stems(v, checkpoints))} seeds)": shipped_stems(v, checkpoints) for v in args.variants}
-    for extra in args.extra:
-        name, _, stems = extra.partition("=")
-        stems = [Path(stem) for stem in stems.split(",") if stem]
-        if not stems or not all(stem.with_suffix(".json").exists() for stem in stems):
-            raise SystemExit(f"--extra wants NAME=STEM[,STEM...] with every STEM.json present, got {extra!r}")
-        models[name] = stems
+    models.update(parse_extra(extra) for extra in args.extra)
     for name, stems in models.items():
         values, errors, closest = [], [], []
         for stem in tqdm(stems, desc=name):
