@@ -329,7 +329,8 @@ def test_job_batch_is_deterministic_and_well_shaped():
     a = job.batch(torch.Generator().manual_seed(0), 3, torch.device("cpu"))
     b = job.batch(torch.Generator().manual_seed(0), 3, torch.device("cpu"))
     c = job.batch(torch.Generator().manual_seed(1), 3, torch.device("cpu"))
-    assert set(a) == {"latents", "first", "ids", "t", "noise", "g0", "g_noise", "mask_scores"}
+    # the shipped recipe weights L_vid toward the moved block, so the batch carries each clip's weights
+    assert set(a) == {"latents", "first", "ids", "t", "noise", "g0", "g_noise", "mask_scores", "weights"}
     for key in a:
         assert torch.equal(a[key], b[key]), key
     assert not torch.equal(a["noise"], c["noise"]) and not torch.equal(a["t"], c["t"])
@@ -339,12 +340,14 @@ def test_job_batch_is_deterministic_and_well_shaped():
     assert a["t"].shape == (3,) and ((a["t"] > 0) & (a["t"] < 1)).all()
     assert a["g0"].shape == a["g_noise"].shape == (3, TOKENS, 4)
     assert a["mask_scores"].shape == (3, TOKENS)
+    assert a["weights"].shape == (3, FRAMES, 1, LATENT, LATENT) and (a["weights"] >= 1).all()
     # every row of the batch is one clip: its latents, first frame, instruction and targets agree
     for row in range(3):
         (index,) = [i for i in range(len(clips)) if torch.equal(job.latents[i], a["latents"][row])]
         assert torch.equal(a["first"][row], job.first[index])
         assert torch.equal(a["ids"][row], job.ids[index])
         assert torch.equal(a["g0"][row], job.g0[index])
+        assert torch.equal(a["weights"][row], job.weights[index])
 
 
 def test_job_loss_is_a_pure_function_of_the_batch():
@@ -368,7 +371,7 @@ def test_variant_none_job_exports_only_the_video_dit():
     job = WorldModelJob(clips, _vae(), config)
     assert job.g0 is None
     batch = job.batch(torch.Generator().manual_seed(0), 2, torch.device("cpu"))
-    assert set(batch) == {"latents", "first", "ids", "t", "noise"}
+    assert set(batch) == {"latents", "first", "ids", "t", "noise", "weights"}
     exported = job.export(job.module)
     reference = config.build_video().state_dict()
     assert set(exported) == set(reference)
@@ -393,7 +396,7 @@ def test_object_weights_mark_the_cells_where_a_moved_object_is_or_was():
 
 def test_object_weight_reweights_only_the_video_loss():
     clips = _clips()
-    plain = WorldModelJob(clips, _vae(), _config("dynamic"), _targets(clips))
+    plain = WorldModelJob(clips, _vae(), _config("dynamic", object_weight=0.0), _targets(clips))
     weighted = WorldModelJob(clips, _vae(), _config("dynamic", object_weight=5.0), _targets(clips))
     assert plain.weights is None
     assert torch.equal(weighted.weights, object_weights(clips.moved_objects, LATENT, 5.0))
