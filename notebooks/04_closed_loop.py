@@ -1,42 +1,38 @@
-"""Write notebooks/04_closed_loop.ipynb from the cells below (committed without outputs).
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
 
-Run ``python scripts/build_notebook_04.py`` after editing a cell here; edit the notebook itself only
-through this script, so that the two never disagree.
-"""
+# %% [markdown]
+# # 04 · The closed loop: instruction → world-model rollout → AIDS → replay
+#
+# The paper's whole system (section 4.2). A robot sees its scene (the first frame $I_0$) and is told what to do; the
+# **world model** imagines the video of doing it; **AIDS** reads the imagined video like a demonstration (grounding,
+# the tracked end effector, 6-DoF poses, a grasp, inverse kinematics) and turns it into joint actions; the
+# **simulator** replays them from the real start state and judges success.
+#
+# | stage | here | the paper |
+# |---|---|---|
+# | world model | the shipped video DiT + VAE (`none`: pixels only; `dynamic`: trained with the geometry branch) | GEM-4D on Cosmos |
+# | depth of the imagined frames | the shipped evaluation depth estimator (a rollout has no true depth) | a video depth model |
+# | AIDS | `gem4d_lite.aids` with the camera estimated from the video | AIDS |
+# | judge | the kinematic simulator, from the episode's true layout and joints | the real robot / simulator |
+#
+# Notebook 03 showed AIDS on *true* videos; here it reads *generated* ones. Everything is computed live by
+# `gem4d_lite.eval.closed_loop` and `gem4d_lite.eval.task_success`; the notebook only calls and explains.
 
-from __future__ import annotations
-
-from pathlib import Path
-
-from notebook_cells import NotebookCells
-
-NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "04_closed_loop.ipynb"
-
-notebook = NotebookCells()
-md, code = notebook.md, notebook.code
-
-
-md(r"""
-# 04 · The closed loop: instruction → world-model rollout → AIDS → replay
-
-The paper's whole system (section 4.2). A robot sees its scene (the first frame $I_0$) and is told what to do; the
-**world model** imagines the video of doing it; **AIDS** reads the imagined video like a demonstration (grounding,
-the tracked end effector, 6-DoF poses, a grasp, inverse kinematics) and turns it into joint actions; the
-**simulator** replays them from the real start state and judges success.
-
-| stage | here | the paper |
-|---|---|---|
-| world model | the shipped video DiT + VAE (`none`: pixels only; `dynamic`: trained with the geometry branch) | GEM-4D on Cosmos |
-| depth of the imagined frames | the shipped evaluation depth estimator (a rollout has no true depth) | a video depth model |
-| AIDS | `gem4d_lite.aids` with the camera estimated from the video | AIDS |
-| judge | the kinematic simulator, from the episode's true layout and joints | the real robot / simulator |
-
-Notebook 03 showed AIDS on *true* videos; here it reads *generated* ones. Everything is computed live by
-`gem4d_lite.eval.closed_loop` and `gem4d_lite.eval.task_success`; the notebook only calls and explains.
-""")
-
-code(r"""
-%matplotlib inline
+# %%
+# %matplotlib inline
 import json
 import os
 import tempfile
@@ -69,17 +65,16 @@ for variant in ("none", "dynamic"):
     video, config, _ = load_world_model(world_model_stem(variant, 0))
     models[variant] = (video, config.tokenizer())
 print("quick mode" if QUICK else "full mode", "| files go to", OUT)
-""")
 
-md(r"""
-## 1. One instruction, two world models
 
-`run_both` builds a held-out test episode (its seed lies outside every training split), generates a rollout with
-each model **from the same noise**, and runs the closed loop on each. Change the task, the episode or the noise in
-the widgets below; the first call runs here so that the notebook also works headless.
-""")
+# %% [markdown]
+# ## 1. One instruction, two world models
+#
+# `run_both` builds a held-out test episode (its seed lies outside every training split), generates a rollout with
+# each model **from the same noise**, and runs the closed loop on each. Change the task, the episode or the noise in
+# the widgets below; the first call runs here so that the notebook also works headless.
 
-code(r"""
+# %%
 def run_both(task: str = "reach_target", seed: int = 0, noise_seed: int = 0, steps: int = 10 if QUICK else 20):
     episode = make_episode(task, SEED_START["test"] + 900_000 + seed)
     runs = {variant: closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed=noise_seed, steps=steps)
@@ -98,9 +93,8 @@ def show(episode, runs):
 
 episode, runs = run_both()
 show(episode, runs)
-""")
 
-code(r"""
+# %%
 import ipywidgets as widgets
 
 def on_change(task, seed, noise_seed):
@@ -108,17 +102,15 @@ def on_change(task, seed, noise_seed):
 
 widgets.interact_manual(on_change, task=widgets.Dropdown(options=list(TASKS), value="reach_target"),
                         seed=widgets.IntSlider(value=0, min=0, max=50), noise_seed=widgets.IntSlider(value=0, min=0, max=20));
-""")
 
-md(r"""
-## 2. The replay in 3D (meshcat) and on timelines (rerun)
+# %% [markdown]
+# ## 2. The replay in 3D (meshcat) and on timelines (rerun)
+#
+# The meshcat scene shows what AIDS saw (the generated frames back-projected with their estimated depth), the
+# trajectory it extracted, the expert's path and the arm replaying the actions. The rerun recording has the frames,
+# masks, the gate's scores, the poses and the events on a timeline.
 
-The meshcat scene shows what AIDS saw (the generated frames back-projected with their estimated depth), the
-trajectory it extracted, the expert's path and the arm replaying the actions. The rerun recording has the frames,
-masks, the gate's scores, the poses and the events on a timeline.
-""")
-
-code(r"""
+# %%
 for variant, run in runs.items():
     dreamed = replace(run.episode, rgb=run.generated, depth=run.depth)  # what AIDS saw
     try:
@@ -129,29 +121,25 @@ for variant, run in runs.items():
     path = aids_views.log_aids(run.generated, run.report.result, OUT / f"04_{variant}.rrd", report=run.report,
                                episode=run.episode)
     print(f"rerun recording of {variant}: {path}; open it with: rerun {path}")
-""")
 
-md(r"""
-## 3. Task success: mini Table 2
+# %% [markdown]
+# ## 3. Task success: mini Table 2
+#
+# The shipped full run (`gem4d-lite eval --table 2`), if present, and a small live version: a few held-out episodes
+# per task, one rollout each. Two true-video rows separate the two things a rollout has to get past: AIDS on the true
+# frames with **true** depth (the extraction's ceiling) and with **estimated** depth (what every rollout row uses).
 
-The shipped full run (`gem4d-lite eval --table 2`), if present, and a small live version: a few held-out episodes
-per task, one rollout each. Two true-video rows separate the two things a rollout has to get past: AIDS on the true
-frames with **true** depth (the extraction's ceiling) and with **estimated** depth (what every rollout row uses).
-""")
-
-code(r"""
+# %%
 path = RESULTS / "table2.md"
 display(Markdown(path.read_text()) if path.exists() else Markdown(f"`{path}` is missing: run `gem4d-lite eval --table 2`"))
 live = run_table2(OUT / "table2_live", SuccessConfig(episodes_per_task=1 if QUICK else 3, k=1, steps=10),
                   variants=("none", "dynamic"), max_seeds=1, command="notebook 04, section 3", progress=False)
 display(Markdown(live["markdown"]))
-""")
 
-md(r"""
-## 4. What the toy world shows, computed from the run above
-""")
+# %% [markdown]
+# ## 4. What the toy world shows, computed from the run above
 
-code(r"""
+# %%
 rates = {name: float(np.mean(row["per_seed"]["all"])) for name, row in live["rows"].items()}
 ceiling, estimated = rates["true video, true depth"], rates["true video, estimated depth"]
 lines = [f"- AIDS succeeds on {ceiling:.0%} of the true videos with true depth and on {estimated:.0%} with the "
@@ -169,41 +157,36 @@ else:
     lines.append(f"- `{better}` is ahead by {abs(rates['dynamic'] - rates['none']):.0%} on {len(live['episodes'])} "
                  "episodes, one rollout each: read the full table's spread before believing it.")
 display(Markdown("\n".join(lines)))
-""")
 
-md(r"""
-## 5. Exercises
+# %% [markdown]
+# ## 5. Exercises
+#
+# Each exercise has a cell with your answer and a cell that checks it. **The answer cells come pre-filled with a
+# correct answer so that the notebook runs from top to bottom;** cover them, write your own and re-run the check.
+#
+# **Exercise 1: success per task by hand.** `live["rows"][name]["success"]` is a nested list (seeds x generations x
+# episodes) of booleans, and `live["episodes"]` lists each episode's task. Compute the success rate of `dynamic` on each
+# task and overall.
 
-Each exercise has a cell with your answer and a cell that checks it. **The answer cells come pre-filled with a
-correct answer so that the notebook runs from top to bottom;** cover them, write your own and re-run the check.
-
-**Exercise 1: success per task by hand.** `live["rows"][name]["success"]` is a nested list (seeds x generations x
-episodes) of booleans, and `live["episodes"]` lists each episode's task. Compute the success rate of `dynamic` on each
-task and overall.
-""")
-
-code(r"""
+# %%
 success = np.array(live["rows"]["dynamic"]["success"])  # (S, K, N)
 tasks = np.array([e["task"] for e in live["episodes"]])
 my_rates = {task: float(success[:, :, tasks == task].mean()) for task in TASKS}  # your answer
 my_rates["all"] = float(success.mean())
-""")
 
-code(r"""
+# %%
 reference = {task: float(np.mean(v)) for task, v in live["rows"]["dynamic"]["per_seed"].items()}
 assert set(my_rates) == set(reference)
 assert all(abs(my_rates[k] - reference[k]) < 1e-12 for k in reference), (my_rates, reference)
 print("correct:", {k: f"{v:.0%}" for k, v in my_rates.items()})
-""")
 
-md(r"""
-**Exercise 2: how far is the extracted path from the expert's?** For the `dynamic` run of section 1, compute the
-median over frames of the translation error (meters) between AIDS's trajectory and the expert's `world_T_ee`
-(`gem4d_lite.aids.ee_pose.ee_pose_error(pose, truth)` returns (translation, rotation)). Frames where AIDS has no pose
-are NaN; leave them out.
-""")
+# %% [markdown]
+# **Exercise 2: how far is the extracted path from the expert's?** For the `dynamic` run of section 1, compute the
+# median over frames of the translation error (meters) between AIDS's trajectory and the expert's `world_T_ee`
+# (`gem4d_lite.aids.ee_pose.ee_pose_error(pose, truth)` returns (translation, rotation)). Frames where AIDS has no pose
+# are NaN; leave them out.
 
-code(r"""
+# %%
 run = runs["dynamic"]
 trajectory = run.report.result.trajectory
 if trajectory is None:
@@ -211,24 +194,17 @@ if trajectory is None:
 else:  # your answer
     errors = np.array([ee_pose_error(trajectory[t], run.episode.world_T_ee[t])[0] for t in range(len(trajectory))])
     my_median_error = float(np.median(errors[np.isfinite(errors)]))
-""")
 
-code(r"""
+# %%
 expected = run.summary()["median_ee_translation_error_m"]
 assert (np.isnan(my_median_error) and np.isnan(expected)) or abs(my_median_error - expected) < 1e-9
 print(f"correct: the extracted path is {my_median_error * 100:.1f} cm from the expert's (median over frames); "
       "AIDS needs a few millimeters to grasp a 5 cm block")
-""")
 
-md(r"""
-## What to take away
-
-- The closed loop composes three models that were each graded alone: a world model (notebook 02, Table 1), a
-  depth estimator, and AIDS (notebook 03). Its success is bounded by each: the true-video rows of Table 2 measure
-  the last two without the first.
-- Read section 4's sentences, not the paper's claim: they are written from the numbers of this run.
-""")
-
-
-if __name__ == "__main__":
-    notebook.write(NOTEBOOK)
+# %% [markdown]
+# ## What to take away
+#
+# - The closed loop composes three models that were each graded alone: a world model (notebook 02, Table 1), a
+#   depth estimator, and AIDS (notebook 03). Its success is bounded by each: the true-video rows of Table 2 measure
+#   the last two without the first.
+# - Read section 4's sentences, not the paper's claim: they are written from the numbers of this run.

@@ -1,70 +1,66 @@
-"""Write notebooks/02_dual_flow_matching.ipynb from the cells below (committed without outputs).
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
 
-Run ``python scripts/build_notebook_02.py`` after editing a cell here; edit the notebook itself only
-through this script, so that the two never disagree.
-"""
+# %% [markdown]
+# # 02 · Dual flow matching: a video flow and a geometry flow that share $m_t$
+#
+# **What you will see.** Flow matching from scratch on a 2D toy (a straight path from data to noise, a tiny
+# velocity network, Euler against Heun at several step counts); then the real stack of gem4d_lite: the tiny
+# VAE's latents, a short joint training run whose widget splits the backbone gradient into the appearance
+# term and the geometry-induced term of Eq. 8 (and checks that they add up to the joint gradient), linear
+# probes that ask what the mid-level tokens $m_t$ of the shipped world models know about depth, camera motion
+# and moving objects, rollouts of the shipped models beside the truth and the copy-$I_0$ floor, and a live
+# measurement of what the geometry branch costs at inference (nothing: the samples are bit-identical without
+# it). Exercises at the end, checked by asserts.
+#
+# **Paper section.** GEM-4D, Sec. 3.2 *"Geometry-Enhanced Velocity Alignment"*: *Flow Matching for Latent Video
+# Generation* (a video DiT, backbone $E^{vid}_\theta$ and head $U^{vid}_\theta$, regresses the velocity of a noised
+# VAE latent video, $\mathbf m_t = E^{vid}_\theta(\mathbf z_t, t, c)$, $\mathbf v^{vid}_\theta = U^{vid}_\theta(\mathbf m_t)$);
+# *Correspondence Distillation via Geometry Flow* (a frozen geometry model $G$ gives dense tokens
+# $\mathbf g_0 = G(\{\mathbf I_t\})$; a geometry DiT $\mathbf v^{geo}_\psi(\mathbf g_t, t, \mathbf m_t)$ whose **only** scene
+# input is $\mathbf m_t$ predicts the velocity of the noised, masked $\mathbf g_t$); *Joint Objective and Geometric
+# Grounding*:
+#
+# $$\mathcal L = \mathcal L^{vid}_{FM} + \alpha\,\mathcal L^{geo}_{FM} \quad\text{(Eq. 7)},\qquad
+# \nabla_\theta\mathcal L = \underbrace{\nabla_\theta\mathcal L^{vid}_{FM}}_{\text{appearance}}
+# + \alpha\,\underbrace{\frac{\partial\mathcal L^{geo}_{FM}}{\partial\mathbf m_t}\,\frac{\partial\mathbf m_t}{\partial\theta}}_{\text{geometry-induced}}
+# \quad\text{(Eq. 8)}.$$
+#
+# At inference the geometry branch is dropped.
+#
+# **Lite substitutes** (DESIGN.md section 2):
+#
+# | paper | gem4d_lite |
+# |---|---|
+# | CogVideoX / Wan 3D VAE | a per-frame tiny VAE, 64×64×3 → 16×16×4 (`models.vae`, shipped in `tiny_data/checkpoints/vae`) |
+# | video DiT | `models.video_dit.VideoDiT`: adaLN-Zero blocks, sin-cos space-time positions, latent patch 4 (16 tokens per frame, 8 future frames = 128 tokens); the clean latent of $I_0$ is **concatenated on the channel axis** to every noisy frame; the instruction (word embeddings, in order) joins the timestep in the adaLN condition; $m_t$ = the output of block 2 of 6; the flow runs over each future latent's **change from $I_0$'s** (`residual`, scaled to unit variance), so "nothing moves" is the zero of its data space |
+# | geometry DiT | `models.geometry_dit.GeometryDiT`: 2 blocks; reads the scene **only** through $m_t$ (projected and added token by token); a learned mask token replaces a fraction of the noised geometry tokens |
+# | PAGE-4D / VGGT teachers | tiny VGGT-like cross-frame transformers trained on the toy world (depth, camera pose relative to frame 0, motion mask), frozen; their tokens are $\mathbf g_0$: **`dynamic`** (the PAGE-4D stand-in, trained on every task) and **`static`** (the VGGT stand-in, trained on static twins where only the camera moves) |
+# | the paper's ablations | `none` ($\alpha = 0$, no branch), **`dep`** (patchified log-depth as the geometry latent, no teacher needed: the widget uses it), `static`, `dynamic`, and **`repa`** (an extra baseline: REPA's cosine alignment of a projection of $m_t$ to the dynamic teacher's tokens, no geometry DiT) |
+#
+# **Time convention** (stated once in `gem4d_lite.flow.path`, as in the paper's text): $x_t = (1-t)\,x_{data} + t\,\varepsilon$,
+# so **$t = 0$ is data and $t = 1$ is noise**; the regression target is $v^* = \varepsilon - x_{data}$, and sampling
+# integrates $dx/dt = v(x, t)$ from $t = 1$ down to $t = 0$. Other libraries flip $t$ (e.g. facebookresearch/flow_matching
+# puts the data at $t = 1$, so its velocity is $x_{data} - \varepsilon$): substitute $t \to 1 - t$ and negate the velocity.
+#
+# Everything below is computed live by the package (`gem4d_lite.flow`, `gem4d_lite.train`, `gem4d_lite.eval`,
+# `gem4d_lite.viz.dual_flow_panel`); the notebook only calls and explains. Set `GEM4D_LITE_QUICK=1` for smaller data
+# sets and shorter runs (the tests do); nothing else changes.
 
-from __future__ import annotations
-
-from pathlib import Path
-
-from notebook_cells import NotebookCells
-
-NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "02_dual_flow_matching.ipynb"
-
-notebook = NotebookCells()
-md, code = notebook.md, notebook.code
-
-
-md(r"""
-# 02 · Dual flow matching: a video flow and a geometry flow that share $m_t$
-
-**What you will see.** Flow matching from scratch on a 2D toy (a straight path from data to noise, a tiny
-velocity network, Euler against Heun at several step counts); then the real stack of gem4d_lite: the tiny
-VAE's latents, a short joint training run whose widget splits the backbone gradient into the appearance
-term and the geometry-induced term of Eq. 8 (and checks that they add up to the joint gradient), linear
-probes that ask what the mid-level tokens $m_t$ of the shipped world models know about depth, camera motion
-and moving objects, rollouts of the shipped models beside the truth and the copy-$I_0$ floor, and a live
-measurement of what the geometry branch costs at inference (nothing: the samples are bit-identical without
-it). Exercises at the end, checked by asserts.
-
-**Paper section.** GEM-4D, Sec. 3.2 *"Geometry-Enhanced Velocity Alignment"*: *Flow Matching for Latent Video
-Generation* (a video DiT, backbone $E^{vid}_\theta$ and head $U^{vid}_\theta$, regresses the velocity of a noised
-VAE latent video, $\mathbf m_t = E^{vid}_\theta(\mathbf z_t, t, c)$, $\mathbf v^{vid}_\theta = U^{vid}_\theta(\mathbf m_t)$);
-*Correspondence Distillation via Geometry Flow* (a frozen geometry model $G$ gives dense tokens
-$\mathbf g_0 = G(\{\mathbf I_t\})$; a geometry DiT $\mathbf v^{geo}_\psi(\mathbf g_t, t, \mathbf m_t)$ whose **only** scene
-input is $\mathbf m_t$ predicts the velocity of the noised, masked $\mathbf g_t$); *Joint Objective and Geometric
-Grounding*:
-
-$$\mathcal L = \mathcal L^{vid}_{FM} + \alpha\,\mathcal L^{geo}_{FM} \quad\text{(Eq. 7)},\qquad
-\nabla_\theta\mathcal L = \underbrace{\nabla_\theta\mathcal L^{vid}_{FM}}_{\text{appearance}}
-+ \alpha\,\underbrace{\frac{\partial\mathcal L^{geo}_{FM}}{\partial\mathbf m_t}\,\frac{\partial\mathbf m_t}{\partial\theta}}_{\text{geometry-induced}}
-\quad\text{(Eq. 8)}.$$
-
-At inference the geometry branch is dropped.
-
-**Lite substitutes** (DESIGN.md section 2):
-
-| paper | gem4d_lite |
-|---|---|
-| CogVideoX / Wan 3D VAE | a per-frame tiny VAE, 64×64×3 → 16×16×4 (`models.vae`, shipped in `tiny_data/checkpoints/vae`) |
-| video DiT | `models.video_dit.VideoDiT`: adaLN-Zero blocks, sin-cos space-time positions, latent patch 4 (16 tokens per frame, 8 future frames = 128 tokens); the clean latent of $I_0$ is **concatenated on the channel axis** to every noisy frame; the instruction (word embeddings, in order) joins the timestep in the adaLN condition; $m_t$ = the output of block 2 of 6; the flow runs over each future latent's **change from $I_0$'s** (`residual`, scaled to unit variance), so "nothing moves" is the zero of its data space |
-| geometry DiT | `models.geometry_dit.GeometryDiT`: 2 blocks; reads the scene **only** through $m_t$ (projected and added token by token); a learned mask token replaces a fraction of the noised geometry tokens |
-| PAGE-4D / VGGT teachers | tiny VGGT-like cross-frame transformers trained on the toy world (depth, camera pose relative to frame 0, motion mask), frozen; their tokens are $\mathbf g_0$: **`dynamic`** (the PAGE-4D stand-in, trained on every task) and **`static`** (the VGGT stand-in, trained on static twins where only the camera moves) |
-| the paper's ablations | `none` ($\alpha = 0$, no branch), **`dep`** (patchified log-depth as the geometry latent, no teacher needed: the widget uses it), `static`, `dynamic`, and **`repa`** (an extra baseline: REPA's cosine alignment of a projection of $m_t$ to the dynamic teacher's tokens, no geometry DiT) |
-
-**Time convention** (stated once in `gem4d_lite.flow.path`, as in the paper's text): $x_t = (1-t)\,x_{data} + t\,\varepsilon$,
-so **$t = 0$ is data and $t = 1$ is noise**; the regression target is $v^* = \varepsilon - x_{data}$, and sampling
-integrates $dx/dt = v(x, t)$ from $t = 1$ down to $t = 0$. Other libraries flip $t$ (e.g. facebookresearch/flow_matching
-puts the data at $t = 1$, so its velocity is $x_{data} - \varepsilon$): substitute $t \to 1 - t$ and negate the velocity.
-
-Everything below is computed live by the package (`gem4d_lite.flow`, `gem4d_lite.train`, `gem4d_lite.eval`,
-`gem4d_lite.viz.dual_flow_panel`); the notebook only calls and explains. Set `GEM4D_LITE_QUICK=1` for smaller data
-sets and shorter runs (the tests do); nothing else changes.
-""")
-
-code(r"""
-%matplotlib inline
+# %%
+# %matplotlib inline
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -93,22 +89,20 @@ QUICK = os.environ.get("GEM4D_LITE_QUICK") == "1"
 CACHE = Path("..") / "cache" / "notebook02"  # the repo's cache/ folder (git-ignored)
 np.set_printoptions(precision=3, suppress=True)
 print("quick mode" if QUICK else "full mode", "| episodes are cached in", CACHE.resolve())
-""")
 
-md(r"""
-## 1. Flow matching on a 2D toy
+# %% [markdown]
+# ## 1. Flow matching on a 2D toy
+#
+# Before the video model, the whole idea on points in the plane. The data is a mixture of three Gaussians.
+# `flow.path.interpolate` puts a data point $x$ and a noise sample $\varepsilon$ on the straight line
+# $x_t = (1-t)x + t\varepsilon$; along that line the velocity is constant, $v^* = \varepsilon - x$
+# (`flow.path.target_velocity`). A network $v_\theta(x_t, t)$ trained with `flow.losses.flow_matching_loss`
+# (the MSE to $v^*$) learns the *average* of those velocities over every pair that passes through $x_t$,
+# which is a velocity field whose ODE carries the noise distribution onto the data distribution.
+#
+# The tiny MLP below is the toy's model (not part of the method); time enters through a few Fourier features.
 
-Before the video model, the whole idea on points in the plane. The data is a mixture of three Gaussians.
-`flow.path.interpolate` puts a data point $x$ and a noise sample $\varepsilon$ on the straight line
-$x_t = (1-t)x + t\varepsilon$; along that line the velocity is constant, $v^* = \varepsilon - x$
-(`flow.path.target_velocity`). A network $v_\theta(x_t, t)$ trained with `flow.losses.flow_matching_loss`
-(the MSE to $v^*$) learns the *average* of those velocities over every pair that passes through $x_t$,
-which is a velocity field whose ODE carries the noise distribution onto the data distribution.
-
-The tiny MLP below is the toy's model (not part of the method); time enters through a few Fourier features.
-""")
-
-code(r"""
+# %%
 MODES = torch.tensor([[-2.0, -1.0], [2.0, -1.0], [0.0, 2.0]])
 MODE_STD = 0.3
 
@@ -156,20 +150,18 @@ toy.eval()
 print(f"{toy_steps} steps: loss {np.mean(toy_losses[:50]):.3f} (first 50) -> {np.mean(toy_losses[-50:]):.3f} (last 50)")
 print("The loss does not go to 0: many (x, noise) pairs pass through the same x_t with different v*, and the "
       "network can only learn their average.")
-""")
 
-md(r"""
-### Sampling: Euler against Heun, and the number of steps
+# %% [markdown]
+# ### Sampling: Euler against Heun, and the number of steps
+#
+# `flow.samplers.sample` integrates $dx/dt = v_\theta(x, t)$ from $t = 1$ (noise) to $t = 0$ (data) on a uniform grid,
+# so every step has a **negative** $dt$. Euler uses one velocity evaluation per step, Heun two (a predictor and a
+# trapezoid corrector). The ODE is deterministic: the same noise always ends at the same point once the solver is
+# accurate enough, so each solver is measured below against a 256-step Heun solution from the *same* noise
+# (its discretization error), besides the sample mean and standard deviation against the data's. Compare them per
+# velocity evaluation, not per step.
 
-`flow.samplers.sample` integrates $dx/dt = v_\theta(x, t)$ from $t = 1$ (noise) to $t = 0$ (data) on a uniform grid,
-so every step has a **negative** $dt$. Euler uses one velocity evaluation per step, Heun two (a predictor and a
-trapezoid corrector). The ODE is deterministic: the same noise always ends at the same point once the solver is
-accurate enough, so each solver is measured below against a 256-step Heun solution from the *same* noise
-(its discretization error), besides the sample mean and standard deviation against the data's. Compare them per
-velocity evaluation, not per step.
-""")
-
-code(r"""
+# %%
 noise = torch.randn(3000, 2, generator=torch.Generator().manual_seed(1))
 data = toy_data(3000, torch.Generator().manual_seed(2))
 reference = sample(toy, noise, steps=256, method="heun")
@@ -190,25 +182,23 @@ print(f"\nAt 8 velocity evaluations: Euler (8 steps) {toy_errors['euler', 8]:.4f
       "is closer to the converged solution in this run.")
 dual_flow_panel.toy_figure(data, {"Euler, 2 steps": toy_samples["euler", 2], "Heun, 2 steps": toy_samples["heun", 2],
                                   "Euler, 32 steps": toy_samples["euler", 32]})
-""")
 
-md(r"""
-Two different errors are on display: the 256-step solution against the data is the **model's** error (a tiny MLP,
-briefly trained), and each solver against the 256-step solution is the **solver's** discretization error.
-One step of Euler from $t = 1$ lands every noise sample at $\varepsilon - v_\theta(\varepsilon, 1)$, roughly the
-average of the data seen from there, so the modes are smeared together; more steps let the trajectories bend toward
-their mode. The world models below sample with Heun, 20 steps (`models.world_model.rollout`'s default).
+# %% [markdown]
+# Two different errors are on display: the 256-step solution against the data is the **model's** error (a tiny MLP,
+# briefly trained), and each solver against the 256-step solution is the **solver's** discretization error.
+# One step of Euler from $t = 1$ lands every noise sample at $\varepsilon - v_\theta(\varepsilon, 1)$, roughly the
+# average of the data seen from there, so the modes are smeared together; more steps let the trajectories bend toward
+# their mode. The world models below sample with Heun, 20 steps (`models.world_model.rollout`'s default).
+#
+# ## 2. The real stack: held-out clips and the tiny VAE
+#
+# The world models work on VAE latents of 64×64 frames. Two small sets of episodes are built here (or reused
+# from `cache/notebook02`): **held-out** clips from the validation split (seeds the world models never trained on)
+# for the probes, the rollouts and the timing, and a few **training** clips for the short joint runs of section 3.
+# `train.clips.load_clips` turns a built split into dense arrays (frames, depth, moving-object masks, camera poses,
+# exact tracks).
 
-## 2. The real stack: held-out clips and the tiny VAE
-
-The world models work on VAE latents of 64×64 frames. Two small sets of episodes are built here (or reused
-from `cache/notebook02`): **held-out** clips from the validation split (seeds the world models never trained on)
-for the probes, the rollouts and the timing, and a few **training** clips for the short joint runs of section 3.
-`train.clips.load_clips` turns a built split into dense arrays (frames, depth, moving-object masks, camera poses,
-exact tracks).
-""")
-
-code(r"""
+# %%
 NUM_VAL = 16 if QUICK else 48
 NUM_TRAIN = 16 if QUICK else 64
 build_dataset("val", NUM_VAL, CACHE, progress=False)
@@ -224,45 +214,42 @@ latents = encode_clips(vae, val_clips.rgb[:1])
 print(f"one clip -> standardized latents {tuple(latents.shape)} (clip, frames, channels, h, w)")
 print(f"the video DiT sees frames 1..8 as 8 x (16/4)^2 = {8 * (16 // 4) ** 2} tokens of 4 x 4 x 4 latent values "
       "plus the I_0 latent at the same place (channel concatenation)")
-""")
 
-code(r"""
+# %%
 shown = val_clips.rgb[:3, ::4].reshape(-1, *val_clips.rgb.shape[2:])  # frames 0, 4, 8 of three clips
 recon, recon_psnr = dual_flow_panel.vae_reconstructions(vae, shown)
 _, all_psnr = dual_flow_panel.vae_reconstructions(vae, val_clips.rgb.reshape(-1, *val_clips.rgb.shape[2:]))
 print(f"VAE reconstruction PSNR: {all_psnr.mean():.2f} dB over the {all_psnr.size} frames here; "
       f"{vae_meta['val_psnr_db']} dB on the {vae_meta['val_frames']} validation frames of its checkpoint")
 dual_flow_panel.reconstruction_figure(shown, recon, recon_psnr)
-""")
 
-md(r"""
-The VAE is blurry (textures are low-frequency blobs on purpose, DESIGN.md section 9): its PSNR is roughly the
-ceiling of every rollout below, since every generated frame is a decoded latent.
+# %% [markdown]
+# The VAE is blurry (textures are low-frequency blobs on purpose, DESIGN.md section 9): its PSNR is roughly the
+# ceiling of every rollout below, since every generated frame is a decoded latent.
+#
+# ## 3. The joint objective and the gradient decomposition (Eq. 8), live
+#
+# `train.world_model_job.JointObjective` computes, for one batch, $\mathcal L_{vid}$ (flow matching of the future
+# frames' latents) and $m_t$ in one pass of the video DiT, then $\mathcal L_{geo}$ from $m_t$ and the noised,
+# masked geometry tokens, with the **same** $t$ as the video flow. `train.analysis.gradient_decomposition` takes three
+# autograd passes over the backbone parameters $\theta$ (the video DiT): the gradient of $\mathcal L_{vid}$
+# (appearance), the gradient of $\mathcal L_{geo}$ with respect to $m_t$ pushed back through $m_t$ only, times
+# $\alpha$ (geometry-induced), and the gradient of the joint $\mathcal L$. Their norms, their cosine and the relative
+# error of the sum against the joint gradient are the rows of `train.analysis.short_run`, a short training run
+# **from scratch** with the `dep` variant (log-depth tokens as $\mathbf g_0$: no teacher needed), a smaller video DiT
+# (4 blocks, width 64) and the shipped VAE.
+#
+# The widget calls `dual_flow_panel.update(train_clips, vae, alpha=..., mask_ratio=..., mid_block=..., steps=...)`,
+# which returns the figure and the rows (the tests call it too). Each run trains from scratch, a few seconds per
+# 20 steps; press *train* after moving the sliders. Things to look at:
+#
+# - the **geometry-induced norm is exactly 0 at step 0**, whatever $\alpha$: the geometry DiT's output layer starts
+#   at zero (adaLN-Zero), so $\mathcal L_{geo}$ does not depend on $m_t$ until that layer has moved;
+# - $\alpha = 0$ keeps the branch but gives it no weight: the geometry norm stays 0 (exercise 2);
+# - `mid_block` moves $m_t$ deeper: the geometry gradient then reaches more blocks (exercise 1 counts them);
+# - the **decomposition error** is float32 round-off (about $10^{-7}$): the joint gradient *is* the sum of the two terms.
 
-## 3. The joint objective and the gradient decomposition (Eq. 8), live
-
-`train.world_model_job.JointObjective` computes, for one batch, $\mathcal L_{vid}$ (flow matching of the future
-frames' latents) and $m_t$ in one pass of the video DiT, then $\mathcal L_{geo}$ from $m_t$ and the noised,
-masked geometry tokens, with the **same** $t$ as the video flow. `train.analysis.gradient_decomposition` takes three
-autograd passes over the backbone parameters $\theta$ (the video DiT): the gradient of $\mathcal L_{vid}$
-(appearance), the gradient of $\mathcal L_{geo}$ with respect to $m_t$ pushed back through $m_t$ only, times
-$\alpha$ (geometry-induced), and the gradient of the joint $\mathcal L$. Their norms, their cosine and the relative
-error of the sum against the joint gradient are the rows of `train.analysis.short_run`, a short training run
-**from scratch** with the `dep` variant (log-depth tokens as $\mathbf g_0$: no teacher needed), a smaller video DiT
-(4 blocks, width 64) and the shipped VAE.
-
-The widget calls `dual_flow_panel.update(train_clips, vae, alpha=..., mask_ratio=..., mid_block=..., steps=...)`,
-which returns the figure and the rows (the tests call it too). Each run trains from scratch, a few seconds per
-20 steps; press *train* after moving the sliders. Things to look at:
-
-- the **geometry-induced norm is exactly 0 at step 0**, whatever $\alpha$: the geometry DiT's output layer starts
-  at zero (adaLN-Zero), so $\mathcal L_{geo}$ does not depend on $m_t$ until that layer has moved;
-- $\alpha = 0$ keeps the branch but gives it no weight: the geometry norm stays 0 (exercise 2);
-- `mid_block` moves $m_t$ deeper: the geometry gradient then reaches more blocks (exercise 1 counts them);
-- the **decomposition error** is float32 round-off (about $10^{-7}$): the joint gradient *is* the sum of the two terms.
-""")
-
-code(r"""
+# %%
 import ipywidgets as widgets
 
 WIDGET_STEPS = 20 if QUICK else 60
@@ -282,13 +269,11 @@ controls = dict(
     steps=widgets.IntSlider(value=WIDGET_STEPS, min=5, max=200, step=5, description="steps"),
 )
 widgets.interactive(show_run, {"manual": True, "manual_name": "train"}, **controls)
-""")
 
-md(r"""
-Without a live kernel the widget does not run, so here is its default call, with the rows it returns:
-""")
+# %% [markdown]
+# Without a live kernel the widget does not run, so here is its default call, with the rows it returns:
 
-code(r"""
+# %%
 fig, rows = dual_flow_panel.update(train_clips, vae, alpha=1.0, mask_ratio=0.25, mid_block=2, steps=WIDGET_STEPS)
 print(f"{'step':>4s} {'L_vid':>7s} {'L_geo':>7s} {'|appearance|':>12s} {'|geometry|':>11s} {'cosine':>7s} {'decomp. error':>13s}")
 for r in rows:
@@ -303,30 +288,28 @@ print(f"After step 0 the geometry-induced term is {min(r['geometry_norm'] / r['a
       f"cosine between them lies in [{min(r['cosine'] for r in later):+.2f}, {max(r['cosine'] for r in later):+.2f}] "
       "(0: orthogonal pushes, > 0: they help each other, < 0: they compete).")
 fig
-""")
 
-md(r"""
-## 4. What do the shipped world models' $m_t$ know? Linear probes
+# %% [markdown]
+# ## 4. What do the shipped world models' $m_t$ know? Linear probes
+#
+# The shipped world models (`tiny_data/checkpoints/world_<variant>_s0`) were trained by the same recipe
+# (`train.recipes.train_world_model`, same clips, same seed; their step counts are printed below): `none`
+# ($\alpha = 0$, no geometry branch) and `dynamic` (the geometry flow on the dynamic teacher's tokens). `train.analysis.mid_features` runs each video DiT once on the held-out
+# clips, noised to $t = 0.5$ with per-clip seeded noise, and keeps $m_t$ (the output of block 2).
+# `train.analysis.probe_report` fits a ridge regression from each $m_t$ token to three per-token quantities of the
+# *true* clip (mean inverse depth, the horizontal pixel motion the camera alone would cause from the previous frame,
+# the fraction of pixels that move) on half of the held-out clips and reports $R^2$ on the other half.
+# $R^2 = 1$: a linear map of $m_t$ recovers the quantity on clips it has not seen; $0$: no better than predicting its
+# mean; negative: worse.
+#
+# A third row is a reference: the same architecture **untrained**. Its blocks start as the identity (adaLN-Zero), so its
+# $m_t$ is a random linear embedding of the noisy latent patch and the $I_0$ patch: what a linear probe reads from the
+# input tokens themselves.
+#
+# All numbers are computed here and now, on few clips (quick mode: 16, so 8 probe-test clips); they vary with the
+# clips and with the training seed. The sentence under the chart is written from them.
 
-The shipped world models (`tiny_data/checkpoints/world_<variant>_s0`) were trained by the same recipe
-(`train.recipes.train_world_model`, same clips, same seed; their step counts are printed below): `none`
-($\alpha = 0$, no geometry branch) and `dynamic` (the geometry flow on the dynamic teacher's tokens). `train.analysis.mid_features` runs each video DiT once on the held-out
-clips, noised to $t = 0.5$ with per-clip seeded noise, and keeps $m_t$ (the output of block 2).
-`train.analysis.probe_report` fits a ridge regression from each $m_t$ token to three per-token quantities of the
-*true* clip (mean inverse depth, the horizontal pixel motion the camera alone would cause from the previous frame,
-the fraction of pixels that move) on half of the held-out clips and reports $R^2$ on the other half.
-$R^2 = 1$: a linear map of $m_t$ recovers the quantity on clips it has not seen; $0$: no better than predicting its
-mean; negative: worse.
-
-A third row is a reference: the same architecture **untrained**. Its blocks start as the identity (adaLN-Zero), so its
-$m_t$ is a random linear embedding of the noisy latent patch and the $I_0$ patch: what a linear probe reads from the
-input tokens themselves.
-
-All numbers are computed here and now, on few clips (quick mode: 16, so 8 probe-test clips); they vary with the
-clips and with the training seed. The sentence under the chart is written from them.
-""")
-
-code(r"""
+# %%
 MODEL_VARIANTS = ("none", "dynamic")  # alpha = 0 first, then the geometry-enhanced model
 models = {}
 for variant in MODEL_VARIANTS:
@@ -352,25 +335,23 @@ for label, report in reports.items():
     print(f"{label:26s}", {k: round(v, 3) for k, v in report.items()})
 print("\n" + dual_flow_panel.probe_sentence(reports, NONE_LABEL, GEO_LABEL))
 dual_flow_panel.probe_figure(reports)
-""")
 
-md(r"""
-How to read it: a higher $R^2$ for the geometry-enhanced model means its $m_t$ holds more of that quantity in a
-linearly readable form, which is what the geometry loss asks of $m_t$ (Eq. 8's second term acts on exactly these
-tokens). It says nothing yet about the samples: DESIGN.md section 9 records spikes where the probes changed a lot
-and the rollouts very little. A difference of a few hundredths on 8 test clips can easily be within what another
-seed or another set of clips would change.
+# %% [markdown]
+# How to read it: a higher $R^2$ for the geometry-enhanced model means its $m_t$ holds more of that quantity in a
+# linearly readable form, which is what the geometry loss asks of $m_t$ (Eq. 8's second term acts on exactly these
+# tokens). It says nothing yet about the samples: DESIGN.md section 9 records spikes where the probes changed a lot
+# and the rollouts very little. A difference of a few hundredths on 8 test clips can easily be within what another
+# seed or another set of clips would change.
+#
+# ## 5. Rollouts beside the truth
+#
+# `eval.competence.generate_clips` samples the 8 future frames of each held-out clip from its true $I_0$ and its
+# instruction (Heun, 20 steps), and decodes them with the VAE; each clip's starting noise comes from its own seed, so
+# both models get **the same noise per clip** (a paired comparison). `eval.competence.clip_psnr` grades the future
+# frames against the truth, beside the **copy-$I_0$ floor**: predicting every future frame as $I_0$. Until a model
+# beats that floor, comparing variants means little (DESIGN.md section 9).
 
-## 5. Rollouts beside the truth
-
-`eval.competence.generate_clips` samples the 8 future frames of each held-out clip from its true $I_0$ and its
-instruction (Heun, 20 steps), and decodes them with the VAE; each clip's starting noise comes from its own seed, so
-both models get **the same noise per clip** (a paired comparison). `eval.competence.clip_psnr` grades the future
-frames against the truth, beside the **copy-$I_0$ floor**: predicting every future frame as $I_0$. Until a model
-beats that floor, comparing variants means little (DESIGN.md section 9).
-""")
-
-code(r"""
+# %%
 rollout_clips = val_clips.subset(slice(0, 4 if QUICK else 16))
 generated = {label: generate_clips(video, vae, config.tokenizer(), rollout_clips) for label, (video, config) in models.items()}
 copy_floor = np.array([clip_psnr(np.repeat(c[:1], len(c), axis=0), c) for c in rollout_clips.rgb])
@@ -386,24 +367,22 @@ for label in generated:
     print(f"{label}: above the copy-I_0 floor on {beats} of {len(rollout_clips)} clips")
 dual_flow_panel.rollout_figure(rollout_clips.rgb, generated, rollout_clips.instructions, range(3 if not QUICK else 2),
                                psnr_db=rollout_psnr)
-""")
 
-md(r"""
-### Does the gripper go where it should? The motion, measured without a tracker
+# %% [markdown]
+# ### Does the gripper go where it should? The motion, measured without a tracker
+#
+# PSNR rewards a blurry average, and the LK tracker loses even the TRUE arm (it moves ~24 px in a clip).
+# `eval.part_motion.part_errors` asks the plain question instead: follow the gripper (the only magenta part) and the
+# block the task moves by their color in each video, the way AIDS grounds them, and measure how far their image
+# centroid lands from the TRUE centroid (from the episode's instance masks), averaged over frames 1-8. The follower on
+# the true frames is its own ceiling (about 0 px); holding the frame-0 centroid still is the zero-motion floor. A
+# model whose gripper error is well below the floor has learned where the arm goes; one at the floor has not.
+# The path progress says how far along its true path a part got by the last frame (its displacement from frame 0
+# projected on the true one, over the true one's length): 0 for standing still, 1 for arriving. And since a block only
+# moves once the gripper is there, `closest_approach_px` asks how close the followed gripper ever comes to the
+# followed block (about 4 px on the true frames).
 
-PSNR rewards a blurry average, and the LK tracker loses even the TRUE arm (it moves ~24 px in a clip).
-`eval.part_motion.part_errors` asks the plain question instead: follow the gripper (the only magenta part) and the
-block the task moves by their color in each video, the way AIDS grounds them, and measure how far their image
-centroid lands from the TRUE centroid (from the episode's instance masks), averaged over frames 1-8. The follower on
-the true frames is its own ceiling (about 0 px); holding the frame-0 centroid still is the zero-motion floor. A
-model whose gripper error is well below the floor has learned where the arm goes; one at the floor has not.
-The path progress says how far along its true path a part got by the last frame (its displacement from frame 0
-projected on the true one, over the true one's length): 0 for standing still, 1 for arriving. And since a block only
-moves once the gripper is there, `closest_approach_px` asks how close the followed gripper ever comes to the
-followed block (about 4 px on the true frames).
-""")
-
-code(r"""
+# %%
 from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
 from gem4d_lite.world.dataset import open_dataset
 
@@ -432,25 +411,23 @@ for name, frames in videos.items():
                      for i in range(len(rollout_clips))])
     gaps = gaps[np.isfinite(gaps)]  # reaches move no block
     print(f"  {name:>32s}: " + (f"{np.median(gaps):5.1f} px  ({len(gaps)} clips)" if len(gaps) else "no clip moves a block"))
-""")
 
-md(r"""
-The same measurement on 128 validation clips and every shipped seed is in `results/motion_by_part.md`
-(`python scripts/motion_by_part.py`), with the LK tracking split by part beside it, the path progress by task, and
-the plain-loss models shipped before as a baseline. The gripper gets 0.8 of its way; the block gets 0.54 of its way
-over all clips: 0.83 in the bin drops, 0.23-0.35 in the slides, 0.27-0.30 in the lifts.
+# %% [markdown]
+# The same measurement on 128 validation clips and every shipped seed is in `results/motion_by_part.md`
+# (`python scripts/motion_by_part.py`), with the LK tracking split by part beside it, the path progress by task, and
+# the plain-loss models shipped before as a baseline. The gripper gets 0.8 of its way; the block gets 0.54 of its way
+# over all clips: 0.83 in the bin drops, 0.23-0.35 in the slides, 0.27-0.30 in the lifts.
+#
+# The block moves because of the loss. It covers about 4 of the 256 latent cells of a frame, so in the plain mean of
+# $\mathcal L^{vid}_{FM}$ its motion weighs under 2 %, next to the camera's orbit over the textured table, and the
+# models trained on that plain mean moved it only when they carried it to the bin (path progress 0.08-0.10 over all
+# clips, 0.03-0.04 in the lifts). The shipped recipe, `WorldModelConfig(object_weight=20)`, weights each latent
+# cell's squared velocity error by $1 + 20\,c$, $c$ the fraction of its pixels showing a moved object now or in
+# $I_0$ (`train.world_model_job.object_weights`, from the simulator's masks at training time only; the sampler never
+# sees them). It costs scene: 0.4 dB of validation PSNR and a scene tracking that only just clears zero motion
+# (0.45 against 0.43). The cell below shows the weights of one lift.
 
-The block moves because of the loss. It covers about 4 of the 256 latent cells of a frame, so in the plain mean of
-$\mathcal L^{vid}_{FM}$ its motion weighs under 2 %, next to the camera's orbit over the textured table, and the
-models trained on that plain mean moved it only when they carried it to the bin (path progress 0.08-0.10 over all
-clips, 0.03-0.04 in the lifts). The shipped recipe, `WorldModelConfig(object_weight=20)`, weights each latent
-cell's squared velocity error by $1 + 20\,c$, $c$ the fraction of its pixels showing a moved object now or in
-$I_0$ (`train.world_model_job.object_weights`, from the simulator's masks at training time only; the sampler never
-sees them). It costs scene: 0.4 dB of validation PSNR and a scene tracking that only just clears zero motion
-(0.45 against 0.43). The cell below shows the weights of one lift.
-""")
-
-code(r"""
+# %%
 import matplotlib.pyplot as plt
 
 from gem4d_lite.train.world_model_job import object_weights
@@ -468,24 +445,22 @@ fig.suptitle(f'object weights of L_vid, "{train_clips.instructions[lift]}" (clea
 plt.show()
 print(f"share of the loss weight on moved-object cells in this clip: "
       f"{((weights - 1).sum() / weights.sum()).item():.0%}")
-""")
 
-md(r"""
-Four clips (sixteen in full mode) are far too few to rank models (DESIGN.md section 9: differences of a tenth of a dB need dozens of clips
-and several seeds per arm, paired per clip); this is a look, not a table. Frame 0 of every row is the true $I_0$.
+# %% [markdown]
+# Four clips (sixteen in full mode) are far too few to rank models (DESIGN.md section 9: differences of a tenth of a dB need dozens of clips
+# and several seeds per arm, paired per clip); this is a look, not a table. Frame 0 of every row is the true $I_0$.
+#
+# ## 6. The geometry branch costs nothing at inference, measured
+#
+# A `JointObjective` for the `dynamic` configuration owns the video DiT **and** the geometry DiT (its tokens are the
+# teacher's, 128 channels). The shipped video weights go into `objective.video`; the geometry DiT stays untrained (its
+# weights do not matter here, since nothing at inference calls it). `models.world_model.rollout` receives the video DiT
+# alone, so the branch cannot run at inference by construction. Below: the same rollouts, timed, with the branch
+# attached and after `objective.geometry = None`, from the same noise (`rollout_noise`), and the frames compared bit for
+# bit. For contrast, one training step's forward and backward pass with and without $\mathcal L_{geo}$: that is where the
+# branch costs something.
 
-## 6. The geometry branch costs nothing at inference, measured
-
-A `JointObjective` for the `dynamic` configuration owns the video DiT **and** the geometry DiT (its tokens are the
-teacher's, 128 channels). The shipped video weights go into `objective.video`; the geometry DiT stays untrained (its
-weights do not matter here, since nothing at inference calls it). `models.world_model.rollout` receives the video DiT
-alone, so the branch cannot run at inference by construction. Below: the same rollouts, timed, with the branch
-attached and after `objective.geometry = None`, from the same noise (`rollout_noise`), and the frames compared bit for
-bit. For contrast, one training step's forward and backward pass with and without $\mathcal L_{geo}$: that is where the
-branch costs something.
-""")
-
-code(r"""
+# %%
 geo_video, geo_config = models[GEO_LABEL]
 objective = JointObjective(replace(geo_config, variant="dynamic"), geo_dim=TeacherConfig().hidden)
 objective.video.load_state_dict(geo_video.state_dict())
@@ -527,29 +502,28 @@ print(f"rollout of {len(cost_clips)} clips (Heun, 20 steps = 40 video DiT passes
 print(f"one training step (forward + backward, batch {len(cost_clips)}): {t_joint:.3f} s with L_geo, {t_video:.3f} s "
       f"with L_vid alone; ratio {t_joint / t_video:.2f}")
 assert identical
-""")
 
-md(r"""
-## 7. Exercises
 
-Each exercise has a cell with your answer and a cell that checks it. **The answer cells come pre-filled with a
-correct answer so that the notebook runs from top to bottom;** cover them, write your own and re-run the check.
+# %% [markdown]
+# ## 7. Exercises
+#
+# Each exercise has a cell with your answer and a cell that checks it. **The answer cells come pre-filled with a
+# correct answer so that the notebook runs from top to bottom;** cover them, write your own and re-run the check.
+#
+# **Exercise 0: the time convention.** On the path $x_t = (1 - t)x + t\varepsilon$ with $v^* = \varepsilon - x$, write the
+# clean sample $x$ and the noise $\varepsilon$ as functions of $x_t$, $v^*$ and $t$ (this is what one Euler step of
+# size $-t$ does with a perfect velocity).
 
-**Exercise 0: the time convention.** On the path $x_t = (1 - t)x + t\varepsilon$ with $v^* = \varepsilon - x$, write the
-clean sample $x$ and the noise $\varepsilon$ as functions of $x_t$, $v^*$ and $t$ (this is what one Euler step of
-size $-t$ does with a perfect velocity).
-""")
-
-code(r"""
+# %%
 def my_data_from(x_t, v, t):  # your answer: x = x_t - t v*
     return x_t - t[:, None] * v
 
 
 def my_noise_from(x_t, v, t):  # your answer: noise = x_t + (1 - t) v*
     return x_t + (1 - t[:, None]) * v
-""")
 
-code(r"""
+
+# %%
 gen = torch.Generator().manual_seed(3)
 x_check, eps_check, t_check = toy_data(500, gen), torch.randn(500, 2, generator=gen), torch.rand(500, generator=gen)
 x_t_check = interpolate(x_check, eps_check, t_check)
@@ -561,18 +535,16 @@ one_step = sample(lambda x, t: v_check, interpolate(x_check, eps_check, half), s
 assert torch.allclose(one_step, my_data_from(interpolate(x_check, eps_check, half), v_check, half), atol=1e-5)
 print("correct: t = 0 is data, t = 1 is noise; one Euler step from t down to 0 with the true velocity adds "
       "dt * v = -t v and lands exactly on the data")
-""")
 
-md(r"""
-**Exercise 1: Eq. 8 by hand.** `dual_flow_panel.warmed_objective` gives the joint objective of section 3 after 10
-training steps (so the geometry DiT's output layer has moved) and one batch. With `torch.autograd.grad`, compute the
-geometry-induced gradient $\alpha\,\frac{\partial\mathcal L_{geo}}{\partial m_t}\frac{\partial m_t}{\partial\theta}$ of every
-video DiT parameter **through $m_t$ only** (first the gradient of $\mathcal L_{geo}$ with respect to $m_t$, then push
-it back through $m_t$ with `grad_outputs`). The check compares it with joint minus appearance gradient. Then say which
-of the 4 DiT blocks (1-indexed) receive a non-zero geometry-induced gradient when $m_t$ is the output of block 2.
-""")
+# %% [markdown]
+# **Exercise 1: Eq. 8 by hand.** `dual_flow_panel.warmed_objective` gives the joint objective of section 3 after 10
+# training steps (so the geometry DiT's output layer has moved) and one batch. With `torch.autograd.grad`, compute the
+# geometry-induced gradient $\alpha\,\frac{\partial\mathcal L_{geo}}{\partial m_t}\frac{\partial m_t}{\partial\theta}$ of every
+# video DiT parameter **through $m_t$ only** (first the gradient of $\mathcal L_{geo}$ with respect to $m_t$, then push
+# it back through $m_t$ with `grad_outputs`). The check compares it with joint minus appearance gradient. Then say which
+# of the 4 DiT blocks (1-indexed) receive a non-zero geometry-induced gradient when $m_t$ is the output of block 2.
 
-code(r"""
+# %%
 ex_objective, ex_batch = dual_flow_panel.warmed_objective(train_clips, vae, alpha=1.0, mid_block=2, steps=10)
 alpha = ex_objective.config.alpha
 
@@ -584,9 +556,8 @@ d_l_geo_d_m = torch.autograd.grad(l_geo, m_t, retain_graph=True)[0]
 through_m = torch.autograd.grad(m_t, [p for _, p in named], grad_outputs=d_l_geo_d_m, allow_unused=True)
 my_geometry_gradient = {n: alpha * (g if g is not None else torch.zeros_like(p)) for (n, p), g in zip(named, through_m)}
 my_blocks_reached = [1, 2]  # your answer: the blocks at and below m_t
-""")
 
-code(r"""
+# %%
 reference = dual_flow_panel.backbone_gradients(ex_objective, ex_batch)
 difference = {n: reference["joint"][n] - reference["appearance"][n] for n in reference["joint"]}
 flat_mine = torch.cat([my_geometry_gradient[n].flatten() for n in difference])
@@ -601,19 +572,16 @@ print("geometry-induced gradient norm per block:", per_block)
 assert my_blocks_reached == [i + 1 for i in range(len(per_block)) if per_block[i] > 0]
 print("correct: L_geo reaches the backbone only through m_t, so it trains the blocks that produce m_t (and the "
       "embeddings before them) and leaves the blocks above it and the output head alone")
-""")
 
-md(r"""
-**Exercise 2: $\alpha = 0$.** Predict the geometry-induced gradient norm at every recorded step of a short run with
-$\alpha = 0$ (the branch is still there, with no weight). Then look at $\mathcal L_{geo}$ in the rows: does the
-geometry DiT learn anything at $\alpha = 0$?
-""")
+# %% [markdown]
+# **Exercise 2: $\alpha = 0$.** Predict the geometry-induced gradient norm at every recorded step of a short run with
+# $\alpha = 0$ (the branch is still there, with no weight). Then look at $\mathcal L_{geo}$ in the rows: does the
+# geometry DiT learn anything at $\alpha = 0$?
 
-code(r"""
+# %%
 my_geometry_norm_at_alpha_zero = 0.0  # your answer
-""")
 
-code(r"""
+# %%
 _, rows_zero = dual_flow_panel.update(train_clips, vae, alpha=0.0, steps=10)
 print([round(r["geometry_norm"], 6) for r in rows_zero], "| L_geo:", [round(r["L_geo"], 3) for r in rows_zero])
 assert all(r["geometry_norm"] == my_geometry_norm_at_alpha_zero for r in rows_zero)
@@ -625,20 +593,17 @@ print("correct: with alpha = 0 the joint gradient is the appearance gradient exa
       "all-zero gradient too, so its zero-initialized output layer stays at zero (checked after 5 steps): it "
       "predicts v = 0, and L_geo is just the mean of (noise - g_0)^2 over each batch, about 2 for standardized g_0 "
       "and unit noise")
-""")
 
-md(r"""
-**Exercise 3: the mask.** `GeometryDiT.mask_tokens` replaces `round(ratio * N)` of the $N$ noised geometry tokens by a
-learned mask token. What is the smallest ratio on the grid $0, 0.05, \dots, 1$ at which the geometry DiT's predicted
-velocity no longer depends on $\mathbf g_t$ at all, so that it must come from $m_t$ and $t$ alone? (The loss still
-depends on $\mathbf g_0$ through the target $v^*$.)
-""")
+# %% [markdown]
+# **Exercise 3: the mask.** `GeometryDiT.mask_tokens` replaces `round(ratio * N)` of the $N$ noised geometry tokens by a
+# learned mask token. What is the smallest ratio on the grid $0, 0.05, \dots, 1$ at which the geometry DiT's predicted
+# velocity no longer depends on $\mathbf g_t$ at all, so that it must come from $m_t$ and $t$ alone? (The loss still
+# depends on $\mathbf g_0$ through the target $v^*$.)
 
-code(r"""
+# %%
 my_mask_ratio = 1.0  # your answer: every token masked
-""")
 
-code(r"""
+# %%
 geometry_dit = ex_objective.geometry
 with torch.no_grad():
     _, m_t_check = ex_objective.video_loss(ex_batch)
@@ -659,22 +624,16 @@ assert found and my_mask_ratio == found[0]
 print(f"correct: below 1 at least one token stays visible (0.95 keeps {g_a.shape[1] - round(0.95 * g_a.shape[1])}), "
       "and attention spreads it to every token; the default 0.25 hides a quarter, whose geometry must be inferred "
       "from m_t and the visible neighbours")
-""")
 
-md(r"""
-## What to take away
-
-- Flow matching regresses the constant velocity $\varepsilon - x$ of straight paths; the learned field is their
-  average, and an ODE solver from $t = 1$ to $0$ turns noise into samples (Heun buys accuracy per step with two
-  velocity evaluations).
-- GEM-4D adds a second flow, over geometry tokens, whose only view of the scene is the video backbone's $m_t$. The
-  backbone gradient is *exactly* the appearance term plus $\alpha$ times the term that arrives through $m_t$ (the
-  decomposition error above is round-off), and only the blocks up to $m_t$ receive the second term.
-- Whether that makes $m_t$ more geometric, and whether that shows in the samples, is measured above on a handful of
-  clips; read the computed sentences, not a claim from the paper. The branch's cost is a training cost only: the
-  rollouts are bit-identical without it.
-""")
-
-
-if __name__ == "__main__":
-    notebook.write(NOTEBOOK)
+# %% [markdown]
+# ## What to take away
+#
+# - Flow matching regresses the constant velocity $\varepsilon - x$ of straight paths; the learned field is their
+#   average, and an ODE solver from $t = 1$ to $0$ turns noise into samples (Heun buys accuracy per step with two
+#   velocity evaluations).
+# - GEM-4D adds a second flow, over geometry tokens, whose only view of the scene is the video backbone's $m_t$. The
+#   backbone gradient is *exactly* the appearance term plus $\alpha$ times the term that arrives through $m_t$ (the
+#   decomposition error above is round-off), and only the blocks up to $m_t$ receive the second term.
+# - Whether that makes $m_t$ more geometric, and whether that shows in the samples, is measured above on a handful of
+#   clips; read the computed sentences, not a claim from the paper. The branch's cost is a training cost only: the
+#   rollouts are bit-identical without it.

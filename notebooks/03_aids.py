@@ -1,0 +1,537 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 03 · AIDS: from a video to robot actions
+#
+# **What you will see.** The Adaptive Inverse Dynamic System turning a clip of the toy world into joint
+# actions, one step at a time: the instruction grounded in frame 0 (target and end-effector masks), the
+# initial end-effector (EE) pose from CAD registration with its confidence $\kappa$, the dual-criterion
+# gated tracker with its two signals $s_t$ and $\Delta s_t$ and the events they trigger, the per-frame
+# poses with the geometry-kinematics fallback, the grasp candidates and the chosen grasp, the waypoints,
+# inverse kinematics, and finally the replay of the actions in the simulator with its success. Then the
+# same in 3D (meshcat, rerun), a widget over every threshold and artifact, a small fault study computed
+# live, and exercises.
+#
+# **Paper section.** GEM-4D, Sec. 3.3 *"Adaptive Inverse Dynamic System"*: 3D scene grounding; the
+# dual-criterion confidence-gated tracker (retention $s_t = |\mathcal V_t| / |\mathcal V_{t_0}|$, drop
+# $\Delta s_t = s_t - s_{t-1}$; re-anchor when $s_t < \tau$, re-ground when $\Delta s_t < -\delta$); the
+# geometry-kinematics pose fallback (when $\kappa_t < \kappa^\ast$, reject a pose whose translation jump
+# exceeds $\epsilon_t$ or rotation jump exceeds $\epsilon_R$; recover its translation from the lifted EE
+# mask and its rotation by slerp); grasp insertion ranked by $\lambda_t\|\mathbf t - \mathbf t_{ref}\| +
+# \lambda_R\, d_{geo}(\mathbf R, \mathbf R_{ref})$; smoothing and inverse kinematics.
+#
+# **Lite substitutes** (DESIGN.md section 2): Qwen-VL + SAM 2 grounding → an instruction parser and color
+# segmentation (`aids.grounding`); FoundationPose → multi-hypothesis ICP of the gripper's CAD mesh with an
+# explicit confidence (`aids.ee_pose`), seeded frame to frame with the previous fit; CoTracker3 → OpenCV
+# Lucas-Kanade with a forward-backward check (`aids.point_tracker`); GraspGen → an antipodal parallel-jaw
+# sampler (`aids.grasp`); robot IK → pytorch-kinematics on the toy arm. One lite addition to the fallback:
+# a floor $\kappa_{floor}$ below which a fit is rejected whatever its jump (`aids.fallback`, section 5 and
+# exercise 3). The clips here are *true* renders of the world, optionally corrupted by the artifacts of
+# generated video (`aids.faults`); notebook 04 feeds AIDS the world model's own rollouts. Everything is
+# computed by the package (`gem4d_lite.aids`, `gem4d_lite.viz.aids_views`); the notebook only calls and
+# explains.
+#
+# Set `GEM4D_LITE_QUICK=1` to shrink the fault study (the tests do); nothing else changes.
+
+# %%
+# %matplotlib inline
+import os
+import tempfile
+from collections import Counter
+from pathlib import Path
+
+os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "inline")  # the rerun viewer must not fetch anything at run time
+
+import numpy as np
+from IPython.display import Markdown, display
+
+from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.aids.ee_pose import ee_pose_error
+from gem4d_lite.aids.evaluate import fault_table, fault_table_markdown, run_on_episode
+from gem4d_lite.aids.faults import FAULTS
+from gem4d_lite.aids.pipeline import EE_DEPTH_BAND, replay_actions
+from gem4d_lite.geometry.se3 import geodesic_distance
+from gem4d_lite.viz import aids_views
+from gem4d_lite.viz.plots import frame_strip
+from gem4d_lite.world.dataset import SEED_START
+from gem4d_lite.world.episode import make_episode
+from gem4d_lite.world.tasks import TASKS, TaskSpec
+
+QUICK = os.environ.get("GEM4D_LITE_QUICK", "0") == "1"
+OUT = Path(tempfile.gettempdir()) / "gem4d_lite_notebooks"
+OUT.mkdir(parents=True, exist_ok=True)
+np.set_printoptions(precision=3, suppress=True)
+print("quick mode" if QUICK else "full mode", "| files go to", OUT)
+
+# %% [markdown]
+# ## 1. The clip and one extraction
+#
+# A held-out episode (a test-split seed, never used to tune AIDS): the scripted expert picks up a block
+# while the camera orbits slowly. AIDS gets only what a robot would have: the frames, their depth, the
+# intrinsics `K`, the calibrated first camera pose, the instruction and the arm's start joints. Camera
+# motion after frame 0 is estimated from tracked table points.
+#
+# `run_on_episode` runs `aids.pipeline.extract_actions`, replays the actions in the simulator from the
+# episode's initial layout and measures the recovered EE poses against the true ones; with
+# `keep_result=True` it keeps the `AIDSResult` with every intermediate result, which the rest of the
+# notebook opens up. The result also carries the config it was extracted with (`result.config`), so the
+# views below draw the thresholds that were actually used.
+
+# %%
+episode = make_episode("pick_up_block", SEED_START["test"] + 501)
+config = AIDSConfig()
+report = run_on_episode(episode, config, keep_result=True)
+result = report.result
+assert result.config == config
+print(f'"{episode.instruction}": {episode.num_frames} frames of {episode.rgb.shape[1]}x{episode.rgb.shape[2]}')
+print(f"AIDS status {result.status}; replay success {report.success}; {report.seconds:.2f} s in all")
+print("seconds per stage:", {k: round(v, 3) for k, v in result.seconds.items()})
+frame_strip(episode, tracks=False)
+
+# %% [markdown]
+# ## 2. 3D scene grounding
+#
+# The instruction parser names the task and the objects ("grab the blue block" → `pick_up_block`, the
+# blue block); color segmentation finds their masks in frame 0 and the depth lifts them into world points.
+# The end effector is the magenta gripper. These clouds are all later steps see of the scene.
+
+# %%
+grounding = result.grounding
+print("parsed:", grounding.instruction)
+for obj in grounding.objects():
+    print(f"  {obj.role:6s} {obj.name:14s} {obj.mask.sum():4d} pixels -> {len(obj.points):4d} points, "
+          f"centroid {np.round(obj.centroid, 3)} m")
+aids_views.grounding_plot(episode.rgb[0], result)
+
+# %% [markdown]
+# ## 3. The initial EE pose: CAD registration and its confidence
+#
+# The FoundationPose stand-in registers the gripper's CAD mesh (at three openings) to the EE cloud:
+# 168 initial hypotheses (approach directions × yaws), a vectorized coarse ICP, refinement of the best
+# few, and a confidence
+#
+# $$\kappa = \text{fitness}\cdot\Big(1 - \frac{\text{inlier RMSE}}{\text{inlier distance}}\Big)\cdot\min\Big(1, \frac{M}{M_{full}}\Big) \in [0, 1].$$
+#
+# The CAD is sampled every 2 mm, so even a perfect fit keeps an RMSE of about 0.8 mm: **$\kappa$ tops out
+# near 0.87**, not 1. Keep that in mind for $\kappa^\ast$ (exercise 2).
+
+# %%
+first = result.estimates[0]
+t_err, r_err = ee_pose_error(first.world_T_ee, episode.world_T_ee[0])
+print(f"frame 0: kappa {first.kappa:.3f} (fitness {first.fitness:.2f}, inlier RMSE {1000 * first.inlier_rmse:.2f} mm, "
+      f"{first.num_points} points), opening {1000 * first.opening:.0f} mm")
+print(f"error against the true EE pose: {1000 * t_err:.1f} mm, {np.degrees(r_err):.1f} deg")
+print("kappa per frame:", result.kappa)
+
+# %% [markdown]
+# ## 4. The dual-criterion gated tracker
+#
+# Keypoints anchored in the EE mask of frame 0 are tracked through the clip; $\mathcal V_t$ are the anchors
+# in use that are still reliably tracked at frame $t$, and $s_t = |\mathcal V_t| / |\mathcal V_{t_0}|$ counts
+# them against the number placed at $t_0$, the frame whose mask they were sampled in (frame 0 at first,
+# later that of the last re-anchor or re-ground). Two signals decide, frame by frame:
+#
+# - $s_t < \tau$ (gradual drift): **re-anchor**: fresh keypoints from the last reliable mask, tracked on
+#   from there;
+# - $\Delta s_t < -\delta$ (abrupt collapse): **re-ground**: segment the EE anew in frame $t$ (the stand-in
+#   for asking the vision-language model) and anchor fresh keypoints there. A frame that follows an empty
+#   EE mask is re-grounded too: there is no reliable mask left to re-anchor from;
+# - otherwise the EE mask is propagated from the surviving keypoints (the SAM 2 point-prompt stand-in).
+#
+# The drop test is checked first, so a frame that fails both is re-grounded. $s_t$ is stored as measured,
+# before the gate acts on it (the crosses mark the events on the $s_t$ curve). $\Delta s_t$ is therefore
+# *not* the difference of two stored values: its $s_{t-1}$ is the retention of the anchors in use once
+# frame $t-1$ was dealt with. After a re-ground at $t-1$ those are fresh anchors that all count there,
+# so $\Delta s_t = s_t - 1$; after a re-anchor, the fresh anchors' own retention at $t-1$; otherwise simply
+# $s_{t-1}$. The row "reference" below is that value, $s_t - \Delta s_t$.
+
+# %%
+gate = result.gate
+print("s_t      :", gate.retention)
+print("ds_t     :", gate.drop)
+print("reference:", gate.retention - gate.drop)
+for event in gate.events:
+    print(f"  frame {event.frame}: {event.kind:9s} s={event.retention:.2f} ds={event.drop:+.2f}  {event.detail}")
+    if event.kind == "re-ground" and gate.masks[event.frame].any() and event.frame + 1 < len(gate.drop):
+        assert np.isclose(gate.drop[event.frame + 1], gate.retention[event.frame + 1] - 1.0)  # fresh anchors count 1
+regrounds = [e.frame for e in gate.events if e.kind == "re-ground"]
+after = [gate.retention[t + 1] for t in regrounds if t + 1 < len(gate.retention)]
+print(f"re-grounded on {len(regrounds)} of {episode.num_frames - 1} frames after frame 0 of this clean clip; "
+      f"one frame after a re-ground, {min(after):.0%} to {max(after):.0%} of the fresh anchors are still tracked")
+assert len(regrounds) >= (episode.num_frames - 1) / 2  # the note below: on half the frames or more
+display(aids_views.gate_plot(result))
+aids_views.mask_strip(episode, result)
+
+# %% [markdown]
+# **Read this honestly.** Count the re-grounds above: on a *clean* clip the tracker already loses a large
+# share of the EE keypoints from one frame to the next, on half the frames or more (the last line above). The gripper is small (about
+# 10 px across), nearly uniform magenta and moves several pixels per frame (9 frames for a whole pick),
+# which Lucas-Kanade on 64×64 frames cannot follow. So $\Delta s_t$ falls below $-\delta$ on many frames and
+# the gate re-grounds, artifact or not. In the paper re-grounding is a rare, expensive call to a
+# vision-language model; here it is cheap (color segmentation) and frequent. Section 9 shows what the gate
+# is worth all the same.
+
+# %% [markdown]
+# ## 5. Per-frame poses and the geometry-kinematics fallback
+#
+# Every frame's EE cloud is registered again: the gate's mask without the pixels whose depth lies more than
+# 5 cm from the mask's median depth (a mask grown by blur picks up the table behind the gripper), lifted with
+# depth and the estimated camera pose. The registration is seeded with the most recent fit that reached the
+# floor $\kappa_{floor}$ (tracking: the seed alone is refined first and kept if it reaches
+# $\kappa \ge$ `track_kappa`, mode "tracked"; otherwise the search of section 3 runs with the seed among its
+# hypotheses, mode "global"). Then the fallback decides, frame by frame after frame 0:
+#
+# - a fit with $\kappa_t < \kappa_{floor}$ (the lite addition) explains too few of the observed points: it
+#   is rejected whatever its jump;
+# - a fit with $\kappa_t \ge \kappa^\ast$ is kept as it is; the default $\kappa^\ast = 0.9$ lies above what
+#   a perfect fit scores, so every registered frame above the floor goes on to the next test;
+# - the temporal check: the pose is rejected when its translation jumps more than $\epsilon_t$ or its
+#   rotation more than $\epsilon_R$ from the previous frame's pose (its registration if accepted, else a
+#   provisional recovery, so that one bad frame does not make the next correct one look like a jump).
+#
+# A rejected (or missing) pose is recovered from geometry: the centroid of the lifted EE mask plus the
+# centroid-to-origin offset seen at the nearest accepted frame, and the slerp between the nearest accepted
+# rotations. The translation falls back to the interpolation between the accepted neighbors when there is
+# no mask, or, for a single rejected frame between two accepted ones, when the mask's point lies more than
+# `centroid_tolerance` from that interpolation (a mask found in a corrupted frame can sit anywhere).
+#
+# Below: the clean clip, then a blurred copy of it. Blur lowers $\kappa_t$ (the EE mask and cloud get
+# ragged), and wherever a low-confidence pose also jumps too far the fallback steps in (orange; the reasons
+# are printed).
+
+# %%
+pose_cfg = config.pose
+print(f"kappa_floor {pose_cfg.kappa_floor}, kappa* {pose_cfg.kappa_star}, eps_t {pose_cfg.eps_t} m, "
+      f"eps_R {pose_cfg.eps_R} rad, track_kappa {pose_cfg.track_kappa}, centroid_tolerance "
+      f"{pose_cfg.centroid_tolerance} m, EE depth band {EE_DEPTH_BAND} m")
+recovered = result.recovered
+for t in range(episode.num_frames):
+    est = result.estimates[t]
+    print(f"frame {t}: kappa {result.kappa[t]:.2f} ({est.details.get('mode', est.status):7s}) "
+          f"{recovered.source[t]:12s} error {1000 * report.translation_error[t]:5.1f} mm "
+          f"{np.degrees(report.rotation_error[t]):5.1f} deg  {recovered.reasons[t]}")
+display(aids_views.pose_error_plot(report))
+blurred = aids_views.extract_with(episode, fault="blur")
+print(aids_views.describe(blurred))
+for t, reason in enumerate(blurred["result"].recovered.reasons):
+    if reason:
+        print(f"  blurred frame {t}: rejected, {reason}")
+print(f"mean kappa after frame 0: clean {result.kappa[1:].mean():.3f}, blurred {blurred['result'].kappa[1:].mean():.3f}")
+assert blurred["result"].kappa[1:].mean() < result.kappa[1:].mean()  # blur lowers kappa
+aids_views.pose_error_plot(blurred["report"])
+
+# %% [markdown]
+# ## 6. Grasp candidates and the chosen grasp
+#
+# The reference pose is the recovered EE pose closest to the target. Antipodal grasps are sampled on the
+# target cloud (completed by the block's symmetry: a single view misses its far side) and ranked by
+# $\lambda_t\|\mathbf t - \mathbf t_{ref}\| + \lambda_R\, d_{geo}(\mathbf R, \mathbf R_{ref})$.
+#
+# `result.grasp_candidates` keeps the set the pipeline sampled. The plot draws the contact lines of its
+# best-ranked candidates (blue, at most 30) and the pipeline's choice (lime), which is the best-ranked
+# candidate of that same set.
+
+# %%
+grasp = result.grasp
+candidates = aids_views.grasp_candidates(result)  # the pipeline's own set: result.grasp_candidates
+ranked = aids_views.best_ranked(candidates, result)
+assert candidates is result.grasp_candidates and len(candidates) == result.num_grasp_candidates
+assert ranked[0] == grasp.index  # the chosen grasp is the best-ranked candidate
+print(f"{len(candidates)} candidates sampled by the pipeline; reference = frame {result.grasp_frame}")
+print(f"chosen: candidate {grasp.index}, center {np.round(grasp.pose[:3, 3], 3)} m, width {1000 * grasp.width:.0f} mm, "
+      f"quality {grasp.quality:.2f}, cost {grasp.cost:.4f}")
+aids_views.grasp_plot(result)
+
+# %% [markdown]
+# ## 7. Waypoints, inverse kinematics, replay
+#
+# The grasp replaces the reference frame as *pre-grasp → grasp (open) → grasp (close)*, the gripper is
+# commanded closed from there on, and every segment is subdivided (straight-line translation + slerp).
+# Inverse kinematics turns the waypoints into joint targets; the simulator executes them from the
+# episode's initial layout and the task's success predicate decides.
+
+# %%
+waypoints = result.waypoints
+print(len(waypoints.labels), "waypoints:", ", ".join(f"{label} [{1000 * g:.0f} mm]"
+                                                   for label, g in zip(waypoints.labels, waypoints.gripper)))
+ik = result.ik
+print(f"IK: {len(ik.joints)} joint targets, all converged {ik.all_converged}, "
+      f"max position error {1000 * ik.err_pos.max():.2f} mm, largest joint step {ik.max_step.max():.2f} rad")
+spec = TaskSpec(episode.task, episode.instruction, episode.task_objects)
+success, states = replay_actions(result, episode.layout(), spec, episode.joints[0], episode.gripper[0],
+                                 substeps=episode.config["substeps"])
+block = episode.task_objects["block"]
+print(f"replay: success {success}; holding {states[-1].held!r}; {block} lifted to "
+      f"{100 * states[-1].object_poses[block][2, 3]:.1f} cm")
+
+# %% [markdown]
+# ### In 3D: meshcat and rerun
+#
+# `aids_scene` draws the frame-0 point cloud, the lifted EE keypoints (one color per frame), the recovered
+# EE trajectory as triads (teal: registration, orange: fallback; the brightest axis is the approach axis),
+# the true EE path (dark gray), the pipeline's 30 best-ranked grasp candidates as wireframe grippers with
+# the chosen one solid (lime), and the arm replaying the actions (press *play* in the viewer's Animations
+# menu). `render_static()` embeds it without a server connection.
+#
+# `log_aids` writes a rerun recording: the frames with the EE mask and keypoints, $s_t$, $\Delta s_t$,
+# $\tau$, $-\delta$, $\kappa_t$, $\kappa^\ast$ and $\kappa_{floor}$ as time series (the thresholds of
+# `result.config`), every event in a text log, the recovered and true EE trajectories in 3D, the grasps,
+# and the replayed arm on its own `replay_step` timeline. Open it with `rerun <path>`; with
+# `rerun-notebook` installed it also shows below.
+
+# %%
+try:
+    vis = aids_views.aids_scene(episode, result, replay_states=states)
+    display(vis.render_static())
+except Exception as err:  # no meshcat server possible here: say so and carry on
+    print("could not build the meshcat scene:", err)
+
+# %%
+rrd_path = aids_views.log_aids(episode, result, OUT / "03_aids.rrd", report, replay_states=states)
+print("rerun recording:", rrd_path, f"({rrd_path.stat().st_size / 1e6:.1f} MB); open it with: rerun", rrd_path)
+try:
+    import rerun as rr
+    import rerun_notebook  # noqa: F401  (only there to test that the notebook viewer is installed)
+except ImportError:
+    print("rerun-notebook is not installed: open the file with the rerun viewer instead")
+else:
+    try:
+        recording = rr.RecordingStream("gem4d_lite_03")
+        recording.log_file_from_path(rrd_path)
+        rr.notebook_show(recording=recording, width=900, height=560)
+    except Exception as err:  # a headless kernel or a missing frontend must not stop the notebook
+        print("could not embed the rerun viewer here:", err)
+
+# %% [markdown]
+# ## 8. Artifacts of generated video, and the widget
+#
+# Generated rollouts blur, get noisy, drop or repeat frames, collapse into texture soup for a frame, or
+# hide the gripper behind something. `aids.faults` injects each one into the true clip (frame 0 stays
+# real: it is the observation the rollout starts from). Red titles mark the frames that changed.
+
+# %%
+aids_views.fault_gallery(episode, [f for f in FAULTS if f != "none"])
+
+# %% [markdown]
+# ### The widget
+#
+# Every threshold of the gate and the fallback ($\kappa_{floor}$ included), the artifact with its strength,
+# and the fault seed (the frame a drop, duplicate, collapse or occlusion hits, and the random noise). Each change re-runs AIDS on the
+# clip (about a second) through `aids_views.extract_with`, which the tests call too, and prints success,
+# the median pose error and where the gate and the fallback acted. Things to try: a collapse with `delta`
+# at 1.0 (the drop test off); `eps_t` at 0.02 m on the clean clip (the EE moves several cm per frame, so
+# correct poses get rejected); `kappa*` at 0 under blur (no temporal check: only the floor is left);
+# `kappa floor` at 0 on a collapse, for a few fault seeds (exercise 3).
+
+# %%
+import ipywidgets as widgets
+
+def show_extraction(tau, delta, kappa_floor, kappa_star, eps_t, eps_R, fault, strength, fault_seed):
+    outcome = aids_views.extract_with(episode, tau=tau, delta=delta, kappa_star=kappa_star, eps_t=eps_t,
+                                      eps_R=eps_R, fault=fault, strength=strength, fault_seed=fault_seed,
+                                      kappa_floor=kappa_floor)
+    print(aids_views.describe(outcome))
+    if outcome["result"].gate is not None:
+        display(aids_views.gate_plot(outcome["result"]))  # the thresholds of outcome["result"].config
+    display(aids_views.pose_error_plot(outcome["report"]))
+
+controls = dict(
+    tau=widgets.FloatSlider(value=config.gate.tau, min=0.0, max=1.0, step=0.05, description="tau"),
+    delta=widgets.FloatSlider(value=config.gate.delta, min=0.0, max=1.0, step=0.05, description="delta"),
+    kappa_floor=widgets.FloatSlider(value=config.pose.kappa_floor, min=0.0, max=1.0, step=0.05,
+                                    description="kappa floor"),
+    kappa_star=widgets.FloatSlider(value=config.pose.kappa_star, min=0.0, max=1.0, step=0.05, description="kappa*"),
+    eps_t=widgets.FloatSlider(value=config.pose.eps_t, min=0.01, max=0.5, step=0.01, description="eps_t (m)"),
+    eps_R=widgets.FloatSlider(value=config.pose.eps_R, min=0.05, max=3.14, step=0.05, description="eps_R (rad)"),
+    fault=widgets.Dropdown(options=list(FAULTS), value="collapse", description="artifact"),
+    strength=widgets.FloatSlider(value=1.0, min=0.0, max=2.0, step=0.25, description="strength"),
+    fault_seed=widgets.IntSlider(value=0, min=0, max=20, description="fault seed"),
+)
+widgets.interactive(show_extraction, {"manual": True, "manual_name": "extract"}, **controls)
+
+# %% [markdown]
+# Without a live kernel the widget does not run, so here are two calls as plain numbers: the collapsed
+# clip with the default thresholds (what the fallback made of its fake frame), and the clean clip with the
+# jump threshold $\epsilon_t$ tightened to 2 cm.
+
+# %%
+collapsed = aids_views.extract_with(episode, fault="collapse")
+fake = int(np.nonzero(collapsed["clip"].source_frame < 0)[0][0])
+verdict = collapsed["result"].recovered.reasons[fake] or "accepted"
+print(f"{collapsed['clip'].description}: kappa on the fake frame {collapsed['result'].kappa[fake]:.3f} "
+      f"(floor {pose_cfg.kappa_floor}) -> {verdict}")
+print(aids_views.describe(collapsed))
+tight = aids_views.extract_with(episode, eps_t=0.02)
+true_steps = np.linalg.norm(np.diff(episode.world_T_ee[:, :3, 3], axis=0), axis=1)
+print("\nclean clip, eps_t = 0.02 m:\n" + aids_views.describe(tight))
+print(f"the true EE moves up to {100 * true_steps.max():.1f} cm per frame here: a 2 cm threshold rejects "
+      f"{len(tight['fallback_frames'])} of the {episode.num_frames - 1} correct poses after frame 0")
+
+# %% [markdown]
+# ## 9. A small fault study, computed live
+#
+# Full AIDS against its two ablations (`aids.evaluate.VARIANTS`: the gate off, the fallback off) on a few
+# held-out episodes, clean and under a collapse and an occlusion. `fault_table` injects each fault with
+# the episode's seed, so the faulty frame differs between episodes. Each cell: success rate (median EE
+# translation error over the frames that have a truth). Below the table: what full AIDS made of each
+# collapsed clip's fake frame (the same runs again, with their results kept).
+
+# %%
+num_study = 4 if QUICK else 12
+study_episodes = [make_episode(TASKS[i % len(TASKS)], SEED_START["test"] + 600 + i) for i in range(num_study)]
+study = fault_table(study_episodes, ["none", "collapse", "occlusion"], config)
+display(Markdown(fault_table_markdown(study)))
+print(aids_views.fault_table_summary(study))
+
+def fake_frame_verdict(ep):
+    # the collapse exactly as fault_table injects it (fault seed = the episode's seed), with the result kept
+    fake = int(np.nonzero(aids_views.faulty_clip(ep, "collapse", 1.0, ep.seed).source_frame < 0)[0][0])
+    kept = run_on_episode(ep, config, "collapse", 1.0, ep.seed, keep_result=True).result
+    if kept.recovered is None:
+        return f"AIDS failed at {kept.stage}"
+    reason = kept.recovered.reasons[fake]
+    return ("rejected by the kappa floor" if "floor" in reason else "rejected by the jump test" if "jump" in reason
+            else f"rejected ({reason})" if reason else "accepted as registered")
+
+verdicts = Counter(fake_frame_verdict(ep) for ep in study_episodes)
+print(f"\nThe fake frame of the {num_study} collapsed clips, full AIDS: "
+      + ", ".join(f"{kind} on {n}" for kind, n in verdicts.most_common()) + ".")
+
+# %% [markdown]
+# **What this shows, and what it does not.** The sentences above are computed from this run, so they say
+# what it measured. Read every fault column against the *clean* column of the same variant: in this toy
+# world the gate's main job is the tracker's own keypoint loss (section 4), which leaves a gate-less
+# tracker with an empty EE mask within a few frames on clean clips as well, so a gap that is already there
+# on clean clips is not the artifact's doing. The fallback's job is a frame whose registration goes wrong,
+# as a collapsed frame's does: the last line counts the clips on which each test caught the fake frame,
+# and those on which none did. Without the fallback that pose is used as registered and becomes a waypoint; whether that
+# costs the replay depends on where it lands and when, so compare 'no fallback' with 'full' in the
+# collapse row (the summary says whether it cost anything in this run). A few episodes per cell make this
+# a sketch (quick mode: 4, full mode: 12); `gem4d-lite aids-eval` measures the table on more.
+
+# %% [markdown]
+# ## 10. Exercises
+#
+# Each exercise has a cell with your answer and a cell that checks it with the package. **The answer
+# cells come pre-filled with a correct answer so that the notebook runs from top to bottom;** cover them,
+# make your own prediction, type it in and re-run the check.
+#
+# **Exercise 1: switch the drop test off.** Set $\delta = 1$: since $s_t \in [0, 1]$, a drop
+# $\Delta s_t < -1$ can never happen, so no frame is re-grounded for its drop (only one that follows an
+# empty EE mask still would be). Which kind of gate event appears instead on the clean clip
+# (`"re-anchor"`, `"re-ground"` or `"lost"`)? Then look at the printout: does the extraction still
+# succeed?
+
+# %%
+my_event_kind = "re-anchor"  # your answer
+
+# %%
+no_reground = aids_views.extract_with(episode, delta=1.0)
+kinds = {e.kind for e in no_reground["gate_events"]}
+print(aids_views.describe(no_reground))
+assert not [e for e in no_reground["gate_events"] if e.kind == "re-ground" and e.drop < -1.0]
+assert my_event_kind in kinds - {"re-ground"}, f"the gate raised {sorted(kinds)}"
+print(f"correct: with delta = 1 a falling s_t is caught only by s_t < tau ({len(no_reground['reanchor_frames'])} "
+      "re-anchors), which re-samples keypoints in the last reliable mask instead of segmenting the frame anew")
+
+# %% [markdown]
+# **Exercise 2: how strict is $\kappa^\ast$?** The temporal check runs on every registered frame after
+# frame 0 with $\kappa_{floor} \le \kappa_t < \kappa^\ast$ (a fit below the floor is rejected before any jump
+# is measured). On the clean clip, how many frames go through it with $\kappa^\ast = 1.0$? And with the
+# default $\kappa^\ast = 0.9$? (Look at the $\kappa_t$ printed in section 3.)
+
+# %%
+floor = config.pose.kappa_floor
+my_checked_at_one = int(np.sum(result.kappa[1:] >= floor))  # your answer: every frame after 0 that clears the floor
+my_checked_at_default = int(np.sum((result.kappa[1:] >= floor) & (result.kappa[1:] < 0.9)))  # ... and has kappa_t < 0.9
+
+# %%
+at_one = aids_views.extract_with(episode, kappa_star=1.0)
+at_default = aids_views.extract_with(episode)
+print(f"kappa* = 1.0: checked frames {at_one['checked_frames']}; kappa* = 0.9: {at_default['checked_frames']}; "
+      f"largest kappa {result.kappa.max():.3f}, smallest after frame 0 {result.kappa[1:].min():.3f}")
+assert len(at_one["checked_frames"]) == my_checked_at_one
+assert len(at_default["checked_frames"]) == my_checked_at_default
+assert result.kappa.max() < 0.9  # so no fit clears the default kappa*
+unchecked = [t for t in range(1, episode.num_frames) if t not in at_default["checked_frames"]]
+print(f"correct: kappa_t < 1 always, and the lite registration tops out near 0.87 (a perfect fit keeps ~0.8 mm RMSE "
+      f"against the 2 mm CAD samples), so the default kappa* = 0.9 lets no frame skip the temporal check (frames "
+      f"after 0 that did not go through it: {unchecked}, i.e. below the floor or unregistered); kappa* only lets "
+      "frames skip it once it is set below what the registration actually reaches")
+
+# %% [markdown]
+# **Exercise 3: the $\kappa$ floor against the jump test.** The jump test cannot be tight on 9-frame
+# clips: $\epsilon_t$ must exceed the true motion between frames (section 8: 2 cm rejects correct poses
+# here, and on other clips the EE moves up to about 26 cm per frame, hence $\epsilon_t = 0.3$ m). A
+# collapsed frame's registration lands somewhere, often closer than that to the previous pose. The floor
+# rejects a fit that explains too few of the observed points, wherever it lands.
+#
+# Below: eight collapsed copies of the clip (fault seeds 0 to 7, each drawing its fake frame anew),
+# each with the fake frame's $\kappa$ and how far its registered pose jumps from the previous frame's pose
+# (measured with every check switched off: $\kappa_{floor} = \kappa^\ast = 0$). Apply the rules of section 5
+# and predict, as lists of fault seeds: **(a)** with the floor off ($\kappa_{floor} = 0$), on which clips is
+# the fake frame's pose accepted? **(b)** With the default floor?
+
+# %%
+fault_seeds = list(range(8))
+fakes = []
+for seed in fault_seeds:
+    raw = aids_views.extract_with(episode, fault="collapse", fault_seed=seed, kappa_star=0.0, kappa_floor=0.0)
+    t = int(np.nonzero(raw["clip"].source_frame < 0)[0][0])
+    poses = raw["result"].recovered.world_T_ee  # every registered pose accepted, as registered
+    registered = raw["result"].estimates[t].ok
+    jump_t = float(np.linalg.norm(poses[t, :3, 3] - poses[t - 1, :3, 3])) if registered else np.nan
+    jump_R = float(geodesic_distance(poses[t, :3, :3], poses[t - 1, :3, :3])) if registered else np.nan
+    fakes.append({"seed": seed, "frame": t, "kappa": float(raw["result"].kappa[t]), "jump_t": jump_t, "jump_R": jump_R})
+    print(f"fault seed {seed}: fake frame {t}, kappa {fakes[-1]['kappa']:.3f}, jumps {jump_t:.3f} m and {jump_R:.2f} rad")
+print(f"thresholds: eps_t {pose_cfg.eps_t} m, eps_R {pose_cfg.eps_R} rad, kappa* {pose_cfg.kappa_star}, "
+      f"floor {pose_cfg.kappa_floor}")
+
+
+# %%
+def passes_jump_test(fake):  # your rule: a registered pose that does not jump too far (or clears kappa*)
+    small = fake["jump_t"] <= pose_cfg.eps_t and fake["jump_R"] <= pose_cfg.eps_R
+    return small or fake["kappa"] >= pose_cfg.kappa_star
+
+my_accepted_without_floor = [f["seed"] for f in fakes if passes_jump_test(f)]  # your answer to (a)
+my_accepted_with_floor = [f["seed"] for f in fakes
+                          if passes_jump_test(f) and f["kappa"] >= pose_cfg.kappa_floor]  # your answer to (b)
+
+# %%
+accepted = {}
+for kappa_floor in (0.0, pose_cfg.kappa_floor):
+    accepted[kappa_floor] = []
+    for fake in fakes:
+        out = aids_views.extract_with(episode, fault="collapse", fault_seed=fake["seed"], kappa_floor=kappa_floor)
+        kept = out["result"]
+        assert np.isclose(kept.kappa[fake["frame"]], fake["kappa"])  # the same registration as in the table
+        assert kept.recovered.accepted[fake["frame"] - 1]  # so its jump was measured from that registered pose
+        if kept.recovered.accepted[fake["frame"]]:
+            accepted[kappa_floor].append(fake["seed"])
+with_floor = accepted[pose_cfg.kappa_floor]
+print(f"fake frame accepted: floor off on fault seeds {accepted[0.0]}, floor {pose_cfg.kappa_floor} on {with_floor}")
+assert accepted[0.0] == my_accepted_without_floor
+assert with_floor == my_accepted_with_floor
+caught = [s for s in accepted[0.0] if s not in with_floor]
+real_kappa = min(result.kappa.min(), blurred["result"].kappa.min())
+print(f"correct: the jump test alone lets {len(accepted[0.0])} of {len(fakes)} fake frames through; the floor rejects "
+      f"{len(caught)} of them (fault seeds {caught}) "
+      + (f"and {len(with_floor)} get past both (fault seeds {with_floor}): a fake fit that scores above the floor and "
+         "lands within eps_t and eps_R of the previous pose passes both tests. "
+         if with_floor else "and none gets past both. ")
+      + f"The real frames of this notebook score kappa >= {real_kappa:.2f} (clean and blurred clip), so the floor "
+      f"at {pose_cfg.kappa_floor} " + ("rejects none of them." if real_kappa >= pose_cfg.kappa_floor
+                                      else "also rejects some of them."))
