@@ -40,8 +40,8 @@ def inject_fault(rgb: np.ndarray, depth: np.ndarray, fault: str, strength: float
     """
     if fault not in FAULTS:
         raise ValueError(f"unknown fault {fault!r}; choose one of {', '.join(FAULTS)}")
-    if strength < 0:
-        raise ValueError(f"strength must be >= 0, got {strength}")
+    if not np.isfinite(strength) or strength < 0:
+        raise ValueError(f"strength must be a finite number >= 0, got {strength}")
     rng = rng or np.random.default_rng(0)
     rgb, depth = rgb.copy(), depth.astype(np.float32).copy()
     F, H, W = rgb.shape[:3]

@@ -6,7 +6,7 @@ segments by color (`aids.segmentation`) and lifts the masks with `lift_mask`.
 
 Design of the result: `ground_scene` never raises because something is not in view. Each
 `GroundedObject` carries `found` and a human-readable `reason` ("no red block in view",
-"no end effector found"), so a caller can fall back, re-ground a later frame or report.
+"no end effector found", "depth is non-finite or missing over all 23 pixels of the red block"), so a caller can fall back, re-ground a later frame or report.
 A caller that cannot go on without everything calls `grounding.require()`, which raises
 `GroundingError` listing every reason. Bad input (wrong shapes, unparseable instruction)
 raises ValueError as everywhere else.
@@ -20,7 +20,7 @@ import numpy as np
 
 from gem4d_lite.aids.config import SegmentationConfig
 from gem4d_lite.aids.instruction import ParsedInstruction, parse_instruction
-from gem4d_lite.aids.segmentation import ee_mask, object_mask
+from gem4d_lite.aids.segmentation import bin_color_mask, color_mask, ee_mask, object_mask
 from gem4d_lite.geometry.camera import transform_points, unproject
 
 
@@ -42,6 +42,9 @@ class GroundedObject:
     points: np.ndarray  # (M, 3) world meters, the mask pixels with valid depth
     found: bool
     reason: str = ""  # why it is not found ("" when found)
+    color: str | None = None  # what it looks like, for `appearance_mask` (None for the bin)
+    kind: str = ""  # "block", "target", "bin" or "ee"
+    depthless: int = 0  # pixels that look like it but have non-finite or non-positive depth
 
     @property
     def centroid(self) -> np.ndarray | None:
@@ -97,16 +100,35 @@ def lift_mask(mask: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam: n
     return transform_points(world_T_cam, points_cam).reshape(-1, 3)
 
 
+def appearance_mask(rgb: np.ndarray, color: str | None, kind: str,
+                    config: SegmentationConfig = SegmentationConfig()) -> np.ndarray:
+    """(H, W) bool: the pixels that look like the object (its color), whatever their depth says."""
+    if kind == "ee":
+        return ee_mask(rgb, config)
+    if kind == "bin":
+        return bin_color_mask(rgb, config)
+    return color_mask(rgb, color, config)
+
+
+def _no_valid_depth(depth: np.ndarray) -> np.ndarray:
+    depth = np.asarray(depth, dtype=np.float64)
+    return ~(np.isfinite(depth) & (depth > 0))
+
+
 def _grounded(role: str, name: str, label: str, mask: np.ndarray, depth, K, world_T_cam,
-              config: SegmentationConfig) -> GroundedObject:
+              config: SegmentationConfig, looks: np.ndarray, color: str | None, kind: str) -> GroundedObject:
     points = lift_mask(mask, depth, K, world_T_cam)
-    if not mask.any():
+    depthless = int((looks & _no_valid_depth(depth)).sum())
+    if not mask.any() and depthless >= config.min_pixels:
+        reason = f"depth is non-finite or missing over all {depthless} pixels of the {label}"
+    elif not mask.any():
         reason = f"no {label} in view" if role != "ee" else "no end effector found"
     elif len(points) < config.min_pixels:
         reason = f"only {len(points)} pixels of the {label} with valid depth (< min_pixels {config.min_pixels})"
     else:
         reason = ""
-    return GroundedObject(role, name, mask, points, found=reason == "", reason=reason)
+    return GroundedObject(role, name, mask, points, found=reason == "", reason=reason, color=color, kind=kind,
+                          depthless=depthless)
 
 
 def ground_scene(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam: np.ndarray,
@@ -123,10 +145,13 @@ def ground_scene(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam:
     def ground_object(role: str, color: str | None, kind: str, name: str) -> GroundedObject:
         mask = object_mask(rgb, depth, K, world_T_cam, color, kind, config)
         label = name.replace("_", " ")
-        return _grounded(role, name, label, mask, depth, K, world_T_cam, config)
+        looks = appearance_mask(rgb, color, kind, config)
+        return _grounded(role, name, label, mask, depth, K, world_T_cam, config, looks, color, kind)
 
     target = ground_object("target", parsed.color, parsed.object_kind, parsed.object_name)
-    ee = _grounded("ee", "end effector", "end effector", ee_mask(rgb, config), depth, K, world_T_cam, config)
+    ee_looks = ee_mask(rgb, config)
+    ee = _grounded("ee", "end effector", "end effector", ee_looks, depth, K, world_T_cam, config, ee_looks,
+                   "gripper", "ee")
     place = None
     if parsed.place_kind is not None:
         place = ground_object("place", parsed.place_color, parsed.place_kind, parsed.place_name)
