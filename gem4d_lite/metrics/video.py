@@ -3,7 +3,9 @@
 References matched:
 
 - PSNR: 10 log10(data_range^2 / MSE), in dB, with the data range given explicitly (1.0 for
-  images in [0, 1], 255 for uint8); never guessed from the data.
+  images in [0, 1], 255 for uint8); never guessed from the data. Values outside
+  [0, data_range] raise ValueError (a [0, 255] image graded with data_range=1.0 would
+  otherwise give a meaningless number).
 - SSIM: Wang, Bovik, Sheikh, Simoncelli (2004), "Image quality assessment: from error visibility
   to structural similarity". Gaussian window of 11 taps with sigma 1.5, K1 = 0.01, K2 = 0.03,
   C1 = (K1 L)^2, C2 = (K2 L)^2 with L the explicit data range, population (not sample)
@@ -55,6 +57,18 @@ def _pair(pred, target) -> tuple[np.ndarray, np.ndarray]:
     return pred, target
 
 
+RANGE_TOLERANCE = 1e-6  # relative slack on [0, data_range], for values rounded on the way in
+
+
+def _within_range(a: np.ndarray, name: str, r: float) -> None:
+    """ValueError when `a` has values outside [0, r] (beyond a relative RANGE_TOLERANCE)."""
+    low, high = float(a.min()), float(a.max())
+    slack = RANGE_TOLERANCE * r
+    if low < -slack or high > r + slack:
+        raise ValueError(f"{name} has values outside [0, data_range={r:g}] (min {low:g}, max {high:g}); "
+                         f"pass the data_range of its units (1.0 for [0, 1], 255 for uint8)")
+
+
 def _data_range(data_range) -> float:
     r = float(data_range)
     if not np.isfinite(r) or r <= 0:
@@ -71,7 +85,7 @@ def psnr(pred, target, data_range: float, reduction: str = "clip") -> float:
 
     Args:
         pred, target: arrays of the same shape, any layout, e.g. an image (H, W[, C]) or a clip
-            (T, H, W[, C]); values in the units of `data_range`.
+            (T, H, W[, C]); values in [0, data_range].
         data_range: peak-to-peak range of the signal (1.0 for [0, 1] images, 255 for uint8).
             Explicit on purpose; it is never inferred from the data.
         reduction: "clip" (default): one MSE pooled over all elements, one PSNR.
@@ -79,9 +93,13 @@ def psnr(pred, target, data_range: float, reduction: str = "clip") -> float:
             generation convention; it weights good frames more than pooling does).
     Returns:
         PSNR in dB as a float; +inf when the (pooled, or any per-frame) error is exactly zero.
+    Raises:
+        ValueError on shape mismatch, NaN / inf, a bad data_range, or values outside [0, data_range].
     """
     pred, target = _pair(pred, target)
     r = _data_range(data_range)
+    _within_range(pred, "pred", r)
+    _within_range(target, "target", r)
     err2 = (pred - target) ** 2
     if reduction == "clip":
         mse = np.array([err2.mean()])
