@@ -187,10 +187,11 @@ def cmd_train(args) -> int:
     elif args.model == "depth":
         path = recipes.train_depth_estimator(args.cache, args.out, steps=steps, **common)
     else:
+        snapshots = {} if args.snapshot_every is None else {"snapshot_every": args.snapshot_every}
         overrides = {k: v for k, v in (("alpha", args.alpha), ("mask_ratio", args.mask_ratio),
                                         ("mid_block", args.mid_block)) if v is not None}
         path = recipes.train_world_model(args.cache, args.out, args.variant, args.seed, steps=steps,
-                                         snapshot_every=args.snapshot_every, name=args.name, **overrides, **common)
+                                         name=args.name, **snapshots, **overrides, **common)
     print(f"wrote {path} in {time.perf_counter() - start:.0f} s")
     return 0
 
@@ -449,7 +450,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, help="world-model: weight of L_geo")
     p.add_argument("--mask-ratio", type=float, help="world-model: fraction of masked geometry tokens")
     p.add_argument("--mid-block", type=int, help="world-model: the block whose output is m_t")
-    p.add_argument("--snapshot-every", type=int, default=0, help="world-model: intermediate checkpoints")
+    p.add_argument("--snapshot-every", type=int, default=None,
+                   help="world-model: steps between intermediate checkpoints, kept in the cache for learning "
+                        "curves (default: the recipe's 500; 0: none). Every trainer also keeps a resume state "
+                        "there, so a killed run continues where it stopped when started again")
     p.add_argument("--name", help="world-model: checkpoint name (default world_<variant>_s<seed>)")
     p.add_argument("--only", nargs="+", help="all: rebuild only these checkpoints")
     p.add_argument("--quick", action="store_true", help="a few clips and 3 steps per model (a smoke run)")

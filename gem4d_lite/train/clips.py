@@ -56,6 +56,15 @@ class Clips:
     def __len__(self) -> int:
         return self.rgb.shape[0]
 
+    def fingerprint(self) -> str:
+        """sha256 (hex) of every array: what a training run depends on (its resume state records it)."""
+        digest = hashlib.sha256()
+        for name, value in sorted(vars(self).items()):
+            value = np.ascontiguousarray(value)
+            digest.update(f"{name}{value.dtype}{value.shape}".encode())
+            digest.update(value.tobytes() if value.dtype.kind not in "OU" else json.dumps(value.tolist()).encode())
+        return digest.hexdigest()
+
     def subset(self, index) -> Clips:
         """The clips at ``index`` (a slice, an int array or a boolean mask)."""
         return Clips(**{name: (value if name == "K" else value[index]) for name, value in vars(self).items()})

@@ -73,7 +73,8 @@ def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size:
     job = VAEJob(train_clips.rgb.reshape(-1, *train_clips.rgb.shape[2:]), VAEConfig())
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=100, seed=seed, progress=progress,
                       device=device)
-    result = train(job, loop, Path(cache) / "runs" / "vae", name="vae")
+    result = train(job, loop, Path(cache) / "runs" / "vae", name="vae",
+                   depends_on={"data": train_clips.fingerprint()})
     if not _is_main_process():  # under torchrun only rank 0 grades and ships
         return result.checkpoint
     val_frames = val_clips.rgb.reshape(-1, *val_clips.rgb.shape[2:])
@@ -127,7 +128,8 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
     job = TeacherJob(clips, TeacherConfig(flavor=flavor))
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=5e-4, warmup_steps=100, weight_decay=0.01, seed=seed,
                       progress=progress, device=device)
-    result = train(job, loop, Path(cache) / "runs" / f"teacher_{flavor}", name="teacher")
+    result = train(job, loop, Path(cache) / "runs" / f"teacher_{flavor}", name="teacher",
+                   depends_on={"data": clips.fingerprint()})
     if not _is_main_process():  # under torchrun only rank 0 grades and ships
         return result.checkpoint
     teacher = job.teacher.cpu().eval()
@@ -159,7 +161,8 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = DEPTH
     job = DepthEstimatorJob(clips, gradient_weight=gradient_weight)
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
                       device=device)
-    result = train(job, loop, Path(cache) / "runs" / name, name="depth_estimator")
+    result = train(job, loop, Path(cache) / "runs" / name, name="depth_estimator",
+                   depends_on={"data": clips.fingerprint()})
     if not _is_main_process():  # under torchrun only rank 0 grades and ships
         return result.checkpoint
     job.estimator.cpu()  # grade on the CPU
@@ -187,7 +190,8 @@ def train_video_encoder(cache: str | Path, out: str | Path, steps: int = 800, ba
     job = VideoEncoderJob(clips)
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
                       device=device, weight_decay=0.01)
-    result = train(job, loop, Path(cache) / "runs" / "video_encoder", name="video_encoder")
+    result = train(job, loop, Path(cache) / "runs" / "video_encoder", name="video_encoder",
+                   depends_on={"data": clips.fingerprint()})
     if not _is_main_process():
         return result.checkpoint
     encoder = job.encoder.cpu().eval()
@@ -237,7 +241,8 @@ WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB e
 
 def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0,
                       steps: int = WORLD_STEPS,
-                      batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = 0, quick: bool = False,
+                      batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = WORLD_SNAPSHOT_EVERY,
+                      quick: bool = False,
                       progress: bool = True, val_clips: int = 32, name: str | None = None, device: str = "cpu",
                       train_episodes: int | None = None, teacher_layer: int | None = None, **overrides) -> Path:
     """Train one world-model variant; grade it on validation clips beside the floors (meta["val"]).
@@ -249,7 +254,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     from gem4d_lite.eval.competence import competence
     from gem4d_lite.train.loaders import load_vae
     from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
-    from gem4d_lite.train.world_model_job import WorldModelConfig, WorldModelJob
+    from gem4d_lite.train.world_model_job import TEACHER_OF, WorldModelConfig, WorldModelJob
 
     name = name or f"world_{variant}_s{seed}"
     available = episode_count("train", quick=quick)
@@ -265,7 +270,10 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     loop = LoopConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=100, ema_decay=0.998, seed=seed,
                       device=device,
                       snapshot_every=snapshot_every, progress=progress)
-    result = train(job, loop, Path(cache) / "runs" / name, name="world_model", resume=True)
+    depends_on = {"data": clips.fingerprint(), "vae": read_header(Path(out) / "vae")["weights_sha256"]}
+    if variant in TEACHER_OF:
+        depends_on["teacher"] = read_header(Path(out) / f"teacher_{TEACHER_OF[variant]}")["weights_sha256"]
+    result = train(job, loop, Path(cache) / "runs" / name, name="world_model", depends_on=depends_on)
     if not _is_main_process():  # under torchrun only rank 0 grades and ships
         return result.checkpoint
     from gem4d_lite.train.loaders import load_world_model

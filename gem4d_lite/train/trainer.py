@@ -5,9 +5,15 @@ A :class:`TrainJob` says WHAT is trained: a module whose ``forward(batch)`` retu
 config make up the shipped checkpoint. :func:`train` says HOW: AdamW with linear warm-up
 and cosine decay, gradient clipping, an optional EMA of the weights, a tqdm progress bar,
 logging every ``log_every`` steps to ``log.csv``, ``log.json`` and a rerun recording
-``train.rrd``, checkpoints (safetensors + JSON, atomic) with the optimizer and RNG state for
-an exact resume (written at every snapshot and at the end, so a crashed run resumes from its
-last snapshot with the same schedule), and intermediate snapshots for learning curves.
+``train.rrd``, checkpoints (safetensors + JSON, atomic and sealed) with the optimizer and RNG
+state for an exact resume, and intermediate snapshots for learning curves.
+
+Resume is the default: a resume state is written every ``resume_every`` steps, at every
+snapshot and at the end, and a run started again in the same folder continues from it with
+the same schedule, so a killed run loses at most ``resume_every`` steps. The state records
+the sha256 of what the run depends on (``depends_on``: the VAE, a teacher, the training
+data) and refuses, in one line, to resume when one of them changed; the log keeps no row
+past the step it resumes from, so no row appears twice.
 
 Distributed: launched with ``torchrun --nproc_per_node=N``, the same call initializes a
 process group (gloo on CPU, nccl on CUDA), wraps the module in DistributedDataParallel,
@@ -50,7 +56,8 @@ class LoopConfig:
     weight_decay: AdamW decay; grad_clip: max global grad norm (0 = off); ema_decay: EMA of
     the weights shipped instead of the raw ones (0 = off); seed: batch stream seed;
     log_every: steps between log rows; snapshot_every: steps between intermediate snapshots
-    (0 = none); device: torch device string; progress: show a tqdm bar.
+    (0 = none); resume_every: steps between resume states (0 = only at snapshots and the end);
+    device: torch device string; progress: show a tqdm bar.
     """
 
     steps: int = 1000
@@ -64,6 +71,7 @@ class LoopConfig:
     seed: int = 0
     log_every: int = 25
     snapshot_every: int = 0
+    resume_every: int = 200
     device: str = "cpu"
     progress: bool = True
 
@@ -74,9 +82,13 @@ class LoopConfig:
             raise ValueError(f"ema_decay must lie in [0, 1), got {self.ema_decay}")
         if self.log_every < 1:
             raise ValueError(f"log_every must be >= 1, got {self.log_every}")
-        if self.grad_clip < 0 or self.warmup_steps < 0 or self.snapshot_every < 0:
-            raise ValueError(f"grad_clip, warmup_steps and snapshot_every must be >= 0 (0 = off), got "
-                             f"{self.grad_clip}, {self.warmup_steps}, {self.snapshot_every}")
+        if min(self.grad_clip, self.warmup_steps, self.snapshot_every, self.resume_every) < 0:
+            raise ValueError(f"grad_clip, warmup_steps, snapshot_every and resume_every must be >= 0 (0 = off), got "
+                             f"{self.grad_clip}, {self.warmup_steps}, {self.snapshot_every}, {self.resume_every}")
+
+
+# LoopConfig fields that change where files go or what is shown, not what is computed
+INCIDENTAL_LOOP_FIELDS = ("steps", "progress", "snapshot_every", "resume_every", "log_every")
 
 
 class TrainJob(Protocol):
@@ -138,11 +150,14 @@ def _restore_optimizer(optimizer: torch.optim.Optimizer, tensors: dict, groups: 
 class _Logger:
     """log.csv + log.json + train.rrd (rank 0 only)."""
 
-    def __init__(self, out: Path, kind: str, append: bool) -> None:
+    def __init__(self, out: Path, kind: str, resumed_from: int) -> None:
         import rerun as rr
 
+        append = resumed_from > 0
         self.json_path = out / "log.json"
-        self.rows: list[dict] = json.loads(self.json_path.read_text()) if append and self.json_path.exists() else []
+        rows = json.loads(self.json_path.read_text()) if append and self.json_path.exists() else []
+        # rows logged after the resume state was written are logged again by the resumed run
+        self.rows: list[dict] = [row for row in rows if row["step"] <= resumed_from]
         self.csv_path = out / "log.csv"
         self.recording = rr.RecordingStream(f"gem4d_lite_train_{kind}")
         self.recording.save(out / ("train_resumed.rrd" if append else "train.rrd"))
@@ -168,13 +183,17 @@ class _Logger:
         self.recording.disconnect()
 
 
-def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False,
-          name: str = "model") -> TrainResult:
+def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = True,
+          name: str = "model", depends_on: dict[str, str] | None = None) -> TrainResult:
     """Train ``job.module`` in place and write ``out/<name>.{safetensors,json}``.
 
-    With ``resume=True`` and ``out/resume.*`` present, continues from that state (weights,
-    EMA, optimizer, step, batch stream) so that the result equals an uninterrupted run.
+    With ``resume=True`` (the default) and ``out/resume.*`` present, continues from that state
+    (weights, EMA, optimizer, step, batch stream) so that the result equals an uninterrupted
+    run; ``resume=False`` starts afresh and overwrites it. ``depends_on``: name -> sha256 of
+    each input the run depends on (see :func:`file_sha256`), recorded in the resume state and
+    checked before resuming.
     """
+    depends_on = dict(depends_on or {})
     out = Path(out)
     device = torch.device(loop.device)
     rank, world = _distributed(device)
@@ -188,14 +207,15 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
 
     resume_stem = out / "resume"
     if resume and resume_stem.with_suffix(".json").exists():
-        start_step, elapsed_before = _restore(resume_stem, job, loop, module, optimizer, ema, generator, rank)
+        start_step, elapsed_before = _restore(resume_stem, job, loop, module, optimizer, ema, generator, rank,
+                                              depends_on)
 
     model = module
     if world > 1:
         model = nn.parallel.DistributedDataParallel(module, find_unused_parameters=True)
     if is_main:
         out.mkdir(parents=True, exist_ok=True)
-    logger = _Logger(out, job.kind, append=start_step > 0) if is_main else None
+    logger = _Logger(out, job.kind, resumed_from=start_step) if is_main else None
 
     def export_module() -> nn.Module:
         return module if ema is None else _copy_with(module, ema)
@@ -213,7 +233,8 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
         if is_main:
             tensors.update({f"rng/{r}": s for r, s in enumerate(states)})
             save_checkpoint(resume_stem, tensors, f"{job.kind}_resume", job.config(),
-                            {"step": step, "seconds": seconds, "param_groups": groups, "loop": asdict(loop)})
+                            {"step": step, "seconds": seconds, "param_groups": groups, "loop": asdict(loop),
+                             "depends_on": depends_on})
 
     t0 = time.perf_counter()
     bar = tqdm(range(start_step, loop.steps), initial=start_step, total=loop.steps, desc=f"train {job.kind}",
@@ -258,6 +279,8 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
                 save_checkpoint(out / "snapshots" / f"step_{done:06d}", job.export(export_module()), job.kind,
                                 job.config(), {"step": done, "seconds": seconds})
             save_resume(done, seconds)  # a crashed run resumes from its last snapshot
+        elif loop.resume_every and done % loop.resume_every == 0 and done < loop.steps:
+            save_resume(done, elapsed_before + time.perf_counter() - t0)
     bar.close()
     seconds = elapsed_before + time.perf_counter() - t0
     save_resume(loop.steps, seconds)
@@ -274,21 +297,31 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = False
 
 
 def _restore(stem: Path, job: TrainJob, loop: LoopConfig, module: nn.Module, optimizer: torch.optim.Optimizer,
-             ema: list[torch.Tensor] | None, generator: torch.Generator, rank: int) -> tuple[int, float]:
+             ema: list[torch.Tensor] | None, generator: torch.Generator, rank: int,
+             depends_on: dict[str, str]) -> tuple[int, float]:
     """Load a resume state (weights, optimizer, EMA, this rank's batch stream) in place; returns the
     step it was saved at and the training seconds spent so far. Refuses a state written by another
-    config or loop schedule (the step count may differ: a run may be extended)."""
-    header = read_header(stem, kind=f"{job.kind}_resume")
+    config or loop schedule (the step count may differ: a run may be extended), or on inputs
+    (``depends_on``) that have changed since; a damaged or torn state is refused by the loader."""
+    afresh = f"delete {stem.parent} (or pass resume=False) to start afresh"
+    try:
+        header = read_header(stem, kind=f"{job.kind}_resume")
+        tensors = read_tensors(stem)
+    except CheckpointError as err:
+        raise CheckpointError(f"{err}; {afresh}") from err
 
     def schedule(settings: dict | None) -> dict | None:
-        return None if settings is None else {k: v for k, v in settings.items() if k not in ("steps", "progress")}
+        return None if settings is None else {k: v for k, v in settings.items() if k not in INCIDENTAL_LOOP_FIELDS}
 
     for field, ours, theirs in (("config", job.config(), header["config"]),
                                 ("loop", schedule(asdict(loop)), schedule(header["meta"].get("loop")))):
         if json.loads(json.dumps(ours)) != theirs:
-            raise CheckpointError(f"{stem}.json: field '{field}' differs from this run's; "
-                                  f"delete {stem.parent} to start afresh")
-    tensors = read_tensors(stem)
+            raise CheckpointError(f"{stem}.json: field '{field}' differs from this run's; {afresh}")
+    recorded = header["meta"].get("depends_on", {})
+    for what in sorted(set(recorded) | set(depends_on)):
+        if recorded.get(what) != depends_on.get(what):
+            raise CheckpointError(f"{stem}.json: the run's input '{what}' has changed since this resume state was "
+                                  f"written; {afresh}")
     load_state(module, tensors, stem, prefix="model/")
     _restore_optimizer(optimizer, tensors, header["meta"]["param_groups"])
     if ema is not None:
@@ -296,6 +329,13 @@ def _restore(stem: Path, job: TrainJob, loop: LoopConfig, module: nn.Module, opt
             value.copy_(tensors[f"ema/{index}"])
     generator.set_state(tensors[f"rng/{rank}"] if f"rng/{rank}" in tensors else tensors["rng/0"])
     return header["meta"]["step"], header["meta"]["seconds"]
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 (hex) of a file's bytes: how ``depends_on`` names an input (a checkpoint, a data file)."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _copy_with(module: nn.Module, values: list[torch.Tensor]) -> nn.Module:

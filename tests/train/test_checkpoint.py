@@ -20,6 +20,7 @@ from gem4d_lite.train.checkpoint import (
     read_tensors,
     save_checkpoint,
     stored_precision,
+    write_sealed,
 )
 
 torch.set_num_threads(1)
@@ -68,7 +69,7 @@ def test_round_trip_is_bit_exact(tmp_path):
     assert weights_path == tmp_path / "ckpt" / "model.safetensors" and weights_path.is_file()
 
     header = read_header(tmp_path / "ckpt" / "model", kind="vae")
-    assert set(header) == {"format_version", "kind", "config", "meta"}
+    assert set(header) == {"format_version", "kind", "config", "meta", "weights_sha256", "weights_bytes"}
     assert header["format_version"] == FORMAT_VERSION and header["kind"] == "vae"
     assert header["config"] == config
     assert {k: header["meta"][k] for k in meta} == meta
@@ -138,11 +139,13 @@ def test_int8_rows_are_within_half_a_step_and_read_back_as_float(tmp_path):
     assert ((loaded["weight"] - weight).abs() <= step / 2 + 1e-7).all()
     assert read_header(tmp_path / "q")["meta"]["stored_dtype"] == "int8 rows + float16"
     assert stored_precision(read_header(tmp_path / "q")) == "int8"
-    assert (tmp_path / "q.safetensors").stat().st_size < 64 * 48 * 1.2  # about one byte per weight
+    # about one byte per weight, plus the safetensors header (names, dtypes, the config seal)
+    assert (tmp_path / "q.safetensors").stat().st_size < 64 * 48 * 1.2 + 512
 
 
 def test_int8_scales_that_do_not_fit_are_named(tmp_path):
-    save_file({"w": torch.zeros(4, 4, dtype=torch.int8), "w" + SCALE_SUFFIX: torch.ones(3)}, str(tmp_path / "bad.safetensors"))
+    write_sealed(tmp_path / "bad", {"w": torch.zeros(4, 4, dtype=torch.int8), "w" + SCALE_SUFFIX: torch.ones(3)},
+                 "vae", {}, {})
     with pytest.raises(CheckpointError, match=r"bad.safetensors.*'w'.*scales"):
         read_tensors(tmp_path / "bad")
     with pytest.raises(ValueError, match="precision"):
@@ -268,13 +271,21 @@ def test_wrong_shape_raises_naming_the_tensor_and_both_shapes(tmp_path):
     assert str(weights_path) in message and "(5, 3)" in message and "(6, 3)" in message
 
 
-def test_extra_tensors_in_the_file_are_ignored(tmp_path):
+def test_extra_tensors_under_the_prefix_are_refused_and_other_prefixes_ignored(tmp_path):
     source = _randomized()
     tensors = {**source.state_dict(), "optim/0/exp_avg": torch.zeros(3)}
     save_checkpoint(tmp_path / "extra", tensors, "vae", {})
     target = _randomized(seed=1)
-    load_state(target, read_tensors(tmp_path / "extra"), "extra")
+    with pytest.raises(CheckpointError, match=r"extra: tensor 'optim/0/exp_avg' is not part of the model"):
+        load_state(target, read_tensors(tmp_path / "extra"), "extra")
+    # a joint file read under one prefix: the other prefixes are other modules, not extras
+    save_checkpoint(tmp_path / "joint", {**prefixed(source, "model/"), "optim/0/exp_avg": torch.zeros(3)}, "vae", {})
+    load_state(target, read_tensors(tmp_path / "joint"), "joint", prefix="model/")
     assert torch.equal(target.linear.bias, source.linear.bias)
+    deeper = {**prefixed(source, "model/"), "model/blocks.9.weight": torch.zeros(2)}
+    save_checkpoint(tmp_path / "deeper", deeper, "vae", {})
+    with pytest.raises(CheckpointError, match=r"'model/blocks.9.weight' is not part of the model"):
+        load_state(target, read_tensors(tmp_path / "deeper"), "deeper", prefix="model/")
 
 
 def test_an_int8_stored_video_dit_predicts_almost_the_same_velocity(tmp_path):
