@@ -45,13 +45,9 @@ import os
 import tempfile
 from pathlib import Path
 
-os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "inline")  # the rerun viewer must not fetch anything at run time
-
 import numpy as np
 from IPython.display import display
 
-from gem4d_lite.geometry.correspondence import decompose_pixel_motion
-from gem4d_lite.geometry.se3 import rotation_y
 from gem4d_lite.viz.correspondence_panel import (
     ambiguity_figure, eq1_figure, eq1_steps, eq1_terms, pick_moving_point, pick_static_point,
 )
@@ -151,6 +147,24 @@ print("sum of the three terms - total:", info["terms"]["rotation"] + info["terms
 eq1_figure(episode, point, t)
 
 # %% [markdown]
+# **Why the camera arrows are so short, and point in opposite directions.** The camera moves on a slow orbit around
+# the table while turning to keep looking at its center (`world.camera_motion`). Turning alone would sweep the whole
+# image sideways (the rotation term); moving sideways alone would shift near points the other way (the translation
+# term). On an orbit the two are tied together: the turn is exactly the one that keeps the look-at point still, so for
+# points near it the two terms cancel, and what remains, R + T, is the parallax of points in front of or behind it.
+# Each term is about a pixel per frame here; the right-hand panel draws them magnified. Over every visible track and
+# frame pair of this episode:
+
+# %%
+camera_terms = np.array([[np.linalg.norm(i["terms"]["rotation"]), np.linalg.norm(i["terms"]["translation"]),
+                          np.linalg.norm(i["terms"]["rotation"] + i["terms"]["translation"])]
+                         for f in range(episode.num_frames - 1)
+                         for i in (eq1_terms(episode, p, f) for p in np.nonzero(episode.visible[f] & episode.visible[f + 1])[0])])
+median_r, median_t, median_rt = np.median(camera_terms, axis=0)
+print(f"median |rotation| {median_r:.2f} px, |translation| {median_t:.2f} px, |rotation + translation| {median_rt:.2f} px "
+      f"per frame: the camera's net motion is {median_rt / max(median_r, median_t):.0%} of its larger term")
+
+# %% [markdown]
 # ### The widget
 #
 # Choose a track and a frame and switch terms off. The arrows are chained from $\mathbf p_t$
@@ -200,29 +214,19 @@ eq1_figure(episode, static_point, static_t, object_motion=False)
 # ## 4. The tracks in 3D: rerun and meshcat
 #
 # `log_episode` writes a rerun recording (`.rrd`): camera, images, depth, 2D and 3D tracks and
-# their trails on a `frame` timeline. Open it with `rerun <path>` in a terminal; if the notebook
-# viewer (`rerun-notebook`) is installed it is also shown below. `episode_scene` builds the same
+# their trails on a `frame` timeline. Open it with `rerun <path>` in a terminal; with a live front end the notebook
+# viewer (`rerun-notebook`) is also shown below, loading the file by URL from a local server (`viz.rerun_embed`), so
+# the saved notebook stays small. `episode_scene` builds the same
 # episode as an animated meshcat scene (point clouds, track segments, the arm); `render_static()`
 # embeds it in the page without a server connection. Neither step fails when no display or browser
 # is around.
 
 # %%
+from gem4d_lite.viz.rerun_embed import show_recording
 from gem4d_lite.viz.rerun_log import log_episode
 
 rrd_path = log_episode(episode, OUT / "01_episode.rrd")
-print("rerun recording:", rrd_path, f"({rrd_path.stat().st_size / 1e6:.1f} MB); open it with: rerun", rrd_path)
-try:
-    import rerun as rr
-    import rerun_notebook  # noqa: F401  (only there to test that the notebook viewer is installed)
-except ImportError:
-    print("rerun-notebook is not installed: open the file with the rerun viewer instead")
-else:
-    try:
-        recording = rr.RecordingStream("gem4d_lite_01")
-        recording.log_file_from_path(rrd_path)
-        rr.notebook_show(recording=recording, width=900, height=520)
-    except Exception as err:  # a headless kernel or a missing frontend must not stop the notebook
-        print("could not embed the rerun viewer here:", err)
+show_recording(rrd_path, width=900, height=520)  # embeds a viewer that loads the file by URL; nothing headless
 
 # %%
 from gem4d_lite.viz.meshcat_scene import episode_scene
@@ -252,13 +256,9 @@ except Exception as err:  # no meshcat server possible here: say so and carry on
 scale_pair = ambiguity.scale_ambiguity_pair(scale=2.0, num_frames=4)
 rgb_diff = np.abs(scale_pair.rgb_a.astype(int) - scale_pair.rgb_b.astype(int))
 ratio = scale_pair.depth_b / scale_pair.depth_a
-blue = scale_pair.track_owner == "blue_block"
-motion_a = np.linalg.norm(scale_pair.points_a[-1, blue] - scale_pair.points_a[0, blue], axis=-1).mean()
-motion_b = np.linalg.norm(scale_pair.points_b[-1, blue] - scale_pair.points_b[0, blue], axis=-1).mean()
 print(f"pixel loss                 {scale_pair.pixel_loss():.3g}   (max |rgb_a - rgb_b| = {rgb_diff.max()} levels)")
 print(f"depth_b / depth_a          min {ratio.min():.6f}, max {ratio.max():.6f}")
 print(f"track difference           {np.abs(scale_pair.tracks_a - scale_pair.tracks_b).max():.3g} px")
-print(f"blue block moved           {motion_a:.3f} m in A, {motion_b:.3f} m in B")
 ambiguity_figure(scale_pair)
 
 # %% [markdown]
@@ -294,8 +294,8 @@ ambiguity_figure(control)
 
 # %%
 aperture = ambiguity.aperture_pair(shift=0.05, stripe_angle_deg=30.0, num_frames=4)
-print(f"pixel loss {aperture.pixel_loss():.3g}, correspondence error {aperture.correspondence_error():.2f} px; "
-      f"hidden motion along the stripes {aperture.params['along_stripes_m_per_frame'] * 100:.1f} cm per frame")
+print(f"pixel loss {aperture.pixel_loss():.3g}, correspondence error {aperture.correspondence_error():.2f} px "
+      "(how large the hidden 3D motion is: exercise 3)")
 ambiguity_figure(aperture)
 
 # %% [markdown]
@@ -327,72 +327,57 @@ for which, other in (("a", "b"), ("b", "a")):
 # %% [markdown]
 # ## 6. Exercises
 #
-# Each exercise has a cell with your answer and a cell that checks it with the package. **The
-# answer cells come pre-filled with a correct answer so that the notebook runs from top to bottom;**
-# cover them, make your own prediction, type it in and re-run the check.
+# Each exercise is a function to fill in (it raises `NotImplementedError` until you do) and a cell that checks it
+# with `gem4d_lite.exercises.nb01`: the check computes the answer with the package, says *not solved yet* for a blank
+# stub, *not right yet* with a hint for a wrong answer, and explains the result once it is right. Model answers are
+# in `gem4d_lite/solutions/nb01.py`; look there only after trying.
 #
 # **Exercise 1 — rotation vs translation.** Two points lie on the optical axis (the principal point
-# $(c_x, c_y)$ of `episode.K`): a far wall point at depth 2.5 m and a table point at 0.5 m.
+# $(c_x, c_y)$ of `K`): a far wall point at depth 2.5 m and a table point at 0.5 m.
 # (a) The camera pans by 1° about its own y axis ($\mathbf R$ = `rotation_y(1°)`, $\mathbf T = 0$).
 # (b) The camera slides 1 cm to its right ($\mathbf R = \mathbf I$; points move by $\mathbf T = (-0.01, 0, 0)$ m in camera coordinates).
-# By how many pixels does each point move in (a) and in (b)? Hint: $f$ = `episode.K[0, 0]`.
+# By how many pixels does each point move in (a) and in (b)? Hint: $f$ = `K[0, 0]`. The check tries `episode.K` and a
+# camera with twice its focal length.
 
 # %%
-f_px = episode.K[0, 0]
-# your answers, in pixels (pre-filled with the correct ones)
-rotation_far_px = f_px * np.tan(np.radians(1.0))
-rotation_near_px = f_px * np.tan(np.radians(1.0))
-translation_far_px = f_px * 0.01 / 2.5
-translation_near_px = f_px * 0.01 / 0.5
+from gem4d_lite.exercises import attempt
+from gem4d_lite.exercises import nb01 as checks
+
+
+def exercise_1(K: np.ndarray) -> dict:
+    """Return {"rotation_far_px", "rotation_near_px", "translation_far_px", "translation_near_px"} in px."""
+    raise NotImplementedError
+
 
 # %%
-center = np.repeat(episode.K[:2, 2][None], 2, 0)  # (2, 2): both points at the principal point
-depths = np.array([2.5, 0.5])  # far wall, table
-pan = decompose_pixel_motion(center, depths, episode.K, rotation_y(np.radians(1.0)), np.zeros(3))["total"]
-slide_cam = decompose_pixel_motion(center, depths, episode.K, np.eye(3), np.array([-0.01, 0.0, 0.0]))["total"]
-truth = {"rotation_far_px": np.linalg.norm(pan[0]), "rotation_near_px": np.linalg.norm(pan[1]),
-         "translation_far_px": np.linalg.norm(slide_cam[0]), "translation_near_px": np.linalg.norm(slide_cam[1])}
-yours = {"rotation_far_px": rotation_far_px, "rotation_near_px": rotation_near_px,
-         "translation_far_px": translation_far_px, "translation_near_px": translation_near_px}
-for name, value in truth.items():
-    print(f"{name:20s} package {value:.3f} px, you {yours[name]:.3f} px")
-    assert abs(yours[name] - value) < 0.02, f"{name}: expected {value:.3f} px"
-print("correct: rotation moves near and far alike; translation moves the near point", 
-      f"{truth['translation_near_px'] / truth['translation_far_px']:.0f}x more")
+attempt(checks.check_pixel_shifts, exercise_1, K=episode.K)
 
 # %% [markdown]
-# **Exercise 2 — what scale leaves the frames unchanged?** Choose a scale $s$ so that every depth
-# of configuration B is **three times** that of A while the frames stay the same, and predict how
-# many times farther the blue block travels in B.
+# **Exercise 2 — what scale leaves the frames unchanged?** Given a wanted ratio of B's depths to A's (e.g. 3: every
+# depth of B three times that of A) while the frames stay the same, return the scale $s$ that builds B
+# (`ambiguity.scale_ambiguity_pair(scale=s)`) and how many times farther the blue block travels in B. The check
+# renders the pair for ratios 3 and 1.5 and measures both.
 
 # %%
-my_scale = 3.0             # your answer
-my_block_motion_ratio = 3.0  # your answer: (blue block's travel in B) / (in A)
+def exercise_2(depth_ratio: float) -> dict:
+    """Return {"scale": s, "block_motion_ratio": (blue block's travel in B) / (in A)}."""
+    raise NotImplementedError
+
 
 # %%
-check = ambiguity.scale_ambiguity_pair(scale=my_scale, num_frames=3)
-blue = check.track_owner == "blue_block"
-travel = lambda pts: np.linalg.norm(pts[-1, blue] - pts[0, blue], axis=-1).mean()
-measured_ratio = travel(check.points_b) / travel(check.points_a)
-max_diff = np.abs(check.rgb_a.astype(int) - check.rgb_b.astype(int)).max()
-print(f"max rgb difference {max_diff} levels, depth ratio {np.median(check.depth_b / check.depth_a):.4f}, "
-      f"block travel ratio {measured_ratio:.4f}")
-assert max_diff <= 1, "the frames should agree (up to one intensity level of float32 rounding)"
-assert np.allclose(check.depth_b / check.depth_a, 3.0, rtol=1e-4), "B's depths should be 3x A's"
-assert abs(my_block_motion_ratio - measured_ratio) < 1e-3, f"the block travels {measured_ratio:.3f}x as far"
-print("correct: any s > 0 leaves the frames alone; s = 3 triples depths, sizes and motions")
+attempt(checks.check_scale, exercise_2)
 
 # %% [markdown]
-# **Exercise 3 — the hidden motion.** In the aperture pair, B's floor moves 5 cm per frame along
-# world x and the stripes make 30° with x; A's floor moves only across the stripes. How far apart
-# (in meters) are corresponding floor points of A and B after one frame?
+# **Exercise 3 — the hidden motion.** In the aperture pair, B's floor moves `shift_m` meters per frame along world x
+# and the stripes make `stripe_angle_deg` with x; A's floor moves only across the stripes (section 5c). How far apart
+# (in meters) are corresponding floor points of A and B after one frame? The check renders the pair for
+# (5 cm, 30°) and (4 cm, 60°).
 
 # %%
-my_hidden_motion_m = 0.05 * np.cos(np.radians(30.0))  # your answer
+def exercise_3(shift_m: float, stripe_angle_deg: float) -> float:
+    """Return the distance (m) between corresponding floor points of A and B after one frame."""
+    raise NotImplementedError
+
 
 # %%
-gap = np.linalg.norm(aperture.points_b[1] - aperture.points_a[1], axis=-1)
-print(f"package: {gap.mean():.4f} m (spread {gap.std():.1e}); you: {my_hidden_motion_m:.4f} m")
-assert abs(my_hidden_motion_m - gap.mean()) < 1e-4
-print("correct: only the component across the stripes is visible; the along-stripe part", 
-      "(shift x cos 30 deg) is invisible to any pixel loss")
+attempt(checks.check_hidden_motion, exercise_3)

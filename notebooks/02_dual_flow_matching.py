@@ -226,6 +226,43 @@ dual_flow_panel.reconstruction_figure(shown, recon, recon_psnr)
 # %% [markdown]
 # The VAE is blurry (textures are low-frequency blobs on purpose, DESIGN.md section 9): its PSNR is roughly the
 # ceiling of every rollout below, since every generated frame is a decoded latent.
+
+# %% [markdown]
+# ## 2b. What the teachers see: $\mathbf g_0$ and its readout
+#
+# The geometry flow distils the frozen teacher's tokens $\mathbf g_0 = G(\{\mathbf I_t\})$. The tokens themselves
+# are 128 numbers per 16×16-pixel patch, so what they *hold* is shown through the teacher's own heads, which read the
+# same final tokens: per-pixel depth, a per-pixel "this moves" probability and the camera pose relative to frame 0.
+# Below, both shipped teachers (`train.loaders.load_teacher("dynamic" | "static")`) on the held-out clip where a block
+# moves most, beside the simulator's truth (`eval.teacher_view`, figures by `viz.teacher_panel`). The **dynamic**
+# teacher (PAGE-4D stand-in) was trained on every task, the **static** one (VGGT stand-in) on static twins where only
+# the camera moves, so it never learnt a motion mask. Then $\mathbf g_0$ itself: each teacher's tokens projected on
+# their first three principal axes and drawn as colours, one 4×4 grid per frame.
+
+# %%
+from gem4d_lite.eval.teacher_view import pick_moving_block_clip, teacher_errors, teacher_readout, token_pca
+from gem4d_lite.train.loaders import load_teacher
+from gem4d_lite.viz import teacher_panel
+
+shown_clip = pick_moving_block_clip(val_clips.moved_objects)
+teacher_truth = {"depth": val_clips.depth[shown_clip].astype(np.float64), "moving": val_clips.moving[shown_clip]}
+readouts = {flavor: teacher_readout(load_teacher(flavor), val_clips.rgb[shown_clip]) for flavor in ("dynamic", "static")}
+print(f'clip {shown_clip}: "{val_clips.instructions[shown_clip]}"; g_0 per teacher: '
+      f"{readouts['dynamic']['tokens'].shape} (frames, tokens, channels)")
+for flavor, readout in readouts.items():
+    grades = teacher_errors(readout, teacher_truth["depth"], teacher_truth["moving"], val_clips.cam0_T_cam[shown_clip])
+    print(f"{flavor:8s} depth abs. rel. error {grades['depth_abs_rel']:.3f}, motion-mask IoU {grades['motion_iou']:.2f}, "
+          f"camera error {grades['camera_translation_cm']:.2f} cm / {grades['camera_rotation_deg']:.2f} deg (mean over frames 1-8)")
+display(teacher_panel.teacher_figure(val_clips.rgb[shown_clip], teacher_truth, readouts))
+display(teacher_panel.camera_figure(val_clips.cam0_T_cam[shown_clip], readouts))
+teacher_panel.token_figure(token_pca({k: v["tokens"] for k, v in readouts.items()}), grid=4)
+
+# %% [markdown]
+# Read it with the numbers above: both teachers get the coarse depth (the patch grid shows: each token writes its
+# 16×16 patch through one linear map) and the camera's small orbit; only the dynamic teacher marks the arm and the
+# block as moving, blurred over their patches. The static teacher's tokens change mostly from frame to frame as a whole
+# (its principal colours drift with time), the dynamic one's vary across the patches of a frame: what a geometry
+# flow on them asks of $m_t$ differs accordingly.
 #
 # ## 3. The joint objective and the gradient decomposition (Eq. 8), live
 #
@@ -438,9 +475,10 @@ fig, axes = plt.subplots(2, 4, figsize=(10, 5))
 for f, ax in enumerate(axes.flat):
     ax.imshow(train_clips.rgb[lift, f + 1])
     moved = np.ma.masked_equal(weights[f].numpy(), 1.0)  # the table's cells (weight 1) stay clear
-    ax.imshow(moved, cmap="viridis", alpha=0.5, vmin=1, vmax=21, extent=(-0.5, 63.5, 63.5, -0.5))
+    overlay = ax.imshow(moved, cmap="viridis", alpha=0.5, vmin=1, vmax=21, extent=(-0.5, 63.5, 63.5, -0.5))
     ax.set_title(f"frame {f + 1}: weights up to {weights[f].max():.0f}", fontsize=8)
     ax.axis("off")
+fig.colorbar(overlay, ax=axes, shrink=0.8, label="weight of a latent cell's squared error (1 = plain)")
 fig.suptitle(f'object weights of L_vid, "{train_clips.instructions[lift]}" (clear: 1; a cell full of block: 21)')
 plt.show()
 print(f"share of the loss weight on moved-object cells in this clip: "
@@ -507,123 +545,83 @@ assert identical
 # %% [markdown]
 # ## 7. Exercises
 #
-# Each exercise has a cell with your answer and a cell that checks it. **The answer cells come pre-filled with a
-# correct answer so that the notebook runs from top to bottom;** cover them, write your own and re-run the check.
+# Each exercise is a function to fill in (it raises `NotImplementedError` until you do) and a cell that checks it
+# with `gem4d_lite.exercises.nb02`: the check computes the reference with the package, says *not solved yet* for a
+# blank stub, *not right yet* with a hint for a wrong answer, and explains the result once it is right. Model answers
+# are in `gem4d_lite/solutions/nb02.py`; look there only after trying.
 #
 # **Exercise 0: the time convention.** On the path $x_t = (1 - t)x + t\varepsilon$ with $v^* = \varepsilon - x$, write the
 # clean sample $x$ and the noise $\varepsilon$ as functions of $x_t$, $v^*$ and $t$ (this is what one Euler step of
 # size $-t$ does with a perfect velocity).
 
 # %%
-def my_data_from(x_t, v, t):  # your answer: x = x_t - t v*
-    return x_t - t[:, None] * v
+from gem4d_lite.exercises import attempt
+from gem4d_lite.exercises import nb02 as checks
 
 
-def my_noise_from(x_t, v, t):  # your answer: noise = x_t + (1 - t) v*
-    return x_t + (1 - t[:, None]) * v
+def exercise_0(x_t: torch.Tensor, v: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """x_t, v: (B, 2); t: (B,). Return (x_data, noise), (B, 2) each."""
+    raise NotImplementedError
 
 
 # %%
-gen = torch.Generator().manual_seed(3)
-x_check, eps_check, t_check = toy_data(500, gen), torch.randn(500, 2, generator=gen), torch.rand(500, generator=gen)
-x_t_check = interpolate(x_check, eps_check, t_check)
-v_check = target_velocity(x_check, eps_check)
-assert torch.allclose(my_data_from(x_t_check, v_check, t_check), x_check, atol=1e-5)
-assert torch.allclose(my_noise_from(x_t_check, v_check, t_check), eps_check, atol=1e-5)
-half = torch.full((500,), 0.5)
-one_step = sample(lambda x, t: v_check, interpolate(x_check, eps_check, half), steps=1, t_start=0.5, t_end=0.0)
-assert torch.allclose(one_step, my_data_from(interpolate(x_check, eps_check, half), v_check, half), atol=1e-5)
-print("correct: t = 0 is data, t = 1 is noise; one Euler step from t down to 0 with the true velocity adds "
-      "dt * v = -t v and lands exactly on the data")
+attempt(checks.check_time_convention, exercise_0)
 
 # %% [markdown]
 # **Exercise 1: Eq. 8 by hand.** `dual_flow_panel.warmed_objective` gives the joint objective of section 3 after 10
 # training steps (so the geometry DiT's output layer has moved) and one batch. With `torch.autograd.grad`, compute the
 # geometry-induced gradient $\alpha\,\frac{\partial\mathcal L_{geo}}{\partial m_t}\frac{\partial m_t}{\partial\theta}$ of every
-# video DiT parameter **through $m_t$ only** (first the gradient of $\mathcal L_{geo}$ with respect to $m_t$, then push
-# it back through $m_t$ with `grad_outputs`). The check compares it with joint minus appearance gradient. Then say which
-# of the 4 DiT blocks (1-indexed) receive a non-zero geometry-induced gradient when $m_t$ is the output of block 2.
+# video DiT parameter **through $m_t$ only**: first the gradient of $\mathcal L_{geo}$ with respect to $m_t$
+# (`objective.video_loss(batch)` returns $(\mathcal L_{vid}, m_t)$, `objective.geometry_loss(batch, m_t)` returns
+# $\mathcal L_{geo}$), then push it back through $m_t$ with `grad_outputs`. The check compares it with joint minus
+# appearance gradient. Then say which DiT blocks (1-indexed) receive a non-zero geometry-induced gradient when $m_t$ is
+# the output of block `mid_block` of `depth`.
 
 # %%
 ex_objective, ex_batch = dual_flow_panel.warmed_objective(train_clips, vae, alpha=1.0, mid_block=2, steps=10)
-alpha = ex_objective.config.alpha
 
-# your answer: a dict parameter name -> geometry-induced gradient (zeros where it does not reach)
-named = [(n, p) for n, p in ex_objective.video.named_parameters() if p.requires_grad]
-l_vid, m_t = ex_objective.video_loss(ex_batch)
-l_geo = ex_objective.geometry_loss(ex_batch, m_t)
-d_l_geo_d_m = torch.autograd.grad(l_geo, m_t, retain_graph=True)[0]
-through_m = torch.autograd.grad(m_t, [p for _, p in named], grad_outputs=d_l_geo_d_m, allow_unused=True)
-my_geometry_gradient = {n: alpha * (g if g is not None else torch.zeros_like(p)) for (n, p), g in zip(named, through_m)}
-my_blocks_reached = [1, 2]  # your answer: the blocks at and below m_t
+
+def exercise_1(objective, batch: dict) -> dict:
+    """Return {parameter name: geometry-induced gradient} for objective.video's parameters (zeros where it does not reach)."""
+    raise NotImplementedError
+
+
+def exercise_1_blocks(mid_block: int, depth: int) -> list:
+    """Return the 1-indexed DiT blocks that L_geo's gradient reaches."""
+    raise NotImplementedError
+
 
 # %%
-reference = dual_flow_panel.backbone_gradients(ex_objective, ex_batch)
-difference = {n: reference["joint"][n] - reference["appearance"][n] for n in reference["joint"]}
-flat_mine = torch.cat([my_geometry_gradient[n].flatten() for n in difference])
-flat_diff = torch.cat([difference[n].flatten() for n in difference])
-relative = ((flat_mine - flat_diff).norm() / flat_diff.norm()).item()
-print(f"|your geometry gradient| = {flat_mine.norm():.4f}, |joint - appearance| = {flat_diff.norm():.4f}, "
-      f"relative difference {relative:.1e}")
-assert flat_diff.norm() > 0  # past step 0 the geometry term is not zero
-assert relative < 1e-4, "the gradient through m_t should equal joint minus appearance"
-per_block = dual_flow_panel.block_norms(my_geometry_gradient, ex_objective.config.depth)
-print("geometry-induced gradient norm per block:", per_block)
-assert my_blocks_reached == [i + 1 for i in range(len(per_block)) if per_block[i] > 0]
-print("correct: L_geo reaches the backbone only through m_t, so it trains the blocks that produce m_t (and the "
-      "embeddings before them) and leaves the blocks above it and the output head alone")
+attempt(checks.check_geometry_gradient, exercise_1, exercise_1_blocks, objective=ex_objective, batch=ex_batch)
 
 # %% [markdown]
 # **Exercise 2: $\alpha = 0$.** Predict the geometry-induced gradient norm at every recorded step of a short run with
-# $\alpha = 0$ (the branch is still there, with no weight). Then look at $\mathcal L_{geo}$ in the rows: does the
-# geometry DiT learn anything at $\alpha = 0$?
+# $\alpha = 0$ (the branch is still there, with no weight), and whether the geometry DiT learns anything at all
+# (does its zero-initialized output layer move?). The check runs 10 steps at $\alpha = 0$ and looks.
 
 # %%
-my_geometry_norm_at_alpha_zero = 0.0  # your answer
+def exercise_2() -> dict:
+    """Return {"geometry_norm": float, "geometry_dit_learns": bool}."""
+    raise NotImplementedError
+
 
 # %%
-_, rows_zero = dual_flow_panel.update(train_clips, vae, alpha=0.0, steps=10)
-print([round(r["geometry_norm"], 6) for r in rows_zero], "| L_geo:", [round(r["L_geo"], 3) for r in rows_zero])
-assert all(r["geometry_norm"] == my_geometry_norm_at_alpha_zero for r in rows_zero)
-assert max(r["decomposition_error"] for r in rows_zero) < 1e-4
-zero_objective, _ = dual_flow_panel.warmed_objective(train_clips, vae, alpha=0.0, steps=5)
-head = zero_objective.geometry.final_layer.linear
-assert torch.count_nonzero(head.weight) == 0 and torch.count_nonzero(head.bias) == 0
-print("correct: with alpha = 0 the joint gradient is the appearance gradient exactly. The geometry DiT gets an "
-      "all-zero gradient too, so its zero-initialized output layer stays at zero (checked after 5 steps): it "
-      "predicts v = 0, and L_geo is just the mean of (noise - g_0)^2 over each batch, about 2 for standardized g_0 "
-      "and unit noise")
+attempt(checks.check_alpha_zero, exercise_2, clips=train_clips, vae=vae)
 
 # %% [markdown]
 # **Exercise 3: the mask.** `GeometryDiT.mask_tokens` replaces `round(ratio * N)` of the $N$ noised geometry tokens by a
 # learned mask token. What is the smallest ratio on the grid $0, 0.05, \dots, 1$ at which the geometry DiT's predicted
-# velocity no longer depends on $\mathbf g_t$ at all, so that it must come from $m_t$ and $t$ alone? (The loss still
-# depends on $\mathbf g_0$ through the target $v^*$.)
+# velocity no longer depends on $\mathbf g_t$ at all, so that it must come from $m_t$ and $t$ alone? And how many tokens
+# stay visible at 0.95? (The loss still depends on $\mathbf g_0$ through the target $v^*$.)
 
 # %%
-my_mask_ratio = 1.0  # your answer: every token masked
+def exercise_3(num_tokens: int) -> dict:
+    """Return {"smallest_blind_ratio": float, "visible_at_0.95": int} for N = num_tokens geometry tokens."""
+    raise NotImplementedError
+
 
 # %%
-geometry_dit = ex_objective.geometry
-with torch.no_grad():
-    _, m_t_check = ex_objective.video_loss(ex_batch)
-    t_batch = ex_batch["t"]
-    g_a = interpolate(ex_batch["g0"], ex_batch["g_noise"], t_batch)
-    g_b = interpolate(ex_batch["g0"], torch.randn(ex_batch["g0"].shape, generator=torch.Generator().manual_seed(9)),
-                      t_batch)
-
-    def independent(ratio):
-        va = geometry_dit(geometry_dit.mask_tokens(g_a, ratio, scores=ex_batch["mask_scores"])[0], t_batch, m_t_check)
-        vb = geometry_dit(geometry_dit.mask_tokens(g_b, ratio, scores=ex_batch["mask_scores"])[0], t_batch, m_t_check)
-        return torch.equal(va, vb)
-
-    grid = [round(0.05 * k, 2) for k in range(21)]
-    found = [r for r in grid if independent(r)]
-print(f"N = {g_a.shape[1]} geometry tokens per clip; ratios at which the prediction ignores g_t: {found}")
-assert found and my_mask_ratio == found[0]
-print(f"correct: below 1 at least one token stays visible (0.95 keeps {g_a.shape[1] - round(0.95 * g_a.shape[1])}), "
-      "and attention spreads it to every token; the default 0.25 hides a quarter, whose geometry must be inferred "
-      "from m_t and the visible neighbours")
+attempt(checks.check_mask, exercise_3, objective=ex_objective, batch=ex_batch)
 
 # %% [markdown]
 # ## What to take away

@@ -135,7 +135,8 @@ ax = fig.subplots()
 ax.hist(per_episode, bins=12, color="tab:blue")
 ax.axvline(0, color="k", lw=0.8)
 ax.axvspan(*comparison["ci95"], color="tab:orange", alpha=0.3, label="95 % interval of the mean")
-ax.set_xlabel("delta_avg, dynamic - none (per test episode)")
+ax.set_xlabel("delta_avg, dynamic - none (share of points within 1-16 px; per test episode)")
+ax.set_ylabel("test episodes")
 ax.legend(fontsize=7)
 display(fig)
 print(f"mean difference {comparison['difference']:+.4f}, interval [{comparison['ci95'][0]:+.4f}, "
@@ -145,53 +146,48 @@ print(f"mean difference {comparison['difference']:+.4f}, interval [{comparison['
 # %% [markdown]
 # ## 5. Exercises
 #
-# Each exercise has a cell with your answer and a cell that checks it. **The answer cells come pre-filled with a
-# correct answer so that the notebook runs from top to bottom;** cover them, write your own and re-run the check.
+# Each exercise is a function to fill in (it raises `NotImplementedError` until you do) and a cell that checks it
+# with `gem4d_lite.exercises.nb02b`: *not solved yet* for a blank stub, *not right yet* with a hint for a wrong answer,
+# and the result once it is right. Model answers are in `gem4d_lite/solutions/nb02b.py`; look there only after trying.
 #
-# **Exercise 1: the copy-I_0 floor.** Compute its PSNR yourself for the live test clips: the mean over clips of the
-# mean over frames 1..8 of the PSNR of frame 0 against frame f (uint8 range, 255), and compare with the table's row.
+# **Exercise 1: the copy-I_0 floor.** Compute its PSNR yourself: the mean over clips of the mean over frames 1..8 of
+# the PSNR of frame 0 against frame f (uint8 range, 255). The check compares it with the table's row for the live test
+# clips and with the package on noisy copies of them.
 
 # %%
-def my_copy_first_psnr(rgb: np.ndarray) -> float:  # your answer; rgb is uint8 (N, F, H, W, 3)
-    x = rgb.astype(np.float64)
-    mse = ((x[:, 1:] - x[:, :1]) ** 2).mean(axis=(2, 3, 4))  # (N, F - 1)
-    return float((10 * np.log10(255.0**2 / mse)).mean())
+from gem4d_lite.exercises import attempt
+from gem4d_lite.exercises import nb02b as checks
+
+
+def exercise_1(rgb: np.ndarray) -> float:
+    """rgb: uint8 (N, F, H, W, 3). Return the copy-I_0 PSNR in dB."""
+    raise NotImplementedError
 
 
 # %%
-table_value = float(np.mean(rows["copy I_0"]["per_run"]["psnr"]))
-mine = my_copy_first_psnr(clips.rgb)
-assert abs(mine - table_value) < 1e-9, (mine, table_value)
-print(f"correct: copy-I_0 PSNR {table_value:.3f} dB; a model must beat this before its PSNR means anything")
+attempt(checks.check_copy_first, exercise_1, rgb=clips.rgb, table_value=float(np.mean(rows["copy I_0"]["per_run"]["psnr"])))
 
 # %% [markdown]
-# **Exercise 2: why paired?** Compute the 95 % interval of the mean tracking difference `dynamic - none` twice from
-# the per-episode values `a` (dynamic) and `b` (none): once **paired** (resample episode indices, the same for both),
-# once **unpaired** (resample each row's episodes independently, as if the rows had been graded on different
-# episodes). Which interval is narrower?
+# **Exercise 2: why paired?** Compute `n` bootstrap means of the difference `mean(a) - mean(b)` of two rows'
+# per-episode scores twice: once **paired** (resample episode indices, the same for both rows), once **unpaired**
+# (resample each row's episodes independently, as if the rows had been graded on different episodes). Then say which
+# 95 % interval is narrower when the two rows' scores correlate at $r$ across episodes. The check runs your bootstrap
+# on `dynamic` and `none` of section 4 and on made-up scores with $r = \pm 0.8$.
 
 # %%
-width = lambda d: float(np.subtract(*np.percentile(d, [97.5, 2.5])))  # of a bootstrap distribution
-rng = np.random.default_rng(0)
-a, b = tracking["dynamic"].mean(axis=(0, 1)), tracking["none"].mean(axis=(0, 1))
-# your answer: 2000 bootstrap means of the difference each way
-my_paired = [(a - b)[idx].mean() for idx in rng.integers(0, a.size, (2000, a.size))]
-my_unpaired = [rng.choice(a, a.size).mean() - rng.choice(b, b.size).mean() for _ in range(2000)]
-my_narrower = "paired"  # your answer: "paired" or "unpaired"
+def exercise_2(a: np.ndarray, b: np.ndarray, rng: np.random.Generator, n: int) -> tuple:
+    """a, b: (N,) per-episode scores. Return (paired, unpaired): n bootstrap means of a - b each."""
+    raise NotImplementedError
+
+
+def exercise_2_narrower(correlation: float) -> str:
+    """Return "paired" or "unpaired": the narrower interval when a and b correlate at `correlation`."""
+    raise NotImplementedError
+
 
 # %%
-print(f"interval width: paired {width(my_paired):.4f}, unpaired {width(my_unpaired):.4f}")
-assert len(my_paired) == len(my_unpaired) == 2000
-check = np.random.default_rng(1)
-reference_paired = width([(a - b)[i].mean() for i in check.integers(0, a.size, (4000, a.size))])
-reference_unpaired = width([check.choice(a, a.size).mean() - check.choice(b, b.size).mean() for _ in range(4000)])
-assert abs(width(my_paired) - reference_paired) <= 0.25 * reference_paired + 1e-9, "paired: resample one index set"
-assert abs(width(my_unpaired) - reference_unpaired) <= 0.25 * reference_unpaired + 1e-9, "unpaired: two index sets"
-assert my_narrower == ("paired" if reference_paired < reference_unpaired else "unpaired")
-correlation = float(np.corrcoef(a, b)[0, 1])
-print(f"correct. The per-episode scores of the two models correlate at r = {correlation:.2f}: most of the spread of "
-      "delta_avg is between episodes (an easy scene is easy for every model), and a paired difference cancels the "
-      "shared part, so with r > 0 the paired interval is the narrower one.")
+attempt(checks.check_bootstrap, exercise_2, exercise_2_narrower,
+        a=tracking["dynamic"].mean(axis=(0, 1)), b=tracking["none"].mean(axis=(0, 1)))
 
 # %% [markdown]
 # This is why the protocol gives every model the same episodes and the same noise.

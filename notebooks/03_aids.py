@@ -53,8 +53,6 @@ import tempfile
 from collections import Counter
 from pathlib import Path
 
-os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "inline")  # the rerun viewer must not fetch anything at run time
-
 import numpy as np
 from IPython.display import Markdown, display
 
@@ -64,8 +62,9 @@ from gem4d_lite.aids.evaluate import fault_table, fault_table_markdown, run_on_e
 from gem4d_lite.aids.faults import FAULTS
 from gem4d_lite.aids.pipeline import EE_DEPTH_BAND, replay_actions
 from gem4d_lite.geometry.se3 import geodesic_distance
-from gem4d_lite.viz import aids_views
+from gem4d_lite.viz import aids_views, pose_views
 from gem4d_lite.viz.plots import frame_strip
+from gem4d_lite.viz.rerun_embed import show_recording
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import make_episode
 from gem4d_lite.world.tasks import TASKS, TaskSpec
@@ -223,7 +222,7 @@ for t in range(episode.num_frames):
     print(f"frame {t}: kappa {result.kappa[t]:.2f} ({est.details.get('mode', est.status):7s}) "
           f"{recovered.source[t]:12s} error {1000 * report.translation_error[t]:5.1f} mm "
           f"{np.degrees(report.rotation_error[t]):5.1f} deg  {recovered.reasons[t]}")
-display(aids_views.pose_error_plot(report))
+display(pose_views.pose_error_plot(report))
 blurred = aids_views.extract_with(episode, fault="blur")
 print(aids_views.describe(blurred))
 for t, reason in enumerate(blurred["result"].recovered.reasons):
@@ -231,7 +230,7 @@ for t, reason in enumerate(blurred["result"].recovered.reasons):
         print(f"  blurred frame {t}: rejected, {reason}")
 print(f"mean kappa after frame 0: clean {result.kappa[1:].mean():.3f}, blurred {blurred['result'].kappa[1:].mean():.3f}")
 assert blurred["result"].kappa[1:].mean() < result.kappa[1:].mean()  # blur lowers kappa
-aids_views.pose_error_plot(blurred["report"])
+pose_views.pose_error_plot(blurred["report"])
 
 # %% [markdown]
 # ## 6. Grasp candidates and the chosen grasp
@@ -301,19 +300,7 @@ except Exception as err:  # no meshcat server possible here: say so and carry on
 
 # %%
 rrd_path = aids_views.log_aids(episode, result, OUT / "03_aids.rrd", report, replay_states=states)
-print("rerun recording:", rrd_path, f"({rrd_path.stat().st_size / 1e6:.1f} MB); open it with: rerun", rrd_path)
-try:
-    import rerun as rr
-    import rerun_notebook  # noqa: F401  (only there to test that the notebook viewer is installed)
-except ImportError:
-    print("rerun-notebook is not installed: open the file with the rerun viewer instead")
-else:
-    try:
-        recording = rr.RecordingStream("gem4d_lite_03")
-        recording.log_file_from_path(rrd_path)
-        rr.notebook_show(recording=recording, width=900, height=560)
-    except Exception as err:  # a headless kernel or a missing frontend must not stop the notebook
-        print("could not embed the rerun viewer here:", err)
+show_recording(rrd_path, width=900, height=560)  # embeds a viewer that loads the file by URL; nothing headless
 
 # %% [markdown]
 # ## 8. Artifacts of generated video, and the widget
@@ -346,7 +333,7 @@ def show_extraction(tau, delta, kappa_floor, kappa_star, eps_t, eps_R, fault, st
     print(aids_views.describe(outcome))
     if outcome["result"].gate is not None:
         display(aids_views.gate_plot(outcome["result"]))  # the thresholds of outcome["result"].config
-    display(aids_views.pose_error_plot(outcome["report"]))
+    display(pose_views.pose_error_plot(outcome["report"]))
 
 controls = dict(
     tau=widgets.FloatSlider(value=config.gate.tau, min=0.0, max=1.0, step=0.05, description="tau"),
@@ -425,52 +412,45 @@ print(f"\nThe fake frame of the {num_study} collapsed clips, full AIDS: "
 # %% [markdown]
 # ## 10. Exercises
 #
-# Each exercise has a cell with your answer and a cell that checks it with the package. **The answer
-# cells come pre-filled with a correct answer so that the notebook runs from top to bottom;** cover them,
-# make your own prediction, type it in and re-run the check.
+# Each exercise is a function to fill in (it raises `NotImplementedError` until you do) and a cell that checks it
+# with `gem4d_lite.exercises.nb03`, which re-runs AIDS to get the reference: *not solved yet* for a blank stub, *not
+# right yet* with a hint for a wrong answer, and the result once it is right. Model answers are in
+# `gem4d_lite/solutions/nb03.py`; look there only after trying.
 #
 # **Exercise 1: switch the drop test off.** Set $\delta = 1$: since $s_t \in [0, 1]$, a drop
 # $\Delta s_t < -1$ can never happen, so no frame is re-grounded for its drop (only one that follows an
 # empty EE mask still would be). Which kind of gate event appears instead on the clean clip
-# (`"re-anchor"`, `"re-ground"` or `"lost"`)? Then look at the printout: does the extraction still
-# succeed?
+# (`"re-anchor"`, `"re-ground"` or `"lost"`)? And does the extraction still succeed? (Try it in the widget, or call
+# `aids_views.extract_with(episode, delta=1.0)`.)
 
 # %%
-my_event_kind = "re-anchor"  # your answer
+from gem4d_lite.exercises import attempt
+from gem4d_lite.exercises import nb03 as checks
+
+
+def exercise_1() -> dict:
+    """Return {"event_kind": "re-anchor" | "re-ground" | "lost", "succeeds": bool} for delta = 1 on the clean clip."""
+    raise NotImplementedError
+
 
 # %%
-no_reground = aids_views.extract_with(episode, delta=1.0)
-kinds = {e.kind for e in no_reground["gate_events"]}
-print(aids_views.describe(no_reground))
-assert not [e for e in no_reground["gate_events"] if e.kind == "re-ground" and e.drop < -1.0]
-assert my_event_kind in kinds - {"re-ground"}, f"the gate raised {sorted(kinds)}"
-print(f"correct: with delta = 1 a falling s_t is caught only by s_t < tau ({len(no_reground['reanchor_frames'])} "
-      "re-anchors), which re-samples keypoints in the last reliable mask instead of segmenting the frame anew")
+attempt(checks.check_no_drop_test, exercise_1, episode=episode)
 
 # %% [markdown]
-# **Exercise 2: how strict is $\kappa^\ast$?** The temporal check runs on every registered frame after
-# frame 0 with $\kappa_{floor} \le \kappa_t < \kappa^\ast$ (a fit below the floor is rejected before any jump
-# is measured). On the clean clip, how many frames go through it with $\kappa^\ast = 1.0$? And with the
-# default $\kappa^\ast = 0.9$? (Look at the $\kappa_t$ printed in section 3.)
+# **Exercise 2: which frames does the temporal check see?** The temporal check runs on every registered frame after
+# frame 0 with $\kappa_{floor} \le \kappa_t < \kappa^\ast$ (a fit below the floor is rejected before any jump is
+# measured; an unregistered frame has no $\kappa$). Write the rule as a function of the per-frame $\kappa$. The check
+# compares it with the pipeline at $\kappa^\ast = 1.0$, the default 0.9 and 0.8 (look at the $\kappa_t$ printed in
+# section 3 first: which of the three settings lets some frame skip the check?).
 
 # %%
-floor = config.pose.kappa_floor
-my_checked_at_one = int(np.sum(result.kappa[1:] >= floor))  # your answer: every frame after 0 that clears the floor
-my_checked_at_default = int(np.sum((result.kappa[1:] >= floor) & (result.kappa[1:] < 0.9)))  # ... and has kappa_t < 0.9
+def exercise_2(kappa: np.ndarray, kappa_floor: float, kappa_star: float) -> list:
+    """kappa: (F,) per-frame confidence. Return the frames t that go through the temporal (jump) check."""
+    raise NotImplementedError
+
 
 # %%
-at_one = aids_views.extract_with(episode, kappa_star=1.0)
-at_default = aids_views.extract_with(episode)
-print(f"kappa* = 1.0: checked frames {at_one['checked_frames']}; kappa* = 0.9: {at_default['checked_frames']}; "
-      f"largest kappa {result.kappa.max():.3f}, smallest after frame 0 {result.kappa[1:].min():.3f}")
-assert len(at_one["checked_frames"]) == my_checked_at_one
-assert len(at_default["checked_frames"]) == my_checked_at_default
-assert result.kappa.max() < 0.9  # so no fit clears the default kappa*
-unchecked = [t for t in range(1, episode.num_frames) if t not in at_default["checked_frames"]]
-print(f"correct: kappa_t < 1 always, and the lite registration tops out near 0.87 (a perfect fit keeps ~0.8 mm RMSE "
-      f"against the 2 mm CAD samples), so the default kappa* = 0.9 lets no frame skip the temporal check (frames "
-      f"after 0 that did not go through it: {unchecked}, i.e. below the floor or unregistered); kappa* only lets "
-      "frames skip it once it is set below what the registration actually reaches")
+attempt(checks.check_checked_frames, exercise_2, episode=episode)
 
 # %% [markdown]
 # **Exercise 3: the $\kappa$ floor against the jump test.** The jump test cannot be tight on 9-frame
@@ -481,57 +461,24 @@ print(f"correct: kappa_t < 1 always, and the lite registration tops out near 0.8
 #
 # Below: eight collapsed copies of the clip (fault seeds 0 to 7, each drawing its fake frame anew),
 # each with the fake frame's $\kappa$ and how far its registered pose jumps from the previous frame's pose
-# (measured with every check switched off: $\kappa_{floor} = \kappa^\ast = 0$). Apply the rules of section 5
-# and predict, as lists of fault seeds: **(a)** with the floor off ($\kappa_{floor} = 0$), on which clips is
-# the fake frame's pose accepted? **(b)** With the default floor?
+# (measured with every check switched off: $\kappa_{floor} = \kappa^\ast = 0$; NaN: not registered). Apply the rules of
+# section 5 as a function: is a fake frame's pose accepted, given the thresholds? The check compares your rule with the
+# pipeline with the floor off ($\kappa_{floor} = 0$) and at the default floor.
 
 # %%
-fault_seeds = list(range(8))
-fakes = []
-for seed in fault_seeds:
-    raw = aids_views.extract_with(episode, fault="collapse", fault_seed=seed, kappa_star=0.0, kappa_floor=0.0)
-    t = int(np.nonzero(raw["clip"].source_frame < 0)[0][0])
-    poses = raw["result"].recovered.world_T_ee  # every registered pose accepted, as registered
-    registered = raw["result"].estimates[t].ok
-    jump_t = float(np.linalg.norm(poses[t, :3, 3] - poses[t - 1, :3, 3])) if registered else np.nan
-    jump_R = float(geodesic_distance(poses[t, :3, :3], poses[t - 1, :3, :3])) if registered else np.nan
-    fakes.append({"seed": seed, "frame": t, "kappa": float(raw["result"].kappa[t]), "jump_t": jump_t, "jump_R": jump_R})
-    print(f"fault seed {seed}: fake frame {t}, kappa {fakes[-1]['kappa']:.3f}, jumps {jump_t:.3f} m and {jump_R:.2f} rad")
+fakes = checks.collapsed_fakes(episode, range(8))
+for fake in fakes:
+    print(f"fault seed {fake['seed']}: fake frame {fake['frame']}, kappa {fake['kappa']:.3f}, "
+          f"jumps {fake['jump_t']:.3f} m and {fake['jump_R']:.2f} rad")
 print(f"thresholds: eps_t {pose_cfg.eps_t} m, eps_R {pose_cfg.eps_R} rad, kappa* {pose_cfg.kappa_star}, "
       f"floor {pose_cfg.kappa_floor}")
 
 
 # %%
-def passes_jump_test(fake):  # your rule: a registered pose that does not jump too far (or clears kappa*)
-    small = fake["jump_t"] <= pose_cfg.eps_t and fake["jump_R"] <= pose_cfg.eps_R
-    return small or fake["kappa"] >= pose_cfg.kappa_star
+def exercise_3(fake: dict, eps_t: float, eps_R: float, kappa_star: float, kappa_floor: float) -> bool:
+    """fake: one row above (kappa, jump_t in m, jump_R in rad). Return True if the pipeline keeps its registered pose."""
+    raise NotImplementedError
 
-my_accepted_without_floor = [f["seed"] for f in fakes if passes_jump_test(f)]  # your answer to (a)
-my_accepted_with_floor = [f["seed"] for f in fakes
-                          if passes_jump_test(f) and f["kappa"] >= pose_cfg.kappa_floor]  # your answer to (b)
 
 # %%
-accepted = {}
-for kappa_floor in (0.0, pose_cfg.kappa_floor):
-    accepted[kappa_floor] = []
-    for fake in fakes:
-        out = aids_views.extract_with(episode, fault="collapse", fault_seed=fake["seed"], kappa_floor=kappa_floor)
-        kept = out["result"]
-        assert np.isclose(kept.kappa[fake["frame"]], fake["kappa"])  # the same registration as in the table
-        assert kept.recovered.accepted[fake["frame"] - 1]  # so its jump was measured from that registered pose
-        if kept.recovered.accepted[fake["frame"]]:
-            accepted[kappa_floor].append(fake["seed"])
-with_floor = accepted[pose_cfg.kappa_floor]
-print(f"fake frame accepted: floor off on fault seeds {accepted[0.0]}, floor {pose_cfg.kappa_floor} on {with_floor}")
-assert accepted[0.0] == my_accepted_without_floor
-assert with_floor == my_accepted_with_floor
-caught = [s for s in accepted[0.0] if s not in with_floor]
-real_kappa = min(result.kappa.min(), blurred["result"].kappa.min())
-print(f"correct: the jump test alone lets {len(accepted[0.0])} of {len(fakes)} fake frames through; the floor rejects "
-      f"{len(caught)} of them (fault seeds {caught}) "
-      + (f"and {len(with_floor)} get past both (fault seeds {with_floor}): a fake fit that scores above the floor and "
-         "lands within eps_t and eps_R of the previous pose passes both tests. "
-         if with_floor else "and none gets past both. ")
-      + f"The real frames of this notebook score kappa >= {real_kappa:.2f} (clean and blurred clip), so the floor "
-      f"at {pose_cfg.kappa_floor} " + ("rejects none of them." if real_kappa >= pose_cfg.kappa_floor
-                                      else "also rejects some of them."))
+attempt(checks.check_floor, exercise_3, episode=episode, fakes=fakes, pose_cfg=pose_cfg)

@@ -39,8 +39,6 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "inline")  # the rerun viewer must not fetch anything at run time
-
 import numpy as np
 from IPython.display import Markdown, display
 
@@ -161,45 +159,44 @@ display(Markdown("\n".join(lines)))
 # %% [markdown]
 # ## 5. Exercises
 #
-# Each exercise has a cell with your answer and a cell that checks it. **The answer cells come pre-filled with a
-# correct answer so that the notebook runs from top to bottom;** cover them, write your own and re-run the check.
+# Each exercise is a function to fill in (it raises `NotImplementedError` until you do) and a cell that checks it
+# with `gem4d_lite.exercises.nb04`: *not solved yet* for a blank stub, *not right yet* with a hint for a wrong answer,
+# and the result once it is right. Model answers are in `gem4d_lite/solutions/nb04.py`; look there only after trying.
 #
 # **Exercise 1: success per task by hand.** `live["rows"][name]["success"]` is a nested list (seeds x generations x
-# episodes) of booleans, and `live["episodes"]` lists each episode's task. Compute the success rate of `dynamic` on each
-# task and overall.
+# episodes) of booleans, and `live["episodes"]` lists each episode's task. Write the success rate per task and overall
+# (key `"all"`). The check runs it on the live `dynamic` row and on made-up outcomes with unequal rates (the live row
+# may well be all failures, which an all-zero answer would match).
 
 # %%
-success = np.array(live["rows"]["dynamic"]["success"])  # (S, K, N)
-tasks = np.array([e["task"] for e in live["episodes"]])
-my_rates = {task: float(success[:, :, tasks == task].mean()) for task in TASKS}  # your answer
-my_rates["all"] = float(success.mean())
+from gem4d_lite.exercises import attempt
+from gem4d_lite.exercises import nb04 as checks
+
+
+def exercise_1(success: np.ndarray, tasks: np.ndarray) -> dict:
+    """success: bool (S, K, N); tasks: (N,) task names. Return {task: rate, ..., "all": rate}."""
+    raise NotImplementedError
+
 
 # %%
-reference = {task: float(np.mean(v)) for task, v in live["rows"]["dynamic"]["per_seed"].items()}
-assert set(my_rates) == set(reference)
-assert all(abs(my_rates[k] - reference[k]) < 1e-12 for k in reference), (my_rates, reference)
-print("correct:", {k: f"{v:.0%}" for k, v in my_rates.items()})
+attempt(checks.check_rates, exercise_1, success=np.array(live["rows"]["dynamic"]["success"]),
+        tasks=np.array([e["task"] for e in live["episodes"]]))
 
 # %% [markdown]
-# **Exercise 2: how far is the extracted path from the expert's?** For the `dynamic` run of section 1, compute the
-# median over frames of the translation error (meters) between AIDS's trajectory and the expert's `world_T_ee`
-# (`gem4d_lite.aids.ee_pose.ee_pose_error(pose, truth)` returns (translation, rotation)). Frames where AIDS has no pose
-# are NaN; leave them out.
+# **Exercise 2: how far is the extracted path from the expert's?** Write the median over frames of the translation
+# error (meters) between an extracted trajectory and the expert's `world_T_ee`, both (F, 4, 4). Frames where AIDS has
+# no pose are NaN; leave them out. The check runs it on the `dynamic` run of section 1 and on a made-up path with
+# known errors and a gap.
 
 # %%
-run = runs["dynamic"]
-trajectory = run.report.result.trajectory
-if trajectory is None:
-    my_median_error = float("nan")  # AIDS stopped before it had a trajectory
-else:  # your answer
-    errors = np.array([ee_pose_error(trajectory[t], run.episode.world_T_ee[t])[0] for t in range(len(trajectory))])
-    my_median_error = float(np.median(errors[np.isfinite(errors)]))
+def exercise_2(trajectory: np.ndarray, truth: np.ndarray) -> float:
+    """trajectory, truth: (F, 4, 4) world_T_ee. Return the median translation error in m over the frames with a pose."""
+    raise NotImplementedError
+
 
 # %%
-expected = run.summary()["median_ee_translation_error_m"]
-assert (np.isnan(my_median_error) and np.isnan(expected)) or abs(my_median_error - expected) < 1e-9
-print(f"correct: the extracted path is {my_median_error * 100:.1f} cm from the expert's (median over frames); "
-      "AIDS needs a few millimeters to grasp a 5 cm block")
+attempt(checks.check_median_error, exercise_2, trajectory=runs["dynamic"].report.result.trajectory,
+        truth=runs["dynamic"].episode.world_T_ee)
 
 # %% [markdown]
 # ## What to take away

@@ -2,10 +2,18 @@
 
 The kernel is "python3": jupyter_client replaces the spec's bare `python` with the interpreter
 that runs the tests, so the notebooks see this environment's gem4d_lite (checked below).
+
+A run cannot hang: each cell has CELL_TIMEOUT_S, the whole notebook NOTEBOOK_LIMIT_S (an alarm in
+this process), and GEM4D_LITE_HEADLESS=1 tells the notebooks that no front end will show widgets
+(the rerun viewer is not embedded; see gem4d_lite.viz.rerun_embed). The executed notebook must
+stay under EXECUTED_LIMIT_BYTES. The exercises' stubs are blank here, so each check cell prints
+"not solved yet"; tests/exercises runs every check on the model answers and on wrong ones.
 """
 
 import os
+import signal
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import nbformat
@@ -14,14 +22,32 @@ from nbclient import NotebookClient
 
 NOTEBOOK_DIR = Path(__file__).resolve().parents[2] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
-TIMEOUT_S = 300  # per cell
+CELL_TIMEOUT_S = 120  # per cell
+NOTEBOOK_LIMIT_S = 480  # per notebook, quick mode, on 2 shared cores
+EXECUTED_LIMIT_BYTES = 5_000_000
 
 
-def execute(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
+@contextmanager
+def time_limit(seconds: int, what: str):
+    def fail(signum, frame):
+        raise TimeoutError(f"{what} ran past {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, fail)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def execute(nb: nbformat.NotebookNode, limit_s: int = NOTEBOOK_LIMIT_S) -> nbformat.NotebookNode:
     os.environ["GEM4D_LITE_QUICK"] = "1"  # the kernel inherits the environment
-    client = NotebookClient(nb, timeout=TIMEOUT_S, kernel_name="python3",
+    os.environ["GEM4D_LITE_HEADLESS"] = "1"
+    client = NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3", iopub_timeout=10,
                             resources={"metadata": {"path": str(NOTEBOOK_DIR)}})
-    return client.execute()
+    with time_limit(limit_s, "the notebook"):
+        return client.execute()
 
 
 def test_there_are_notebooks():
@@ -43,6 +69,17 @@ def test_notebook_runs_without_errors(path):
     execute(nb)  # raises CellExecutionError naming the cell on the first error
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors, f"{path.name}: {errors[0]['ename']}: {errors[0]['evalue']}"
+    size = len(nbformat.writes(nb).encode())
+    assert size < EXECUTED_LIMIT_BYTES, f"{path.name}: the executed notebook is {size / 1e6:.1f} MB"
+    checks = [o for c in nb.cells if c.cell_type == "code" and "attempt(" in c.source for o in c.outputs
+              if o.output_type == "stream"]
+    assert all("not solved yet" in o["text"] for o in checks), f"{path.name}: a blank stub should read 'not solved yet'"
+
+
+def test_a_notebook_past_its_limit_is_stopped():
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("import time\ntime.sleep(60)")])
+    with pytest.raises(TimeoutError):
+        execute(nb, limit_s=15)
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])

@@ -1,0 +1,74 @@
+"""Notebook 02's checks pass the model answers and reject wrong ones, on the tiny synthetic world of test_dual_flow_panel."""
+
+import numpy as np
+import pytest
+import torch
+
+from gem4d_lite.exercises import nb02 as checks
+from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.solutions import nb02 as solutions
+from gem4d_lite.train.clips import Clips
+from gem4d_lite.viz import dual_flow_panel as panel
+
+torch.set_num_threads(1)
+N, FRAMES, SIZE = 6, 3, 32
+SMALL = {"hidden": 32, "depth": 3, "batch_size": 2}
+
+
+@pytest.fixture(scope="module")
+def clips() -> Clips:
+    rng = np.random.default_rng(0)
+    return Clips(
+        rgb=rng.integers(0, 256, (N, FRAMES, SIZE, SIZE, 3), dtype=np.uint8),
+        depth=rng.uniform(0.5, 2.0, (N, FRAMES, SIZE, SIZE)).astype(np.float16),
+        moving=rng.random((N, FRAMES, SIZE, SIZE)) < 0.1,
+        moved_objects=np.zeros((N, FRAMES, SIZE, SIZE), bool),
+        cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (N, FRAMES, 1, 1)),
+        K=np.array([[40.0, 0, 16], [0, 40.0, 16], [0, 0, 1]], dtype=np.float32),
+        tracks=np.zeros((N, FRAMES, 4, 2), np.float32), visible=np.ones((N, FRAMES, 4), bool),
+        track_moving=np.zeros((N, 4), bool),
+        instructions=np.array(["pick up the red block", "reach the yellow target"] * (N // 2)),
+        tasks=np.array(["t"] * N), seeds=np.arange(N))
+
+
+@pytest.fixture(scope="module")
+def vae() -> TinyVAE:
+    torch.manual_seed(0)
+    return TinyVAE(latent_channels=4, widths=(8, 8, 8)).eval()
+
+
+@pytest.fixture(scope="module")
+def warmed(clips, vae):
+    return panel.warmed_objective(clips, vae, alpha=1.0, mid_block=2, steps=4, **SMALL)
+
+
+def test_time_convention():
+    checks.check_time_convention(solutions.exercise_0)
+    with pytest.raises(AssertionError):
+        checks.check_time_convention(lambda x_t, v, t: (x_t + t[:, None] * v, x_t - (1 - t[:, None]) * v))  # flipped t
+
+
+def test_geometry_gradient(warmed):
+    objective, batch = warmed
+    checks.check_geometry_gradient(solutions.exercise_1, solutions.exercise_1_blocks, objective, batch)
+    zeros = lambda o, b: {n: torch.zeros_like(p) for n, p in o.video.named_parameters()}
+    with pytest.raises(AssertionError):
+        checks.check_geometry_gradient(zeros, solutions.exercise_1_blocks, objective, batch)
+    no_alpha = lambda o, b: {n: 3.0 * g for n, g in solutions.exercise_1(o, b).items()}  # the wrong weight
+    with pytest.raises(AssertionError):
+        checks.check_geometry_gradient(no_alpha, solutions.exercise_1_blocks, objective, batch)
+    with pytest.raises(AssertionError):
+        checks.check_geometry_gradient(solutions.exercise_1, lambda mid, depth: list(range(1, depth + 1)), objective, batch)
+
+
+def test_alpha_zero(clips, vae):
+    checks.check_alpha_zero(solutions.exercise_2, clips, vae, steps=4, **SMALL)
+    with pytest.raises(AssertionError):
+        checks.check_alpha_zero(lambda: {"geometry_norm": 0.0, "geometry_dit_learns": True}, clips, vae, steps=4, **SMALL)
+
+
+def test_mask(warmed):
+    objective, batch = warmed
+    checks.check_mask(solutions.exercise_3, objective, batch)
+    with pytest.raises(AssertionError):
+        checks.check_mask(lambda n: {"smallest_blind_ratio": 0.5, "visible_at_0.95": 1}, objective, batch)
