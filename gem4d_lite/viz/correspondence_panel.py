@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 
 from gem4d_lite.geometry.camera import transform_points
 from gem4d_lite.geometry.correspondence import decompose_pixel_motion, relative_camera_motion, scene_flow_in_camera
-from gem4d_lite.world.ambiguity import AmbiguityPair
+from gem4d_lite.world.ambiguity import AmbiguityPair, correspondence_error
 from gem4d_lite.world.episode import Episode
 
 TERMS = ("rotation", "translation", "object")
@@ -189,21 +189,50 @@ def _draw_terms(ax, info: dict) -> None:
                label="predicted")
 
 
+def _draw_vectors(ax, info: dict) -> None:
+    """The three terms as vectors from the origin (px), with the camera's sum R + T: a 1 px arrow made readable."""
+    terms = info["terms"]
+    camera = terms["rotation"] + terms["translation"]
+    vectors = [("rotation", terms["rotation"], TERM_COLORS["rotation"], "-"),
+               ("translation", terms["translation"], TERM_COLORS["translation"], "-"),
+               ("R + T (camera)", camera, "black", ":"),
+               ("object", terms["object"], TERM_COLORS["object"], "-")]
+    extent = max(1.0, max(float(np.abs(v).max()) for _, v, _, _ in vectors)) * 1.25
+    for name, v, color, style in vectors:
+        on = name not in SWITCH_OF_TERM or info["switches"][SWITCH_OF_TERM[name]]
+        ax.annotate("", xy=v, xytext=(0, 0), arrowprops=dict(arrowstyle="->", color=color, lw=1.8,
+                                                             linestyle=style, alpha=1.0 if on else 0.45))
+        ax.plot([], [], color=color, lw=1.8, linestyle=style, label=f"{name} {np.linalg.norm(v):.2f} px")
+    ax.axhline(0, color="0.8", lw=0.6)
+    ax.axvline(0, color="0.8", lw=0.6)
+    ax.set_xlim(-extent, extent)
+    ax.set_ylim(extent, -extent)  # image rows grow downward, as in the frames
+    ax.set_aspect("equal")
+    ax.set_xlabel("du (px)", fontsize=8)
+    ax.set_ylabel("dv (px)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), framealpha=0.9)
+    ax.set_title("the terms, magnified", fontsize=9)
+
+
 def eq1_figure(episode: Episode, point_index: int, frame: int, zoom_px: float = 8.0, **switches) -> Figure:
     """Frames t and t+1 of `episode` with Eq. 1's terms drawn as arrows for one track point.
 
-    Left: frame t with p_t. Middle: frame t+1 with the arrows (rotation, then translation, then
+    Left: frame t with p_t. Second: frame t+1 with the arrows (rotation, then translation, then
     object motion; switched-off terms dashed), the true p_{t+1} (circle) and the prediction (x).
-    Right: the same, zoomed to +- `zoom_px` pixels around the motion. `switches` go to `eq1_terms`.
+    Third: the same, zoomed to +- `zoom_px` pixels around the motion (axes in px). Right: each term
+    as a vector from the origin on its own px scale, with the camera's sum R + T (on the slow orbit
+    the rotation and translation terms are each about a pixel and largely cancel). `switches` go to
+    `eq1_terms`.
     """
     info = eq1_terms(episode, point_index, frame, **switches)
     t = info["frame"]
-    fig = Figure(figsize=(10.5, 3.8), layout="constrained")
-    axes = fig.subplots(1, 3)
+    fig = Figure(figsize=(14.0, 3.8), layout="constrained")
+    axes = fig.subplots(1, 4)
     axes[0].imshow(episode.rgb[t], interpolation="nearest")
     axes[0].scatter(*info["pixel_t"], s=40, facecolors="none", edgecolors="white", linewidths=1.5)
     axes[0].set_title(f"frame t = {t}: p_t, depth {info['depth_t']:.3f} m", fontsize=9)
-    for ax in axes[1:]:
+    for ax in axes[1:3]:
         ax.imshow(episode.rgb[t + 1], interpolation="nearest")
         _draw_terms(ax, info)
     axes[1].set_title(f"frame t+1 = {t + 1}", fontsize=9)
@@ -211,8 +240,11 @@ def eq1_figure(episode: Episode, point_index: int, frame: int, zoom_px: float = 
     lo, hi = corners.min(0) - zoom_px, corners.max(0) + zoom_px
     axes[2].set_xlim(lo[0], hi[0])
     axes[2].set_ylim(hi[1], lo[1])  # image rows grow downward
+    axes[2].set_xlabel("u (px)", fontsize=8)
+    axes[2].set_ylabel("v (px)", fontsize=8)
+    axes[2].tick_params(labelsize=7)
     axes[2].set_title(f"zoom: error {info['error_px']:.3f} px", fontsize=9)
-    axes[2].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), framealpha=0.9)
+    _draw_vectors(axes[3], info)
     for ax in axes[:2]:
         ax.set_axis_off()
     fig.suptitle(f"track {info['point_index']} on '{info['owner']}'", fontsize=10)
@@ -237,10 +269,13 @@ def ambiguity_figure(pair: AmbiguityPair, frame: int = -1) -> Figure:
                {"cmap": "gray", "vmin": 0, "vmax": 255}),
               (pair.depth_a[f], "A: depth (m)", {"cmap": "viridis", "vmin": low, "vmax": high}),
               (pair.depth_b[f], "B: depth (m)", {"cmap": "viridis", "vmin": low, "vmax": high})]
+    images = []
     for ax, (image, title, kw) in zip(axes, panels):
-        ax.imshow(image, interpolation="nearest", **kw)
+        images.append(ax.imshow(image, interpolation="nearest", **kw))
         ax.set_title(title, fontsize=8)
         ax.set_axis_off()
+    fig.colorbar(images[2], ax=axes[2], shrink=0.8, label="|A - B| x 10 (levels)").ax.tick_params(labelsize=7)
+    fig.colorbar(images[4], ax=list(axes[3:5]), shrink=0.8, label="depth (m)").ax.tick_params(labelsize=7)
     ax = axes[5]
     ax.imshow(pair.rgb_b[f], interpolation="nearest")
     moving = pair.visible[f] & (np.linalg.norm(pair.tracks_a[f] - pair.tracks_b[f], axis=-1) > 0.5)
@@ -253,6 +288,8 @@ def ambiguity_figure(pair: AmbiguityPair, frame: int = -1) -> Figure:
     ax.set_ylim(pair.rgb_a.shape[1] - 0.5, -0.5)
     ax.set_title("tracks: A (o) vs B (x)", fontsize=8)
     ax.set_axis_off()
-    fig.suptitle(f"{pair.description}: pixel loss {pair.pixel_loss():.2e}, "
-                 f"correspondence error {pair.correspondence_error():.2f} px (frame {f})", fontsize=9)
+    at_f = correspondence_error(pair.tracks_a[f], pair.tracks_b[f], pair.visible[f])
+    fig.suptitle(f"{pair.description}: pixel loss {pair.pixel_loss():.2e}; correspondence error at frame {f} "
+                 f"{at_f:.2f} px, mean over all frames {pair.correspondence_error():.2f} px "
+                 "(every visible track)", fontsize=9)
     return fig

@@ -303,7 +303,8 @@ def probe_sentence(reports: dict[str, dict[str, float]], baseline: str, other: s
 # ----------------------------------------------------------------------------------------------
 
 def rollout_figure(truth: np.ndarray, generated: dict[str, np.ndarray], instructions, clip_indices,
-                   psnr_db: dict[str, np.ndarray] | None = None, panel_inches: float = 1.05) -> Figure:
+                   psnr_db: dict[str, np.ndarray] | None = None, panel_inches: float = 1.05,
+                   fontsize: float = 9.0) -> Figure:
     """For each clip in ``clip_indices``: a block of rows (truth, then each model) x frames.
 
     truth: uint8 (N, F, H, W, 3); generated: label -> uint8 (N, F, H, W, 3) (frame 0 is the true I_0);
@@ -316,7 +317,7 @@ def rollout_figure(truth: np.ndarray, generated: dict[str, np.ndarray], instruct
     clip_indices = list(clip_indices)
     rows = ["truth", *generated]
     frames_per_clip = truth.shape[1]
-    fig = Figure(figsize=(panel_inches * frames_per_clip + 0.9,
+    fig = Figure(figsize=(panel_inches * frames_per_clip + 1.8,
                           (panel_inches * len(rows) + 0.35) * len(clip_indices)), layout="constrained")
     subfigs = np.atleast_1d(fig.subfigures(len(clip_indices), 1))
     for sub, i in zip(subfigs, clip_indices):
@@ -329,10 +330,10 @@ def rollout_figure(truth: np.ndarray, generated: dict[str, np.ndarray], instruct
                 ax.set_xticks([])
                 ax.set_yticks([])
                 if r == 0:
-                    ax.set_title(f"frame {f}", fontsize=7)
+                    ax.set_title(f"frame {f}", fontsize=fontsize)
             text = label if label == "truth" or psnr_db is None else f"{label}\n{psnr_db[label][i]:.1f} dB"
-            axes[r, 0].set_ylabel(text, fontsize=7)
-        sub.suptitle(f"clip {i}: {instructions[i]}", fontsize=8)
+            axes[r, 0].set_ylabel(text.replace(" (", "\n("), fontsize=fontsize)
+        sub.suptitle(f"clip {i}: {instructions[i]}", fontsize=fontsize + 1)
     return fig
 
 

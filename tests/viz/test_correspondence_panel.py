@@ -99,6 +99,21 @@ def test_bad_indices_raise(episode):
 def test_figures_smoke(episode):
     p, f = pick_moving_point(episode)
     fig = eq1_figure(episode, p, f, object_motion=False)
-    assert isinstance(fig, Figure) and len(fig.axes) == 3
-    fig = ambiguity_figure(textureless_slide_pair(num_frames=3, num_tracks=32))
-    assert isinstance(fig, Figure) and len(fig.axes) == 6
+    assert isinstance(fig, Figure) and len(fig.axes) == 4
+    vectors = fig.axes[3]
+    assert vectors.get_xlabel() == "du (px)" and vectors.get_ylabel() == "dv (px)"
+    info = eq1_terms(episode, p, f)
+    camera = np.linalg.norm(info["terms"]["rotation"] + info["terms"]["translation"])
+    assert any(f"R + T (camera) {camera:.2f} px" == t.get_text() for t in vectors.get_legend().get_texts())
+    # the magnified panel shows a 1 px term at least a tenth of its width
+    assert np.diff(vectors.get_xlim())[0] <= 12.5 * max(1.0, max(np.abs(v).max() for v in info["terms"].values()))
+
+
+def test_ambiguity_figure_has_scales_and_a_per_frame_title():
+    pair = textureless_slide_pair(num_frames=3, num_tracks=32)
+    fig = ambiguity_figure(pair)
+    assert isinstance(fig, Figure) and len(fig.axes) == 8  # six panels and two colorbars
+    labels = [ax.get_ylabel() for ax in fig.axes[6:]]
+    assert labels == ["|A - B| x 10 (levels)", "depth (m)"]
+    last = np.linalg.norm(pair.tracks_a[-1] - pair.tracks_b[-1], axis=-1)[pair.visible[-1]].mean()
+    assert f"at frame 2 {last:.2f} px" in fig.get_suptitle()
