@@ -123,6 +123,12 @@ def learning_rate(step: int, loop: LoopConfig) -> float:
     return loop.lr * (loop.min_lr_ratio + (1 - loop.min_lr_ratio) * cosine)
 
 
+def make_optimizer(params: list[nn.Parameter], loop: LoopConfig) -> torch.optim.AdamW:
+    """AdamW with ``fused=True`` (one multi-tensor kernel per step instead of a Python loop over the
+    parameters; the same update up to float rounding, tests/train/test_step_speed.py)."""
+    return torch.optim.AdamW(params, lr=loop.lr, weight_decay=loop.weight_decay, fused=True)
+
+
 def _distributed(device: torch.device) -> tuple[int, int]:
     """(rank, world size), initializing the process group under torchrun."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
@@ -200,7 +206,7 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = True,
     is_main = rank == 0
     module = job.module.to(device)
     trainable = [p for p in module.parameters() if p.requires_grad]
-    optimizer = torch.optim.AdamW(trainable, lr=loop.lr, weight_decay=loop.weight_decay)
+    optimizer = make_optimizer(trainable, loop)
     ema = [p.detach().clone() for p in module.parameters()] if loop.ema_decay else None
     generator = torch.Generator().manual_seed(loop.seed + 1000 * rank)
     start_step, elapsed_before = 0, 0.0
