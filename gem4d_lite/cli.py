@@ -7,17 +7,242 @@
     gem4d-lite aids-eval --episodes 25 --fault-episodes 8 --out results/
     gem4d-lite train all                       # rebuild every shipped checkpoint
     gem4d-lite train world-model --variant dynamic --seed 0 --steps 3000
+
+Every command checks its arguments and its output folder before it does any work; a bad
+argument or input (see docs/bad_inputs.md) is one line `gem4d-lite: error: ...` on stderr and
+exit status 2, never a traceback (GEM4D_LITE_TRACEBACK=1 shows it). Outputs are written under
+temporary names and moved into place together at the end, and an --out folder the command
+created is removed again when it fails, so nothing half-written is left behind. JSON outputs
+never hold NaN or Infinity: such a value is written as null with a "<key>_null_reason" beside it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import shutil
 import sys
 import time
+import zipfile
+import zlib
 from pathlib import Path
 
 from gem4d_lite.world.tasks import TASKS
+
+LARGE_OUTPUT_BYTES = 50_000_000  # an output expected above this needs --allow-large
+DEMO_SEED_OFFSET = 900_000  # demo episodes: test-split seeds far from those the tables grade
+AIDS_EVAL_SEED_OFFSET = 1000  # aids-eval grades test seeds from SEED_START["test"] + 1000
+MAX_SEED = 2**63 - 1
+
+
+class CLIError(Exception):
+    """A bad argument or input: `main` prints it as one line `gem4d-lite: error: ...` and exits 2."""
+
+
+# ------------------------------------------------------------------------------ checks
+
+
+def check_int(arg: str, value: int | None, low: int, high: int | None = None) -> None:
+    """CLIError unless `value` (when given) is an integer in [low, high]."""
+    if value is None:
+        return
+    if high is not None and not low <= value <= high:
+        raise CLIError(f"argument {arg}: must be an integer in [{low}, {high}], got {value}")
+    if value < low:
+        raise CLIError(f"argument {arg}: must be an integer >= {low}, got {value}")
+
+
+def check_float(arg: str, value: float | None, low: float | None = None, high: float | None = None) -> None:
+    """CLIError unless `value` (when given) is finite and in [low, high]."""
+    if value is None:
+        return
+    if not math.isfinite(value):
+        raise CLIError(f"argument {arg}: must be a finite number, got {value}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        bounds = f"[{low}, {high}]" if low is not None and high is not None else (
+            f">= {low}" if low is not None else f"<= {high}")
+        raise CLIError(f"argument {arg}: must lie in {bounds}, got {value}")
+
+
+def _first_existing(path: Path) -> Path:
+    while not os.path.lexists(path) and path != path.parent:
+        path = path.parent
+    return path
+
+
+def check_out_dir(path: str | Path, arg: str = "--out") -> Path:
+    """The output folder `path`, checked without creating it: a writable folder, or creatable in one."""
+    path = Path(path)
+    if os.path.lexists(path) and not path.is_dir():
+        raise CLIError(f"argument {arg}: {path} exists and is not a directory")
+    existing = _first_existing(path)
+    if not existing.is_dir():
+        raise CLIError(f"argument {arg}: cannot create {path}: {existing} is not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise CLIError(f"argument {arg}: {existing} is not writable")
+    return path
+
+
+def check_out_file(path: str | Path, arg: str) -> Path:
+    """The output file `path`, checked without creating it: not a folder, in a writable (or creatable) folder."""
+    path = Path(path)
+    if path.is_dir():
+        raise CLIError(f"argument {arg}: {path} is a directory, expected a file name")
+    check_out_dir(path.parent, arg)
+    return path
+
+
+def check_in_file(path: str | Path, arg: str) -> Path:
+    """The input file `path`: it exists, is a file and is readable."""
+    path = Path(path)
+    if not path.exists():
+        raise CLIError(f"argument {arg}: {path} does not exist")
+    if not path.is_file():
+        raise CLIError(f"argument {arg}: {path} is not a file")
+    if not os.access(path, os.R_OK):
+        raise CLIError(f"argument {arg}: {path} is not readable")
+    return path
+
+
+def check_in_dir(path: str | Path | None, arg: str) -> None:
+    """CLIError unless `path` (when given) is an existing folder."""
+    if path is not None and not Path(path).is_dir():
+        raise CLIError(f"argument {arg}: {path} is not a directory")
+
+
+def check_sizes(expected: dict[str, int], allow_large: bool) -> None:
+    """CLIError (or, with --allow-large, a warning on stderr) for outputs expected over LARGE_OUTPUT_BYTES."""
+    large = {name: size for name, size in expected.items() if size > LARGE_OUTPUT_BYTES}
+    if not large:
+        return
+    sizes = ", ".join(f"{name} about {size / 1e6:.0f} MB" for name, size in large.items())
+    if not allow_large:
+        raise CLIError(f"outputs over {LARGE_OUTPUT_BYTES / 1e6:.0f} MB expected ({sizes}); "
+                       f"pass --allow-large to write them, or lower --width/--height/--frames/--tracks")
+    print(f"gem4d-lite: warning: writing large outputs ({sizes})", file=sys.stderr)
+
+
+def world_output_bytes(width: int, height: int, frames: int, tracks: int) -> dict[str, int]:
+    """Upper estimates (bytes) of the files `world` writes, fitted on measured ones.
+
+    scene.html and episode.rrd hold every frame's point cloud and images, so they grow with
+    width * height * frames; episode.rrd also holds the track trails (tracks * frames^2).
+    """
+    pixels = width * height * frames
+    return {"episode.npz": 3 * pixels + 10 * tracks * frames + 15_000,
+            "episode.rrd": 16 * pixels + 8 * tracks * frames + 3 * tracks * frames * (frames + 1) + 300_000,
+            "scene.html": 32 * pixels + 35 * tracks * frames + 8_000 * frames + 1_000_000}
+
+
+def aids_output_bytes(width: int, height: int, frames: int) -> dict[str, int]:
+    """Upper estimates (bytes) of aids.rrd (every frame) and aids.html (the frame-0 point cloud)."""
+    return {"aids.rrd": 4 * width * height * frames + 300_000, "aids.html": 32 * width * height + 1_000_000}
+
+
+# ------------------------------------------------------------------------------ outputs
+
+
+class OutputDir:
+    """An output folder whose files are staged under temporary names and moved into place together.
+
+        with OutputDir(out) as outputs:
+            save(..., outputs.stage("report.json"))
+
+    On success every staged file is moved (os.replace) to its name. On failure (any exception,
+    Ctrl-C included) the staged files are deleted and the folder is removed again when this
+    block created it, so a failed command leaves nothing behind.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.staged: list[tuple[Path, Path]] = []
+        self.created: Path | None = None
+
+    def __enter__(self) -> "OutputDir":
+        top = self.path
+        while not os.path.lexists(top.parent) and top.parent != top:
+            top = top.parent
+        self.created = None if os.path.lexists(self.path) else top
+        self.path.mkdir(parents=True, exist_ok=True)
+        return self
+
+    def stage(self, name: str) -> Path:
+        """A temporary path in the folder for the file `name` (same suffix; moved to `name` on success)."""
+        final = self.path / name
+        tmp = self.path / f".{final.stem}.partial-{os.getpid()}{final.suffix}"
+        self.staged.append((tmp, final))
+        return tmp
+
+    def final(self) -> list[Path]:
+        """The names the staged files get."""
+        return [final for _, final in self.staged]
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            try:
+                for tmp, final in self.staged:
+                    os.replace(tmp, final)
+                return False
+            except BaseException:
+                self._clean_up()
+                raise
+        self._clean_up()
+        return False
+
+    def _clean_up(self) -> None:
+        for tmp, _ in self.staged:
+            tmp.unlink(missing_ok=True)
+        if self.created is not None:
+            shutil.rmtree(self.created, ignore_errors=True)
+
+
+def _json_safe(value, reasons: dict[str, str], key: str = ""):
+    """(value with NaN / inf replaced by None and numpy types made plain, why it was replaced or "")."""
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        value = value.tolist()  # numpy arrays and scalars
+    if isinstance(value, float) and not math.isfinite(value):
+        return None, reasons.get(key, "was NaN" if math.isnan(value) else f"was {value}")
+    if isinstance(value, dict):
+        out = {}
+        for k, v in value.items():
+            clean, why = _json_safe(v, reasons, str(k))
+            out[k] = clean
+            if why and f"{k}_null_reason" not in value:
+                out[f"{k}_null_reason"] = why
+        return out, ""
+    if isinstance(value, (list, tuple)):
+        items = [_json_safe(v, reasons, key) for v in value]
+        bad = [i for i, (v, why) in enumerate(items) if why and v is None]
+        why = reasons.get(key, f"entries {bad} were NaN or infinite") if bad else ""
+        return [v for v, _ in items], why
+    return value, ""
+
+
+def json_text(obj, reasons: dict[str, str] | None = None) -> str:
+    """Strict JSON of `obj`: every NaN / inf becomes null with a "<key>_null_reason" beside it.
+
+    `reasons` maps a key to the reason to write when its value is not finite (default: "was NaN").
+    """
+    clean, _ = _json_safe(obj, reasons or {})
+    return json.dumps(clean, indent=1, allow_nan=False)
+
+
+def write_json(path: str | Path, obj, reasons: dict[str, str] | None = None) -> Path:
+    """Write `json_text(obj, reasons)` to `path`, under a temporary name first (nothing torn is left behind)."""
+    path = Path(path)
+    text = json_text(obj, reasons)
+    with OutputDir(path.parent) as outputs:
+        outputs.stage(path.name).write_text(text)
+    return path
+
+
+def _size(path: Path) -> str:
+    return f"{path.stat().st_size / 1024:.0f} KiB"
+
+
+# ------------------------------------------------------------------------------ commands
 
 
 def _world_config(args):
@@ -34,33 +259,63 @@ def _add_world_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=9)
     p.add_argument("--tracks", type=int, default=256)
     p.add_argument("--static-camera", action="store_true", help="keep the camera still")
+    _add_allow_large(p)
+
+
+def _add_allow_large(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-large", action="store_true",
+                   help=f"write outputs expected over {LARGE_OUTPUT_BYTES // 1_000_000} MB (refused without it)")
+
+
+def check_world_options(args) -> None:
+    """The world config options: resolution in [16, 1024], frames in [2, 256], tracks in [1, 65536]."""
+    for arg, value in (("--width", args.width), ("--height", args.height)):
+        if not 16 <= value <= 1024:
+            raise CLIError(f"argument {arg}: bad resolution: must be an integer in [16, 1024], got {value}")
+    check_int("--frames", args.frames, 2, 256)
+    check_int("--tracks", args.tracks, 1, 65536)
+
+
+def check_world(args) -> None:
+    """`world`: seed, world options, --out, and the expected size of the outputs."""
+    check_int("--seed", args.seed, 0, MAX_SEED)
+    check_world_options(args)
+    check_out_dir(args.out)
+    check_sizes(world_output_bytes(args.width, args.height, args.frames, args.tracks), args.allow_large)
 
 
 def cmd_world(args) -> int:
+    check_world(args)
     from gem4d_lite.viz.meshcat_scene import write_scene_html
     from gem4d_lite.viz.rerun_log import log_episode
     from gem4d_lite.world.episode import make_episode, save_episode
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     episode = make_episode(args.task, args.seed, _world_config(args))
     made = time.perf_counter() - start
-    paths = {
-        "episode": save_episode(episode, out / "episode.npz"),
-        "rerun": log_episode(episode, out / "episode.rrd"),
-        "meshcat": write_scene_html(episode, out / "scene.html"),
-    }
+    with OutputDir(args.out) as outputs:
+        save_episode(episode, outputs.stage("episode.npz"))
+        log_episode(episode, outputs.stage("episode.rrd"))
+        write_scene_html(episode, outputs.stage("scene.html"))
+    paths = dict(zip(("episode", "rerun", "meshcat"), outputs.final()))
     print(f"{episode.task} (seed {episode.seed}): \"{episode.instruction}\"")
     print(f"  {episode.num_frames} frames of {episode.rgb.shape[2]}x{episode.rgb.shape[1]}, "
           f"{episode.tracks.shape[1]} tracks ({episode.visible.mean():.0%} visible), generated in {made:.2f} s")
     for kind, path in paths.items():
-        print(f"  {kind:8s} {path}  ({path.stat().st_size / 1024:.0f} KiB)")
+        print(f"  {kind:8s} {path}  ({_size(path)})")
     print(f"open the recording with `rerun {paths['rerun']}`, the 3D scene with a browser: {paths['meshcat']}")
     return 0
 
 
 def cmd_dataset(args) -> int:
+    from gem4d_lite.world.dataset import SPLIT_SIZE
+
+    check_int("--count", args.count, 1, SPLIT_SIZE)
+    check_int("--workers", args.workers, 1, 256)
+    check_world_options(args)
+    check_out_dir(args.out)
+    check_sizes({"each episode .npz": world_output_bytes(args.width, args.height, args.frames, args.tracks)[
+        "episode.npz"]}, args.allow_large)
     from gem4d_lite.world.dataset import build_dataset
 
     start = time.perf_counter()
@@ -70,6 +325,11 @@ def cmd_dataset(args) -> int:
 
 
 def cmd_expert_stats(args) -> int:
+    from gem4d_lite.world.dataset import SPLIT_SIZE
+
+    check_int("--seeds", args.seeds, 1, SPLIT_SIZE)
+    if args.json:
+        check_out_file(args.json, "--json")
     from gem4d_lite.world.expert_stats import measure_expert
 
     rows = {}
@@ -79,7 +339,7 @@ def cmd_expert_stats(args) -> int:
                       "first_attempt_success_rate": stats.first_attempt_success_rate}
         print(f"{task:24s} execution success {stats.execution_success_rate:6.1%}  outcomes {stats.counts}")
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+        write_json(args.json, rows)
     return 0
 
 
@@ -103,72 +363,125 @@ def _depth_fn(args):
     return depth_function()
 
 
+MAX_FAULT_STRENGTH = 10.0
+
+
+def load_episode_arg(path: str | Path, arg: str = "--episode"):
+    """The episode in `path`, or CLIError naming the file and what is wrong with it (damaged, malformed)."""
+    from gem4d_lite.aids.pipeline import camera_problem
+    from gem4d_lite.world.episode import load_episode
+
+    check_in_file(path, arg)
+    try:
+        episode = load_episode(path)
+    except (OSError, ValueError) as err:
+        raise CLIError(f"argument {arg}: {err}") from err
+    problem = camera_problem(episode.K, episode.world_T_cam[0])
+    if problem:
+        raise CLIError(f"argument {arg}: {path}: {problem}")
+    return episode
+
+
+def check_aids(args):
+    """`aids`: fault, strength, --episode (read and checked), --out and the expected output sizes; the episode."""
+    from gem4d_lite.aids.faults import FAULTS
+
+    if args.fault not in FAULTS:
+        raise CLIError(f"argument --fault: unknown fault {args.fault!r}; choose one of {', '.join(FAULTS)}")
+    check_float("--strength", args.strength, 0.0, MAX_FAULT_STRENGTH)
+    check_in_file(args.episode, "--episode")
+    check_out_dir(args.out)
+    episode = load_episode_arg(args.episode)
+    F, H, W = episode.rgb.shape[:3]
+    check_sizes(aids_output_bytes(W, H, F), args.allow_large)
+    return episode
+
+
 def cmd_aids(args) -> int:
+    episode = check_aids(args)
     import numpy as np
 
     from gem4d_lite.aids.evaluate import run_on_episode
-    from gem4d_lite.viz.aids_views import log_aids, write_aids_html
-    from gem4d_lite.world.episode import load_episode
+    from gem4d_lite.viz.aids_views import faulty_clip, log_aids, write_aids_html
 
-    episode = load_episode(args.episode)
     report = run_on_episode(episode, _aids_config(args), args.fault, args.strength, keep_result=True,
                             depth_fn=_depth_fn(args))
     result = report.result
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     arrays = {"trajectory": result.trajectory, "actions_joints": result.actions_joints,
               "actions_gripper": result.actions_gripper,
               "waypoints": result.waypoints.world_T_ee if result.waypoints is not None else None}
-    np.savez(out / "trajectory.npz", **{k: v for k, v in arrays.items() if v is not None})
     summary = report.to_dict()
     summary.update({"stage": result.stage, "waypoint_labels": result.waypoints.labels if result.waypoints else [],
                     "kappa": result.kappa.tolist(), "config": _aids_config(args).to_dict()})
-    (out / "report.json").write_text(json.dumps(summary, indent=1))
-    written = [out / "trajectory.npz", out / "report.json"]
-    written.append(log_aids(episode, result, out / "aids.rrd", report=report))
-    written.append(write_aids_html(episode, result, out / "aids.html"))
+    seen = faulty_clip(episode, args.fault, args.strength) if args.fault != "none" else episode
+    with OutputDir(args.out) as outputs:
+        np.savez(outputs.stage("trajectory.npz"), **{k: v for k, v in arrays.items() if v is not None})
+        outputs.stage("report.json").write_text(json_text(summary))
+        log_aids(seen, result, outputs.stage("aids.rrd"), report=report,
+                 episode=episode if seen is not episode else None)
+        write_aids_html(episode, result, outputs.stage("aids.html"))
     verdict = "SUCCESS" if report.success else "FAILURE"
     print(f"{episode.task}: \"{episode.instruction}\" -> {verdict} (AIDS {result.status}"
           f"{': ' + result.reason if result.reason else ''})")
-    print(f"  median EE error {np.nanmedian(report.translation_error) * 1000:.1f} mm / "
-          f"{np.degrees(np.nanmedian(report.rotation_error)):.1f} deg over {len(report.translation_error)} frames, "
-          f"{report.seconds:.2f} s")
+    if np.isfinite(report.translation_error).any():
+        print(f"  median EE error {np.nanmedian(report.translation_error) * 1000:.1f} mm / "
+              f"{np.degrees(np.nanmedian(report.rotation_error)):.1f} deg over {len(report.translation_error)} "
+              f"frames, {report.seconds:.2f} s")
+    else:
+        print(f"  no EE pose recovered to compare with the truth, {report.seconds:.2f} s")
     for event in result.events:
         print("  event:", event)
-    for path in written:
+    for path in outputs.final():
         print(f"  wrote {path}")
     return 0 if result.ok else 1
 
 
 def cmd_aids_eval(args) -> int:
+    from gem4d_lite.world.dataset import SEED_START, SPLIT_SIZE
+
+    check_int("--episodes", args.episodes, 1, SPLIT_SIZE - AIDS_EVAL_SEED_OFFSET)
+    check_int("--fault-episodes", args.fault_episodes, 0, args.episodes)
+    check_out_dir(args.out)
     from gem4d_lite.aids.evaluate import (evaluate, fault_table, fault_table_markdown, task_table_markdown)
     from gem4d_lite.aids.faults import FAULTS
-    from gem4d_lite.world.dataset import SEED_START
     from gem4d_lite.world.episode import make_episode
 
     start = time.perf_counter()
     config = _aids_config(args)
-    episodes = [make_episode(t, SEED_START["test"] + 1000 + i) for t in TASKS for i in range(args.episodes)]
+    first = SEED_START["test"] + AIDS_EVAL_SEED_OFFSET
+    episodes = [make_episode(t, first + i) for t in TASKS for i in range(args.episodes)]
     table, reports = evaluate(episodes, config, progress=True, depth_fn=_depth_fn(args))
     fault_eps = [ep for t in TASKS for ep in [e for e in episodes if e.task == t][: args.fault_episodes]]
     faults = fault_table(fault_eps, list(FAULTS), config, progress=True, depth_fn=_depth_fn(args))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     seconds = time.perf_counter() - start
-    text = (f"# AIDS on true world videos\n\nHeld-out test episodes (seeds {SEED_START['test'] + 1000}...), "
+    text = (f"# AIDS on true world videos\n\nHeld-out test episodes (seeds {first}...), "
             f"{args.episodes} per task; command: `gem4d-lite aids-eval --episodes {args.episodes} "
             f"--fault-episodes {args.fault_episodes}` ({seconds:.0f} s).\n\n"
             + task_table_markdown(table)
             + f"\n\n## Fault injection ({args.fault_episodes} episodes per task; success, median EE translation error)\n\n"
             + fault_table_markdown(faults) + "\n")
-    (out / "aids_table.md").write_text(text)
-    (out / "aids_table.json").write_text(json.dumps({"true_video": table, "faults": faults,
-                                                     "episodes": [r.to_dict() for r in reports]}, indent=1))
+    with OutputDir(args.out) as outputs:
+        outputs.stage("aids_table.md").write_text(text)
+        outputs.stage("aids_table.json").write_text(json_text({"true_video": table, "faults": faults,
+                                                               "episodes": [r.to_dict() for r in reports]}))
     print(text)
     return 0
 
 
+def check_train(args) -> None:
+    """`train`: numbers in range, --cache and --out usable."""
+    check_int("--steps", args.steps, 1)
+    check_int("--seed", args.seed, 0, MAX_SEED)
+    check_float("--alpha", args.alpha, 0.0)
+    check_float("--mask-ratio", args.mask_ratio, 0.0, 1.0)
+    check_int("--mid-block", args.mid_block, 0)
+    check_int("--snapshot-every", args.snapshot_every, 0)
+    check_out_dir(args.cache, "--cache")
+    check_out_dir(args.out)
+
+
 def cmd_train(args) -> int:
+    check_train(args)
     from gem4d_lite.train import recipes
 
     common = {"quick": args.quick, "progress": not args.no_progress, "device": args.device}
@@ -196,7 +509,19 @@ def cmd_train(args) -> int:
     return 0
 
 
+def check_grading(args) -> None:
+    """`eval` / `investigate`: counts >= 1, --checkpoints an existing folder, --cache and --out usable."""
+    for arg in ("episodes", "k", "steps", "reference_clips"):
+        check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
+    check_int("--max-seeds", getattr(args, "max_seeds", None), 1)
+    check_int("--probe-clips", getattr(args, "probe_clips", None), 0)
+    check_in_dir(args.checkpoints, "--checkpoints")
+    check_out_dir(args.cache, "--cache")
+    check_out_dir(args.out)
+
+
 def cmd_eval(args) -> int:
+    check_grading(args)
     from gem4d_lite.eval.protocol import ProtocolConfig
     from gem4d_lite.eval.tables import QUICK, run_table
 
@@ -233,6 +558,7 @@ def cmd_investigate(args) -> int:
         for title, settings in STUDIES.items():
             print(f"{title}: {settings}")
         return 0
+    check_grading(args)
     config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps, reference_clips=args.reference_clips)
     titles = [t.strip() for t in args.only.split(";")] if args.only else None
     result = investigate(args.cache, args.out, titles, config, checkpoints=args.checkpoints,
@@ -262,7 +588,42 @@ def _eval_table2(args) -> int:
     return 0
 
 
+def shipped_world_models(root: Path | None = None) -> dict[str, list[int]]:
+    """variant -> training seeds of the world-model checkpoints in `root` (default tiny_data/checkpoints)."""
+    import re
+
+    from gem4d_lite.paths import tiny_data_dir
+
+    root = root or tiny_data_dir() / "checkpoints"
+    found: dict[str, list[int]] = {}
+    for path in sorted(root.glob("world_*_s*.json")):
+        match = re.fullmatch(r"world_(.+)_s(\d+)\.json", path.name)
+        if match:
+            found.setdefault(match.group(1), []).append(int(match.group(2)))
+    return {v: sorted(seeds) for v, seeds in sorted(found.items())}
+
+
+def check_demo(args) -> None:
+    """`demo`: a held-out test seed, a shipped world model, seeds >= 0 and --out usable (nothing loaded yet)."""
+    from gem4d_lite.world.dataset import SEED_START, SPLIT_SIZE
+
+    last = SPLIT_SIZE - DEMO_SEED_OFFSET - 1
+    first_seed = SEED_START["test"] + DEMO_SEED_OFFSET
+    if not 0 <= args.seed <= last:
+        raise CLIError(f"argument --seed: must be in [0, {last}] (the demo's held-out episodes are test seeds "
+                       f"{first_seed}..{first_seed + last}), got {args.seed}")
+    check_int("--model-seed", args.model_seed, 0)
+    check_int("--noise-seed", args.noise_seed, 0, 2**32 - 1)
+    models = shipped_world_models()
+    if args.model_seed not in models.get(args.variant, []):
+        shipped = "; ".join(f"{v} seeds {', '.join(map(str, s))}" for v, s in models.items())
+        raise CLIError(f"argument --variant/--model-seed: no shipped world model world_{args.variant}_s"
+                       f"{args.model_seed} (shipped: {shipped})")
+    check_out_dir(args.out)
+
+
 def cmd_demo(args) -> int:
+    check_demo(args)
     from dataclasses import replace
 
     import numpy as np
@@ -289,55 +650,65 @@ def cmd_demo(args) -> int:
     run = closed_loop(episode, video, vae, config.tokenizer(), depth_fn, noise_seed=args.noise_seed)
     bar.update()
     bar.set_postfix_str("recordings")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     result = run.report.result
     summary = {**run.summary(), "variant": args.variant, "model_seed": args.model_seed, "noise_seed": args.noise_seed}
-    (out / "report.json").write_text(json.dumps(summary, indent=1))
+    reasons = {"median_ee_translation_error_m": "AIDS recovered no EE pose to compare with the expert's",
+               "median_ee_rotation_error_deg": "AIDS recovered no EE pose to compare with the expert's"}
     seen = SimpleNamespace(rgb=run.generated, depth=run.depth)
     arrays = {"true_rgb": episode.rgb, "generated_rgb": run.generated, "estimated_depth": run.depth,
               "expert_world_T_ee": episode.world_T_ee}
     if result.trajectory is not None:
         arrays["aids_world_T_ee"] = result.trajectory
-    np.savez_compressed(out / "rollout.npz", **arrays)
-    written = [out / "report.json", out / "rollout.npz",
-               log_aids(seen, result, out / "recording.rrd", report=run.report, episode=episode,
-                        recording_name="gem4d_lite_demo"),
-               write_aids_html(replace(episode, rgb=run.generated, depth=run.depth), result, out / "scene.html")]
+    with OutputDir(args.out) as outputs:
+        outputs.stage("report.json").write_text(json_text(summary, reasons))
+        np.savez_compressed(outputs.stage("rollout.npz"), **arrays)
+        log_aids(seen, result, outputs.stage("recording.rrd"), report=run.report, episode=episode,
+                 recording_name="gem4d_lite_demo")
+        write_aids_html(replace(episode, rgb=run.generated, depth=run.depth), result, outputs.stage("scene.html"))
     bar.update()
     bar.close()
     verdict = "SUCCESS" if run.report.success else "FAILURE"
+    error = summary["median_ee_translation_error_m"]
+    error_text = f"{error * 1000:.1f} mm" if math.isfinite(error) else "n/a (no EE pose recovered)"
     print(f"{episode.task} (test seed {episode.seed}): \"{episode.instruction}\"")
     print(f"  world model {args.variant} (seed {args.model_seed}): rollout PSNR {run.rollout['psnr_db']:.2f} dB, "
           f"tracking delta_avg {run.rollout['tracking_delta_avg']:.3f}")
     print(f"  AIDS on the rollout (estimated depth and camera): {run.report.status}"
           f"{': ' + run.report.reason if run.report.reason else ''}; median EE error against the expert "
-          f"{summary['median_ee_translation_error_m'] * 1000:.1f} mm")
+          f"{error_text}")
     print(f"  replayed in the simulator: {verdict}")
-    for path in written:
+    for path in outputs.final():
         print(f"  wrote {path}")
+    out = Path(args.out)
     print(f"  {time.perf_counter() - start:.1f} s; open the recording with `rerun {out / 'recording.rrd'}` and the "
           f"scene in a browser")
     return 0
 
 
 def cmd_bench(args) -> int:
+    if args.out:
+        check_out_file(args.out, "--out")
     from gem4d_lite.bench.suite import as_json, format_table, run_bench
 
     rows = run_bench(skip_tests=args.skip_tests, progress=not args.no_progress)
     print(format_table(rows))
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(as_json(rows), indent=1))
+        write_json(args.out, as_json(rows))
         print(f"wrote {args.out}")
     return 0
 
 
-DEMO_SEED_OFFSET = 900_000  # demo episodes: test-split seeds far from those the tables grade
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line (`gem4d-lite: error: ...`) like every other error."""
+
+    def error(self, message: str):
+        self.exit(2, f"gem4d-lite: error: {message} (see `{self.prog} --help`)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gem4d-lite", description=__doc__.splitlines()[0])
+    from gem4d_lite.world.dataset import SPLIT_SIZE
+
+    parser = _Parser(prog="gem4d-lite", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("world", help="generate one episode; write episode.npz, episode.rrd and scene.html")
@@ -374,7 +745,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="aids_out")
     p.add_argument("--fault", default="none", help="inject an artifact first: blur, noise, drop, duplicate, "
                                                     "collapse, occlusion")
-    p.add_argument("--strength", type=float, default=1.0)
+    p.add_argument("--strength", type=float, default=1.0, help=f"fault severity in [0, {MAX_FAULT_STRENGTH:g}]")
+    _add_allow_large(p)
     aids_options(p)
     p.set_defaults(func=cmd_aids)
 
@@ -387,7 +759,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="a held-out instruction -> world-model rollout -> AIDS -> replay, with recordings")
     p.add_argument("--task", choices=TASKS, default="reach_target")
-    p.add_argument("--seed", type=int, default=0, help="which held-out episode of the task")
+    p.add_argument("--seed", type=int, default=0,
+                   help=f"which held-out episode of the task, in [0, {SPLIT_SIZE - DEMO_SEED_OFFSET - 1}]")
     p.add_argument("--variant", default="dynamic", help="world model: none, dep, static, dynamic, repa")
     p.add_argument("--model-seed", type=int, default=0, help="training seed of the world model")
     p.add_argument("--noise-seed", type=int, default=0, help="seed of the rollout noise")
@@ -463,15 +836,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(err: BaseException) -> str:
+    """The error as one line: OSErrors as '<file>: <what>', others as their message (type name if empty)."""
+    if isinstance(err, OSError) and err.strerror and err.filename is not None:
+        text = f"{err.filename}: {err.strerror}"
+    else:
+        text = str(err) or type(err).__name__
+    if isinstance(err, (zipfile.BadZipFile, zlib.error, EOFError)):
+        kind = "zlib.error" if isinstance(err, zlib.error) else type(err).__name__
+        text = f"damaged file ({kind}: {text})"
+    return " ".join(text.split())
+
+
+def _fail(message: str, code: int = 2) -> int:
+    print(f"gem4d-lite: error: {message}", file=sys.stderr)
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns its exit status (2 and one line on stderr for bad arguments or inputs)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as done:  # --help (0), or a usage error already printed as one line (2)
+        return done.code if isinstance(done.code, int) else 0
     args.argv = argv
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError) as err:
-        print(f"gem4d-lite: error: {err}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)
+    except (CLIError, OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        if os.environ.get("GEM4D_LITE_TRACEBACK"):
+            raise
+        return _fail(_one_line(err))
 
 
 if __name__ == "__main__":

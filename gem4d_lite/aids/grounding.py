@@ -6,7 +6,8 @@ segments by color (`aids.segmentation`) and lifts the masks with `lift_mask`.
 
 Design of the result: `ground_scene` never raises because something is not in view. Each
 `GroundedObject` carries `found` and a human-readable `reason` ("no red block in view",
-"no end effector found", "depth is non-finite or missing over all 23 pixels of the red block"), so a caller can fall back, re-ground a later frame or report.
+"no end effector found", "depth is non-finite or missing over all 23 pixels of the red block"),
+so a caller can fall back, re-ground a later frame or report.
 A caller that cannot go on without everything calls `grounding.require()`, which raises
 `GroundingError` listing every reason. Bad input (wrong shapes, unparseable instruction)
 raises ValueError as everywhere else.

@@ -122,7 +122,7 @@ def _clean_frames(rgb: np.ndarray, depth: np.ndarray, result: AIDSResult) -> tup
     return rgb, depth
 
 
-def _camera_problem(K: np.ndarray, world_T_cam0: np.ndarray) -> str:
+def camera_problem(K: np.ndarray, world_T_cam0: np.ndarray) -> str:
     """Why the intrinsics or the first camera pose cannot be used ("" when they can)."""
     K, world_T_cam0 = np.asarray(K, dtype=np.float64), np.asarray(world_T_cam0, dtype=np.float64)
     if K.shape != (3, 3):
@@ -228,7 +228,7 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
     arm = default_arm()
     raw_depth = np.asarray(depth)
     rgb, depth = _clean_frames(rgb, depth, result)
-    problem = _camera_problem(K, world_T_cam0)
+    problem = camera_problem(K, world_T_cam0)
     if problem:
         return result.fail("input", problem)
     lost0 = next((e for e in result.events if e.startswith("frame 0 ") and e.endswith(LOST)), "")

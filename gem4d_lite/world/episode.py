@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import json
 import time
+import zipfile
+import zlib
 from collections import defaultdict
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -226,7 +228,11 @@ _ARRAYS = ("rgb", "depth", "instance", "K", "world_T_cam", "world_T_ee", "grippe
 
 
 def save_episode(episode: Episode, path: str | Path) -> Path:
-    """Write an episode to a compressed .npz (fields under their DESIGN.md names; object_poses/<name>)."""
+    """Write an episode to a compressed .npz (fields under their DESIGN.md names; object_poses/<name>).
+
+    The file is written under a temporary name and moved into place, so `path` is either the old
+    file or the complete new one, never a torn write; the temporary file is removed on failure.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {name: getattr(episode, name) for name in _ARRAYS}
@@ -236,28 +242,84 @@ def save_episode(episode: Episode, path: str | Path) -> Path:
               "config": episode.config, "meta": episode.meta, "object_names": list(episode.object_poses)}
     arrays["header"] = np.array(json.dumps(header))
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
+    try:
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
+_HEADER_KEYS = ("format_version", "task", "instruction", "instance_names", "seed", "task_objects", "config",
+                "object_names")
+_READ_ERRORS = (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib.error)
+
+
+class EpisodeFileError(ValueError):
+    """An episode file that cannot be read: damaged, not an episode, or malformed; the message names the file."""
+
+
 def load_episode(path: str | Path) -> Episode:
-    """Read an episode written by `save_episode`; errors name the file and the problem."""
+    """Read an episode written by `save_episode`; errors name the file and the problem.
+
+    Raises FileNotFoundError when there is no such file and EpisodeFileError (a ValueError) when
+    the file is damaged (bad zip, bad CRC, truncated), not an episode, or malformed (missing
+    header keys or arrays, shapes that disagree).
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"episode file not found: {path}")
+    if not zipfile.is_zipfile(path):
+        raise EpisodeFileError(f"{path}: not a gem4d_lite episode (not an .npz archive, or a truncated one)")
     try:
-        data = np.load(path, allow_pickle=False)
-        header = json.loads(str(data["header"]))
-    except Exception as err:  # noqa: BLE001 - re-raised with the file name
-        raise ValueError(f"{path}: not a readable gem4d_lite episode ({err})") from err
-    if header.get("format_version") != FORMAT_VERSION:
-        raise ValueError(f"{path}: episode format_version {header.get('format_version')} != {FORMAT_VERSION}")
-    missing = [n for n in _ARRAYS if n not in data.files]
-    if missing:
-        raise ValueError(f"{path}: missing fields {missing}")
-    kwargs = {n: data[n] for n in _ARRAYS}
-    kwargs["object_poses"] = {n: data[f"object_poses/{n}"] for n in header["object_names"]}
+        with np.load(path, allow_pickle=False) as data:
+            if "header" not in data.files:
+                raise EpisodeFileError(f"{path}: not a gem4d_lite episode (no header)")
+            header = json.loads(str(data["header"]))
+            _check_header(path, header)
+            missing = [n for n in _ARRAYS if n not in data.files]
+            missing += [f"object_poses/{n}" for n in header["object_names"] if f"object_poses/{n}" not in data.files]
+            if missing:
+                raise EpisodeFileError(f"{path}: malformed episode: missing arrays {missing}")
+            kwargs = {n: data[n] for n in _ARRAYS}
+            kwargs["object_poses"] = {n: data[f"object_poses/{n}"] for n in header["object_names"]}
+    except EpisodeFileError:
+        raise
+    except _READ_ERRORS as err:
+        kind = "zlib.error" if isinstance(err, zlib.error) else type(err).__name__
+        raise EpisodeFileError(f"{path}: not a readable gem4d_lite episode ({kind}: {err})") from err
+    _check_shapes(path, kwargs)
     names = {f.name for f in fields(Episode)}
     kwargs.update({k: v for k, v in header.items() if k in names})
     return Episode(**kwargs)
+
+
+def _check_header(path: Path, header) -> None:
+    if not isinstance(header, dict):
+        raise EpisodeFileError(f"{path}: malformed episode: the header is not a JSON object")
+    if header.get("format_version") != FORMAT_VERSION:
+        raise EpisodeFileError(f"{path}: episode format_version {header.get('format_version')} != {FORMAT_VERSION}")
+    missing = [k for k in _HEADER_KEYS if k not in header]
+    if missing:
+        raise EpisodeFileError(f"{path}: malformed episode: header lacks {missing}")
+    if not isinstance(header["object_names"], list) or not isinstance(header["instance_names"], list):
+        raise EpisodeFileError(f"{path}: malformed episode: object_names and instance_names must be lists")
+
+
+def _check_shapes(path: Path, a: dict) -> None:
+    """EpisodeFileError unless the arrays have the shapes of the data contract and agree on F, H, W and P."""
+    rgb = a["rgb"]
+    if rgb.ndim != 4 or rgb.shape[-1] != 3 or rgb.dtype != np.uint8 or len(rgb) < 1:
+        raise EpisodeFileError(f"{path}: malformed episode: rgb must be uint8 (F, H, W, 3), got {rgb.dtype} "
+                               f"{rgb.shape}")
+    F, H, W = rgb.shape[:3]
+    P = a["tracks"].shape[1] if a["tracks"].ndim == 3 else -1
+    expected = {"depth": (F, H, W), "instance": (F, H, W), "K": (3, 3), "world_T_cam": (F, 4, 4),
+                "world_T_ee": (F, 4, 4), "gripper": (F,), "joints": (F, 6), "tracks": (F, P, 2), "visible": (F, P),
+                "track_points": (F, P, 3), "track_owner": (P,)}
+    expected.update({f"object_poses/{n}": (F, 4, 4) for n in a["object_poses"]})
+    shapes = {**{n: a[n].shape for n in expected if n in a}, **{f"object_poses/{n}": p.shape
+                                                                 for n, p in a["object_poses"].items()}}
+    wrong = [f"{n} {shapes[n]} (expected {want})" for n, want in expected.items() if shapes[n] != want]
+    if wrong:
+        raise EpisodeFileError(f"{path}: malformed episode: shapes disagree: {', '.join(wrong)}")
