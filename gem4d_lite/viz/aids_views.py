@@ -3,7 +3,8 @@
 What AIDS extracted from a clip (`aids.pipeline.AIDSResult`) is shown three ways:
 
 - `log_aids(episode_or_frames, result, path, report)`: a rerun recording (.rrd) on the "frame"
-  timeline (the replayed arm on its own "replay_step" timeline, see `AIDS_ENTITY_PATHS`);
+  timeline (the extracted actions and the replayed arm on their own "replay_step" timeline, the true
+  frames beside the seen ones when those are not the episode's, see `AIDS_ENTITY_PATHS` and `TRUE_RGB`);
 - `aids_scene(episode, result)` / `write_aids_html(...)`: a meshcat scene (frame-0 point cloud,
   lifted EE keypoints, the recovered EE trajectory as triads, grasp candidates as small gripper
   wireframes with the chosen one drawn solid, the arm replaying the extracted actions);
@@ -53,7 +54,7 @@ from gem4d_lite.viz.rerun_log import RERUN_PIXEL_OFFSET, rerun_transform
 from gem4d_lite.world.arm import GRIPPER_LINKS, default_arm
 from gem4d_lite.world.assets import BLOCK_SIZE, FIXED_COLORS, PALETTE, block_mesh
 from gem4d_lite.world.episode import Episode
-from gem4d_lite.world.robot_description import ArmDimensions
+from gem4d_lite.world.robot_description import ARM_JOINTS, ArmDimensions
 from gem4d_lite.world.tasks import TaskSpec
 
 ACCEPTED_COLOR = (0.05, 0.65, 0.65)  # teal: the registration's pose was kept
@@ -254,17 +255,25 @@ AIDS_ENTITY_PATHS: dict[str, str] = {
     "translation_error": "plots/error/translation_mm",  # Scalars, report given (frames with a truth)
     "rotation_error": "plots/error/rotation_deg",  # Scalars, report given
     "events": "events",  # TextLog: every AIDS event, at its frame
+    "actions_joints": "plots/actions/joints",  # Scalars (6 series): joint targets, "replay_step" k + 1 = action k
+    "actions_gripper": "plots/actions/gripper",  # Scalars: gripper opening commands (m), same steps
 }
+TRUE_RGB = "truth/rgb"  # Image: the true frame each seen frame shows (when the frames seen are not the episode's)
 
 
-def aids_blueprint() -> rrb.Blueprint:
-    """3D world and camera on top; gate signals, kappa, pose errors and the event log below."""
+def aids_blueprint(truth: bool = False) -> rrb.Blueprint:
+    """3D world and camera (and, with `truth`, the true frames) on top; gate signals, kappa, pose errors,
+    actions and the event log below."""
+    top = [rrb.Spatial3DView(origin="world", name="world"),
+           rrb.Spatial2DView(origin=IMAGE, name="camera + EE keypoints")]
+    if truth:
+        top.append(rrb.Spatial2DView(origin="truth", name="true frames"))
     return rrb.Blueprint(rrb.Vertical(
-        rrb.Horizontal(rrb.Spatial3DView(origin="world", name="world"),
-                       rrb.Spatial2DView(origin=IMAGE, name="camera + EE keypoints"), column_shares=[2, 1]),
+        rrb.Horizontal(*top, column_shares=[2] + [1] * (len(top) - 1)),
         rrb.Horizontal(rrb.TimeSeriesView(origin="plots/gate", name="gate: s_t, ds_t"),
                        rrb.TimeSeriesView(origin="plots/pose", name="kappa"),
                        rrb.TimeSeriesView(origin="plots/error", name="pose error"),
+                       rrb.TimeSeriesView(origin="plots/actions", name="actions (replay_step)"),
                        rrb.TextLogView(origin="events", name="events")),
         row_shares=[3, 2],
     ))
@@ -284,6 +293,8 @@ def _log_series_styles(rec: rr.RecordingStream) -> None:
     for kind, color in EVENT_COLORS.items():
         rec.log(f"{P['marker']}/{kind}", rr.SeriesPoints(names=kind, colors=[_rgb255(color)], markers="cross",
                                                          marker_sizes=6.0), static=True)
+    rec.log(P["actions_joints"], rr.SeriesLines(names=[f"{j} target (rad)" for j in ARM_JOINTS]), static=True)
+    rec.log(P["actions_gripper"], rr.SeriesLines(names="gripper command (m)"), static=True)
 
 
 def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: EpisodeReport | None = None,
@@ -292,7 +303,9 @@ def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: Ep
     """Write what AIDS extracted to the .rrd file `path` (entity paths in `AIDS_ENTITY_PATHS`).
 
     episode_or_frames: the Episode AIDS ran on (clean frames), or the frames it saw (a FaultyClip
-    from `faulty_clip`, or a bare (F, H, W, 3) array) with `episode` for K and the truth.
+    from `faulty_clip`, a rollout, or a bare (F, H, W, 3) array) with `episode` for K and the truth;
+    then the true frames go along under `TRUE_RGB`. The extracted actions (joint targets and gripper
+    commands) are logged as series on the "replay_step" timeline.
     `config` overrides the thresholds drawn as constant series (default: `result.config`). `report` adds the
     per-frame pose errors. The arm replaying the actions goes on the "replay_step" timeline: the
     given `replay_states` (SimStates), else, with `replay` and an episode, a fresh replay.
@@ -304,8 +317,9 @@ def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: Ep
     P = AIDS_ENTITY_PATHS
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    truth = ep is not None and not isinstance(episode_or_frames, Episode)
     rec = rr.RecordingStream(recording_name)
-    rec.save(path, default_blueprint=aids_blueprint())
+    rec.save(path, default_blueprint=aids_blueprint(truth))
     try:
         title = result.task or (ep.task if ep is not None else "clip")
         rec.send_recording_name(f"AIDS {title} ({result.status})" + (f" seed {ep.seed}" if ep is not None else ""))
@@ -362,6 +376,8 @@ def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: Ep
             src = int(clip.source_frame[f])
             if ep is not None and src >= 0:
                 rec.log(P["truth_ee"], rerun_transform(ep.world_T_ee[src]), rr.TransformAxes3D(axis_length=0.025))
+            if truth and 0 <= src < ep.num_frames:
+                rec.log(TRUE_RGB, rr.Image(ep.rgb[src]))
             if report is not None and f < len(report.translation_error) and np.isfinite(report.translation_error[f]):
                 rec.log(P["translation_error"], rr.Scalars(1000.0 * float(report.translation_error[f])))
                 rec.log(P["rotation_error"], rr.Scalars(float(np.degrees(report.rotation_error[f]))))
@@ -372,6 +388,7 @@ def log_aids(episode_or_frames, result: AIDSResult, path: str | Path, report: Ep
             replay_states = _replay_states(ep, result)
         if replay_states:
             _log_replay(rec, replay_states)
+        _log_actions(rec, result)
         rec.flush()
     finally:
         rec.disconnect()  # closes the file sink: writes the footer and releases the file
@@ -402,6 +419,17 @@ def _log_static_grasps(rec: rr.RecordingStream, result: AIDSResult, config: AIDS
                                                  radii=0.0006), static=True)
     chosen = gripper_wireframe(result.grasp.pose, result.grasp.width).reshape(4, 2, 3)
     rec.log(P["chosen"], rr.LineStrips3D(chosen, colors=[_rgb255(CHOSEN_COLOR)], radii=0.0015), static=True)
+
+
+def _log_actions(rec: rr.RecordingStream, result: AIDSResult) -> None:
+    """Action k (joint targets, gripper command) at "replay_step" k + 1, the state it commands."""
+    if result.actions_joints is None:
+        return
+    rec.reset_time()
+    for k, (joints, opening) in enumerate(zip(result.actions_joints, result.actions_gripper)):
+        rec.set_time("replay_step", sequence=k + 1)
+        rec.log(AIDS_ENTITY_PATHS["actions_joints"], rr.Scalars(np.asarray(joints, dtype=np.float64)))
+        rec.log(AIDS_ENTITY_PATHS["actions_gripper"], rr.Scalars(float(opening)))
 
 
 def _log_replay(rec: rr.RecordingStream, states: list) -> None:
