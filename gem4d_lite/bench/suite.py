@@ -63,6 +63,23 @@ def world_model_rows(**measure) -> list[Row]:
     ]
 
 
+def size_rows(**measure) -> list[Row]:
+    """Video-DiT training FLOP/s / fp32 torch.mm at the shipped size, twice the width and 8x8-pixel tokens,
+    then the compiled step against the eager one (and how many steps pay for the compile)."""
+    from gem4d_lite.bench.world_model import compile_speed, measure_sizes, mm_flops_per_second
+
+    sizes = measure_sizes(**measure)
+    mm = mm_flops_per_second()
+    rows = [Row(f"video DiT training FLOP/s, {s.name} ({s.step_s * 1e3:.0f} ms/step)", s.flops_per_s / 1e9,
+                "GFLOP/s", mm / 1e9, "fp32 torch.mm 512^3, GFLOP/s", ">= 0.5") for s in sizes]
+    eager, compiled, first = compile_speed()
+    saved = eager - compiled
+    pays = f"pays after {first / saved:.0f} steps" if saved > 0 else "never pays"
+    rows.append(Row(f"torch.compile step, shipped (first step {first:.0f} s: {pays})", compiled * 1e3, "ms",
+                    eager * 1e3, "eager step, ms", "(optional)"))
+    return rows
+
+
 def rendering_rows() -> list[Row]:
     from gem4d_lite.bench.rendering import render_fps
 
@@ -132,7 +149,7 @@ def run_bench(skip_tests: bool = False, progress: bool = True) -> list[Row]:
     """Every measurement, one after the other on a quiet machine (the rows' order is the table's)."""
     from tqdm.auto import tqdm
 
-    parts = [world_model_rows, rendering_rows, aids_rows, demo_rows] + ([] if skip_tests else [test_rows])
+    parts = [world_model_rows, size_rows, rendering_rows, aids_rows, demo_rows] + ([] if skip_tests else [test_rows])
     rows: list[Row] = []
     for part in tqdm(parts, desc="bench", disable=not progress):
         rows += part()

@@ -10,6 +10,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.world_model import rollout, rollout_noise
+from gem4d_lite.train.trainer import LoopConfig, make_optimizer
 from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig
 
@@ -31,8 +32,8 @@ def random_batch(config: WorldModelConfig, batch: int, geo_dim: int, generator: 
 
 
 def step_seconds(objective: JointObjective, batch: dict, steps: int) -> float:
-    """Median wall time (s) of a full optimizer step (forward, backward, AdamW) after 2 warm-up steps."""
-    optimizer = torch.optim.AdamW(objective.parameters(), lr=1e-4)
+    """Median wall time (s) of a full optimizer step (forward, backward, the trainer's AdamW) after 2 warm-up steps."""
+    optimizer = make_optimizer(list(objective.parameters()), LoopConfig(lr=1e-4))
     times = []
     for _ in range(steps + 2):
         start = time.perf_counter()
@@ -136,3 +137,50 @@ def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8,
         bit_identical=bool(identical), video_params=sum(p.numel() for p in none.video.parameters()),
         geometry_params=sum(p.numel() for p in geometry.parameters()), batch=batch, sample_clips=sample_clips,
         sample_steps=sample_steps)
+
+
+@dataclass
+class SizeSpeed:
+    """Training FLOP/s of the video DiT at one size, and the step time it came from."""
+
+    name: str
+    step_s: float
+    flops_per_step: float
+
+    @property
+    def flops_per_s(self) -> float:
+        return self.flops_per_step / self.step_s
+
+
+def measure_sizes(steps: int = 6, batch: int = 16) -> list[SizeSpeed]:
+    """The `none` video step at the shipped size, at twice the width and with 8 x 8-pixel tokens
+    (patch 2: 4x the tokens), the sizes the world models are likely to need."""
+    base = dict(variant="none", vocabulary=world_vocabulary(), instruction_length=MAX_WORDS)
+    shipped = WorldModelConfig(**base)
+    sizes = {"shipped": {}, "2x width": {"hidden": 2 * shipped.hidden},
+             "8x8-pixel tokens": {"patch": shipped.patch // 2}}
+    generator = torch.Generator().manual_seed(0)
+    out = []
+    for name, change in sizes.items():
+        torch.manual_seed(0)
+        objective = JointObjective(WorldModelConfig(**base, **change))
+        data = random_batch(objective.config, batch, TEACHER_DIM, generator)
+        out.append(SizeSpeed(name, step_seconds(objective, data, steps), video_training_flops(objective, data)))
+    return out
+
+
+def compile_speed(steps: int = 10, batch: int = 16) -> tuple[float, float, float]:
+    """(eager step s, ``torch.compile``d step s, seconds of the first compiled step) of the shipped `none`
+    video step, to weigh the compile time against its gain over a run's length."""
+    torch.manual_seed(0)
+    base = dict(variant="none", vocabulary=world_vocabulary(), instruction_length=MAX_WORDS)
+    objective = JointObjective(WorldModelConfig(**base))
+    data = random_batch(objective.config, batch, TEACHER_DIM, torch.Generator().manual_seed(0))
+    eager = step_seconds(objective, data, steps)
+    compiled = JointObjective(WorldModelConfig(**base))
+    compiled.video.compile()
+    start = time.perf_counter()
+    loss, _ = compiled(data)
+    loss.backward()
+    first = time.perf_counter() - start
+    return eager, step_seconds(compiled, data, steps), first

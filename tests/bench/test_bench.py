@@ -56,3 +56,15 @@ def test_world_model_rows_name_their_references():
     rows = world_model_rows(steps=1, batch=2, sample_clips=2, sample_steps=2, repeats=1)
     assert [r.goal for r in rows] == [">= 0.5", "<= 1.25", "1.00", "(cost of finer tokens)"]
     assert all(r.value > 0 and r.reference > 0 for r in rows)
+
+
+def test_the_sizes_the_world_models_may_need_cost_more_flops_than_the_shipped_one():
+    from gem4d_lite.bench.world_model import measure_sizes
+
+    sizes = {s.name: s for s in measure_sizes(steps=1, batch=2)}
+    assert list(sizes) == ["shipped", "2x width", "8x8-pixel tokens"]
+    shipped = sizes["shipped"].flops_per_step
+    assert all(s.step_s > 0 and s.flops_per_s > 0 for s in sizes.values())
+    # twice the width: about 4x the matmul FLOPs; 4x the tokens: about 4x (the embedders do not grow)
+    assert 3.0 < sizes["2x width"].flops_per_step / shipped < 4.5
+    assert sizes["8x8-pixel tokens"].flops_per_step / shipped > 3.5
