@@ -56,11 +56,9 @@ class BlobTexture:
         dist, idx = self._tree.query(points_local, k=1)
         weight = np.exp(-0.5 * (dist / self.radius) ** 2) * self.amplitudes[idx]
         base = np.asarray(base_rgb, dtype=np.float64)
-        lighten = weight > 0
-        out = np.empty((len(points_local), 3))
-        out[~lighten] = base * (1.0 + weight[~lighten, None])
-        out[lighten] = base + (1.0 - base) * weight[lighten, None]
-        return np.clip(out, 0.0, 1.0)
+        w = weight[:, None]
+        out = np.where(w > 0, base + (1.0 - base) * w, base * (1.0 + w))
+        return np.clip(out, 0.0, 1.0, out=out)
 
 
 def make_blob_texture(mesh: trimesh.Trimesh, rng: np.random.Generator, radius: float,

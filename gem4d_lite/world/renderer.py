@@ -1,13 +1,26 @@
 """Ray-casting renderer (trimesh meshes, embree through embreex): RGB, z-depth and instance ids.
 
-Parts that keep one pose for the whole episode are merged into one embree scene, built once;
-every moving part (arm links, a carried or pushed block) keeps its own scene in its local
-frame, and the camera rays are moved into that frame instead of moving the mesh. Rays of all
-frames are cast in one call per scene, and a moving part only receives the rays inside its
-projected bounding box. Ray directions are (x, y, 1) in the camera frame, so the hit
-distance `tfar` is directly the z-depth.
+Ray directions are (x, y, 1) in the camera frame, so the hit distance `tfar` is directly the
+z-depth. Every embree scene is built once per renderer (never per frame or per render):
 
-Shading: albedo (base color x blob texture) times (ambient + diffuse * max(0, n . l)).
+* the static parts (one pose for the whole episode) but the enclosure are merged into one
+  world-frame scene, cast once for all rays of all frames;
+* every moving part (arm links, a carried or pushed block) keeps its own scene in its local
+  frame (cached on the part, so the arm's links are built once per process); the camera rays
+  are moved into that frame instead of moving the mesh, and a moving part only receives the
+  rays inside its projected bounding box (1-pixel margin) -- for `render`'s pixel grid these
+  are one rectangle per frame, cut out by slicing instead of a mask over every ray;
+* the enclosure (the room: a box that contains every other part at every frame and every
+  camera) is cast last and only for the rays that hit nothing else: a ray that starts inside a
+  box leaves it behind everything the box contains, so its nearest hit is unchanged.
+
+Shading is one vectorized pass over all pixels of all frames (per-pixel poses gathered from one
+stacked (parts, F, 4, 4) array); only the blob-texture lookup (a KD-tree query) runs per
+textured part. Albedo (base color x blob texture) times (ambient + diffuse * max(0, n . l)).
+
+Every value is computed with the same numpy operations, element for element, as the
+per-part renderer this replaced (issue 21 item 2), so depth, ids, RGB and tracks are
+bit-identical on one host (tests/world/test_render_pinned.py).
 """
 
 from __future__ import annotations
@@ -24,6 +37,7 @@ from gem4d_lite.world.assets import BlobTexture
 
 LIGHT_DIRECTION = np.array([-0.35, -0.55, 1.0]) / np.linalg.norm([-0.35, -0.55, 1.0])
 AMBIENT, DIFFUSE = 0.45, 0.6
+ENCLOSURE_MARGIN = 1e-3  # meters: how far inside the enclosure box every other part and camera must stay
 
 
 @dataclass
@@ -52,26 +66,68 @@ class RenderedFrames:
 
 
 def _build_scene(vertices: np.ndarray, faces: np.ndarray):
+    """An embree scene of one triangle mesh: vertices (V, 3) meters, faces (T, 3) vertex indices."""
     scene = rtcore_scene.EmbreeScene()
     TriangleMesh(scene=scene, vertices=np.ascontiguousarray(vertices, dtype=np.float32),
                  indices=np.ascontiguousarray(faces, dtype=np.int32))
     return scene
 
 
+def _is_box(mesh: trimesh.Trimesh) -> bool:
+    """Whether the mesh is an axis-aligned box in its own frame (its 8 vertices are its bounds' corners)."""
+    vertices = np.asarray(mesh.vertices)
+    lo, hi = mesh.bounds
+    return len(vertices) == 8 and bool(np.all((vertices == lo) | (vertices == hi)))
+
+
 class _Hits:
-    """Nearest hit per ray over several scenes: depth, part index and local hit point."""
+    """Nearest hit per ray over several scenes: depth (N,) meters, part index (N,), face of that part's mesh (N,)."""
 
     def __init__(self, n: int):
         self.depth = np.full(n, np.inf)
         self.part = np.full(n, -1, dtype=np.int64)
         self.face = np.full(n, -1, dtype=np.int64)
 
-    def merge(self, ray_idx, tfar, face, part_idx):
+    def merge(self, ray_idx: np.ndarray, tfar: np.ndarray, face: np.ndarray, part_idx) -> None:
+        """Keep the hits (ray_idx (n,), tfar (n,), face (n,)) that are strictly closer than the current ones."""
         closer = tfar < self.depth[ray_idx]
         ray_idx = ray_idx[closer]
         self.depth[ray_idx] = tfar[closer]
         self.face[ray_idx] = face[closer]
         self.part[ray_idx] = part_idx if np.isscalar(part_idx) else part_idx[closer]
+
+
+class _StaticScene:
+    """Static parts merged into one world-frame scene, with each merged face's part and local face index."""
+
+    def __init__(self, parts: list[RenderPart], indices: list[int], poses: dict[str, np.ndarray]):
+        vertices, faces, count = [], [], 0
+        for i in indices:
+            mesh = parts[i].mesh
+            vertices.append(transform_points(poses[parts[i].name][0], mesh.vertices))
+            faces.append(mesh.faces + count)
+            count += len(mesh.vertices)
+        self.face_part = np.concatenate([np.full(len(parts[i].mesh.faces), i) for i in indices])
+        self.face_local = np.concatenate([np.arange(len(parts[i].mesh.faces)) for i in indices])
+        self.scene = _build_scene(np.concatenate(vertices), np.concatenate(faces))
+
+    def cast(self, hits: _Hits, origins: np.ndarray, dirs: np.ndarray, ray_idx: np.ndarray | None = None) -> None:
+        """Cast float32 rays origins (n, 3), dirs (n, 3) and merge their hits (rays ray_idx, or all)."""
+        out = self.scene.run(origins, dirs, output=1)
+        hit = out["geomID"] >= 0
+        idx = np.nonzero(hit)[0] if ray_idx is None else ray_idx[hit]
+        merged = out["primID"][hit].astype(np.int64)
+        hits.merge(idx, out["tfar"][hit].astype(np.float64), self.face_local[merged], self.face_part[merged])
+
+    def first_hits(self, origins: np.ndarray, dirs: np.ndarray) -> _Hits:
+        """The hits of float32 rays origins (N, 3), dirs (N, 3): what `cast` merges into fresh hits, without merging."""
+        out = self.scene.run(origins, dirs, output=1)
+        hit = out["geomID"] >= 0
+        hits = _Hits(0)
+        hits.depth = np.where(hit, out["tfar"].astype(np.float64), np.inf)
+        hits.part = np.where(hit, self.face_part[out["primID"]], -1)
+        hits.face = np.where(hit, self.face_local[out["primID"]], -1)
+        return hits
 
 
 class EpisodeRenderer:
@@ -97,30 +153,61 @@ class EpisodeRenderer:
         is_static = {p.name: np.abs(self.poses[p.name] - self.poses[p.name][:1]).max() == 0.0 for p in parts}
         self.static_parts = [i for i, p in enumerate(parts) if is_static[p.name]]
         self.moving_parts = [i for i, p in enumerate(parts) if not is_static[p.name]]
-        self._static_scene, self._static_face_part, self._static_face_offset = self._merge_static()
-        self._part_T_world = {i: np.linalg.inv(self.poses[parts[i].name]) for i in self.moving_parts}
+        self._stacked_poses = np.stack([self.poses[p.name] for p in parts])  # (P, F, 4, 4) world_T_part
+        self._corners = [trimesh.bounds.corners(p.mesh.bounds) for p in parts]  # (8, 3) each, part frame
+        self._build_scenes()
         self._local_dirs = self._pixel_directions()
+        self._face_base = np.cumsum([0] + [len(p.mesh.faces) for p in parts])[:-1]  # (P,) offsets into _normals
+        self._normals = np.concatenate([p.mesh.face_normals for p in parts])  # (sum T, 3) part frames
+        self._colors = np.array([p.color for p in parts], dtype=np.float64)  # (P, 3)
+        self._instance_ids = np.array([p.instance_id for p in parts], dtype=np.int16)  # (P,)
+        identity = np.broadcast_to(np.eye(4), (self.num_frames, 4, 4))
+        self._pose_kind = ["identity" if np.array_equal(self._stacked_poses[i], identity)
+                           else "static" if i in self.static_parts else "moving" for i in range(len(parts))]
+        self._normal_table, self._n_dot_l_table = self._normal_tables()
 
-    def _merge_static(self):
-        vertices, faces, face_part, offsets = [], [], [], {}
-        count = 0
-        for i in self.static_parts:
-            mesh = self.parts[i].mesh
-            vertices.append(transform_points(self.poses[self.parts[i].name][0], mesh.vertices))
-            faces.append(mesh.faces + count)
-            offsets[i] = sum(len(f) for f in faces[:-1])
-            face_part.append(np.full(len(mesh.faces), i))
-            count += len(mesh.vertices)
-        if not vertices:
-            return None, np.zeros(0, dtype=np.int64), {}
-        scene = _build_scene(np.concatenate(vertices), np.concatenate(faces))
-        return scene, np.concatenate(face_part), offsets
+    def _build_scenes(self) -> None:
+        """The embree scenes, once: the enclosure's, the other static parts' merged, the moving parts' own."""
+        self._enclosure = self._find_enclosure()
+        inner = [i for i in self.static_parts if i != self._enclosure]
+        self._inner_scene = _StaticScene(self.parts, inner, self.poses) if inner else None
+        self._enclosure_scene = (_StaticScene(self.parts, [self._enclosure], self.poses)
+                                 if self._enclosure is not None else None)
+        for i in self.moving_parts:
+            self.parts[i].embree_scene()
+        self._moving_poses = self._stacked_poses[self.moving_parts]  # (M, F, 4, 4) world_T_part
+        self._moving_T_world = np.linalg.inv(self._moving_poses)  # (M, F, 4, 4) part_T_world
+        self._moving_corners = np.array([self._corners[i] for i in self.moving_parts]).reshape(-1, 8, 3)  # (M, 8, 3)
 
     def _pixel_directions(self) -> np.ndarray:
+        """Camera-frame ray directions (H*W, 3), z = 1, of the pixel centers in row-major order."""
         uv = pixel_grid(self.height, self.width).reshape(-1, 2)
         y = (uv[:, 1] - self.K[1, 2]) / self.K[1, 1]
         x = (uv[:, 0] - self.K[0, 2] - self.K[0, 1] * y) / self.K[0, 0]
         return np.stack([x, y, np.ones_like(x)], -1)  # (H*W, 3), z = 1
+
+    # ------------------------------------------------------------------ enclosure
+    def _find_enclosure(self) -> int | None:
+        """The static box part that holds every other part at every frame ENCLOSURE_MARGIN inside it, if any."""
+        for e in self.static_parts:
+            if not _is_box(self.parts[e].mesh):
+                continue
+            e_T_world = np.linalg.inv(self.poses[self.parts[e].name][0])
+            if all(self._inside_enclosure(e, transform_points(e_T_world @ self.poses[p.name], self._corners[i][None]))
+                   for i, p in enumerate(self.parts) if i != e):
+                return e
+        return None
+
+    def _inside_enclosure(self, e: int, points_e: np.ndarray) -> bool:
+        """Whether points (..., 3) given in the enclosure's frame lie ENCLOSURE_MARGIN inside its box."""
+        lo, hi = self.parts[e].mesh.bounds
+        return bool(np.all(points_e > lo + ENCLOSURE_MARGIN) and np.all(points_e < hi - ENCLOSURE_MARGIN))
+
+    def _cameras_inside_enclosure(self, world_T_cam: np.ndarray) -> bool:
+        """Whether every camera center of world_T_cam (F, 4, 4) lies ENCLOSURE_MARGIN inside the enclosure."""
+        e = self._enclosure
+        e_T_world = np.linalg.inv(self.poses[self.parts[e].name][0])
+        return self._inside_enclosure(e, transform_points(e_T_world, world_T_cam[:, :3, 3]))
 
     # ------------------------------------------------------------------ casting
     def cast(self, frame_index: np.ndarray, dirs_cam: np.ndarray, world_T_cam: np.ndarray) -> _Hits:
@@ -129,48 +216,87 @@ class EpisodeRenderer:
         frame_index: (N,) frame of each ray; dirs_cam: (N, 3); world_T_cam: (F, 4, 4). Returns hits
         whose `depth` is the z-depth of the first surface along each ray (inf when nothing is hit).
         """
-        n = len(frame_index)
-        hits = _Hits(n)
-        R = world_T_cam[frame_index, :3, :3]
-        origins = world_T_cam[frame_index, :3, 3]
-        dirs_world = np.einsum("nij,nj->ni", R, dirs_cam)
-        if self._static_scene is not None:
-            out = self._static_scene.run(origins.astype(np.float32), dirs_world.astype(np.float32), output=1)
-            hit = out["geomID"] >= 0
-            idx = np.nonzero(hit)[0]
-            faces = out["primID"][hit].astype(np.int64)
-            hits.merge(idx, out["tfar"][hit].astype(np.float64), faces, self._static_face_part[faces])
+        dirs_world = np.einsum("nij,nj->ni", world_T_cam[frame_index, :3, :3], dirs_cam)
         pixel_x = dirs_cam[:, 0] * self.K[0, 0] + dirs_cam[:, 1] * self.K[0, 1] + self.K[0, 2]
         pixel_y = dirs_cam[:, 1] * self.K[1, 1] + self.K[1, 2]
-        cam_T_world = np.linalg.inv(world_T_cam)
-        for i in self.moving_parts:
-            part = self.parts[i]
-            sel = self._rays_near_part(part, frame_index, pixel_x, pixel_y, cam_T_world)
-            if len(sel) == 0:
-                continue
-            T = self._part_T_world[i][frame_index[sel]]
-            o_local = np.einsum("nij,nj->ni", T[:, :3, :3], origins[sel]) + T[:, :3, 3]
-            d_local = np.einsum("nij,nj->ni", T[:, :3, :3], dirs_world[sel])
-            out = part.embree_scene().run(o_local.astype(np.float32), d_local.astype(np.float32), output=1)
-            hit = out["geomID"] >= 0
-            hits.merge(sel[hit], out["tfar"][hit].astype(np.float64), out["primID"][hit].astype(np.int64), i)
+        lo, hi = self._pixel_bounds(np.linalg.inv(world_T_cam))
+        f = frame_index
+        sel = [np.nonzero((pixel_x >= lo[m, f, 0]) & (pixel_x <= hi[m, f, 0]) & (pixel_y >= lo[m, f, 1])
+                          & (pixel_y <= hi[m, f, 1]))[0] for m in range(len(self.moving_parts))]
+        return self._cast(frame_index, dirs_world, world_T_cam, sel)
+
+    def _cast(self, frame_index: np.ndarray, dirs_world: np.ndarray, world_T_cam: np.ndarray, sel: list[np.ndarray]
+              ) -> _Hits:
+        """Nearest hits of the world rays from the camera centers of frames frame_index (N,) of world_T_cam (F, 4, 4)
+        along dirs_world (N, 3); sel[m]: the rays (n_m,) that moving part self.moving_parts[m] may hit."""
+        origins32 = world_T_cam[:, :3, 3].astype(np.float32)[frame_index]
+        dirs32 = dirs_world.astype(np.float32)
+        enclosure_last = self._enclosure is not None and self._cameras_inside_enclosure(world_T_cam)
+        if self._inner_scene is not None and (enclosure_last or self._enclosure is None):
+            hits = self._inner_scene.first_hits(origins32, dirs32)
+        else:
+            hits = _Hits(len(frame_index))
+            if self._enclosure is not None:
+                self._enclosure_scene.cast(hits, origins32, dirs32)
+            if self._inner_scene is not None:
+                self._inner_scene.cast(hits, origins32, dirs32)
+        if self.moving_parts:
+            self._cast_moving(hits, sel, frame_index, world_T_cam[:, :3, 3], dirs_world)
+        if enclosure_last:
+            missed = np.nonzero(hits.part < 0)[0]
+            if len(missed):
+                self._enclosure_scene.cast(hits, origins32[missed], dirs32[missed], missed)
         return hits
 
-    def _rays_near_part(self, part: RenderPart, frame_index: np.ndarray, pixel_x: np.ndarray, pixel_y: np.ndarray,
-                        cam_T_world: np.ndarray) -> np.ndarray:
-        """Indices of rays inside the part's projected bounding box (1-pixel margin), all frames at once."""
-        corners = trimesh.bounds.corners(part.mesh.bounds)  # (8, 3)
-        cam_T_part = cam_T_world @ self.poses[part.name]  # (F, 4, 4)
-        pc = transform_points(cam_T_part, corners[None])  # (F, 8, 3)
-        behind = np.any(pc[..., 2] <= 1e-3, axis=1)  # (F,): a corner behind the camera -> test every ray
-        uv, _ = project(np.where(behind[:, None, None], 1.0, pc), self.K)
-        lo, hi = uv.min(1) - 1.0, uv.max(1) + 1.0  # (F, 2)
-        lo[behind], hi[behind] = -np.inf, np.inf
-        f = frame_index
-        keep = (pixel_x >= lo[f, 0]) & (pixel_x <= hi[f, 0]) & (pixel_y >= lo[f, 1]) & (pixel_y <= hi[f, 1])
-        return np.nonzero(keep)[0]
+    def _cast_moving(self, hits: _Hits, sel: list[np.ndarray], frame_index: np.ndarray, centers: np.ndarray,
+                     dirs_world: np.ndarray) -> None:
+        """Move the rays sel[m] into moving part m's frame (all parts in one batch), cast them into the part's own
+        scene and merge the hits, part after part."""
+        counts = [len(s) for s in sel]
+        rays = np.concatenate(sel)
+        which = np.repeat(np.arange(len(sel)), counts)
+        frames = frame_index[rays]
+        T = self._moving_T_world[which, frames]  # (n, 4, 4) part_T_world
+        o_local = (np.einsum("nij,nj->ni", T[:, :3, :3], centers[frames]) + T[:, :3, 3]).astype(np.float32)
+        d_local = np.einsum("nij,nj->ni", T[:, :3, :3], dirs_world[rays]).astype(np.float32)
+        start = 0
+        for m, i in enumerate(self.moving_parts):
+            end = start + counts[m]
+            if end > start:
+                out = self.parts[i].embree_scene().run(o_local[start:end], d_local[start:end], output=1)
+                hit = out["geomID"] >= 0
+                hits.merge(sel[m][hit], out["tfar"][hit].astype(np.float64), out["primID"][hit].astype(np.int64), i)
+            start = end
 
-    # ------------------------------------------------------------------ shading
+    def _pixel_bounds(self, cam_T_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Projected bounding boxes of the moving parts with a 1-pixel margin: lo, hi (M, F, 2) pixels, -inf / +inf
+        where a corner lies behind the camera (then every ray is tested)."""
+        cam_T_part = cam_T_world[None] @ self._moving_poses  # (M, F, 4, 4)
+        pc = transform_points(cam_T_part, self._moving_corners[:, None])  # (M, F, 8, 3)
+        behind = np.any(pc[..., 2] <= 1e-3, axis=2)  # (M, F)
+        uv, _ = project(np.where(behind[..., None, None], 1.0, pc), self.K)
+        lo, hi = uv.min(2) - 1.0, uv.max(2) + 1.0
+        lo[behind], hi[behind] = -np.inf, np.inf
+        return lo, hi
+
+    def _pixel_rays_near_parts(self, cam_T_world: np.ndarray) -> list[np.ndarray]:
+        """For each moving part, render's rays (frame-major, row-major pixels) inside its projected bounding box:
+        one rectangle per frame, (n_m,) ray indices."""
+        F, W, H = self.num_frames, self.width, self.height
+        lo, hi = self._pixel_bounds(cam_T_world)
+        u0 = np.clip(np.ceil(lo[..., 0]), 0, W).astype(np.int64)  # (M, F)
+        u1 = np.clip(np.floor(hi[..., 0]) + 1, 0, W).astype(np.int64)
+        v0 = np.clip(np.ceil(lo[..., 1]), 0, H).astype(np.int64)
+        v1 = np.clip(np.floor(hi[..., 1]) + 1, 0, H).astype(np.int64)
+        cols, rows = np.arange(W), np.arange(H) * W
+        sel = []
+        for m in range(len(self.moving_parts)):
+            blocks = [f * H * W + (rows[v0[m, f]:v1[m, f], None] + cols[None, u0[m, f]:u1[m, f]]).ravel()
+                      for f in range(F) if u1[m, f] > u0[m, f] and v1[m, f] > v0[m, f]]
+            sel.append(np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.int64))
+        return sel
+
+    # ------------------------------------------------------------------ rendering
     def render(self, world_T_cam: np.ndarray) -> RenderedFrames:
         """Render every frame. world_T_cam: (F, 4, 4)."""
         F, H, W = self.num_frames, self.height, self.width
@@ -180,33 +306,72 @@ class EpisodeRenderer:
         if not np.all(np.isfinite(world_T_cam)):
             raise ValueError("world_T_cam contains non-finite values")
         pixels = H * W
+        dirs_world = np.empty((F, pixels, 3))
+        for f in range(F):
+            np.einsum("nij,nj->ni", np.broadcast_to(world_T_cam[f, :3, :3], (pixels, 3, 3)), self._local_dirs,
+                      out=dirs_world[f])
         frame_index = np.repeat(np.arange(F), pixels)
-        dirs_cam = np.tile(self._local_dirs, (F, 1))
-        hits = self.cast(frame_index, dirs_cam, world_T_cam)
+        hits = self._cast(frame_index, dirs_world.reshape(-1, 3), world_T_cam,
+                          self._pixel_rays_near_parts(np.linalg.inv(world_T_cam)))
         if np.any(hits.part < 0):
             raise RuntimeError("a camera ray left the scene: the room box must enclose the camera")
-        rgb = np.zeros((F * pixels, 3))
-        instance = np.zeros(F * pixels, dtype=np.int16)
-        origins = world_T_cam[frame_index, :3, 3]
-        dirs_world = np.einsum("nij,nj->ni", world_T_cam[frame_index, :3, :3], dirs_cam)
-        points_world = origins + hits.depth[:, None] * dirs_world
-        for i, part in enumerate(self.parts):
-            sel = np.nonzero(hits.part == i)[0]
-            if len(sel) == 0:
-                continue
-            pose = self.poses[part.name][frame_index[sel]]
-            local = np.einsum("nji,nj->ni", pose[:, :3, :3], points_world[sel] - pose[:, :3, 3])
-            face = hits.face[sel] - self._static_face_offset.get(i, 0)
-            normal_world = np.einsum("nij,nj->ni", pose[:, :3, :3], part.mesh.face_normals[face])
-            facing = np.einsum("ni,ni->n", normal_world, dirs_world[sel]) > 0
-            normal_world[facing] *= -1
-            albedo = (part.texture.albedo(local, part.color) if part.texture is not None
-                      else np.broadcast_to(np.asarray(part.color), (len(sel), 3)))
-            light = AMBIENT + DIFFUSE * np.clip(normal_world @ LIGHT_DIRECTION, 0.0, None)
-            rgb[sel] = albedo * light[:, None]
-            instance[sel] = part.instance_id
+        points_world = world_T_cam[:, None, :3, 3] + hits.depth.reshape(F, pixels, 1) * dirs_world
+        rgb = self._shade(hits, frame_index, points_world.reshape(-1, 3), dirs_world.reshape(-1, 3))
+        np.clip(rgb, 0, 1, out=rgb)
+        rgb *= 255
+        rgb += 0.5
         return RenderedFrames(
-            rgb=(np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8).reshape(F, H, W, 3),
+            rgb=rgb.astype(np.uint8).reshape(F, H, W, 3),
             depth=hits.depth.astype(np.float32).reshape(F, H, W),
-            instance=instance.reshape(F, H, W),
+            instance=self._instance_ids[hits.part].reshape(F, H, W),
         )
+
+    # ------------------------------------------------------------------ shading
+    def _shade(self, hits: _Hits, frame_index: np.ndarray, points_world: np.ndarray, dirs_world: np.ndarray
+               ) -> np.ndarray:
+        """Linear RGB (N, 3), [0, 1] before clipping, of the hits: albedo * (ambient + diffuse * max(0, n . l)), n
+        turned toward the camera."""
+        groups = self._pixels_by_part(hits.part)
+        row = (self._face_base[hits.part] + hits.face) * self.num_frames + frame_index  # into the normal tables
+        normal = self._normal_table[row]  # (N, 3) world
+        facing = np.einsum("ni,ni->n", normal, dirs_world) > 0
+        n_dot_l = self._n_dot_l_table[row]
+        n_dot_l = np.where(facing, -n_dot_l, n_dot_l)  # the normal flipped toward the camera
+        for sel in groups.values():
+            if len(sel) == 1:  # numpy's (1, 3) @ (3,) rounds differently from its (n, 3) @ (3,): keep those bits
+                n_dot_l[sel] = np.where(facing[sel, None], -normal[sel], normal[sel]) @ LIGHT_DIRECTION
+        light = AMBIENT + DIFFUSE * np.clip(n_dot_l, 0.0, None)
+        albedo = self._colors[hits.part]
+        for i, sel in groups.items():
+            part = self.parts[i]
+            if part.texture is not None:
+                albedo[sel] = part.texture.albedo(self._local_points(i, sel, frame_index, points_world), part.color)
+        albedo *= light[:, None]
+        return albedo
+
+    def _local_points(self, i: int, sel: np.ndarray, frame_index: np.ndarray, points_world: np.ndarray) -> np.ndarray:
+        """Hit points sel (n,) in part i's frame (n, 3) meters."""
+        pose = self.poses[self.parts[i].name]
+        if self._pose_kind[i] == "identity":
+            return points_world[sel]
+        if self._pose_kind[i] == "static":
+            return np.einsum("nji,nj->ni", np.broadcast_to(pose[0, :3, :3], (len(sel), 3, 3)),
+                             points_world[sel] - pose[0, :3, 3])
+        pose = pose[frame_index[sel]]
+        return np.einsum("nji,nj->ni", pose[:, :3, :3], points_world[sel] - pose[:, :3, 3])
+
+    def _pixels_by_part(self, part: np.ndarray) -> dict[int, np.ndarray]:
+        """Ascending pixel indices of each part that was hit: part index -> (n,)."""
+        order = np.argsort(part.astype(np.uint8 if len(self.parts) < 256 else np.int64), kind="stable")
+        counts = np.bincount(part, minlength=len(self.parts))
+        bounds = np.concatenate([[0], np.cumsum(counts)])
+        return {i: order[bounds[i]:bounds[i + 1]] for i in range(len(self.parts)) if counts[i]}
+
+    def _normal_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """World normal (T_all * F, 3) and its dot with the light (T_all * F,) of every face of every part at every
+        frame, row (face_base[part] + face) * F + frame."""
+        F = self.num_frames
+        part_of_face = np.repeat(np.arange(len(self.parts)), [len(p.mesh.faces) for p in self.parts])
+        pose = self._stacked_poses[np.repeat(part_of_face, F), np.tile(np.arange(F), len(part_of_face))]
+        normal = np.einsum("nij,nj->ni", pose[:, :3, :3], np.repeat(self._normals, F, axis=0))
+        return normal, normal @ LIGHT_DIRECTION
