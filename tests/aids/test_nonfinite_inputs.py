@@ -115,3 +115,25 @@ def test_extract_actions_leaves_the_callers_arrays_alone(episode):
 def test_fault_strength_must_be_finite_and_non_negative(episode, strength):
     with pytest.raises(ValueError, match="strength must be a finite number >= 0"):
         inject_fault(episode.rgb, episode.depth, "blur", strength)
+
+
+# what tests above check, as docs/bad_inputs.md's "## AIDS ..." section words it
+DOC_FRAGMENTS = [
+    "frame t is not finite (depth is non-finite everywhere): treated as lost",
+    "frame t has no depth (zero or negative everywhere): treated as lost",
+    "frame 0 is not finite (depth is non-finite everywhere)",
+    "depth is non-finite over the red block in N of F frames (frames 0-2, 6)",
+    "depth is zero or negative over the red block in frame 0",
+    "the intrinsics K are not finite (n of 9 entries are NaN or inf)",
+    "the intrinsics K have non-positive focal lengths",
+    "strength must be a finite number >= 0",
+]
+
+
+def test_the_doc_describes_what_these_tests_check():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "bad_inputs.md").read_text()
+    section = doc[doc.index("## AIDS on non-finite or missing depth and intrinsics"):]
+    missing = [f for f in DOC_FRAGMENTS if f not in section]
+    assert not missing, missing
