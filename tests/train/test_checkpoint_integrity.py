@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import shutil
 import struct
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -287,9 +288,77 @@ def test_the_manifest_check_fails_on_a_changed_file_of_the_same_size(tmp_path):
     assert sorted(check_manifest(tmp_path)) == ["changed: a.bin", "missing: b.bin", "not in the manifest: c.bin"]
 
 
-def test_the_checkpoint_table_of_the_docs_lists_every_damage_case():
+# --- the docs ----------------------------------------------------------------------------------------------------
+
+# the other cases, each asserted by a test above: (what was done, the test, what is raised or done)
+RESUME_CASES = [
+    ("an int8 matrix without its scales (a sealed file)", "test_an_int8_matrix_without_its_scales_is_refused",
+     "<stem>.safetensors: int8 tensor 'w' has no scales 'w.int8_row_scale'"),
+    ("int8 scales without their matrix (a sealed file)", "test_scales_without_their_matrix_are_refused",
+     "<stem>.safetensors: int8 scales 'v.int8_row_scale' have no matrix"),
+    ("a world model re-sealed with depth 4 while its file holds 6 blocks",
+     "test_a_shipped_world_model_with_a_shallower_config_is_refused_even_when_resealed",
+     "<stem>.safetensors: tensor 'blocks.4.adaLN_modulation.1.bias' and 19 more is not part of the model being "
+     "loaded"),
+    ("save_checkpoint killed between the weights' rename and the JSON's", "test_a_torn_save_is_caught_on_load",
+     "<stem>.safetensors: corrupt or torn: its sha256 is not the one <stem>.json recorded (... bytes, ... recorded)"),
+    ("a run started again after it was killed", "test_a_killed_run_resumes_by_default_without_duplicate_log_rows",
+     "resumes from its last resume state (every 200 steps, every snapshot, the end); no log row twice"),
+    ("a finished or killed run started again after its VAE, teacher or data changed",
+     "test_resume_refuses_when_an_input_the_run_depends_on_changed",
+     "<run>/resume.json: the run's input 'vae' has changed since this resume state was written; delete <run> "
+     "(or pass resume=False) to start afresh"),
+    ("a torn resume state", "test_a_torn_resume_state_is_refused_in_one_line",
+     "<run>/resume.safetensors: corrupt or torn: ...; delete <run> (or pass resume=False) to start afresh"),
+]
+
+
+def checkpoints_section(folder: Path) -> str:
+    """The "## Checkpoints" section of docs/bad_inputs.md: each DAMAGE_CASES damage done to a copy of a
+    shipped checkpoint in ``folder`` and the line its loader raises, then RESUME_CASES."""
+    rows = ["| bad input | what is raised (CheckpointError; the CLI prints it as one `gem4d-lite: error:` line) |",
+            "|---|---|"]
+    for case, (name, damage, _) in DAMAGE_CASES.items():
+        stem = _copy(name, folder)
+        damage(stem)
+        try:
+            LOADERS[name](stem)
+            raise AssertionError(f"{case}: loaded")
+        except CheckpointError as err:
+            message = str(err).replace(str(folder), "<copy>")
+        rows.append(f"| {case} | `{message}` |")
+    rows += [f"| {what} | `{message}` (`{test}`) |" for what, test, message in RESUME_CASES]
+    intro = ("Every load checks the seal between a checkpoint's two files (the weights' sha256 recorded in the JSON, "
+             "the config's sha256 recorded in the weights), then that every int8 matrix has its scales, and every "
+             "tensor name and shape against the model, with nothing extra under the prefix being loaded "
+             "(`gem4d_lite/train/checkpoint.py`). Generated from `DAMAGE_CASES` and `RESUME_CASES` in "
+             "`tests/train/test_checkpoint_integrity.py` (rewrite it with "
+             "`python tests/train/test_checkpoint_integrity.py`).")
+    return "## Checkpoints\n\n" + textwrap.fill(intro, 110) + "\n\n" + "\n".join(rows) + "\n"
+
+
+def _section(text: str, heading: str) -> str:
+    start = text.index(heading + "\n")
+    following = text.find("\n## ", start + len(heading))
+    return (text[start:] if following < 0 else text[start:following]).strip("\n") + "\n"
+
+
+def test_the_checkpoints_table_of_the_docs_is_generated_from_the_cases(tmp_path):
+    assert {test for _, test, _ in RESUME_CASES} <= set(globals())
+    assert _section(DOC.read_text(), "## Checkpoints") == checkpoints_section(tmp_path), (
+        "docs/bad_inputs.md is out of date: run python tests/train/test_checkpoint_integrity.py")
+
+
+if __name__ == "__main__":
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        section = checkpoints_section(Path(tmp))
     text = DOC.read_text()
-    assert "## Checkpoints" in text
-    section = text.split("## Checkpoints", 1)[1].split("\n## ", 1)[0]
-    missing = [case for case in DAMAGE_CASES if f"| {case} |" not in section]
-    assert not missing, f"docs/bad_inputs.md, section Checkpoints, lacks rows for {missing}"
+    if "## Checkpoints\n" in text:
+        old = _section(text, "## Checkpoints")
+        text = text.replace(old, section)
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    DOC.write_text(text)
+    print(f"wrote {DOC}")
