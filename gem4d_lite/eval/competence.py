@@ -23,17 +23,18 @@ from gem4d_lite.metrics.video import psnr
 from gem4d_lite.models.tokenizer import WordTokenizer
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_dit import VideoDiT
-from gem4d_lite.models.world_model import rollout, rollout_noise
+from gem4d_lite.models.world_model import Guidance, rollout, rollout_noise
 from gem4d_lite.train.clips import Clips
 from gem4d_lite.train.jobs import to_model_images, to_uint8_images
 
 
 def generate_clips(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
                    steps: int = 20, method: str = "heun", batch: int = 32,
-                   noise_seeds: list[int] | None = None) -> np.ndarray:
+                   noise_seeds: list[int] | None = None, guidance: Guidance | None = None) -> np.ndarray:
     """Rollouts of every clip: uint8 (N, F, H, W, 3) with the TRUE I_0 as frame 0.
 
-    Clip i starts from the noise of seed ``noise_seeds[i]`` (default ``noise_seed + i``).
+    Clip i starts from the noise of seed ``noise_seeds[i]`` (default ``noise_seed + i``); ``guidance``:
+    classifier-free guidance on the instruction (default: none).
     """
     seeds = list(noise_seeds) if noise_seeds is not None else [noise_seed + i for i in range(len(clips))]
     if len(seeds) != len(clips):
@@ -43,7 +44,7 @@ def generate_clips(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clip
         part = clips.subset(slice(start, start + batch))
         noise = rollout_noise(seeds[start : start + len(part)], video)
         frames = rollout(video, vae, to_model_images(part.rgb[:, 0]), tokenizer.encode(list(part.instructions)),
-                         noise, steps, method)
+                         noise, steps, method, guidance=guidance)
         out.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))
     return np.concatenate(out)
 
@@ -161,9 +162,10 @@ def _scores(frames: np.ndarray | None, clips: Clips) -> np.ndarray:
 
 
 def competence(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
-               steps: int = 20, method: str = "heun", floor_values: dict | None = None) -> Competence:
+               steps: int = 20, method: str = "heun", floor_values: dict | None = None,
+               guidance: Guidance | None = None) -> Competence:
     """Grade rollouts of ``video`` on ``clips`` (held-out) beside the floors."""
-    generated = generate_clips(video, vae, tokenizer, clips, noise_seed, steps, method)
+    generated = generate_clips(video, vae, tokenizer, clips, noise_seed, steps, method, guidance=guidance)
     values = floor_values or floors(clips)
     scores = _scores(generated, clips)
     return Competence(psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),

@@ -13,6 +13,7 @@ import re
 import torch
 
 PAD = "<pad>"
+PAD_ID = 0  # the id of PAD; an instruction of PAD_ID only is the null condition of guidance
 
 
 def words(text: str) -> list[str]:

@@ -5,15 +5,58 @@ integrating the video DiT's velocity from noise (t = 1) to data (t = 0) in laten
 decoding every frame with the VAE. It receives the video DiT alone, so the geometry branch
 (paper section 3.3) cannot run at inference: the zero-inference-cost property holds by
 construction, and tests check that samples are bit-identical with the branch deleted.
+
+Classifier-free guidance on the instruction (:class:`Guidance`, off by default): a model trained
+with ``instruction_dropout`` also knows the null instruction (padding ids only), and sampling can
+extrapolate from it, ``v = v_null + w (v_instr - v_null)``, on the times ``t_low <= t <= t_high``
+(``w = 1`` is the conditional model alone). It costs a second velocity evaluation wherever it is on.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 
 from gem4d_lite.flow.samplers import sample
+from gem4d_lite.models.tokenizer import PAD_ID
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_dit import VideoDiT
+
+
+@dataclass(frozen=True)
+class Guidance:
+    """Classifier-free guidance: scale w (1 = off) on the flow times t_low <= t <= t_high."""
+
+    scale: float = 1.0
+    t_low: float = 0.0
+    t_high: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (self.scale >= 0 and 0 <= self.t_low <= self.t_high <= 1):
+            raise ValueError(f"guidance needs scale >= 0 and 0 <= t_low <= t_high <= 1, got {self}")
+
+    def active(self, t: float) -> bool:
+        return self.scale != 1.0 and self.t_low <= t <= self.t_high
+
+
+def guided_velocity(video: VideoDiT, first_latent: torch.Tensor, instruction_ids: torch.Tensor,
+                    guidance: Guidance | None = None):
+    """The velocity function (x_t (B, F, C, h, w), t (B,)) -> (B, F, C, h, w) that the sampler integrates.
+
+    Where guidance is active the conditional and the null pass run as one batch of 2B.
+    """
+    null_ids = torch.full_like(instruction_ids, PAD_ID)
+
+    def velocity(x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        if guidance is None or not guidance.active(float(t[0])):
+            return video(x_t, t, first_latent, instruction_ids)
+        both = video(torch.cat([x_t, x_t]), torch.cat([t, t]), torch.cat([first_latent, first_latent]),
+                     torch.cat([instruction_ids, null_ids]))
+        conditional, null = both.chunk(2)
+        return null + guidance.scale * (conditional - null)
+
+    return velocity
 
 
 def rollout_noise(seeds: list[int], video: VideoDiT) -> torch.Tensor:
@@ -25,7 +68,8 @@ def rollout_noise(seeds: list[int], video: VideoDiT) -> torch.Tensor:
 
 @torch.no_grad()
 def rollout(video: VideoDiT, vae: TinyVAE, first_images: torch.Tensor, instruction_ids: torch.Tensor,
-            noise: torch.Tensor, steps: int = 20, method: str = "heun") -> torch.Tensor:
+            noise: torch.Tensor, steps: int = 20, method: str = "heun",
+            guidance: Guidance | None = None) -> torch.Tensor:
     """Generate future frames.
 
     Args:
@@ -34,6 +78,7 @@ def rollout(video: VideoDiT, vae: TinyVAE, first_images: torch.Tensor, instructi
         instruction_ids: (B, L) token ids.
         noise: (B, F, C, h, w) starting noise (see :func:`rollout_noise`).
         steps, method: ODE solver settings (:func:`gem4d_lite.flow.samplers.sample`).
+        guidance: classifier-free guidance on the instruction (default: none).
 
     Returns:
         (B, F, 3, H, W) generated frames in [-1, 1] (the F frames after I_0).
@@ -41,7 +86,7 @@ def rollout(video: VideoDiT, vae: TinyVAE, first_images: torch.Tensor, instructi
     was_training = video.training
     video.eval()
     first_latent = vae.encode(first_images)
-    x = sample(lambda x_t, t: video(x_t, t, first_latent, instruction_ids), noise, steps, method)
+    x = sample(guided_velocity(video, first_latent, instruction_ids, guidance), noise, steps, method)
     latents = video.from_flow_space(x, first_latent)
     b, f = latents.shape[:2]
     frames = vae.decode(latents.flatten(0, 1)).unflatten(0, (b, f))

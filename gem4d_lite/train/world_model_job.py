@@ -31,7 +31,7 @@ from gem4d_lite.flow.losses import flow_matching_loss, negative_cosine_alignment
 from gem4d_lite.flow.path import interpolate, sample_times
 from gem4d_lite.models.geometry_dit import GeometryDiT
 from gem4d_lite.models.teacher import GeometryTeacher
-from gem4d_lite.models.tokenizer import WordTokenizer
+from gem4d_lite.models.tokenizer import PAD_ID, WordTokenizer
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_dit import VideoDiT
 from gem4d_lite.train.clips import Clips
@@ -53,7 +53,9 @@ class WorldModelConfig:
     the flow generates latent changes from I_0 (:class:`VideoDiT`'s residual parameterization);
     object_weight: extra weight of L_vid on the latent cells that show a moved object in frame f or
     in I_0 (:func:`object_weights`; 0 = the plain flow-matching mean; the shipped recipe is 20, which
-    moves the block in every task, README *Which motion is learned*).
+    moves the block in every task, README *Which motion is learned*); instruction_dropout: the
+    fraction of training clips whose instruction is replaced by padding ids (the null condition of
+    classifier-free guidance, :class:`gem4d_lite.models.world_model.Guidance`; 0 = never).
     """
 
     variant: str = "none"
@@ -76,12 +78,15 @@ class WorldModelConfig:
     instruction_length: int = 12
     residual: bool = True
     object_weight: float = 20.0  # 0 (the plain mean) moved the block only when it was carried to the bin
+    instruction_dropout: float = 0.0
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
         if not self.object_weight >= 0:
             raise ValueError(f"object_weight must be >= 0, got {self.object_weight}")
+        if not 0 <= self.instruction_dropout < 1:
+            raise ValueError(f"instruction_dropout must lie in [0, 1), got {self.instruction_dropout}")
 
     @property
     def uses_geometry_dit(self) -> bool:
@@ -234,6 +239,9 @@ class WorldModelJob:
                "noise": torch.randn(latents.shape, generator=generator)}
         if self.weights is not None:
             out["weights"] = self.weights[index]
+        if self.settings.instruction_dropout > 0:  # drawn last: without dropout the batch stream is unchanged
+            dropped = torch.rand(batch_size, generator=generator) < self.settings.instruction_dropout
+            out["ids"] = out["ids"].masked_fill(dropped[:, None], PAD_ID)
         if self.g0 is not None:
             g0 = self.g0[index]
             out.update(g0=g0, g_noise=torch.randn(g0.shape, generator=generator),
