@@ -177,6 +177,7 @@ class EpisodeRenderer:
             self.parts[i].embree_scene()
         self._moving_poses = self._stacked_poses[self.moving_parts]  # (M, F, 4, 4) world_T_part
         self._moving_T_world = np.linalg.inv(self._moving_poses)  # (M, F, 4, 4) part_T_world
+        self._moving_R_world = np.ascontiguousarray(self._moving_T_world[..., :3, :3])  # (M, F, 3, 3)
         self._moving_corners = np.array([self._corners[i] for i in self.moving_parts]).reshape(-1, 8, 3)  # (M, 8, 3)
 
     def _pixel_directions(self) -> np.ndarray:
@@ -256,9 +257,11 @@ class EpisodeRenderer:
         rays = np.concatenate(sel)
         which = np.repeat(np.arange(len(sel)), counts)
         frames = frame_index[rays]
-        T = self._moving_T_world[which, frames]  # (n, 4, 4) part_T_world
-        o_local = (np.einsum("nij,nj->ni", T[:, :3, :3], centers[frames]) + T[:, :3, 3]).astype(np.float32)
-        d_local = np.einsum("nij,nj->ni", T[:, :3, :3], dirs_world[rays]).astype(np.float32)
+        M, F = len(sel), len(centers)
+        R, t = self._moving_R_world.reshape(M * F, 3, 3), self._moving_T_world[..., :3, 3].reshape(M * F, 3)
+        camera_local = np.einsum("nij,nj->ni", R, np.tile(centers, (M, 1))) + t  # (M*F, 3): each part, frame
+        o_local = camera_local[which * F + frames].astype(np.float32)  # every ray of a frame starts there
+        d_local = np.einsum("nij,nj->ni", self._moving_R_world[which, frames], dirs_world[rays]).astype(np.float32)
         start = 0
         for m, i in enumerate(self.moving_parts):
             end = start + counts[m]
