@@ -217,12 +217,12 @@ eq1_figure(episode, static_point, static_t, object_motion=False)
 # their trails on a `frame` timeline. Open it with `rerun <path>` in a terminal; with a live front end the notebook
 # viewer (`rerun-notebook`) is also shown below, loading the file by URL from a local server (`viz.rerun_embed`), so
 # the saved notebook stays small. `episode_scene` builds the same
-# episode as an animated meshcat scene (point clouds, track segments, the arm); `render_static()`
-# embeds it in the page without a server connection. Neither step fails when no display or browser
+# episode as an animated meshcat scene (point clouds, track segments, the arm); `show_scene` writes it as a
+# standalone page and, with a live front end, embeds it without a server connection. Neither step fails when no display or browser
 # is around.
 
 # %%
-from gem4d_lite.viz.rerun_embed import show_recording
+from gem4d_lite.viz.rerun_embed import show_recording, show_scene
 from gem4d_lite.viz.rerun_log import log_episode
 
 rrd_path = log_episode(episode, OUT / "01_episode.rrd")
@@ -232,8 +232,7 @@ show_recording(rrd_path, width=900, height=520)  # embeds a viewer that loads th
 from gem4d_lite.viz.meshcat_scene import episode_scene
 
 try:
-    vis = episode_scene(episode)
-    display(vis.render_static())
+    show_scene(episode_scene(episode), OUT / "01_scene.html")
 except Exception as err:  # no meshcat server possible here: say so and carry on
     print("could not build the meshcat scene:", err)
 

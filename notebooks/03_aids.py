@@ -64,7 +64,7 @@ from gem4d_lite.aids.pipeline import EE_DEPTH_BAND, replay_actions
 from gem4d_lite.geometry.se3 import geodesic_distance
 from gem4d_lite.viz import aids_views, pose_views
 from gem4d_lite.viz.plots import frame_strip
-from gem4d_lite.viz.rerun_embed import show_recording
+from gem4d_lite.viz.rerun_embed import show_recording, show_scene
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import make_episode
 from gem4d_lite.world.tasks import TASKS, TaskSpec
@@ -283,7 +283,7 @@ print(f"replay: success {success}; holding {states[-1].held!r}; {block} lifted t
 # EE trajectory as triads (teal: registration, orange: fallback; the brightest axis is the approach axis),
 # the true EE path (dark gray), the pipeline's 30 best-ranked grasp candidates as wireframe grippers with
 # the chosen one solid (lime), and the arm replaying the actions (press *play* in the viewer's Animations
-# menu). `render_static()` embeds it without a server connection.
+# menu). `show_scene` writes it as a standalone page and, with a live front end, embeds it.
 #
 # `log_aids` writes a rerun recording: the frames with the EE mask and keypoints, $s_t$, $\Delta s_t$,
 # $\tau$, $-\delta$, $\kappa_t$, $\kappa^\ast$ and $\kappa_{floor}$ as time series (the thresholds of
@@ -293,8 +293,7 @@ print(f"replay: success {success}; holding {states[-1].held!r}; {block} lifted t
 
 # %%
 try:
-    vis = aids_views.aids_scene(episode, result, replay_states=states)
-    display(vis.render_static())
+    show_scene(aids_views.aids_scene(episode, result, replay_states=states), OUT / "03_scene.html")
 except Exception as err:  # no meshcat server possible here: say so and carry on
     print("could not build the meshcat scene:", err)
 

@@ -49,6 +49,7 @@ from gem4d_lite.train.loaders import depth_function, load_vae, load_world_model,
 from gem4d_lite.viz import aids_views
 from gem4d_lite.viz.closed_loop_views import summary_rows, trajectory_figure
 from gem4d_lite.viz.dual_flow_panel import rollout_figure
+from gem4d_lite.viz.rerun_embed import show_scene
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import make_episode
 from gem4d_lite.world.tasks import TASKS
@@ -113,7 +114,7 @@ for variant, run in runs.items():
     dreamed = replace(run.episode, rgb=run.generated, depth=run.depth)  # what AIDS saw
     try:
         display(Markdown(f"**{variant}**"))
-        display(aids_views.aids_scene(dreamed, run.report.result).render_static())
+        show_scene(aids_views.aids_scene(dreamed, run.report.result), OUT / f"04_{variant}_scene.html")
     except Exception as err:  # no meshcat server possible here: say so and carry on
         print("could not build the meshcat scene:", err)
     path = aids_views.log_aids(run.generated, run.report.result, OUT / f"04_{variant}.rrd", report=run.report,

@@ -60,3 +60,23 @@ def show_recording(path: Path, width: int = 900, height: int = 520):
         return None
     port = serve_folder(str(path.parent))
     return rerun_notebook.Viewer(width=width, height=height, url=f"http://127.0.0.1:{port}/{path.name}")
+
+
+def show_scene(vis, path: Path):
+    """A meshcat Visualizer: write it as a standalone page at ``path`` and, with a front end, embed it.
+
+    Headless (GEM4D_LITE_HEADLESS=1) the page is only written and its path printed: an embedded
+    scene carries the whole viewer (about 2 MB), more than a rendered notebook may weigh.
+    Returns the page's path.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(vis.static_html(), encoding="utf-8")
+    print(f"meshcat scene: {path.resolve()} ({path.stat().st_size / 1e6:.1f} MB); open it in a browser")
+    if headless():
+        print("(headless run: the scene is not embedded)")
+    else:
+        from IPython.display import display
+
+        display(vis.render_static())
+    return path
