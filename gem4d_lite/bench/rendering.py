@@ -145,6 +145,10 @@ def main() -> None:
     print(f"one render of {renderer.num_frames} frames: {total * 1e3:.1f} ms")
     for name, value in stages.items():
         print(f"  {name:22s} {value * 1e3:6.2f} ms  {100 * value / total:5.1f} %")
+    embree = stages["embree, static parts"] + stages["embree, moving parts"]
+    floor = embree + stages["texture lookups"]
+    print(f"ratio if only embree and the texture lookups took time: {speed.ratio * total / floor:.2f}; "
+          f"if only embree: {speed.ratio * total / embree:.2f}")
 
 
 if __name__ == "__main__":

@@ -3,24 +3,27 @@
 Ray directions are (x, y, 1) in the camera frame, so the hit distance `tfar` is directly the
 z-depth. Every embree scene is built once per renderer (never per frame or per render):
 
-* the static parts (one pose for the whole episode) but the enclosure are merged into one
+* the static parts (one pose for the whole episode) except the enclosure are merged into one
   world-frame scene, cast once for all rays of all frames;
 * every moving part (arm links, a carried or pushed block) keeps its own scene in its local
-  frame (cached on the part, so the arm's links are built once per process); the camera rays
-  are moved into that frame instead of moving the mesh, and a moving part only receives the
-  rays inside its projected bounding box (1-pixel margin) -- for `render`'s pixel grid these
-  are one rectangle per frame, cut out by slicing instead of a mask over every ray;
-* the enclosure (the room: a box that contains every other part at every frame and every
+  frame (cached on the part, so the arm's links are built once per process). The camera rays
+  are moved into that frame instead of moving the mesh, all moving parts' rays in one batch,
+  and a part only receives the rays inside its projected bounding box (1-pixel margin): for
+  `render`'s pixel grid one rectangle per frame, cut out by slicing, not a mask over every ray;
+* the enclosure (the room: a box that holds every other part at every frame, and every
   camera) is cast last and only for the rays that hit nothing else: a ray that starts inside a
-  box leaves it behind everything the box contains, so its nearest hit is unchanged.
+  box leaves it behind everything the box holds, so no ray's nearest hit changes.
 
-Shading is one vectorized pass over all pixels of all frames (per-pixel poses gathered from one
-stacked (parts, F, 4, 4) array); only the blob-texture lookup (a KD-tree query) runs per
-textured part. Albedo (base color x blob texture) times (ambient + diffuse * max(0, n . l)).
+Shading is one vectorized pass over all pixels of all frames: world normals and their dot
+with the light come from (face, frame) tables built once; only the blob-texture lookup (a
+KD-tree query per textured part) and the hit points in moving parts' frames are per pixel.
+Albedo (base color x blob texture) times (ambient + diffuse * max(0, n . l)).
 
-Every value is computed with the same numpy operations, element for element, as the
-per-part renderer this replaced (issue 21 item 2), so depth, ids, RGB and tracks are
-bit-identical on one host (tests/world/test_render_pinned.py).
+Every value is computed with the same float operations, element for element, as the per-part
+renderer this replaced (issue 21 item 2), so depth, ids, RGB and tracks are bit-identical on
+one host (tests/world/test_render_pinned.py, tests/world/test_renderer_paths.py). What a 64x64
+render of 9 frames still costs (`python -m gem4d_lite.bench.rendering`): about half in the
+texture's KD-tree queries, a seventh in embree, the rest in numpy.
 """
 
 from __future__ import annotations
@@ -344,11 +347,11 @@ class EpisodeRenderer:
             if len(sel) == 1:  # numpy's (1, 3) @ (3,) rounds differently from its (n, 3) @ (3,): keep those bits
                 n_dot_l[sel] = np.where(facing[sel, None], -normal[sel], normal[sel]) @ LIGHT_DIRECTION
         light = AMBIENT + DIFFUSE * np.clip(n_dot_l, 0.0, None)
-        albedo = self._colors[hits.part]
+        albedo = np.empty((len(hits.part), 3))
         for i, sel in groups.items():
             part = self.parts[i]
-            if part.texture is not None:
-                albedo[sel] = part.texture.albedo(self._local_points(i, sel, frame_index, points_world), part.color)
+            albedo[sel] = (self._colors[i] if part.texture is None else
+                           part.texture.albedo(self._local_points(i, sel, frame_index, points_world), part.color))
         albedo *= light[:, None]
         return albedo
 
