@@ -157,7 +157,8 @@ class EpisodeRenderer:
         self.static_parts = [i for i, p in enumerate(parts) if is_static[p.name]]
         self.moving_parts = [i for i, p in enumerate(parts) if not is_static[p.name]]
         self._stacked_poses = np.stack([self.poses[p.name] for p in parts])  # (P, F, 4, 4) world_T_part
-        self._corners = [trimesh.bounds.corners(p.mesh.bounds) for p in parts]  # (8, 3) each, part frame
+        self._bounds = np.array([p.mesh.bounds for p in parts]).reshape(-1, 2, 3)  # (P, 2, 3) lo, hi, part frames
+        self._corners = [trimesh.bounds.corners(b) for b in self._bounds]  # (8, 3) each, part frame
         self._build_scenes()
         self._local_dirs = self._pixel_directions()
         self._face_base = np.cumsum([0] + [len(p.mesh.faces) for p in parts])[:-1]  # (P,) offsets into _normals
@@ -193,25 +194,24 @@ class EpisodeRenderer:
     # ------------------------------------------------------------------ enclosure
     def _find_enclosure(self) -> int | None:
         """The static box part that holds every other part at every frame ENCLOSURE_MARGIN inside it, if any."""
+        world_corners = transform_points(self._stacked_poses, np.array(self._corners)[:, None])  # (P, F, 8, 3)
         for e in self.static_parts:
             if not _is_box(self.parts[e].mesh):
                 continue
-            e_T_world = np.linalg.inv(self.poses[self.parts[e].name][0])
-            if all(self._inside_enclosure(e, transform_points(e_T_world @ self.poses[p.name], self._corners[i][None]))
-                   for i, p in enumerate(self.parts) if i != e):
+            others = np.delete(world_corners, e, axis=0)
+            if self._inside_enclosure(e, transform_points(np.linalg.inv(self._stacked_poses[e, 0]), others)):
                 return e
         return None
 
     def _inside_enclosure(self, e: int, points_e: np.ndarray) -> bool:
         """Whether points (..., 3) given in the enclosure's frame lie ENCLOSURE_MARGIN inside its box."""
-        lo, hi = self.parts[e].mesh.bounds
+        lo, hi = self._bounds[e]
         return bool(np.all(points_e > lo + ENCLOSURE_MARGIN) and np.all(points_e < hi - ENCLOSURE_MARGIN))
 
     def _cameras_inside_enclosure(self, world_T_cam: np.ndarray) -> bool:
         """Whether every camera center of world_T_cam (F, 4, 4) lies ENCLOSURE_MARGIN inside the enclosure."""
         e = self._enclosure
-        e_T_world = np.linalg.inv(self.poses[self.parts[e].name][0])
-        return self._inside_enclosure(e, transform_points(e_T_world, world_T_cam[:, :3, 3]))
+        return self._inside_enclosure(e, transform_points(np.linalg.inv(self._stacked_poses[e, 0]), world_T_cam[:, :3, 3]))
 
     # ------------------------------------------------------------------ casting
     def cast(self, frame_index: np.ndarray, dirs_cam: np.ndarray, world_T_cam: np.ndarray) -> _Hits:
