@@ -285,6 +285,12 @@ teacher_panel.token_figure(token_pca({k: v["tokens"] for k, v in readouts.items(
 # - $\alpha = 0$ keeps the branch but gives it no weight: the geometry norm stays 0 (exercise 2);
 # - `mid_block` moves $m_t$ deeper: the geometry gradient then reaches more blocks (exercise 1 counts them);
 # - the **decomposition error** is float32 round-off (about $10^{-7}$): the joint gradient *is* the sum of the two terms.
+#
+# What this widget does *not* show is what the loss does to the model: over 20-60 steps from scratch the mask ratio
+# and the $m_t$ block barely move $\mathcal L_{geo}$ or the ratio of the two norms, and the geometry norm grows with
+# $\alpha$ mostly because it *is* $\alpha$ times a gradient. Notebook **02c** (the loss lab) trains a toy where the
+# pixel loss cannot decide the correspondence, long enough for $\alpha$, the mask and the block to change what $m_t$
+# knows, and tests the paper's reason for letting the geometry head read only $m_t$.
 
 # %%
 import ipywidgets as widgets

@@ -134,6 +134,9 @@ print(f"frame 0: kappa {first.kappa:.3f} (fitness {first.fitness:.2f}, inlier RM
       f"{first.num_points} points), opening {1000 * first.opening:.0f} mm")
 print(f"error against the true EE pose: {1000 * t_err:.1f} mm, {np.degrees(r_err):.1f} deg")
 print("kappa per frame:", result.kappa)
+print(f"largest kappa on this clip {np.nanmax(result.kappa):.3f}, below the default kappa* = {config.pose.kappa_star}: "
+      "no frame here skips the temporal check (kappa* = 0.9 sits above a perfect fit's ~0.87 on purpose, "
+      "aids/config.py; exercise 2 shows what a lower kappa* does)")
 
 # %% [markdown]
 # ## 4. The dual-criterion gated tracker

@@ -92,6 +92,21 @@ def show(episode, runs):
 
 episode, runs = run_both()
 show(episode, runs)
+for variant, run in runs.items():
+    recovered = run.report.result.recovered
+    if recovered is None:
+        print(f"{variant}: AIDS stopped at {run.report.result.stage} before any pose was recovered")
+        continue
+    fallback = [t for t, source in enumerate(recovered.source) if source != "registration"]
+    print(f"{variant}: poses from the geometry-kinematics fallback on {len(fallback)} of {len(recovered.source)} frames "
+          f"{fallback}; the registration's own pose was kept on the rest")
+
+# %% [markdown]
+# On generated frames the gripper is blurred: where its CAD registration falls below the $\kappa$ floor or jumps too
+# far, the pose comes from the **fallback** (the lifted EE mask's centroid and slerped rotations). The lines above
+# count, for this episode, on how many frames that happened; when it is all frames after frame 0, AIDS ran on the
+# fallback throughout and the extracted path is only as good as the blurred mask's centroid. Section 4 states how
+# often the closed loop succeeds.
 
 # %%
 import ipywidgets as widgets
