@@ -568,6 +568,27 @@ def cmd_investigate(args) -> int:
     return 0
 
 
+def cmd_levers(args) -> int:
+    from gem4d_lite.eval.levers import LEVERS, run_levers
+
+    if args.list:
+        for title, settings in LEVERS.items():
+            print(f"{title}: {settings}")
+        return 0
+    for arg in ("episodes", "budget_steps"):
+        check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
+    check_in_dir(args.checkpoints, "--checkpoints")
+    check_out_dir(args.cache, "--cache")
+    check_out_dir(args.out)
+    titles = [t.strip() for t in args.only.split(";")] if args.only else None
+    result = run_levers(args.cache, args.out, titles, episodes=args.episodes, budget_steps=args.budget_steps,
+                        checkpoints=args.checkpoints, quick=args.quick, progress=not args.no_progress,
+                        command=_command_line(args))
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / 'levers.md'} and .json in {result['seconds']:.0f} s")
+    return 0
+
+
 def _max_seeds(args) -> int | None:
     """How many training seeds of each variant to grade: --max-seeds, 1 with --quick, else all."""
     return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
@@ -809,6 +830,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_investigate)
+
+    p = sub.add_parser("levers", help="world-model levers (guidance, width, finer tokens, loss weighting), one seed "
+                                      "each at equal compute, graded by the motion of the gripper and the block on "
+                                      "validation")
+    p.add_argument("--only", help="';'-separated lever titles (see --list)")
+    p.add_argument("--list", action="store_true", help="print the levers and exit")
+    p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")
+    p.add_argument("--budget-steps", type=int, default=3000, help="compute per lever, in steps of the shipped model")
+    p.add_argument("--checkpoints", help="shipped checkpoints (default: tiny_data/checkpoints)")
+    p.add_argument("--cache", default="cache", help="dataset cache; the levers are trained into cache/levers")
+    p.add_argument("--out", default="results")
+    p.add_argument("--quick", action="store_true", help="a smoke run: a few clips, 3 training steps")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_levers)
 
     from gem4d_lite.train.world_model_job import VARIANTS
 

@@ -55,7 +55,9 @@ class WorldModelConfig:
     in I_0 (:func:`object_weights`; 0 = the plain flow-matching mean; the shipped recipe is 20, which
     moves the block in every task, README *Which motion is learned*); instruction_dropout: the
     fraction of training clips whose instruction is replaced by padding ids (the null condition of
-    classifier-free guidance, :class:`gem4d_lite.models.world_model.Guidance`; 0 = never).
+    classifier-free guidance, :class:`gem4d_lite.models.world_model.Guidance`; 0 = never);
+    weight_parts: which pixels ``object_weight`` weights, ``"objects"`` (the moved objects) or
+    ``"moving"`` (everything that moves: the arm and the gripper too).
     """
 
     variant: str = "none"
@@ -79,12 +81,15 @@ class WorldModelConfig:
     residual: bool = True
     object_weight: float = 20.0  # 0 (the plain mean) moved the block only when it was carried to the bin
     instruction_dropout: float = 0.0
+    weight_parts: str = "objects"
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
         if not self.object_weight >= 0:
             raise ValueError(f"object_weight must be >= 0, got {self.object_weight}")
+        if self.weight_parts not in ("objects", "moving"):
+            raise ValueError(f"weight_parts must be 'objects' or 'moving', got {self.weight_parts!r}")
         if not 0 <= self.instruction_dropout < 1:
             raise ValueError(f"instruction_dropout must lie in [0, 1), got {self.instruction_dropout}")
 
@@ -228,7 +233,8 @@ class WorldModelJob:
             video.residual_scale.copy_(change.transpose(0, 2).flatten(1).std(dim=1).clamp_min(1e-3))
         with torch.no_grad():
             self.latents = video.to_flow_space(latents[:, 1:], self.first).contiguous()
-        self.weights = (object_weights(clips.moved_objects, config.latent_size, config.object_weight)
+        weighted = clips.moved_objects if config.weight_parts == "objects" else clips.moving
+        self.weights = (object_weights(weighted, config.latent_size, config.object_weight)
                         if config.object_weight > 0 else None)
 
     def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:

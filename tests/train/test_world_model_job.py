@@ -394,6 +394,18 @@ def test_object_weights_mark_the_cells_where_a_moved_object_is_or_was():
     assert torch.equal(object_weights(mask, 4, 0.0), torch.ones(1, 2, 1, 4, 4))
 
 
+def test_weight_parts_moving_weights_the_arm_and_gripper_too():
+    clips = _clips()
+    clips.moving[:, :, :4, :4] = True  # something that moves (say the gripper) where no object is
+    objects = WorldModelJob(clips, _vae(), _config("none", object_weight=5.0))
+    moving = WorldModelJob(clips, _vae(), _config("none", object_weight=5.0, weight_parts="moving"))
+    assert torch.equal(objects.weights, object_weights(clips.moved_objects, LATENT, 5.0))
+    assert torch.equal(moving.weights, object_weights(clips.moving, LATENT, 5.0))
+    assert not torch.equal(objects.weights, moving.weights)
+    with pytest.raises(ValueError, match="weight_parts"):
+        _config("none", weight_parts="arm")
+
+
 def test_object_weight_reweights_only_the_video_loss():
     clips = _clips()
     plain = WorldModelJob(clips, _vae(), _config("dynamic", object_weight=0.0), _targets(clips))

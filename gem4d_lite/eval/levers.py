@@ -1,0 +1,261 @@
+"""Which lever makes the world models finish the instructed motion? One seed each, at equal compute.
+
+Every lever run is the shipped recipe with one change, and with the instruction dropped (all
+padding ids) in ``INSTRUCTION_DROPOUT`` of its training clips, so that classifier-free guidance
+(:class:`gem4d_lite.models.world_model.Guidance`) is a free sampling-time sweep. Equal compute: a
+lever whose step costs c times the shipped step trains ``round(budget_steps / c)`` steps, with the
+step costs measured side by side in the same run (:func:`step_costs`), and the learning-rate
+schedule set to that length from the start.
+
+Each run is graded on VALIDATION episodes with the tracker-free follower of
+:mod:`gem4d_lite.eval.part_motion`, at every guidance setting of ``GUIDANCE``: per task, the path
+progress of the gripper and of the moved block by the last frame (median over clips, and as a
+share of the VAE reconstruction's, the latent ceiling), the final-frame centroid errors (median px),
+and the share of rollouts whose block is lost in the last frame (its colour changed or smeared
+away) or whose gripper went the wrong way (progress < 0). The shipped model (no dropout, no
+guidance), the VAE reconstruction and zero motion stand beside them.
+
+``gem4d-lite levers`` trains what is missing (into ``cache/levers``; resumable) and writes
+``results/levers.md`` + ``.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from gem4d_lite.eval.competence import generate_clips
+from gem4d_lite.eval.part_motion import followed_centroids, path_progress
+from gem4d_lite.eval.protocol import noise_seed
+from gem4d_lite.models.world_model import Guidance
+from gem4d_lite.train.clips import Clips, clips_from_episodes
+from gem4d_lite.train.jobs import to_model_images, to_uint8_images
+
+INSTRUCTION_DROPOUT = 0.1
+LEVERS: dict[str, dict] = {
+    "recipe + dropout": {},
+    "width 224": {"hidden": 224},
+    "8x8-pixel tokens": {"patch": 2},
+    "weight on every moving part": {"weight_parts": "moving"},
+}
+GUIDANCE: dict[str, Guidance] = {
+    "w 1": Guidance(1.0), "w 1.5": Guidance(1.5), "w 2": Guidance(2.0), "w 3": Guidance(3.0),
+    "w 2 on t in [0.2, 0.8]": Guidance(2.0, 0.2, 0.8),
+}
+PARTS = ("gripper", "object")
+
+
+def lever_name(title: str) -> str:
+    """Checkpoint name of a lever run: ``lever_`` + the title's words."""
+    return "lever_" + "_".join("".join(c if c.isalnum() else " " for c in title).split())
+
+
+def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, float]:
+    """Seconds per training step (batch 16) of each lever's model, median over ``rounds`` interleaved rounds,
+    with the shipped recipe as ``"shipped"``: the costs that set equal compute."""
+    from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch, step_seconds
+    from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
+    from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig
+
+    changes = {"shipped": {}, **{t: LEVERS[t] for t in titles}}
+    objectives, batches = {}, {}
+    for title, change in changes.items():
+        torch.manual_seed(0)
+        config = WorldModelConfig(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
+                                  **{k: v for k, v in change.items() if k != "weight_parts"})
+        objectives[title] = JointObjective(config)
+        batches[title] = random_batch(config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
+    times: dict[str, list[float]] = {t: [] for t in changes}
+    for _ in range(rounds):
+        for title in changes:
+            times[title].append(step_seconds(objectives[title], batches[title], steps))
+    return {t: statistics.median(v) for t, v in times.items()}
+
+
+def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget_steps: int,
+                 costs: dict[str, float], quick: bool = False, progress: bool = True) -> dict[str, Path]:
+    """Train (or resume, or reuse) each lever for ``budget_steps`` shipped steps' worth of compute;
+    returns title -> checkpoint stem under ``cache/levers``."""
+    from gem4d_lite.train.recipes import QUICK_STEPS, ensure_data, train_world_model
+
+    ensure_data(cache, quick=quick)
+    out = Path(cache) / "levers"
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("vae",):  # what the recipe reads beside its output
+        for suffix in (".json", ".safetensors"):
+            link = out / f"{name}{suffix}"
+            if not link.exists():
+                link.symlink_to((checkpoints / f"{name}{suffix}").resolve())
+    stems = {}
+    for title in titles:
+        steps = QUICK_STEPS if quick else max(1, round(budget_steps * costs["shipped"] / costs[title]))
+        name = lever_name(title)
+        if not (out / f"{name}.safetensors").exists():
+            train_world_model(cache, out, "none", seed=0, steps=steps, name=name, quick=quick, progress=progress,
+                              val_clips=4 if quick else 32, instruction_dropout=INSTRUCTION_DROPOUT, **LEVERS[title])
+        stems[title] = out / name
+    return stems
+
+
+@dataclass
+class MotionGrades:
+    """Per clip: progress and final-frame error (px) of the gripper and the object, the object lost in the
+    last frame, and the task. NaN where a clip has no such part (the object of a reach)."""
+
+    progress: np.ndarray  # (N, 2) gripper, object
+    final_error_px: np.ndarray  # (N, 2)
+    lost: np.ndarray  # (N, 2) bool
+    tasks: np.ndarray  # (N,) str
+
+
+def grade_motion(frames: np.ndarray | None, episodes: list) -> MotionGrades:
+    """Follow the gripper and the moved block in ``frames`` (N, F, H, W, 3) (None: zero motion)."""
+    n = len(episodes)
+    progress, error, lost = np.full((n, 2), np.nan), np.full((n, 2), np.nan), np.zeros((n, 2), bool)
+    for i, episode in enumerate(episodes):
+        for name, (truth, followed) in followed_centroids(None if frames is None else frames[i], episode).items():
+            j = PARTS.index(name)
+            progress[i, j] = path_progress(followed, truth)
+            lost[i, j] = bool(np.isnan(followed[-1]).any())
+            if not lost[i, j] and not np.isnan(truth[-1]).any():
+                error[i, j] = float(np.linalg.norm(followed[-1] - truth[-1]))
+    return MotionGrades(progress, error, lost, np.array([e.task for e in episodes]))
+
+
+def _median(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
+    return float(np.median(values)) if len(values) else float("nan")
+
+
+def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str, float]]:
+    """Per task and over all clips: median progress (and its share of the ceiling's), median final error,
+    the share of clips with the object lost and with the gripper going the wrong way."""
+    out = {}
+    for task in ["all", *sorted(set(grades.tasks))]:
+        rows = np.ones(len(grades.tasks), bool) if task == "all" else grades.tasks == task
+        row = {}
+        for j, part in enumerate(PARTS):
+            has = np.isfinite(ceiling.progress[rows, j])
+            if not has.any():
+                continue
+            progress = _median(grades.progress[rows, j])
+            row[f"{part}_progress"] = progress
+            row[f"{part}_of_ceiling"] = progress / _median(ceiling.progress[rows, j])
+            row[f"{part}_final_error_px"] = _median(grades.final_error_px[rows, j])
+            row[f"{part}_lost"] = float(grades.lost[rows, j][has].mean())
+        row["gripper_wrong_way"] = float(np.nanmean(grades.progress[rows, 0] < 0))
+        out[task] = row
+    return out
+
+
+def _reconstructed(vae, clips: Clips) -> np.ndarray:
+    """The VAE's reconstruction of every frame: what the latent grid keeps of the motion."""
+    frames = clips.rgb.reshape(-1, *clips.rgb.shape[2:])
+    with torch.no_grad():
+        out = np.concatenate([to_uint8_images(vae.decode(vae.encode(to_model_images(frames[i:i + 256]))))
+                              for i in range(0, len(frames), 256)])
+    return out.reshape(clips.rgb.shape)
+
+
+def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = None, episodes: int = 64,
+               budget_steps: int = 3000, checkpoints: str | Path | None = None, quick: bool = False,
+               progress: bool = True, command: str = "") -> dict:
+    """Measure the step costs, train the missing levers, grade them beside the shipped `none` seed 0 on the
+    first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
+    from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model
+    from gem4d_lite.world.dataset import build_dataset, open_dataset
+
+    start = time.perf_counter()
+    titles = list(titles or LEVERS)
+    unknown = sorted(set(titles) - set(LEVERS))
+    if unknown:
+        raise ValueError(f"unknown levers {unknown}; known: {list(LEVERS)}")
+    checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
+    costs_path = Path(cache) / "levers" / "step_costs.json"
+    if costs_path.exists():  # measured once, on a quiet machine, before the first lever trained
+        costs = json.loads(costs_path.read_text())
+    else:
+        costs = step_costs(titles, rounds=1, steps=1) if quick else step_costs(titles)
+        costs_path.parent.mkdir(parents=True, exist_ok=True)
+        costs_path.write_text(json.dumps(costs, indent=1))
+    stems = train_levers(cache, checkpoints, titles, budget_steps, costs, quick, progress)
+    build_dataset("val", episodes, cache, workers=2, progress=progress)
+    dataset = open_dataset(cache, "val")
+    val = [dataset[i] for i in range(episodes)]
+    clips = clips_from_episodes(val)
+    vae = load_vae(checkpoints / "vae")
+    seeds = [noise_seed(e.seed, 0) for e in val]
+    ceiling = grade_motion(_reconstructed(vae, clips), val)
+    rows = {"VAE reconstruction (latent ceiling)": ceiling, "zero motion (floor)": grade_motion(None, val)}
+    models = {"shipped none s0 (no dropout)": (checkpoints / "world_none_s0", {"w 1": GUIDANCE["w 1"]})}
+    models.update({title: (stem, GUIDANCE) for title, stem in stems.items()})
+    steps_of = {}
+    for title, (stem, settings) in models.items():
+        video, config, meta = load_world_model(stem)
+        steps_of[title] = meta.get("steps")
+        for setting, guidance in tqdm(settings.items(), desc=title, disable=not progress):
+            frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds,
+                                    steps=4 if quick else 20, guidance=guidance)
+            rows[f"{title}, {setting}"] = grade_motion(frames, val)
+    summaries = {name: summarize(grades, ceiling) for name, grades in rows.items()}
+    seconds = time.perf_counter() - start
+    result = {"command": command, "seconds": round(seconds, 1), "episodes": episodes, "budget_steps": budget_steps,
+              "step_costs_s": costs, "steps": steps_of, "instruction_dropout": INSTRUCTION_DROPOUT,
+              "validation_seeds": [int(e.seed) for e in val], "summaries": summaries}
+    result["markdown"] = levers_markdown(result)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "levers.json").write_text(json.dumps(_finite(result), indent=1, allow_nan=False))
+    (out / "levers.md").write_text(result["markdown"])
+    return result
+
+
+def _finite(value):
+    """``value`` with every NaN replaced by None (strict JSON: a grade that a clip set does not define is null)."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return None if isinstance(value, float) and not np.isfinite(value) else value
+
+
+def _cell(value: float, fmt: str) -> str:
+    return "-" if value is None or not np.isfinite(value) else fmt.format(value)
+
+
+COLUMNS = (("gripper_progress", "gripper progress", "{:.2f}"), ("gripper_of_ceiling", "of ceiling", "{:.2f}"),
+           ("gripper_final_error_px", "gripper final error (px)", "{:.1f}"),
+           ("object_progress", "block progress", "{:.2f}"), ("object_of_ceiling", "of ceiling", "{:.2f}"),
+           ("object_final_error_px", "block final error (px)", "{:.1f}"), ("object_lost", "block lost", "{:.0%}"),
+           ("gripper_wrong_way", "gripper wrong way", "{:.0%}"))
+
+
+def levers_markdown(result: dict) -> str:
+    """One table over all validation clips, then the share of the ceiling per task for every row."""
+    summaries = result["summaries"]
+    lines = ["| row | " + " | ".join(title for _, title, _ in COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
+    for name, by_task in summaries.items():
+        lines.append(f"| {name} | " + " | ".join(_cell(by_task["all"].get(k), f) for k, _, f in COLUMNS) + " |")
+    tasks = [t for t in next(iter(summaries.values())) if t != "all"]
+    lines += ["", "Path progress as a share of the VAE reconstruction's (gripper / block), per task:", "",
+              "| row | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
+    for name, by_task in summaries.items():
+        cells = [f"{_cell(by_task[t].get('gripper_of_ceiling'), '{:.2f}')} / "
+                 f"{_cell(by_task[t].get('object_of_ceiling'), '{:.2f}')}" for t in tasks]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    costs = result["step_costs_s"]
+    cost_text = ", ".join(f"{t} {1e3 * s:.0f} ms ({result['steps'].get(t, '-')} steps)" for t, s in costs.items()
+                          if t != "shipped")
+    lines += ["", f"{result['episodes']} validation episodes, one rollout each (20 Heun steps, the protocol's noise "
+              f"for generation 0). Lever runs: the shipped `none` recipe with one change and the instruction "
+              f"dropped in {result['instruction_dropout']:.0%} of the training clips, at the compute of "
+              f"{result['budget_steps']} shipped steps ({1e3 * costs['shipped']:.0f} ms each): {cost_text}. "
+              f"Command: `{result['command']}` ({result['seconds'] / 60:.1f} min)."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,52 @@
+"""The lever study's grading: the true video is its own ceiling, zero motion its floor, and the table reads them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gem4d_lite.eval.levers import GUIDANCE, LEVERS, grade_motion, lever_name, levers_markdown, summarize
+
+
+@pytest.fixture(scope="module")
+def episodes(episodes_by_task):
+    return list(episodes_by_task.values())
+
+
+def test_true_frames_reach_the_ceiling_and_zero_motion_stays_at_the_floor(episodes):
+    truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
+    still = grade_motion(None, episodes)
+    on_truth, on_still = summarize(truth, truth), summarize(still, truth)
+    assert on_truth["all"]["gripper_of_ceiling"] == pytest.approx(1.0)
+    assert on_truth["all"]["gripper_final_error_px"] < 1.5  # the colour follower on the true frames
+    assert on_still["all"]["gripper_progress"] == 0.0 and on_still["all"]["gripper_wrong_way"] == 0.0
+    assert on_still["all"]["gripper_final_error_px"] > 3.0  # the gripper does travel in every task
+    assert "object_progress" not in on_truth["reach_target"]  # a reach moves no block
+    assert set(on_truth) == {"all", *(e.task for e in episodes)}
+
+
+def test_a_video_whose_block_vanishes_counts_as_lost(episodes):
+    frames = np.stack([e.rgb for e in episodes]).copy()
+    frames[:, -1] = frames[:, 0, :1, :1]  # the last frame is one flat colour: nothing to follow
+    grades = grade_motion(frames, episodes)
+    summary = summarize(grades, grade_motion(np.stack([e.rgb for e in episodes]), episodes))
+    assert summary["all"]["object_lost"] == 1.0
+    assert np.isnan(grades.final_error_px).all()
+
+
+def test_the_markdown_names_every_row_and_the_compute(episodes):
+    truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
+    result = {"summaries": {"true video": summarize(truth, truth), "zero motion": summarize(grade_motion(None, episodes),
+                                                                                         truth)},
+              "step_costs_s": {"shipped": 0.25, "width 224": 0.5}, "steps": {"width 224": 1500},
+              "episodes": len(episodes), "instruction_dropout": 0.1, "budget_steps": 3000, "command": "gem4d-lite levers",
+              "seconds": 60.0}
+    text = levers_markdown(result)
+    assert "| true video | 1.00 | 1.00 |" in text and "| zero motion | 0.00 | 0.00 |" in text
+    assert "width 224 500 ms (1500 steps)" in text and "`gem4d-lite levers`" in text
+
+
+def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
+    assert lever_name("8x8-pixel tokens") == "lever_8x8_pixel_tokens"
+    assert len({lever_name(t) for t in LEVERS}) == len(LEVERS)
+    assert any(g.scale == 1.0 for g in GUIDANCE.values())
