@@ -8,7 +8,8 @@ step costs measured side by side in the same run (:func:`step_costs`), and the l
 schedule set to that length from the start.
 
 Each run is graded on VALIDATION episodes with the tracker-free follower of
-:mod:`gem4d_lite.eval.part_motion`, at every guidance setting of ``GUIDANCE``: per task, the path
+:mod:`gem4d_lite.eval.part_motion`, the recipe's lever at every guidance setting of ``GUIDANCE``, the
+others at ``GUIDANCE_OF_OTHER_LEVERS``: per task, the path
 progress of the gripper and of the moved block by the last frame (median over clips, and as a
 share of the VAE reconstruction's, the latent ceiling), the final-frame centroid errors (median px),
 and the share of rollouts whose block is lost in the last frame (its colour changed or smeared
@@ -49,6 +50,7 @@ GUIDANCE: dict[str, Guidance] = {
     "w 1": Guidance(1.0), "w 1.5": Guidance(1.5), "w 2": Guidance(2.0), "w 3": Guidance(3.0),
     "w 2 on t in [0.2, 0.8]": Guidance(2.0, 0.2, 0.8),
 }
+GUIDANCE_OF_OTHER_LEVERS = ("w 1", "w 2")  # the full sweep runs on the recipe's lever; the others at off and 2
 PARTS = ("gripper", "object")
 
 
@@ -195,7 +197,9 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     ceiling = grade_motion(_reconstructed(vae, clips), val)
     rows = {"VAE reconstruction (latent ceiling)": ceiling, "zero motion (floor)": grade_motion(None, val)}
     models = {"shipped none s0 (no dropout)": (checkpoints / "world_none_s0", {"w 1": GUIDANCE["w 1"]})}
-    models.update({title: (stem, GUIDANCE) for title, stem in stems.items()})
+    for title, stem in stems.items():
+        sweep = GUIDANCE if title == "recipe + dropout" else {k: GUIDANCE[k] for k in GUIDANCE_OF_OTHER_LEVERS}
+        models[title] = (stem, sweep)
     steps_of = {}
     for title, (stem, settings) in models.items():
         video, config, meta = load_world_model(stem)
