@@ -52,6 +52,7 @@ GUIDANCE: dict[str, Guidance] = {
 }
 GUIDANCE_OF_OTHER_LEVERS = ("w 1", "w 2")  # the full sweep runs on the recipe's lever; the others at off and 2
 PARTS = ("gripper", "object")
+ARCHITECTURE_FIELDS = ("hidden", "depth", "heads", "patch")  # the settings that change the cost of a step
 
 
 def lever_name(title: str) -> str:
@@ -66,19 +67,23 @@ def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, 
     from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
     from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig
 
+    def architecture(change: dict) -> tuple:  # what sets a step's cost: the model's size, not its loss
+        return tuple(sorted((k, v) for k, v in change.items() if k in ARCHITECTURE_FIELDS))
+
     changes = {"shipped": {}, **{t: LEVERS[t] for t in titles}}
+    distinct = {architecture(c): c for c in changes.values()}
     objectives, batches = {}, {}
-    for title, change in changes.items():
+    for key, change in distinct.items():
         torch.manual_seed(0)
         config = WorldModelConfig(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
-                                  **{k: v for k, v in change.items() if k != "weight_parts"})
-        objectives[title] = JointObjective(config)
-        batches[title] = random_batch(config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
-    times: dict[str, list[float]] = {t: [] for t in changes}
+                                  **{k: v for k, v in change.items() if k in ARCHITECTURE_FIELDS})
+        objectives[key] = JointObjective(config)
+        batches[key] = random_batch(config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
+    times: dict[tuple, list[float]] = {key: [] for key in distinct}
     for _ in range(rounds):
-        for title in changes:
-            times[title].append(step_seconds(objectives[title], batches[title], steps))
-    return {t: statistics.median(v) for t, v in times.items()}
+        for key in distinct:
+            times[key].append(step_seconds(objectives[key], batches[key], steps))
+    return {t: statistics.median(times[architecture(c)]) for t, c in changes.items()}
 
 
 def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget_steps: int,

@@ -50,3 +50,20 @@ def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
     assert lever_name("8x8-pixel tokens") == "lever_8x8_pixel_tokens"
     assert len({lever_name(t) for t in LEVERS}) == len(LEVERS)
     assert any(g.scale == 1.0 for g in GUIDANCE.values())
+
+
+def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
+    from gem4d_lite.bench import world_model
+    from gem4d_lite.eval.levers import step_costs
+
+    calls = []
+
+    def fake_seconds(objective, batch, steps):  # a cost that depends on the model's size only
+        calls.append(objective.config.hidden)
+        return objective.config.hidden / objective.config.patch ** 2
+
+    monkeypatch.setattr(world_model, "step_seconds", fake_seconds)
+    costs = step_costs(list(LEVERS), rounds=2, steps=1)
+    assert costs["recipe + dropout"] == costs["weight on every moving part"] == costs["shipped"] == 160 / 16
+    assert costs["width 224"] == 224 / 16 and costs["8x8-pixel tokens"] == 160 / 4
+    assert len(calls) == 2 * 3  # three architectures, two rounds
