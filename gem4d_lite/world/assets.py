@@ -78,14 +78,22 @@ class BlobTexture:
             return self._tree.query(points_local, k=1)
         return self._grid.nearest(points_local)
 
+    def weight(self, points_local: np.ndarray) -> np.ndarray:
+        """(N,) amplitude * exp(-d^2 / 2 r^2) of each point's nearest blob: what `tint` applies to the base color."""
+        dist, idx = self.nearest(points_local)
+        return np.exp(-0.5 * (dist / self.radius) ** 2) * self.amplitudes[idx]
+
     def albedo(self, points_local: np.ndarray, base_rgb: np.ndarray) -> np.ndarray:
         """(N, 3) albedo in [0, 1] of surface points (N, 3) in object coordinates."""
-        dist, idx = self.nearest(points_local)
-        weight = np.exp(-0.5 * (dist / self.radius) ** 2) * self.amplitudes[idx]
-        base = np.asarray(base_rgb, dtype=np.float64)
-        w = weight[:, None]
-        out = np.where(w > 0, base + (1.0 - base) * w, base * (1.0 + w))
-        return np.clip(out, 0.0, 1.0, out=out)
+        return tint(base_rgb, self.weight(points_local))
+
+
+def tint(base_rgb: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """(N, 3) base colors (3,) or (N, 3) lightened (weight > 0) or darkened (weight < 0) by weights (N,), in [0, 1]."""
+    base = np.asarray(base_rgb, dtype=np.float64)
+    w = weight[:, None]
+    out = np.where(w > 0, base + (1.0 - base) * w, base * (1.0 + w))
+    return np.clip(out, 0.0, 1.0, out=out)
 
 
 class _BlobGrid:

@@ -36,7 +36,7 @@ from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
 from gem4d_lite.geometry.camera import pixel_grid, project, transform_points
-from gem4d_lite.world.assets import BlobTexture
+from gem4d_lite.world.assets import BlobTexture, tint
 
 LIGHT_DIRECTION = np.array([-0.35, -0.55, 1.0]) / np.linalg.norm([-0.35, -0.55, 1.0])
 AMBIENT, DIFFUSE = 0.45, 0.6
@@ -347,11 +347,18 @@ class EpisodeRenderer:
             if len(sel) == 1:  # numpy's (1, 3) @ (3,) rounds differently from its (n, 3) @ (3,): keep those bits
                 n_dot_l[sel] = np.where(facing[sel, None], -normal[sel], normal[sel]) @ LIGHT_DIRECTION
         light = AMBIENT + DIFFUSE * np.clip(n_dot_l, 0.0, None)
-        albedo = np.empty((len(hits.part), 3))
+        albedo = self._colors[hits.part]  # (N, 3): the untextured parts' albedo
+        blob_rows, blob_weights = [], []
         for i, sel in groups.items():
-            part = self.parts[i]
-            albedo[sel] = (self._colors[i] if part.texture is None else
-                           part.texture.albedo(self._local_points(i, sel, frame_index, points_world), part.color))
+            texture = self.parts[i].texture
+            if isinstance(texture, BlobTexture):  # tinted below, all blob-textured parts at once
+                blob_rows.append(sel)
+                blob_weights.append(texture.weight(self._local_points(i, sel, frame_index, points_world)))
+            elif texture is not None:
+                albedo[sel] = texture.albedo(self._local_points(i, sel, frame_index, points_world), self.parts[i].color)
+        if blob_rows:
+            rows = np.concatenate(blob_rows)
+            albedo[rows] = tint(albedo[rows], np.concatenate(blob_weights))
         albedo *= light[:, None]
         return albedo
 
