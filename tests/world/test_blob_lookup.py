@@ -119,16 +119,16 @@ def test_grid_matches_tree_on_render_points():
     asked: dict[str, list[np.ndarray]] = {}
     for part in renderer.parts:
         if part.texture is not None:
-            def record(points, base, _texture=part.texture, _name=part.name):
+            def record(points, _texture=part.texture, _name=part.name):
                 asked.setdefault(_name, []).append(np.array(points))
-                return assets.BlobTexture.albedo(_texture, points, base)
-            part.texture.albedo = record
+                return assets.BlobTexture.nearest(_texture, points)
+            part.texture.nearest = record
     try:
         renderer.render(world_T_cam)
     finally:
         for part in renderer.parts:
             if part.texture is not None:
-                del part.texture.albedo
+                del part.texture.nearest
     assert sum(len(p) for v in asked.values() for p in v) == 9 * 64 * 64
     for part in renderer.parts:
         if part.name in asked:
