@@ -349,7 +349,7 @@ def exercise_1(K: np.ndarray) -> dict:
 
 
 # %%
-attempt(checks.check_pixel_shifts, exercise_1, K=episode.K)
+attempt(checks.check_pixel_shifts, exercise_1, K=episode.K);
 
 # %% [markdown]
 # **Exercise 2 — what scale leaves the frames unchanged?** Given a wanted ratio of B's depths to A's (e.g. 3: every
@@ -364,7 +364,7 @@ def exercise_2(depth_ratio: float) -> dict:
 
 
 # %%
-attempt(checks.check_scale, exercise_2)
+attempt(checks.check_scale, exercise_2);
 
 # %% [markdown]
 # **Exercise 3 — the hidden motion.** In the aperture pair, B's floor moves `shift_m` meters per frame along world x
@@ -379,4 +379,4 @@ def exercise_3(shift_m: float, stripe_angle_deg: float) -> float:
 
 
 # %%
-attempt(checks.check_hidden_motion, exercise_3)
+attempt(checks.check_hidden_motion, exercise_3);

@@ -199,8 +199,8 @@ dual_flow_panel.toy_figure(data, {"Euler, 2 steps": toy_samples["euler", 2], "He
 # exact tracks).
 
 # %%
-NUM_VAL = 16 if QUICK else 48
-NUM_TRAIN = 16 if QUICK else 64
+NUM_VAL = 16 if QUICK else 32
+NUM_TRAIN = 16 if QUICK else 32
 build_dataset("val", NUM_VAL, CACHE, progress=False)
 build_dataset("train", NUM_TRAIN, CACHE, progress=False)
 val_clips = load_clips(CACHE, "val", count=NUM_VAL, progress=False)
@@ -295,7 +295,7 @@ teacher_panel.token_figure(token_pca({k: v["tokens"] for k, v in readouts.items(
 # %%
 import ipywidgets as widgets
 
-WIDGET_STEPS = 20 if QUICK else 60
+WIDGET_STEPS = 20 if QUICK else 40
 
 
 def show_run(alpha, mask_ratio, mid_block, steps):
@@ -395,7 +395,7 @@ dual_flow_panel.probe_figure(reports)
 # beats that floor, comparing variants means little (DESIGN.md section 9).
 
 # %%
-rollout_clips = val_clips.subset(slice(0, 4 if QUICK else 16))
+rollout_clips = val_clips.subset(slice(0, 4 if QUICK else 8))
 generated = {label: generate_clips(video, vae, config.tokenizer(), rollout_clips) for label, (video, config) in models.items()}
 copy_floor = np.array([clip_psnr(np.repeat(c[:1], len(c), axis=0), c) for c in rollout_clips.rgb])
 rollout_psnr = {label: np.array([clip_psnr(g_, c) for g_, c in zip(frames, rollout_clips.rgb)])
@@ -491,7 +491,7 @@ print(f"share of the loss weight on moved-object cells in this clip: "
       f"{((weights - 1).sum() / weights.sum()).item():.0%}")
 
 # %% [markdown]
-# Four clips (sixteen in full mode) are far too few to rank models (DESIGN.md section 9: differences of a tenth of a dB need dozens of clips
+# Four clips (eight in full mode) are far too few to rank models (DESIGN.md section 9: differences of a tenth of a dB need dozens of clips
 # and several seeds per arm, paired per clip); this is a look, not a table. Frame 0 of every row is the true $I_0$.
 #
 # ## 6. The geometry branch costs nothing at inference, measured
@@ -513,7 +513,7 @@ cost_clips = val_clips.subset(slice(0, 4))
 first_images = to_model_images(cost_clips.rgb[:, 0])
 instruction_ids = geo_config.tokenizer().encode(list(cost_clips.instructions))
 cost_noise = rollout_noise(list(range(len(cost_clips))), objective.video)
-repeats = 2 if QUICK else 5
+repeats = 2 if QUICK else 3
 
 
 def run_rollout():
@@ -571,7 +571,7 @@ def exercise_0(x_t: torch.Tensor, v: torch.Tensor, t: torch.Tensor) -> tuple[tor
 
 
 # %%
-attempt(checks.check_time_convention, exercise_0)
+attempt(checks.check_time_convention, exercise_0);
 
 # %% [markdown]
 # **Exercise 1: Eq. 8 by hand.** `dual_flow_panel.warmed_objective` gives the joint objective of section 3 after 10
@@ -598,7 +598,7 @@ def exercise_1_blocks(mid_block: int, depth: int) -> list:
 
 
 # %%
-attempt(checks.check_geometry_gradient, exercise_1, exercise_1_blocks, objective=ex_objective, batch=ex_batch)
+attempt(checks.check_geometry_gradient, exercise_1, exercise_1_blocks, objective=ex_objective, batch=ex_batch);
 
 # %% [markdown]
 # **Exercise 2: $\alpha = 0$.** Predict the geometry-induced gradient norm at every recorded step of a short run with
@@ -612,7 +612,7 @@ def exercise_2() -> dict:
 
 
 # %%
-attempt(checks.check_alpha_zero, exercise_2, clips=train_clips, vae=vae)
+attempt(checks.check_alpha_zero, exercise_2, clips=train_clips, vae=vae);
 
 # %% [markdown]
 # **Exercise 3: the mask.** `GeometryDiT.mask_tokens` replaces `round(ratio * N)` of the $N$ noised geometry tokens by a
@@ -627,7 +627,7 @@ def exercise_3(num_tokens: int) -> dict:
 
 
 # %%
-attempt(checks.check_mask, exercise_3, objective=ex_objective, batch=ex_batch)
+attempt(checks.check_mask, exercise_3, objective=ex_objective, batch=ex_batch);
 
 # %% [markdown]
 # ## What to take away

@@ -165,7 +165,7 @@ def exercise_1(rgb: np.ndarray) -> float:
 
 
 # %%
-attempt(checks.check_copy_first, exercise_1, rgb=clips.rgb, table_value=float(np.mean(rows["copy I_0"]["per_run"]["psnr"])))
+attempt(checks.check_copy_first, exercise_1, rgb=clips.rgb, table_value=float(np.mean(rows["copy I_0"]["per_run"]["psnr"])));
 
 # %% [markdown]
 # **Exercise 2: why paired?** Compute `n` bootstrap means of the difference `mean(a) - mean(b)` of two rows'
@@ -187,7 +187,7 @@ def exercise_2_narrower(correlation: float) -> str:
 
 # %%
 attempt(checks.check_bootstrap, exercise_2, exercise_2_narrower,
-        a=tracking["dynamic"].mean(axis=(0, 1)), b=tracking["none"].mean(axis=(0, 1)))
+        a=tracking["dynamic"].mean(axis=(0, 1)), b=tracking["none"].mean(axis=(0, 1)));
 
 # %% [markdown]
 # This is why the protocol gives every model the same episodes and the same noise.

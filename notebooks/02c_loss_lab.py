@@ -283,7 +283,7 @@ def exercise_1(tracks0: np.ndarray, patch: np.ndarray, displacement: np.ndarray)
 
 
 # %%
-attempt(checks.check_tracks_from_patches, exercise_1, data=test)
+attempt(checks.check_tracks_from_patches, exercise_1, data=test);
 
 # %% [markdown]
 # **Exercise 2: the probe.** Write the ridge probe: weights $W$ ((h + 1) × k) minimizing
@@ -298,7 +298,7 @@ def exercise_2(x: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
 
 
 # %%
-attempt(checks.check_ridge_probe, exercise_2)
+attempt(checks.check_ridge_probe, exercise_2);
 
 # %% [markdown]
 # ## What to take away

@@ -436,7 +436,7 @@ def exercise_1() -> dict:
 
 
 # %%
-attempt(checks.check_no_drop_test, exercise_1, episode=episode)
+attempt(checks.check_no_drop_test, exercise_1, episode=episode);
 
 # %% [markdown]
 # **Exercise 2: which frames does the temporal check see?** The temporal check runs on every registered frame after
@@ -452,7 +452,7 @@ def exercise_2(kappa: np.ndarray, kappa_floor: float, kappa_star: float) -> list
 
 
 # %%
-attempt(checks.check_checked_frames, exercise_2, episode=episode)
+attempt(checks.check_checked_frames, exercise_2, episode=episode);
 
 # %% [markdown]
 # **Exercise 3: the $\kappa$ floor against the jump test.** The jump test cannot be tight on 9-frame
@@ -483,4 +483,4 @@ def exercise_3(fake: dict, eps_t: float, eps_R: float, kappa_star: float, kappa_
 
 
 # %%
-attempt(checks.check_floor, exercise_3, episode=episode, fakes=fakes, pose_cfg=pose_cfg)
+attempt(checks.check_floor, exercise_3, episode=episode, fakes=fakes, pose_cfg=pose_cfg);

@@ -146,7 +146,7 @@ for variant, run in runs.items():
 # %%
 path = RESULTS / "table2.md"
 display(Markdown(path.read_text()) if path.exists() else Markdown(f"`{path}` is missing: run `gem4d-lite eval --table 2`"))
-live = run_table2(OUT / "table2_live", SuccessConfig(episodes_per_task=1 if QUICK else 3, k=1, steps=10),
+live = run_table2(OUT / "table2_live", SuccessConfig(episodes_per_task=1 if QUICK else 2, k=1, steps=10),
                   variants=("none", "dynamic"), max_seeds=1, command="notebook 04, section 3", progress=False)
 display(Markdown(live["markdown"]))
 
@@ -196,7 +196,7 @@ def exercise_1(success: np.ndarray, tasks: np.ndarray) -> dict:
 
 # %%
 attempt(checks.check_rates, exercise_1, success=np.array(live["rows"]["dynamic"]["success"]),
-        tasks=np.array([e["task"] for e in live["episodes"]]))
+        tasks=np.array([e["task"] for e in live["episodes"]]));
 
 # %% [markdown]
 # **Exercise 2: how far is the extracted path from the expert's?** Write the median over frames of the translation
@@ -212,7 +212,7 @@ def exercise_2(trajectory: np.ndarray, truth: np.ndarray) -> float:
 
 # %%
 attempt(checks.check_median_error, exercise_2, trajectory=runs["dynamic"].report.result.trajectory,
-        truth=runs["dynamic"].episode.world_T_ee)
+        truth=runs["dynamic"].episode.world_T_ee);
 
 # %% [markdown]
 # ## What to take away

@@ -1,0 +1,131 @@
+"""Rendered copies of the notebooks: docs/notebooks/NAME.html, executed in full mode, rebuilt only when stale.
+
+``python -m gem4d_lite.notebook_html [NAME ...]`` executes each notebook's source of truth
+(notebooks/NAME.py, the jupytext pair of NAME.ipynb) headless in full mode (GEM4D_LITE_QUICK=0,
+GEM4D_LITE_HEADLESS=1), converts it to HTML with nbconvert and writes docs/notebooks/NAME.html,
+with the sha256 of the .py and the run time in docs/notebooks/index.json. A notebook whose .py
+hash matches its entry there is skipped (``--force`` rebuilds it anyway). Each page must stay under
+MAX_BYTES.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = ROOT / "notebooks"
+DOCS = ROOT / "docs" / "notebooks"
+INDEX = DOCS / "index.json"
+MAX_BYTES = 2_000_000
+CELL_TIMEOUT_S = 300
+
+
+def shrink_images(nb) -> int:
+    """Re-encode every PNG output as a 256-colour palette PNG where that is smaller (the pages only); bytes saved."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    saved = 0
+    for cell in nb.cells:
+        for output in cell.get("outputs", []):
+            data = output.get("data", {})
+            if "image/png" not in data:
+                continue
+            raw = base64.b64decode(data["image/png"])
+            image = Image.open(io.BytesIO(raw)).convert("RGB")
+            buffer = io.BytesIO()
+            image.quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(buffer, format="PNG", optimize=True)
+            if buffer.tell() < len(raw):
+                saved += len(raw) - buffer.tell()
+                data["image/png"] = base64.b64encode(buffer.getvalue()).decode()
+    return saved
+
+
+def cell_seconds(nb) -> list[tuple[int, float]]:
+    """(cell index, seconds) of every executed code cell, from nbclient's timing metadata."""
+    from datetime import datetime
+
+    out = []
+    for i, cell in enumerate(nb.cells):
+        timing = cell.get("metadata", {}).get("execution", {})
+        if "iopub.execute_input" in timing and "shell.execute_reply" in timing:
+            start, end = (datetime.fromisoformat(timing[k].replace("Z", "+00:00"))
+                          for k in ("iopub.execute_input", "shell.execute_reply"))
+            out.append((i, (end - start).total_seconds()))
+    return out
+
+
+def source_hash(name: str) -> str:
+    """sha256 of notebooks/NAME.py (the notebook's source of truth)."""
+    return hashlib.sha256((NOTEBOOKS / f"{name}.py").read_bytes()).hexdigest()
+
+
+def names() -> list[str]:
+    return sorted(p.stem for p in NOTEBOOKS.glob("*.py"))
+
+
+def read_index() -> dict:
+    return json.loads(INDEX.read_text()) if INDEX.exists() else {}
+
+
+def stale(name: str, index: dict | None = None) -> bool:
+    """True when docs/notebooks/NAME.html is missing or was built from another notebooks/NAME.py."""
+    index = read_index() if index is None else index
+    entry = index.get(name)
+    return entry is None or entry.get("source_sha256") != source_hash(name) or not (DOCS / f"{name}.html").exists()
+
+
+def render(name: str) -> tuple[str, float, list]:
+    """Execute notebooks/NAME.py in full mode, headless; return (html, seconds, the 3 slowest (cell, seconds))."""
+    import jupytext
+    import nbconvert
+    from nbclient import NotebookClient
+
+    nb = jupytext.read(NOTEBOOKS / f"{name}.py")
+    env = {"GEM4D_LITE_QUICK": "0", "GEM4D_LITE_HEADLESS": "1"}
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        start = time.perf_counter()
+        NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
+                       resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
+        seconds = time.perf_counter() - start
+    finally:
+        for k, v in saved.items():
+            os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
+    slowest = sorted(cell_seconds(nb), key=lambda x: -x[1])[:3]
+    shrink_images(nb)
+    html, _ = nbconvert.HTMLExporter().from_notebook_node(nb)
+    return html, seconds, slowest
+
+
+def build(selected: list[str] | None = None, force: bool = False) -> dict:
+    """Rebuild the stale (or, with ``force``, all) selected pages; returns the updated index."""
+    DOCS.mkdir(parents=True, exist_ok=True)
+    index = read_index()
+    for name in selected or names():
+        if not force and not stale(name, index):
+            print(f"{name}: up to date")
+            continue
+        html, seconds, slowest = render(name)
+        size = len(html.encode())
+        if size > MAX_BYTES:
+            raise RuntimeError(f"{name}: the rendered page is {size / 1e6:.2f} MB, over {MAX_BYTES / 1e6:.0f} MB")
+        (DOCS / f"{name}.html").write_text(html)
+        index[name] = {"source_sha256": source_hash(name), "full_mode_seconds": round(seconds, 1),
+                       "bytes": size, "slowest_cells": [[i, round(t, 1)] for i, t in slowest]}
+        INDEX.write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
+        print(f"{name}: executed in {seconds:.0f} s (full mode), {size / 1e6:.2f} MB")
+    return index
+
+
+if __name__ == "__main__":
+    args = [a for a in sys.argv[1:] if a != "--force"]
+    build(args or None, force="--force" in sys.argv[1:])
