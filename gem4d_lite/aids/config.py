@@ -124,6 +124,26 @@ class CameraPoseConfig:
 
 
 @dataclass(frozen=True)
+class ShapeConfig:
+    """Known object shapes fitted to masks (aids.shape_fit): depth-free poses of blocks and target disks."""
+
+    block_size: float = 0.05  # meters: the kit's blocks are cubes of this side (as the EE's CAD, a known model)
+    disk_radius: float = 0.045  # meters: target disks
+    disk_height: float = 0.004  # meters
+    disk_sections: int = 24  # polygon vertices of a disk's outline
+    softness: float = 0.35  # pixels: the sigmoid scale of a pixel's coverage by a projected polygon
+    window_margin: int = 3  # pixels around the mask's bounding box that the silhouette cost looks at
+    search_radius: float = 0.03  # meters: grid search +- this around the mask centroid's ray on the table...
+    search_step: float = 0.0075  # ...in steps of this
+    yaw_step_deg: float = 10.0  # block yaw grid over [0, 90) degrees (a cube's 4-fold symmetry)
+    refine_starts: int = 3  # Nelder-Mead from this many best grid points
+    refine_iterations: int = 80
+    model_spacing: float = 0.004  # meters between points of the fitted block's model cloud
+    max_component_mismatch: float = 0.5  # a color component neither shape fits better than this is "unknown"
+    enabled: bool = True  # False: blocks and disks by the height split alone, grasps from the cloud alone
+
+
+@dataclass(frozen=True)
 class AIDSConfig:
     depth_source: str = "true"  # "true" (the episode's depth) or "estimator" (evaluation depth model)
     camera_source: str = "estimated"  # "estimated" (from tracked background) or "true" (episode poses)
@@ -133,6 +153,7 @@ class AIDSConfig:
     pose: PoseConfig = field(default_factory=PoseConfig)
     grasp: GraspConfig = field(default_factory=GraspConfig)
     camera_pose: CameraPoseConfig = field(default_factory=CameraPoseConfig)
+    shape: ShapeConfig = field(default_factory=ShapeConfig)
     seed: int = 0
 
     def __post_init__(self):

@@ -19,9 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gem4d_lite.aids.config import SegmentationConfig
+from gem4d_lite.aids.config import SegmentationConfig, ShapeConfig
 from gem4d_lite.aids.instruction import ParsedInstruction, parse_instruction
 from gem4d_lite.aids.segmentation import bin_color_mask, color_mask, ee_mask, object_mask
+from gem4d_lite.aids.shape_fit import ShapeFit
+from gem4d_lite.aids.shape_segmentation import shape_object_mask
 from gem4d_lite.geometry.camera import transform_points, unproject
 
 
@@ -46,6 +48,7 @@ class GroundedObject:
     color: str | None = None  # what it looks like, for `appearance_mask` (None for the bin)
     kind: str = ""  # "block", "target", "bin" or "ee"
     depthless: int = 0  # pixels that look like it but have non-finite or non-positive depth
+    shape: ShapeFit | None = None  # the known shape fitted to the mask (blocks and disks, when enabled)
 
     @property
     def centroid(self) -> np.ndarray | None:
@@ -134,23 +137,32 @@ def _grounded(role: str, name: str, label: str, mask: np.ndarray, depth, K, worl
 
 def ground_scene(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam: np.ndarray,
                  instruction: str | ParsedInstruction,
-                 config: SegmentationConfig = SegmentationConfig()) -> Grounding:
+                 config: SegmentationConfig = SegmentationConfig(), shape: ShapeConfig | None = None) -> Grounding:
     """Ground the instruction's objects and the end effector in one frame.
 
     rgb (H, W, 3) uint8, depth (H, W) meters, K (3, 3), world_T_cam (4, 4); `instruction` is
     text (parsed with `parse_instruction`, ValueError if it cannot be) or a ParsedInstruction.
     Missing objects are reported in the result, not raised (see the module docstring).
+    With `shape` (enabled), blocks and target disks are told apart by their fitted shapes
+    (`aids.shape_segmentation`), not by their height in the depth, and keep the fit.
     """
     parsed = instruction if isinstance(instruction, ParsedInstruction) else parse_instruction(instruction)
+    ee_looks = ee_mask(rgb, config)
 
     def ground_object(role: str, color: str | None, kind: str, name: str) -> GroundedObject:
-        mask = object_mask(rgb, depth, K, world_T_cam, color, kind, config)
+        fit = None
+        if shape is not None and shape.enabled and kind in ("block", "target"):
+            found = shape_object_mask(rgb, depth, K, world_T_cam, color, kind, config, shape, ignore=ee_looks)
+            mask, fit = found.mask, found.fit
+        else:
+            mask = object_mask(rgb, depth, K, world_T_cam, color, kind, config)
         label = name.replace("_", " ")
         looks = appearance_mask(rgb, color, kind, config)
-        return _grounded(role, name, label, mask, depth, K, world_T_cam, config, looks, color, kind)
+        grounded = _grounded(role, name, label, mask, depth, K, world_T_cam, config, looks, color, kind)
+        grounded.shape = fit
+        return grounded
 
     target = ground_object("target", parsed.color, parsed.object_kind, parsed.object_name)
-    ee_looks = ee_mask(rgb, config)
     ee = _grounded("ee", "end effector", "end effector", ee_looks, depth, K, world_T_cam, config, ee_looks,
                    "gripper", "ee")
     place = None

@@ -11,7 +11,7 @@ step gives `status == "failed"` with the step and the reason; nothing fails sile
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from gem4d_lite.aids.grasp import GraspCandidates, SelectedGrasp, best_grasp, sa
 from gem4d_lite.aids.grounding import GroundedObject, Grounding, appearance_mask, ground_scene, lift_mask
 from gem4d_lite.aids.ik import JointTrajectory, trajectory_to_joints
 from gem4d_lite.aids.point_tracker import track_points
+from gem4d_lite.aids.shape_fit import block_cloud
 from gem4d_lite.aids.trajectory import (Waypoints, build_waypoints, closer_of_symmetric, closest_frame, smooth,
                                         unwrap_symmetry)
 from gem4d_lite.world.arm import default_arm
@@ -215,6 +216,22 @@ def _register_frames(depth, K, config: AIDSConfig, start_pose: np.ndarray, resul
     return frame_poses
 
 
+def _grasp_candidates(target: GroundedObject, world_T_cam0: np.ndarray, config: AIDSConfig,
+                      rng: np.random.Generator) -> tuple[GraspCandidates, np.ndarray]:
+    """Grasp candidates on the target and its center (3,) world m.
+
+    With a fitted block shape: on the fitted cube's model cloud (complete, exact normals), so the
+    grasp does not depend on the depth; otherwise on the lifted cloud, completed by symmetry.
+    """
+    if target.shape is not None and target.shape.kind == "block":
+        points, normals = block_cloud(target.shape, config.shape)
+        grasp_config = replace(config.grasp, complete_symmetry=False)
+        center = np.array([target.shape.x, target.shape.y, config.shape.block_size / 2])
+        return sample_antipodal_grasps(points, grasp_config, rng, normals=normals), center
+    candidates = sample_antipodal_grasps(target.points, config.grasp, rng, viewpoint=world_T_cam0[:3, 3])
+    return candidates, target.centroid
+
+
 def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam0: np.ndarray, instruction: str,
                     start_joints: np.ndarray, config: AIDSConfig = AIDSConfig(),
                     world_T_cam: np.ndarray | None = None) -> AIDSResult:
@@ -237,7 +254,7 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
     F = len(rgb)
     with _Timer(result, "grounding"):
         try:
-            grounding = ground_scene(rgb[0], depth[0], K, world_T_cam0, instruction, config.segmentation)
+            grounding = ground_scene(rgb[0], depth[0], K, world_T_cam0, instruction, config.segmentation, config.shape)
         except ValueError as err:
             return result.fail("grounding", str(err))
     result.grounding, result.task = grounding, grounding.instruction.task
@@ -279,12 +296,11 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
     with _Timer(result, "grasp"):
         grasp = None
         if task in ("pick_up_block", "put_block_in_bin"):
-            camera_center = result.world_T_cam[0][:3, 3]
-            candidates = sample_antipodal_grasps(grounding.target.points, config.grasp, rng, viewpoint=camera_center)
+            candidates, center = _grasp_candidates(grounding.target, result.world_T_cam[0], config, rng)
             result.grasp_candidates, result.num_grasp_candidates = candidates, len(candidates)
             if candidates.is_empty:
                 return result.fail("grasp", candidates.message)
-            result.grasp_frame = closest_frame(result.trajectory, grounding.target.centroid)
+            result.grasp_frame = closest_frame(result.trajectory, center)
             grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
             result.grasp = grasp
         place = grounding.place.centroid if grounding.place is not None else None
