@@ -60,10 +60,35 @@ def lever_name(title: str) -> str:
     return "lever_" + "_".join("".join(c if c.isalnum() else " " for c in title).split())
 
 
+def cpu_step_seconds(objective, batch: dict, steps: int) -> float:
+    """Median CPU seconds of one training step (forward, backward, AdamW) on ONE thread, after one warm-up step.
+
+    Thread CPU time, not wall time: a core shared with other work slices the wall clock, not the
+    work, so the costs of two models compare on a busy host too (wall-time ratios there swung 2x).
+    """
+    from gem4d_lite.train.trainer import LoopConfig, make_optimizer
+
+    optimizer = make_optimizer(list(objective.parameters()), LoopConfig(lr=1e-4))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        times = []
+        for _ in range(steps + 1):
+            start = time.thread_time()
+            loss, _ = objective(batch)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            times.append(time.thread_time() - start)
+    finally:
+        torch.set_num_threads(threads)
+    return statistics.median(times[1:])
+
+
 def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, float]:
-    """Seconds per training step (batch 16) of each lever's model, median over ``rounds`` interleaved rounds,
-    with the shipped recipe as ``"shipped"``: the costs that set equal compute."""
-    from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch, step_seconds
+    """CPU seconds per training step (batch 16, one thread) of each lever's model, median over ``rounds``
+    interleaved rounds, with the shipped recipe as ``"shipped"``: the costs that set equal compute."""
+    from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
     from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
     from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig
 
@@ -82,7 +107,7 @@ def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, 
     times: dict[tuple, list[float]] = {key: [] for key in distinct}
     for _ in range(rounds):
         for key in distinct:
-            times[key].append(step_seconds(objectives[key], batches[key], steps))
+            times[key].append(cpu_step_seconds(objectives[key], batches[key], steps))
     return {t: statistics.median(times[architecture(c)]) for t, c in changes.items()}
 
 

@@ -53,7 +53,7 @@ def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
 
 
 def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
-    from gem4d_lite.bench import world_model
+    from gem4d_lite.eval import levers
     from gem4d_lite.eval.levers import step_costs
 
     calls = []
@@ -62,7 +62,7 @@ def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
         calls.append(objective.config.hidden)
         return objective.config.hidden / objective.config.patch ** 2
 
-    monkeypatch.setattr(world_model, "step_seconds", fake_seconds)
+    monkeypatch.setattr(levers, "cpu_step_seconds", fake_seconds)
     costs = step_costs(list(LEVERS), rounds=2, steps=1)
     assert costs["recipe + dropout"] == costs["weight on every moving part"] == costs["shipped"] == 160 / 16
     assert costs["width 224"] == 224 / 16 and costs["8x8-pixel tokens"] == 160 / 4
