@@ -5,7 +5,8 @@ run, a bare embree cast of size * size rays per frame (random directions from th
 the 12-triangle room box: embreex's per-ray loop and nothing else). The two are measured in
 alternating rounds and the medians are returned, so that load from other processes on the
 machine hits both alike; their ratio is the figure of issue 21 item 2 (goal: >= 0.40 at 64x64).
-`render_breakdown` splits one render into its stages (seconds per render).
+`render_breakdown` splits one (warm) render into its stages (seconds per render); `first_render_seconds`
+times the first render of a fresh renderer, which also builds its textures' lookup grids.
 
     python -m gem4d_lite.bench.rendering      # ratio, both absolute numbers, the breakdown
 """
@@ -86,8 +87,20 @@ def render_fps(repeats: int = 20, size: int = 64) -> tuple[float, float]:
     return statistics.median(speed.render_fps), statistics.median(speed.bare_fps)
 
 
+def first_render_seconds(size: int = 64, rounds: int = 3) -> float:
+    """Median seconds of a fresh renderer's first render (fresh textures: their lookup grids are built during it),
+    what an episode's generation pays once."""
+    times = []
+    for _ in range(rounds):
+        renderer, world_T_cam = bench_renderer(size)
+        start = time.perf_counter()
+        renderer.render(world_T_cam)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
 class _Timed:
-    """Stands in for an embree scene (or a texture's albedo) and adds the seconds of its calls to a stage."""
+    """Stands in for an embree scene (or a blob texture's `weight`) and adds the seconds of its calls to a stage."""
 
     def __init__(self, target, method: str, seconds: dict[str, float], stage: str):
         self._call, self._seconds, self._stage = getattr(target, method), seconds, stage
@@ -104,7 +117,8 @@ class _Timed:
 
 def render_breakdown(renderer: EpisodeRenderer, world_T_cam: np.ndarray, repeats: int = 10) -> dict[str, float]:
     """Seconds per render spent in: embree on the static parts, embree on the moving parts, the blob-texture
-    lookups, and everything else (numpy: ray set-up, merging, shading, packing)."""
+    lookups (`BlobTexture.weight`: nearest blob and its weight), and everything else (numpy: ray set-up, merging,
+    shading, packing). The renderer is warm: its textures' lookup grids are built by the first render."""
     seconds = {"embree, static parts": 0.0, "embree, moving parts": 0.0, "texture lookups": 0.0}
     static = [s for s in (renderer._inner_scene, renderer._enclosure_scene) if s is not None]
     moving = [renderer.parts[i] for i in renderer.moving_parts]
@@ -116,7 +130,7 @@ def render_breakdown(renderer: EpisodeRenderer, world_T_cam: np.ndarray, repeats
         for p in moving:
             p._scene = _Timed(p.embree_scene(), "run", seconds, "embree, moving parts")
         for t in textures:
-            t.albedo = _Timed(t, "albedo", seconds, "texture lookups")
+            t.weight = _Timed(t, "weight", seconds, "texture lookups")
         start = time.perf_counter()
         for _ in range(repeats):
             renderer.render(world_T_cam)
@@ -127,7 +141,7 @@ def render_breakdown(renderer: EpisodeRenderer, world_T_cam: np.ndarray, repeats
         for p, scene in zip(moving, saved[1]):
             p._scene = scene
         for t in textures:
-            del t.albedo
+            del t.weight
     per_render = {k: v / repeats for k, v in seconds.items()}
     per_render["other (numpy)"] = total / repeats - sum(per_render.values())
     return {"total": total / repeats, **per_render}
@@ -139,7 +153,9 @@ def main() -> None:
     for k, (r, b) in enumerate(zip(speed.render_fps, speed.bare_fps)):
         print(f"{k:5d}  {r:15.1f}  {b:18.1f}  {r / b:5.3f}")
     print(f"median ratio {speed.ratio:.3f} (goal >= 0.40)")
+    print(f"first render of a fresh renderer (textures' grids built): {first_render_seconds() * 1e3:.1f} ms")
     renderer, world_T_cam = bench_renderer()
+    renderer.render(world_T_cam)
     stages = render_breakdown(renderer, world_T_cam)
     total = stages.pop("total")
     print(f"one render of {renderer.num_frames} frames: {total * 1e3:.1f} ms")

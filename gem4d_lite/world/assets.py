@@ -67,8 +67,17 @@ class BlobTexture:
         self._asked = 0  # points looked up before the grid was built
 
     def nearest(self, points_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distance (N,) meters and index (N,) of the nearest blob of points (N, 3): `cKDTree.query(points, k=1)`'s."""
-        n = len(points_local) if np.ndim(points_local) == 2 else 0
+        """Distance (N,) meters and index (N,) of the nearest blob of points (N, 3): `cKDTree.query(points, k=1)`'s.
+
+        Few blobs x few points (at most BRUTE_PAIRS pairs): every blob is a candidate (`_nearest_among`);
+        otherwise the grid, once this texture has been asked about BUILD_AFTER points in all and for lookups of
+        at least MIN_QUERY points (below that, the tree answers faster than the grid's fixed costs).
+        """
+        n = len(points_local) if np.ndim(points_local) == 2 and np.shape(points_local)[1] == 3 else 0
+        if n == 0:
+            return self._tree.query(points_local, k=1)
+        if n * len(self.centers) <= BRUTE_PAIRS:
+            return _nearest_among(self._tree, np.asarray(points_local, dtype=np.float64))
         if self._grid is None:
             self._asked += n
             if self._asked < _BlobGrid.BUILD_AFTER:
@@ -94,6 +103,33 @@ def tint(base_rgb: np.ndarray, weight: np.ndarray) -> np.ndarray:
     w = weight[:, None]
     out = np.where(w > 0, base + (1.0 - base) * w, base * (1.0 + w))
     return np.clip(out, 0.0, 1.0, out=out)
+
+
+BRUTE_PAIRS = 1 << 16  # (points x blobs) up to which every blob is every point's candidate
+TIE = 1e-9  # relative gap in squared distance under which two candidates go to the tree
+
+
+def _nearest_among(tree: cKDTree, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cKDTree.query(points, k=1) of points (N, 3) float64, every center of the tree a candidate: (N,) distance, index.
+
+    Squared distances in the tree's order ((dx*dx + dy*dy) + dz*dz, then sqrt); points whose two best centers are
+    within TIE are answered by the tree itself."""
+    centers = tree.data
+    d2 = centers[:, 0:1] - points[:, 0]  # (K, N)
+    d2 *= d2
+    dy = centers[:, 1:2] - points[:, 1]
+    dy *= dy
+    dz = centers[:, 2:3] - points[:, 2]
+    dz *= dz
+    d2 += dy
+    d2 += dz
+    idx = d2.argmin(0)
+    best = d2[idx, np.arange(len(points))]
+    dist = np.sqrt(best)
+    tie = np.nonzero(np.count_nonzero(d2 <= best + best * TIE, axis=0) > 1)[0]
+    if len(tie):
+        dist[tie], idx[tie] = tree.query(points[tie], k=1)
+    return dist, idx
 
 
 class _BlobGrid:
@@ -125,7 +161,7 @@ class _BlobGrid:
     MAX_CELLS = 1 << 20
     WIDTHS = (1, 2, 4, 8, 16)  # candidate-list buckets; MAX_CANDIDATES = the widest
     MAX_CANDIDATES = WIDTHS[-1]
-    TIE = 1e-9  # relative gap in squared distance under which two candidates go to the tree
+    TIE = TIE
     BUILD_AFTER = 4096  # the grid is built once a texture has been asked about this many points in all
     MIN_QUERY = 512  # smaller lookups go to the tree (it answers them faster than the grid's fixed costs)
     _FALLBACK = len(WIDTHS)  # bucket code of cells answered by the tree

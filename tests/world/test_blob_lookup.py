@@ -133,3 +133,20 @@ def test_grid_matches_tree_on_render_points():
     for part in renderer.parts:
         if part.name in asked:
             _assert_same(part.texture, np.concatenate(asked[part.name]))
+
+
+def test_every_blob_candidate_path_matches_tree():
+    """Few blobs x few points: `_nearest_among` (no grid), on ties too, and through `BlobTexture.nearest`."""
+    rng = np.random.default_rng(11)
+    lattice = np.round(rng.uniform(0, 0.05, (12, 3)), 2)
+    for centers in (rng.uniform(-0.03, 0.03, (16, 3)), np.concatenate([lattice, lattice[:3]])):
+        texture = assets.BlobTexture(centers, rng.uniform(-1, 1, len(centers)), 0.01)
+        points = np.concatenate([rng.uniform(-0.06, 0.06, (2_500, 3)), np.round(rng.uniform(0, 0.05, (1_000, 3)), 2),
+                                 0.5 * (centers[rng.integers(0, len(centers), 500)]
+                                        + centers[rng.integers(0, len(centers), 500)])])
+        assert len(points) * len(centers) <= assets.BRUTE_PAIRS
+        d0, i0 = texture._tree.query(points, k=1)
+        for d1, i1 in (assets._nearest_among(texture._tree, points), texture.nearest(points)):
+            np.testing.assert_array_equal(i1, i0)
+            assert d1.tobytes() == d0.tobytes()
+        assert texture._grid is None
