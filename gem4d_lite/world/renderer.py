@@ -233,7 +233,7 @@ class EpisodeRenderer:
               ) -> _Hits:
         """Nearest hits of the world rays from the camera centers of frames frame_index (N,) of world_T_cam (F, 4, 4)
         along dirs_world (N, 3); sel[m]: the rays (n_m,) that moving part self.moving_parts[m] may hit."""
-        origins32 = world_T_cam[:, :3, 3].astype(np.float32)[frame_index]
+        origins32 = np.take(world_T_cam[:, :3, 3].astype(np.float32), frame_index, axis=0)
         dirs32 = dirs_world.astype(np.float32)
         enclosure_last = self._enclosure is not None and self._cameras_inside_enclosure(world_T_cam)
         if self._inner_scene is not None and (enclosure_last or self._enclosure is None):
@@ -249,7 +249,7 @@ class EpisodeRenderer:
         if enclosure_last:
             missed = np.nonzero(hits.part < 0)[0]
             if len(missed):
-                self._enclosure_scene.cast(hits, origins32[missed], dirs32[missed], missed)
+                self._enclosure_scene.cast(hits, np.take(origins32, missed, axis=0), np.take(dirs32, missed, axis=0), missed)
         return hits
 
     def _cast_moving(self, hits: _Hits, sel: list[np.ndarray], frame_index: np.ndarray, centers: np.ndarray,
@@ -263,8 +263,9 @@ class EpisodeRenderer:
         M, F = len(sel), len(centers)
         R, t = self._moving_R_world.reshape(M * F, 3, 3), self._moving_T_world[..., :3, 3].reshape(M * F, 3)
         camera_local = np.einsum("nij,nj->ni", R, np.tile(centers, (M, 1))) + t  # (M*F, 3): each part, frame
-        o_local = camera_local[which * F + frames].astype(np.float32)  # every ray of a frame starts there
-        d_local = np.einsum("nij,nj->ni", self._moving_R_world[which, frames], dirs_world[rays]).astype(np.float32)
+        row = which * F + frames  # (part, frame) of each ray; np.take: row gathers several times faster than [row]
+        o_local = np.take(camera_local, row, axis=0).astype(np.float32)  # every ray of a frame starts there
+        d_local = np.einsum("nij,nj->ni", np.take(R, row, axis=0), np.take(dirs_world, rays, axis=0)).astype(np.float32)
         start = 0
         for m, i in enumerate(self.moving_parts):
             end = start + counts[m]
@@ -339,7 +340,7 @@ class EpisodeRenderer:
         turned toward the camera."""
         groups = self._pixels_by_part(hits.part)
         row = (self._face_base[hits.part] + hits.face) * self.num_frames + frame_index  # into the normal tables
-        normal = self._normal_table[row]  # (N, 3) world
+        normal = np.take(self._normal_table, row, axis=0)  # (N, 3) world
         facing = np.einsum("ni,ni->n", normal, dirs_world) > 0
         n_dot_l = self._n_dot_l_table[row]
         n_dot_l = np.where(facing, -n_dot_l, n_dot_l)  # the normal flipped toward the camera
@@ -347,7 +348,7 @@ class EpisodeRenderer:
             if len(sel) == 1:  # numpy's (1, 3) @ (3,) rounds differently from its (n, 3) @ (3,): keep those bits
                 n_dot_l[sel] = np.where(facing[sel, None], -normal[sel], normal[sel]) @ LIGHT_DIRECTION
         light = AMBIENT + DIFFUSE * np.clip(n_dot_l, 0.0, None)
-        albedo = self._colors[hits.part]  # (N, 3): the untextured parts' albedo
+        albedo = np.take(self._colors, hits.part, axis=0)  # (N, 3): the untextured parts' albedo
         blob_rows, blob_weights = [], []
         for i, sel in groups.items():
             texture = self.parts[i].texture
@@ -358,20 +359,21 @@ class EpisodeRenderer:
                 albedo[sel] = texture.albedo(self._local_points(i, sel, frame_index, points_world), self.parts[i].color)
         if blob_rows:
             rows = np.concatenate(blob_rows)
-            albedo[rows] = tint(albedo[rows], np.concatenate(blob_weights))
+            albedo[rows] = tint(np.take(albedo, rows, axis=0), np.concatenate(blob_weights))
         albedo *= light[:, None]
         return albedo
 
     def _local_points(self, i: int, sel: np.ndarray, frame_index: np.ndarray, points_world: np.ndarray) -> np.ndarray:
         """Hit points sel (n,) in part i's frame (n, 3) meters."""
         pose = self.poses[self.parts[i].name]
+        points = np.take(points_world, sel, axis=0)
         if self._pose_kind[i] == "identity":
-            return points_world[sel]
+            return points
         if self._pose_kind[i] == "static":
             return np.einsum("nji,nj->ni", np.broadcast_to(pose[0, :3, :3], (len(sel), 3, 3)),
-                             points_world[sel] - pose[0, :3, 3])
-        pose = pose[frame_index[sel]]
-        return np.einsum("nji,nj->ni", pose[:, :3, :3], points_world[sel] - pose[:, :3, 3])
+                             points - pose[0, :3, 3])
+        pose = np.take(pose, frame_index[sel], axis=0)
+        return np.einsum("nji,nj->ni", pose[:, :3, :3], points - pose[:, :3, 3])
 
     def _pixels_by_part(self, part: np.ndarray) -> dict[int, np.ndarray]:
         """Ascending pixel indices of each part that was hit: part index -> (n,)."""
