@@ -18,7 +18,7 @@ from tqdm.auto import tqdm
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.ee_pose import ee_pose_error
 from gem4d_lite.aids.faults import inject_fault
-from gem4d_lite.aids.pipeline import AIDSResult, extract_actions, replay_actions
+from gem4d_lite.aids.pipeline import AIDSResult, GivenStages, extract_actions, replay_actions
 from gem4d_lite.world.episode import Episode
 from gem4d_lite.world.tasks import TaskSpec
 
@@ -53,12 +53,14 @@ class EpisodeReport:
 
 
 def run_on_episode(episode: Episode, config: AIDSConfig = AIDSConfig(), fault: str = "none", strength: float = 1.0,
-                   fault_seed: int = 0, keep_result: bool = False, depth_fn=None) -> EpisodeReport:
+                   fault_seed: int = 0, keep_result: bool = False, depth_fn=None,
+                   given: GivenStages = GivenStages()) -> EpisodeReport:
     """AIDS on one episode (its frames and depth, corrupted by `fault`), replayed in the simulator.
 
     With ``config.depth_source == "estimator"`` the depth AIDS sees is ``depth_fn(frames)`` of the
     (corrupted) frames, uint8 (F, H, W, 3) -> meters (F, H, W), e.g. the shipped evaluation depth
     estimator (`gem4d_lite.train.loaders.depth_function()`); aids does not load models itself.
+    ``given``: stage outputs that replace AIDS's own (the attribution study's swaps, built by the caller).
     """
     ee_masks = episode.instance == episode.instance_names.index("gripper")
     clip = inject_fault(episode.rgb, episode.depth, fault, strength, np.random.default_rng(fault_seed), ee_masks)
@@ -73,7 +75,7 @@ def run_on_episode(episode: Episode, config: AIDSConfig = AIDSConfig(), fault: s
     cams = episode.world_T_cam[np.maximum(src, 0)]
     start = time.perf_counter()
     result = extract_actions(clip.rgb, clip.depth, episode.K, episode.world_T_cam[0], episode.instruction,
-                             episode.joints[0], config, world_T_cam=cams)
+                             episode.joints[0], config, world_T_cam=cams, given=given)
     seconds = time.perf_counter() - start
     F = len(src)
     t_err, r_err = np.full(F, np.nan), np.full(F, np.nan)

@@ -38,6 +38,24 @@ LOST = ": treated as lost"  # ends the event of a frame _clean_frames zeroed
 EE_DEPTH_BAND = 0.05  # meters around the median depth of the EE mask (the gripper spans less along a ray)
 
 
+@dataclass(frozen=True)
+class GivenStages:
+    """Stage outputs a caller supplies in place of AIDS's own estimates (the attribution's swaps).
+
+    AIDS never reads the truth; an evaluation may pass it here to measure what one stage costs:
+    world_T_ee (F, 4, 4) replaces the recovered EE trajectory; grasp (4, 4) world_T_ee replaces the
+    grasp sampling and selection, object_center (3,) world m the target center that picks the grasp frame;
+    place_point (3,) replaces the place's centroid; gripper (F,) m replaces the rule-based opening
+    command of each video-frame waypoint. None keeps AIDS's own.
+    """
+
+    world_T_ee: np.ndarray | None = None
+    grasp: np.ndarray | None = None
+    object_center: np.ndarray | None = None
+    place_point: np.ndarray | None = None
+    gripper: np.ndarray | None = None
+
+
 @dataclass
 class AIDSResult:
     """Everything AIDS extracted; `status` is "ok" or "failed" (then `stage` and `reason` say why)."""
@@ -232,13 +250,21 @@ def _grasp_candidates(target: GroundedObject, world_T_cam0: np.ndarray, config: 
     return candidates, target.centroid
 
 
+def _give_gripper(waypoints: Waypoints, gripper: np.ndarray) -> None:
+    """Replace the opening of every "frame t" waypoint (and a "frame t (release)") by gripper[t] (m), in place."""
+    for i, label in enumerate(waypoints.labels):
+        if label.startswith("frame "):
+            waypoints.gripper[i] = gripper[int(label.split()[1])]
+
+
 def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_cam0: np.ndarray, instruction: str,
                     start_joints: np.ndarray, config: AIDSConfig = AIDSConfig(),
-                    world_T_cam: np.ndarray | None = None) -> AIDSResult:
+                    world_T_cam: np.ndarray | None = None, given: GivenStages = GivenStages()) -> AIDSResult:
     """Run AIDS on a clip. rgb (F, H, W, 3), depth (F, H, W) meters, K (3, 3), world_T_cam0 (4, 4).
 
     `world_T_cam` (F, 4, 4) is used only with config.camera_source == "true"; otherwise the camera
-    motion is estimated from tracked table points. Returns an AIDSResult (see its fields).
+    motion is estimated from tracked table points. `given`: stage outputs that replace AIDS's own
+    (see GivenStages; for attribution studies). Returns an AIDSResult (see its fields).
     """
     result = AIDSResult(config=config)
     rng = np.random.default_rng(config.seed)
@@ -291,24 +317,38 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
         if reason:
             result.events.append(f"frame {t}: pose rejected ({reason}) -> {result.recovered.source[t]}")
     result.trajectory = unwrap_symmetry(result.recovered.world_T_ee, start=start_pose)
+    if given.world_T_ee is not None:
+        result.trajectory = unwrap_symmetry(np.asarray(given.world_T_ee, dtype=np.float64), start=start_pose)
+        result.events.append("EE trajectory given by the caller")
 
     task = result.task
     with _Timer(result, "grasp"):
         grasp = None
         if task in ("pick_up_block", "put_block_in_bin"):
-            candidates, center = _grasp_candidates(grounding.target, result.world_T_cam[0], config, rng)
-            result.grasp_candidates, result.num_grasp_candidates = candidates, len(candidates)
-            if candidates.is_empty:
-                return result.fail("grasp", candidates.message)
-            result.grasp_frame = closest_frame(result.trajectory, center)
-            grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
+            if given.grasp is not None:
+                center = np.asarray(given.object_center if given.object_center is not None
+                                    else given.grasp[:3, 3], dtype=np.float64)
+                result.grasp_frame = closest_frame(result.trajectory, center)
+                grasp = SelectedGrasp(np.asarray(given.grasp, dtype=np.float64), 0.0, 1.0, 0.0, -1)
+                result.events.append("grasp given by the caller")
+            else:
+                candidates, center = _grasp_candidates(grounding.target, result.world_T_cam[0], config, rng)
+                result.grasp_candidates, result.num_grasp_candidates = candidates, len(candidates)
+                if candidates.is_empty:
+                    return result.fail("grasp", candidates.message)
+                result.grasp_frame = closest_frame(result.trajectory, center)
+                grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
             result.grasp = grasp
         place = grounding.place.centroid if grounding.place is not None else None
+        if given.place_point is not None:
+            place = np.asarray(given.place_point, dtype=np.float64)
         try:
             waypoints = build_waypoints(task, result.trajectory, grasp.pose if grasp else None, result.grasp_frame,
                                         place)
         except ValueError as err:  # e.g. a video that reaches the block only in its last frame
             return result.fail("waypoints", str(err))
+        if given.gripper is not None:
+            _give_gripper(waypoints, np.asarray(given.gripper, dtype=np.float64))
         waypoints.world_T_ee[0] = start_pose  # the robot starts where it is
         result.waypoints = smooth(waypoints, SMOOTHING_SUBDIVISIONS)
 

@@ -1,0 +1,163 @@
+"""Which AIDS stage costs the closed loop its success? Swap one stage's input for the truth at a time.
+
+On true videos with the closed loop's settings (the evaluation depth estimator's depth, the camera
+estimated from the video), AIDS runs once as is and once per swap, where the EVALUATION reads the
+episode's truth and hands it to AIDS (`aids.pipeline.GivenStages`, or the config's true depth /
+camera); AIDS itself never reads it. Rows:
+
+- **AIDS (estimated depth, estimated camera)**: the closed loop's ceiling;
+- **true depth**: `depth_source="true"`;
+- **true camera**: `camera_source="true"` (the episode's camera poses);
+- **true EE pose**: the episode's world_T_ee per frame replaces the recovered trajectory;
+- **true object pose and grasp**: the expert's top-down grasp on the true block pose and the true
+  block center (pick, put) and the true bin center (put); reach and slide use no object pose
+  (their actions are the EE trajectory), so this row equals the first there;
+- **true gripper schedule**: the episode's gripper (open where it is more than `OPEN_FRACTION`
+  of the expert's open command, else closed) replaces the rule-based opening per video frame;
+- **all true**: every swap at once.
+
+Also reported, from the first row: the EE pose error against the truth and the share of frames
+whose registration passed the temporal/confidence check (the rest come from the fallback).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.aids.evaluate import EpisodeReport, run_on_episode
+from gem4d_lite.aids.pipeline import GivenStages
+from gem4d_lite.aids.trajectory import CLOSED, OPEN
+from gem4d_lite.world import assets
+from gem4d_lite.world.dataset import SEED_START
+from gem4d_lite.world.episode import Episode, make_episode
+from gem4d_lite.world.tasks import OPEN as EXPERT_OPEN
+from gem4d_lite.world.tasks import TASKS, grasp_yaw, top_down
+
+BASE = AIDSConfig(depth_source="estimator", camera_source="estimated")
+OPEN_FRACTION = 0.9  # a true opening above this fraction of the expert's open command counts as "open"
+ROWS = ("AIDS (estimated depth, estimated camera)", "true depth", "true camera", "true EE pose",
+        "true object pose and grasp", "true gripper schedule", "all true")
+GRASP_TASKS = ("pick_up_block", "put_block_in_bin")
+
+
+@dataclass(frozen=True)
+class Swap:
+    """One row: the AIDS config and the truth handed to AIDS."""
+
+    config: AIDSConfig
+    given: GivenStages
+
+
+def true_object_stages(episode: Episode) -> GivenStages:
+    """The expert's grasp on the true block pose, the block center and the bin center (pick / put only)."""
+    if episode.task not in GRASP_TASKS:
+        return GivenStages()
+    pose = episode.object_poses[episode.task_objects["block"]][0]
+    center = pose[:3, 3] + np.array([0.0, 0.0, assets.BLOCK_SIZE / 2])
+    place = episode.object_poses["bin"][0][:3, 3].copy() if episode.task == "put_block_in_bin" else None
+    return GivenStages(grasp=top_down(center, grasp_yaw(pose)), object_center=center, place_point=place)
+
+
+def true_gripper(episode: Episode) -> np.ndarray:
+    """(F,) opening commands (m) read from the episode's gripper: OPEN where it is open, else CLOSED."""
+    return np.where(episode.gripper > OPEN_FRACTION * EXPERT_OPEN, OPEN, CLOSED)
+
+
+def swaps(episode: Episode) -> dict[str, Swap]:
+    """The rows of the table for one episode (the truth each row hands to AIDS)."""
+    objects = true_object_stages(episode)
+    ee = GivenStages(world_T_ee=episode.world_T_ee)
+    gripper = GivenStages(gripper=true_gripper(episode))
+    everything = GivenStages(world_T_ee=episode.world_T_ee, grasp=objects.grasp, object_center=objects.object_center,
+                             place_point=objects.place_point, gripper=gripper.gripper)
+    truth = BASE.with_(depth_source="true", camera_source="true")
+    return {ROWS[0]: Swap(BASE, GivenStages()), ROWS[1]: Swap(BASE.with_(depth_source="true"), GivenStages()),
+            ROWS[2]: Swap(BASE.with_(camera_source="true"), GivenStages()), ROWS[3]: Swap(BASE, ee),
+            ROWS[4]: Swap(BASE, objects), ROWS[5]: Swap(BASE, gripper), ROWS[6]: Swap(truth, everything)}
+
+
+def attribution_episodes(split: str, per_task: int) -> list[Episode]:
+    """The first `per_task` episodes of every task in a split ("val" or "test"), task-major."""
+    return [make_episode(task, SEED_START[split] + i) for task in TASKS for i in range(per_task)]
+
+
+def ee_pose_stats(reports: list[EpisodeReport]) -> dict:
+    """Median EE translation (m) / rotation (deg) error and the share of frames whose registration passed the check."""
+    t = np.concatenate([r.translation_error for r in reports])
+    r = np.concatenate([r.rotation_error for r in reports])
+    accepted = [x.result.recovered.accepted for x in reports if x.result is not None and x.result.recovered is not None]
+    accepted = np.concatenate(accepted) if accepted else np.zeros(0, dtype=bool)
+    return {"frames": int(np.isfinite(t).sum()),
+            "median_translation_error_m": float(np.nanmedian(t)) if np.isfinite(t).any() else float("nan"),
+            "median_rotation_error_deg": float(np.degrees(np.nanmedian(r))) if np.isfinite(r).any() else float("nan"),
+            "registration_accepted_share": float(accepted.mean()) if len(accepted) else float("nan")}
+
+
+def run_attribution(episodes: list[Episode], depth_fn, progress: bool = True) -> dict:
+    """{"rows": {row: {task or "all": success rate}}, "ee_pose": {...}, "outcomes": [...]} over the episodes.
+
+    depth_fn: uint8 frames (F, H, W, 3) -> meters (F, H, W), run once per episode and reused by every row.
+    """
+    outcomes, base_reports = [], []
+    for episode in tqdm(episodes, desc="AIDS attribution", disable=not progress):
+        depth = np.asarray(depth_fn(episode.rgb), dtype=np.float32)
+        row = {"task": episode.task, "seed": int(episode.seed)}
+        for name, swap in swaps(episode).items():
+            report = run_on_episode(episode, swap.config, depth_fn=lambda frames, d=depth: d, given=swap.given,
+                                    keep_result=name == ROWS[0])
+            row[name] = bool(report.success)
+            if name == ROWS[0]:
+                base_reports.append(report)
+                row["stage"] = "success" if report.success else (report.result.stage or "replay")
+        outcomes.append(row)
+    tasks = [t for t in TASKS if any(o["task"] == t for o in outcomes)]
+    rows = {name: {**{t: float(np.mean([o[name] for o in outcomes if o["task"] == t])) for t in tasks},
+                   "all": float(np.mean([o[name] for o in outcomes]))} for name in ROWS}
+    ee = {t: ee_pose_stats([r for r in base_reports if r.task == t]) for t in tasks}
+    ee["all"] = ee_pose_stats(base_reports)
+    return {"rows": rows, "ee_pose": ee, "outcomes": outcomes}
+
+
+def markdown(result: dict, split: str, per_task: int, command: str, seconds: float) -> str:
+    """The attribution table and the EE pose table as Markdown."""
+    columns = [*[t for t in TASKS if t in result["rows"][ROWS[0]]], "all"]
+    lines = ["# AIDS attribution: success when one stage's input is the truth", "",
+             f"{per_task} {split} episodes per task, true videos; first row = the closed loop's settings "
+             f"(estimated depth, estimated camera). Command: `{command}` ({seconds / 60:.1f} min).", "",
+             "| swapped in | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    for name, rates in result["rows"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{rates[c]:.0%}" for c in columns) + " |")
+    lines += ["", "## EE pose on estimated depth (first row)", "",
+              "| task | frames | median translation error | median rotation error | registration passes the check |",
+              "|---|---|---|---|---|"]
+    for task, s in result["ee_pose"].items():
+        lines.append(f"| {task} | {s['frames']} | {s['median_translation_error_m'] * 1000:.1f} mm | "
+                     f"{s['median_rotation_error_deg']:.1f} deg | {s['registration_accepted_share']:.0%} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_attribution(out: str | Path, split: str = "val", per_task: int = 8, depth_fn=None, command: str = "",
+                      progress: bool = True) -> dict:
+    """Run the attribution and write aids_attribution.md / .json under `out`; returns the result (with "markdown")."""
+    if depth_fn is None:
+        from gem4d_lite.train.loaders import depth_function
+
+        depth_fn = depth_function()
+    start = time.perf_counter()
+    result = run_attribution(attribution_episodes(split, per_task), depth_fn, progress)
+    seconds = time.perf_counter() - start
+    text = markdown(result, split, per_task, command, seconds)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "aids_attribution.json").write_text(json.dumps({"split": split, "per_task": per_task, "command": command,
+                                                           "seconds": round(seconds, 1), **result}, indent=1))
+    (out / "aids_attribution.md").write_text(text)
+    result["markdown"] = text
+    return result
