@@ -697,13 +697,32 @@ def cmd_demo(args) -> int:
     print(f"  AIDS on the rollout (estimated depth and camera): {run.report.status}"
           f"{': ' + run.report.reason if run.report.reason else ''}; median EE error against the expert "
           f"{error_text}")
-    print(f"  replayed in the simulator: {verdict}")
+    print(f"  replayed in the simulator: {verdict}{table2_context(args.variant, args.model_seed, episode.task)}")
     for path in outputs.final():
         print(f"  wrote {path}")
     out = Path(args.out)
     print(f"  {time.perf_counter() - start:.1f} s; open the recording with `rerun {out / 'recording.rrd'}` and the "
           f"scene in a browser")
     return 0
+
+
+def table2_context(variant: str, model_seed: int, task: str, table: Path | None = None) -> str:
+    """'' or "; this model succeeds on N % of the test table's <task> rollouts (all tasks: M %; AIDS on the
+    true videos with the same depth: K %)", read from results/table2.json, so that one demo's verdict reads
+    as what it is: a draw from that rate."""
+    from gem4d_lite.paths import REPO_ROOT
+
+    path = table or REPO_ROOT / "results" / "table2.json"
+    try:
+        rows = json.loads(path.read_text())["rows"]
+        row = rows[variant]
+        rates = {k: v[row["seeds"].index(model_seed)] for k, v in row["per_seed"].items()}
+        ceiling = rows["true video, estimated depth"]["per_seed"][task][0]
+    except (OSError, ValueError, KeyError, IndexError):
+        return ""  # no table for this model (a user's own checkpoint, or a checkout without results/)
+    return (f" (this model succeeds on {rates[task]:.0%} of the test table's {task} rollouts, {rates['all']:.0%} "
+            f"over all tasks; AIDS on the true videos with the same estimated depth: {ceiling:.0%}; "
+            f"results/table2.md)")
 
 
 def cmd_bench(args) -> int:
