@@ -98,10 +98,16 @@ class BlobTexture:
 
 
 def tint(base_rgb: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """(N, 3) base colors (3,) or (N, 3) lightened (weight > 0) or darkened (weight < 0) by weights (N,), in [0, 1]."""
-    base = np.asarray(base_rgb, dtype=np.float64)
-    w = weight[:, None]
-    out = np.where(w > 0, base + (1.0 - base) * w, base * (1.0 + w))
+    """(N, 3) base colors (3,) or (N, 3) lightened (weight > 0) or darkened (weight < 0) by weights (N,), in [0, 1]:
+    base + (1 - base) * w where w > 0, else base * (1 + w). One color channel at a time (numpy's (N, 3) x (N, 1)
+    broadcasting is many times slower than three (N,) passes; every element gets the same operations)."""
+    base = np.broadcast_to(np.asarray(base_rgb, dtype=np.float64), (len(weight), 3))
+    out = np.empty((len(weight), 3))
+    lighten = weight > 0
+    darken = 1.0 + weight
+    for c in range(3):
+        b = base[:, c]
+        out[:, c] = np.where(lighten, b + (1.0 - b) * weight, b * darken)
     return np.clip(out, 0.0, 1.0, out=out)
 
 

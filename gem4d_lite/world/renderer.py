@@ -249,7 +249,8 @@ class EpisodeRenderer:
         if enclosure_last:
             missed = np.nonzero(hits.part < 0)[0]
             if len(missed):
-                self._enclosure_scene.cast(hits, np.take(origins32, missed, axis=0), np.take(dirs32, missed, axis=0), missed)
+                self._enclosure_scene.cast(hits, np.take(origins32, missed, axis=0), np.take(dirs32, missed, axis=0),
+                                           missed)
         return hits
 
     def _cast_moving(self, hits: _Hits, sel: list[np.ndarray], frame_index: np.ndarray, centers: np.ndarray,
@@ -360,7 +361,8 @@ class EpisodeRenderer:
         if blob_rows:
             rows = np.concatenate(blob_rows)
             albedo[rows] = tint(np.take(albedo, rows, axis=0), np.concatenate(blob_weights))
-        albedo *= light[:, None]
+        for c in range(3):  # albedo *= light[:, None], one channel at a time (faster, the same bits)
+            albedo[:, c] *= light
         return albedo
 
     def _local_points(self, i: int, sel: np.ndarray, frame_index: np.ndarray, points_world: np.ndarray) -> np.ndarray:
