@@ -44,17 +44,25 @@ ROOM_EXTENT = (3.0, 3.0, 2.4)
 class BlobTexture:
     """Albedo = base color scaled by (1 + amplitude * exp(-d^2 / 2 r^2)) of the nearest blob.
 
-    The nearest blob of every surface point is what `scipy.spatial.cKDTree.query(points, k=1)` over
-    the centers returns, bit for bit (distance and index; `nearest`), but it is found with a few
-    vectorized numpy passes through a `_BlobGrid` (built lazily, on the first lookup, and cached):
-    a uniform grid of cubic cells over the centers' bounding box (padded), where each cell that a
-    query has reached holds the short list of blobs that can be nearest to some point of the cell
-    (see `_BlobGrid` for why that list cannot miss the nearest blob). A point's squared distance to
-    each of its cell's candidates is accumulated in the tree's order, dx*dx + dy*dy + dz*dz left to
-    right, and its square root taken, so the winner's distance carries the tree's bits. The KD-tree
-    itself answers the rare points the grid cannot settle alone: outside the grid, in a cell with
-    more than `_BlobGrid.MAX_CANDIDATES` candidates, or with two candidates within a relative 1e-9
-    of each other in squared distance (ties: which of them the tree returns depends on its traversal).
+    The nearest blob of a surface point (`nearest`) is exactly what `scipy.spatial.cKDTree.query(
+    points, k=1)` over the centers returns, distance and index bit for bit, but most points are not
+    asked of the tree any more (it cost ~0.3-0.5 us a point, ~3x a whole bare embree cast):
+
+    * few blobs x few points (<= BRUTE_PAIRS pairs, e.g. a block's 16 blobs): every blob is every
+      point's candidate (`_nearest_among`), a few (K, N) numpy passes;
+    * otherwise a `_BlobGrid`, built lazily once this texture has been asked about
+      `_BlobGrid.BUILD_AFTER` points in all (the table's first render; until then the tree answers)
+      and cached: a uniform grid of cubic cells over the centers' bounding box (padded), each cell
+      that a query reached holding the short list of centers that can be nearest to a point of the
+      cell; see `_BlobGrid` for why that list cannot miss the nearest center.
+
+    Why the bits are the tree's: cKDTree's k=1 distance is sqrt((dx*dx + dy*dy) + dz*dz), summed
+    left to right (tests/world/test_blob_lookup.py checks this on a million points), and both paths
+    compute every candidate's squared distance with those same operations and take the smallest, so
+    the winner and its distance are the tree's whenever the winner is unique. Where it is not clear
+    cut (the two best within a relative TIE = 1e-9 in squared distance: equidistant blobs, whose
+    winner depends on the tree's traversal), and for points outside the grid or in a cell with too
+    many candidates, the tree itself answers those few points.
     """
 
     centers: np.ndarray  # (K, 3) blob centers in object coordinates, meters

@@ -15,15 +15,20 @@ z-depth. Every embree scene is built once per renderer (never per frame or per r
   box leaves it behind everything the box holds, so no ray's nearest hit changes.
 
 Shading is one vectorized pass over all pixels of all frames: world normals and their dot
-with the light come from (face, frame) tables built once; only the blob-texture lookup (a
-KD-tree query per textured part) and the hit points in moving parts' frames are per pixel.
-Albedo (base color x blob texture) times (ambient + diffuse * max(0, n . l)).
+with the light come from (face, frame) tables built once; only the blob-texture weights (the
+nearest blob of each hit point: `BlobTexture.weight`, a grid lookup that returns cKDTree's answer
+bit for bit, see assets.BlobTexture) and the hit points in moving parts' frames are per part; the
+blob tint (`assets.tint`) is then one pass over all blob-textured pixels. Albedo (base color x
+blob texture) times (ambient + diffuse * max(0, n . l)). Row gathers use np.take (fancy indexing
+of (N, 3) rows is several times slower) and (N, 3) x (N,) products go one color channel at a time:
+the same values, copied or computed element by element with the same operations.
 
 Every value is computed with the same float operations, element for element, as the per-part
 renderer this replaced (issue 21 item 2), so depth, ids, RGB and tracks are bit-identical on
 one host (tests/world/test_render_pinned.py, tests/world/test_renderer_paths.py). What a 64x64
-render of 9 frames still costs (`python -m gem4d_lite.bench.rendering`): about half in the
-texture's KD-tree queries, a seventh in embree, the rest in numpy.
+render of 9 frames still costs (`python -m gem4d_lite.bench.rendering`, warm: the textures' grids
+built): about a third in embree, a quarter in the texture weights (mostly the table's grid
+lookup), the rest in numpy (ray set-up and merging, normals, tint, packing).
 """
 
 from __future__ import annotations
