@@ -169,6 +169,7 @@ class EpisodeRenderer:
         self._face_base = np.cumsum([0] + [len(p.mesh.faces) for p in parts])[:-1]  # (P,) offsets into _normals
         self._normals = np.concatenate([p.mesh.face_normals for p in parts])  # (sum T, 3) part frames
         self._colors = np.array([p.color for p in parts], dtype=np.float64)  # (P, 3)
+        self._colors_in_unit_range = bool(np.all((self._colors >= 0.0) & (self._colors <= 1.0)))
         self._instance_ids = np.array([p.instance_id for p in parts], dtype=np.int16)  # (P,)
         identity = np.broadcast_to(np.eye(4), (self.num_frames, 4, 4))
         self._pose_kind = ["identity" if np.array_equal(self._stacked_poses[i], identity)
@@ -355,17 +356,24 @@ class EpisodeRenderer:
                 n_dot_l[sel] = np.where(facing[sel, None], -normal[sel], normal[sel]) @ LIGHT_DIRECTION
         light = AMBIENT + DIFFUSE * np.clip(n_dot_l, 0.0, None)
         albedo = np.take(self._colors, hits.part, axis=0)  # (N, 3): the untextured parts' albedo
-        blob_rows, blob_weights = [], []
+        weight = np.zeros(len(hits.part))  # blob-texture weights; tint(color, 0) is the color itself
+        blob_rows, other = [], []
         for i, sel in groups.items():
             texture = self.parts[i].texture
             if isinstance(texture, BlobTexture):  # tinted below, all blob-textured parts at once
+                weight[sel] = texture.weight(self._local_points(i, sel, frame_index, points_world))
                 blob_rows.append(sel)
-                blob_weights.append(texture.weight(self._local_points(i, sel, frame_index, points_world)))
             elif texture is not None:
-                albedo[sel] = texture.albedo(self._local_points(i, sel, frame_index, points_world), self.parts[i].color)
+                other.append((i, sel))
         if blob_rows:
-            rows = np.concatenate(blob_rows)
-            albedo[rows] = tint(np.take(albedo, rows, axis=0), np.concatenate(blob_weights))
+            if self._colors_in_unit_range:  # tint(base, 0) = clip(base * 1.0) = base: tint every pixel at once
+                albedo = tint(albedo, weight)
+            else:
+                rows = np.concatenate(blob_rows)
+                albedo[rows] = tint(np.take(albedo, rows, axis=0), weight[rows])
+        for i, sel in other:
+            albedo[sel] = self.parts[i].texture.albedo(self._local_points(i, sel, frame_index, points_world),
+                                                       self.parts[i].color)
         for c in range(3):  # albedo *= light[:, None], one channel at a time (faster, the same bits)
             albedo[:, c] *= light
         return albedo
