@@ -329,7 +329,10 @@ class EpisodeRenderer:
                           self._pixel_rays_near_parts(np.linalg.inv(world_T_cam)))
         if np.any(hits.part < 0):
             raise RuntimeError("a camera ray left the scene: the room box must enclose the camera")
-        points_world = world_T_cam[:, None, :3, 3] + hits.depth.reshape(F, pixels, 1) * dirs_world
+        points_world = np.empty((F, pixels, 3))  # camera center + depth * direction, one coordinate at a time
+        for c in range(3):
+            np.multiply(hits.depth.reshape(F, pixels), dirs_world[..., c], out=points_world[..., c])
+            points_world[..., c] += world_T_cam[:, None, c, 3]
         rgb = self._shade(hits, frame_index, points_world.reshape(-1, 3), dirs_world.reshape(-1, 3))
         np.clip(rgb, 0, 1, out=rgb)
         rgb *= 255
