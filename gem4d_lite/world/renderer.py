@@ -302,13 +302,15 @@ class EpisodeRenderer:
         u1 = np.clip(np.floor(hi[..., 0]) + 1, 0, W).astype(np.int64)
         v0 = np.clip(np.ceil(lo[..., 1]), 0, H).astype(np.int64)
         v1 = np.clip(np.floor(hi[..., 1]) + 1, 0, H).astype(np.int64)
-        cols, rows = np.arange(W), np.arange(H) * W
-        sel = []
-        for m in range(len(self.moving_parts)):
-            blocks = [f * H * W + (rows[v0[m, f]:v1[m, f], None] + cols[None, u0[m, f]:u1[m, f]]).ravel()
-                      for f in range(F) if u1[m, f] > u0[m, f] and v1[m, f] > v0[m, f]]
-            sel.append(np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.int64))
-        return sel
+        width = np.maximum(u1 - u0, 0)
+        count = (width * np.maximum(v1 - v0, 0)).ravel()  # (M*F,) rays per rectangle, part-major then frame
+        first = np.arange(F) * (H * W) + v0 * W + u0  # (M, F) ray index of each rectangle's top-left pixel
+        start = np.cumsum(count) - count
+        rect = np.repeat(np.arange(count.size), count)  # the rectangle of each selected ray, in order
+        k = np.arange(rect.size) - start[rect]  # row-major position inside its rectangle
+        w = width.ravel()[rect]
+        rays = first.ravel()[rect] + (k // w) * W + k % w
+        return np.split(rays, np.cumsum(count.reshape(len(self.moving_parts), F).sum(1))[:-1])
 
     # ------------------------------------------------------------------ rendering
     def render(self, world_T_cam: np.ndarray) -> RenderedFrames:
