@@ -283,7 +283,9 @@ class _BlobGrid:
         slot = self.slot[flat]
         missing = slot < 0
         if missing.any():
-            self._build(np.unique(flat[missing]))
+            new = np.zeros(len(self.slot), dtype=bool)  # np.unique, without sorting N indices
+            new[flat[missing]] = True
+            self._build(np.flatnonzero(new))
             slot = self.slot[flat]
         bucket = slot & 7
         row = slot >> 3
