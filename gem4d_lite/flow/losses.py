@@ -1,4 +1,5 @@
-"""Losses of paper section 3.2: flow-matching MSE and REPA's negative cosine alignment.
+"""Losses of paper section 3.2: flow-matching MSE, REPA's negative cosine alignment, and the
+Geometry Forcing baseline's angular + scale alignment.
 
 Time convention: see :mod:`gem4d_lite.flow.path` (target velocity ``noise - x_data``).
 Bad input raises ``ValueError`` naming the argument and the problem (``TypeError`` for a
@@ -6,6 +7,8 @@ non-tensor argument).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
@@ -86,3 +89,27 @@ def negative_cosine_alignment(projected: torch.Tensor, target: torch.Tensor) -> 
     p = F.normalize(projected, dim=-1)
     q = F.normalize(target, dim=-1)
     return -(p * q).sum(dim=-1).mean()
+
+
+def geometry_forcing_losses(projected: torch.Tensor, target: torch.Tensor,
+                            scale_head: Callable[[torch.Tensor], torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Geometry Forcing's two alignment terms: ``(angular, scale)``, both scalars.
+
+    - angular: :func:`negative_cosine_alignment` of ``projected`` and ``target`` (each token
+      L2-normalized over its CHANNELS);
+    - scale: MSE between ``scale_head(projected normalized over its channels)`` and the
+      UNNORMALIZED ``target``, so the per-token magnitudes that the cosine discards are learned too.
+
+    The released code (CIntellifusion/GeometryForcing, issue #4) normalizes the projection over the
+    token (spatial) axis before its scale head; here every normalization is over the last dim.
+
+    Args:
+        projected: (..., N, C) projected DiT tokens.
+        target: (..., N, C) teacher tokens, same shape.
+        scale_head: maps (..., N, C) normalized tokens to (..., N, C) (a small MLP).
+    """
+    angular = negative_cosine_alignment(projected, target)
+    predicted = scale_head(F.normalize(projected, dim=-1))
+    if predicted.shape != target.shape:
+        raise ValueError(f"scale_head must return the target's shape {tuple(target.shape)}, got {tuple(predicted.shape)}")
+    return angular, F.mse_loss(predicted, target)

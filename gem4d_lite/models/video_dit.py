@@ -18,6 +18,17 @@ zero point of the data space and the model only has to learn what moves. Use
 :meth:`VideoDiT.to_flow_space` / :meth:`VideoDiT.from_flow_space` to go between latents and
 the flow's data space; without ``residual`` both are the identity.
 
+Depth channels (``depth_subcells`` s > 0; the ``tesseract`` baseline, TesserAct in miniature):
+every latent cell also carries D = s * s standardized log-depth values (:func:`pooled_log_depth`:
+the frame's log depth average-pooled to (s H, s W), then s x s space-to-depth), appended to the
+C latent channels, so the flow runs over C + D channels per cell (``channels``) and the same tokens
+generate both. The first frame's depth latent is concatenated to I_0's latent (``first_latent`` is
+then (B, C + D, H, W)), as TesserAct conditions on the first frame's RGB and depth. The per-channel
+mean and std of the pooled log depth are buffers (``depth_mean``, ``depth_std``, set from the training
+data like ``residual_scale``), so a checkpoint turns its own depth channels back into meters
+(:meth:`VideoDiT.depth_meters`). With s = 0 (every other variant) nothing of this exists: the module,
+its state dict and its outputs are exactly those of a model without depth.
+
 Tokens: each frame is cut into p x p latent patches (``patchify``), linearly embedded, plus
 frozen sin-cos (t, y, x) positions. ``m_t`` = the tokens after block ``mid_block``
 (1-indexed, as REPA's ``encoder_depth``), returned WITHOUT detaching so a geometry loss on
@@ -27,6 +38,7 @@ them trains blocks 1..mid_block (paper Eq. 8).
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from gem4d_lite.models.dit import (
@@ -56,6 +68,7 @@ class VideoDiT(nn.Module):
         instruction_length: L, token ids per instruction.
         word_dim: width of a word embedding.
         residual: generate latent changes from I_0 instead of latents (see the module docstring).
+        depth_subcells: s; > 0 adds D = s * s depth channels per latent cell (module docstring).
     """
 
     def __init__(
@@ -72,6 +85,7 @@ class VideoDiT(nn.Module):
         instruction_length: int = 12,
         word_dim: int = 32,
         residual: bool = False,
+        depth_subcells: int = 0,
     ) -> None:
         super().__init__()
         height, width = (latent_size, latent_size) if isinstance(latent_size, int) else latent_size
@@ -79,7 +93,12 @@ class VideoDiT(nn.Module):
             raise ValueError(f"latent_size {(height, width)} must be divisible by patch {patch}")
         if not 1 <= mid_block <= depth:
             raise ValueError(f"mid_block must lie in [1, depth={depth}], got {mid_block}")
+        if depth_subcells < 0:
+            raise ValueError(f"depth_subcells must be >= 0, got {depth_subcells}")
         self.latent_channels = latent_channels
+        self.depth_subcells = depth_subcells
+        self.depth_channels = depth_subcells * depth_subcells
+        self.channels = latent_channels + self.depth_channels  # per latent cell of the flow
         self.height, self.width = height, width
         self.num_frames = num_frames
         self.patch = patch
@@ -88,10 +107,13 @@ class VideoDiT(nn.Module):
         self.grid = (num_frames, height // patch, width // patch)
         self.num_tokens = num_frames * self.grid[1] * self.grid[2]
         self.residual = residual
-        self.register_buffer("residual_scale", torch.ones(latent_channels))  # (C,), set from data
+        self.register_buffer("residual_scale", torch.ones(self.channels))  # (C + D,), set from data
+        if self.depth_channels:  # (D,) statistics of the pooled log depth (log meters), set from data
+            self.register_buffer("depth_mean", torch.zeros(self.depth_channels))
+            self.register_buffer("depth_std", torch.ones(self.depth_channels))
 
-        # Input token = patch of [noisy frame, clean I_0] -> 2C channels per latent pixel.
-        self.x_embedder = nn.Linear(patch * patch * 2 * latent_channels, hidden)
+        # Input token = patch of [noisy frame, clean I_0] -> 2 (C + D) channels per latent pixel.
+        self.x_embedder = nn.Linear(patch * patch * 2 * self.channels, hidden)
         self.t_embedder = TimestepEmbedder(hidden)
         self.instruction_length = instruction_length
         self.instruction_embedder = nn.Embedding(vocab_size, word_dim)
@@ -102,7 +124,7 @@ class VideoDiT(nn.Module):
             "pos_embed", sincos_space_time_embedding(*self.grid, hidden)[None], persistent=False
         )  # (1, N, hidden), frozen
         self.blocks = nn.ModuleList(DiTBlock(hidden, heads) for _ in range(depth))
-        self.final_layer = FinalLayer(hidden, patch * patch * latent_channels)
+        self.final_layer = FinalLayer(hidden, patch * patch * self.channels)
 
         init_dit_weights(self)
         nn.init.normal_(self.instruction_embedder.weight, std=0.02)  # as DiT's label table
@@ -118,6 +140,33 @@ class VideoDiT(nn.Module):
         if not self.residual:
             return x
         return x * self.residual_scale.view(1, 1, -1, 1, 1) + first_latent.unsqueeze(1)
+
+    def depth_latent(self, depth: torch.Tensor) -> torch.Tensor:
+        """Depth maps (..., H_img, W_img) in meters -> standardized depth latents (..., D, H, W)."""
+        self._require_depth()
+        raw = pooled_log_depth(depth, (self.height, self.width), self.depth_subcells)
+        return (raw - self.depth_mean.view(-1, 1, 1)) / self.depth_std.view(-1, 1, 1)
+
+    def depth_meters(self, depth_latent: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        """Depth latents (..., D, H, W) -> meters (..., size[0], size[1]).
+
+        De-standardized, s x s depth-to-space to (s H, s W) log depth, bilinearly resized (in log
+        depth) to ``size``, the image resolution, and exponentiated.
+        """
+        self._require_depth()
+        lead = depth_latent.shape[:-3]
+        raw = depth_latent * self.depth_std.view(-1, 1, 1) + self.depth_mean.view(-1, 1, 1)
+        log_depth = F.pixel_shuffle(raw.reshape(-1, *raw.shape[-3:]), self.depth_subcells)  # (n, 1, sH, sW)
+        log_depth = F.interpolate(log_depth, size=tuple(size), mode="bilinear", align_corners=False)
+        return log_depth.exp().reshape(*lead, *size)
+
+    def split_channels(self, latents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(..., C + D, H, W) -> (VAE latents (..., C, H, W), depth latents (..., D, H, W))."""
+        return latents[..., : self.latent_channels, :, :], latents[..., self.latent_channels :, :, :]
+
+    def _require_depth(self) -> None:
+        if not self.depth_channels:
+            raise ValueError("this video DiT has no depth channels (depth_subcells = 0)")
 
     def condition(self, t: torch.Tensor, instruction_ids: torch.Tensor) -> torch.Tensor:
         """adaLN condition: t (B,), instruction_ids (B, L) long -> (B, hidden)."""
@@ -135,18 +184,18 @@ class VideoDiT(nn.Module):
         """Velocity of the noised clip.
 
         Args:
-            x_t: (B, F, C, H, W) noised latents of the future frames.
+            x_t: (B, F, C + D, H, W) noised latents of the future frames (D = 0 without depth).
             t: (B,) flow times in [0, 1].
-            first_latent: (B, C, H, W) clean latent of I_0.
+            first_latent: (B, C + D, H, W) clean latent of I_0 (and its depth latent).
             instruction_ids: (B, L) long token ids.
             return_mid: also return m_t.
 
         Returns:
-            velocity (B, F, C, H, W); with ``return_mid``, ``(velocity, m_t)`` where
+            velocity (B, F, C + D, H, W); with ``return_mid``, ``(velocity, m_t)`` where
             m_t (B, N, hidden), N = F * (H/p) * (W/p), is the output of block ``mid_block``
             (still attached to the graph).
         """
-        expected = (self.num_frames, self.latent_channels, self.height, self.width)
+        expected = (self.num_frames, self.channels, self.height, self.width)
         if x_t.ndim != 5 or tuple(x_t.shape[1:]) != expected:
             raise ValueError(f"x_t must have shape (B, {expected}), got {tuple(x_t.shape)}")
         b = x_t.shape[0]
@@ -171,7 +220,17 @@ class VideoDiT(nn.Module):
             if index == self.mid_block:
                 m_t = x
         tokens = self.final_layer(x, c)  # (B, N, p*p*C)
-        velocity = unpatchify(
-            tokens, self.num_frames, self.latent_channels, self.height, self.width, self.patch
-        )
+        velocity = unpatchify(tokens, self.num_frames, self.channels, self.height, self.width, self.patch)
         return (velocity, m_t) if return_mid else velocity
+
+
+def pooled_log_depth(depth: torch.Tensor, size: tuple[int, int], subcells: int) -> torch.Tensor:
+    """Depth (..., H_img, W_img) meters -> log depth per latent cell (..., s * s, size[0], size[1]).
+
+    log of the depth (clamped to [1 mm, 1 km]) average-pooled to (s size[0], s size[1]), then
+    s x s space-to-depth (channel k = row (k // s), column (k % s) inside the cell).
+    """
+    x = torch.as_tensor(depth, dtype=torch.float32).clamp(1e-3, 1e3).log()
+    lead, (h, w) = x.shape[:-2], x.shape[-2:]
+    pooled = F.adaptive_avg_pool2d(x.reshape(-1, 1, h, w), (subcells * size[0], subcells * size[1]))
+    return F.pixel_unshuffle(pooled, subcells).reshape(*lead, subcells * subcells, *size)

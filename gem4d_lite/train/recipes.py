@@ -208,10 +208,10 @@ def train_video_encoder(cache: str | Path, out: str | Path, steps: int = 800, ba
 
 def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
                          teacher_layer: int | None = None) -> torch.Tensor | None:
-    """g_0 of every clip for a variant: None, patchified depth, or frozen-teacher tokens.
+    """g_0 of every clip for a variant: None (none, tesseract), patchified depth, or frozen-teacher tokens.
 
     ``teacher_layer``: read the teacher's tokens after this block (1-indexed) instead of its
-    ``feature_layer`` (the last block); only for the teacher variants (static, dynamic, repa).
+    ``feature_layer`` (the last block); only for the teacher variants (static, dynamic, repa, gf).
     """
     from gem4d_lite.train.loaders import load_teacher
     from gem4d_lite.train.world_model_job import (
@@ -222,7 +222,7 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
 
     if teacher_layer is not None and variant not in TEACHER_OF:
         raise ValueError(f"teacher_layer applies to the teacher variants {sorted(TEACHER_OF)}, not {variant!r}")
-    if variant == "none":
+    if variant in ("none", "tesseract"):  # tesseract's depth channels come from the clips (WorldModelJob)
         return None
     if variant == "dep":
         return depth_tokens(clips.depth[:, 1:])
@@ -284,12 +284,44 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                            precision=WORLD_PRECISION)
     video, config, _ = load_world_model(path.with_suffix(""))  # grade what ships (the stored weights)
     val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress).subset(slice(0, val_clips))
-    graded = competence(video, vae, config.tokenizer(), val)
-    meta = {**header["meta"], "val": graded.summary(), "val_clips": len(val)}
+    if video.depth_channels:  # tesseract is conditioned on the first frame's depth: its own grading
+        summary = competence_4d(video, vae, config.tokenizer(), val)
+    else:
+        summary = competence(video, vae, config.tokenizer(), val).summary()
+    meta = {**header["meta"], "val": summary, "val_clips": len(val)}
     if teacher_layer is not None:
         meta["teacher_layer"] = teacher_layer
     return save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], meta,
                            precision=WORLD_PRECISION)  # int8 rounding is idempotent: the same bytes again
+
+
+@torch.no_grad()
+def competence_4d(video, vae, tokenizer, clips, noise_seed: int = 0, steps: int = 20, batch: int = 32) -> dict:
+    """:func:`gem4d_lite.eval.competence.competence`'s summary for a video DiT with depth channels
+    (``tesseract``), which is given each clip's TRUE first-frame depth, plus the AbsRel / delta_1 of
+    its generated depth (frames 1..F, meters) against the true depth (``depth_abs_rel``, ``depth_delta_1``).
+    The same noise per clip as competence (seed ``noise_seed + i``; its latent channels equal theirs)."""
+    from gem4d_lite.eval.competence import Competence, clip_psnr, floors, tracking_scores
+    from gem4d_lite.metrics.depth import depth_metrics
+    from gem4d_lite.models.world_model import rollout_4d, rollout_noise
+
+    generated, depths = [], []
+    for start in range(0, len(clips), batch):
+        part = clips.subset(slice(start, start + batch))
+        noise = rollout_noise([noise_seed + start + i for i in range(len(part))], video)
+        first_depth = torch.from_numpy(part.depth[:, 0].astype(np.float32))
+        frames, depth = rollout_4d(video, vae, to_model_images(part.rgb[:, 0]), first_depth,
+                                   tokenizer.encode(list(part.instructions)), noise, steps)
+        generated.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))
+        depths.append(depth.numpy())
+    generated, depths = np.concatenate(generated), np.concatenate(depths)
+    scores = np.array([tracking_scores(g, clips.tracks[i], clips.visible[i], clips.track_moving[i], g.shape[1:3])
+                       for i, g in enumerate(generated)])
+    graded = Competence(psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),
+                        tracking=scores[:, 0], tracking_moving=scores[:, 1], **floors(clips))
+    depth_scores = [depth_metrics(d, t[1:].astype(np.float32)) for d, t in zip(depths, clips.depth)]
+    return {**graded.summary(), "depth_abs_rel": float(np.mean([s["abs_rel"] for s in depth_scores])),
+            "depth_delta_1": float(np.mean([s["delta_1"] for s in depth_scores]))}
 
 
 WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("none", 2), ("dynamic", 2),

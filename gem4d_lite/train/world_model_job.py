@@ -8,7 +8,21 @@ Variants (one option, :data:`VARIANTS`):
 - ``static``: g_0 = tokens of the teacher trained on static twins (the VGGT stand-in);
 - ``dynamic``: g_0 = tokens of the teacher trained on all tasks (full GEM-4D-lite);
 - ``repa``: no geometry DiT; REPA's negative-cosine alignment of an MLP projection of m_t to
-  the dynamic teacher's tokens (an extra baseline the paper does not have).
+  the dynamic teacher's tokens (an extra baseline the paper does not have);
+- ``gf``: Geometry Forcing in miniature (a baseline of the paper): as ``repa`` plus GF's "scale"
+  term, a second head that regresses the unnormalized teacher tokens from the channel-normalized
+  projection (:func:`gem4d_lite.flow.losses.geometry_forcing_losses`; its release normalizes over the
+  wrong axis, CIntellifusion/GeometryForcing issue #4: here it is the channels of each token);
+- ``tesseract``: TesserAct in miniature (a baseline of the paper), an explicit 4D-supervised world
+  model: the video DiT generates per-frame log depth as extra channels of the same tokens
+  (:class:`VideoDiT`'s ``depth_subcells``), with the same flow loss, conditioned on I_0 AND on the
+  first frame's depth. It is the only variant that sees first-frame depth (the paper's note: its
+  "Dep" ablation receives only noise and learns depth through the flow alone). Depth only: TesserAct
+  also generates surface normals, which the dataset does not store (the renderer's face normals never
+  leave gem4d_lite/world).
+
+``gf`` and ``repa`` have no geometry DiT and nothing of theirs runs at inference; ``tesseract`` has no
+geometry branch either, its depth is part of the video DiT (and of its samples).
 
 Targets g_0 come from FROZEN models, so they are computed once for every training clip
 (:func:`geometry_targets`) and standardized per channel. Each batch carries all of its
@@ -27,18 +41,20 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from gem4d_lite.flow.losses import flow_matching_loss, negative_cosine_alignment
+from gem4d_lite.flow.losses import flow_matching_loss, geometry_forcing_losses, negative_cosine_alignment
 from gem4d_lite.flow.path import interpolate, sample_times
 from gem4d_lite.models.geometry_dit import GeometryDiT
 from gem4d_lite.models.teacher import GeometryTeacher
 from gem4d_lite.models.tokenizer import PAD_ID, WordTokenizer
 from gem4d_lite.models.vae import TinyVAE
-from gem4d_lite.models.video_dit import VideoDiT
+from gem4d_lite.models.video_dit import VideoDiT, pooled_log_depth
 from gem4d_lite.train.clips import Clips
 from gem4d_lite.train.jobs import random_indices, to_model_images
 
-VARIANTS = ("none", "dep", "static", "dynamic", "repa")
-TEACHER_OF = {"static": "static", "dynamic": "dynamic", "repa": "dynamic"}
+VARIANTS = ("none", "dep", "static", "dynamic", "repa", "gf", "tesseract")
+TEACHER_OF = {"static": "static", "dynamic": "dynamic", "repa": "dynamic", "gf": "dynamic"}
+TESSERACT_SUBCELLS = 2  # 2 x 2 log depths per latent cell: D = 4 channels, as many as the VAE latent's
+GF_SCALE_WEIGHT = 1.0  # weight of GF's scale term beside its angular term (the release's default)
 
 
 @dataclass
@@ -57,7 +73,11 @@ class WorldModelConfig:
     fraction of training clips whose instruction is replaced by padding ids (the null condition of
     classifier-free guidance, :class:`gem4d_lite.models.world_model.Guidance`; 0 = never);
     weight_parts: which pixels ``object_weight`` weights, ``"objects"`` (the moved objects) or
-    ``"moving"`` (everything that moves: the arm and the gripper too).
+    ``"moving"`` (everything that moves: the arm and the gripper too);
+    gf_scale_weight: ``gf`` only, the weight of its scale term in L_geo (None = :data:`GF_SCALE_WEIGHT`);
+    depth_subcells: ``tesseract`` only, s x s log depths per latent cell (None = :data:`TESSERACT_SUBCELLS`).
+    The last two stay None for the other variants, so their configs (and checkpoints written before
+    these fields existed) mean exactly what they meant before; see :meth:`as_dict`.
     """
 
     variant: str = "none"
@@ -82,6 +102,8 @@ class WorldModelConfig:
     object_weight: float = 20.0  # 0 (the plain mean) moved the block only when it was carried to the bin
     instruction_dropout: float = 0.0
     weight_parts: str = "objects"
+    gf_scale_weight: float | None = None
+    depth_subcells: int | None = None
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -92,7 +114,32 @@ class WorldModelConfig:
             raise ValueError(f"weight_parts must be 'objects' or 'moving', got {self.weight_parts!r}")
         if not 0 <= self.instruction_dropout < 1:
             raise ValueError(f"instruction_dropout must lie in [0, 1), got {self.instruction_dropout}")
+        self._resolve("gf_scale_weight", "gf", GF_SCALE_WEIGHT)
+        self._resolve("depth_subcells", "tesseract", TESSERACT_SUBCELLS)
+        if self.variant == "gf" and not self.gf_scale_weight >= 0:
+            raise ValueError(f"gf_scale_weight must be >= 0, got {self.gf_scale_weight}")
+        if self.variant == "tesseract" and not (isinstance(self.depth_subcells, int) and self.depth_subcells >= 1):
+            raise ValueError(f"depth_subcells must be an int >= 1, got {self.depth_subcells!r}")
 
+    def _resolve(self, name: str, variant: str, default) -> None:
+        """A variant-specific field: its default for ``variant``, and None (unset) for the others."""
+        if self.variant == variant:
+            if getattr(self, name) is None:
+                setattr(self, name, default)
+        elif getattr(self, name) is not None:
+            raise ValueError(f"{name} applies to variant {variant!r} only, got {getattr(self, name)!r} "
+                             f"for {self.variant!r}")
+
+    def as_dict(self) -> dict:
+        """The config as its checkpoint records it: every field, less the variant-specific ones left
+        None (so the other variants' records are byte for byte those written before these fields)."""
+        return {k: v for k, v in asdict(self).items()
+                if not (k in ("gf_scale_weight", "depth_subcells") and v is None)}
+
+    @property
+    def uses_geometry_targets(self) -> bool:
+        """Whether the job needs g_0 (patchified depth or teacher tokens)."""
+        return self.variant not in ("none", "tesseract")
     @property
     def uses_geometry_dit(self) -> bool:
         return self.variant in ("dep", "static", "dynamic")
@@ -100,7 +147,8 @@ class WorldModelConfig:
     def build_video(self) -> VideoDiT:
         return VideoDiT(self.latent_channels, self.latent_size, self.num_frames, self.patch, self.hidden, self.depth,
                         self.heads, vocab_size=len(self.vocabulary) + 1, mid_block=self.mid_block,
-                        instruction_length=self.instruction_length, residual=self.residual)
+                        instruction_length=self.instruction_length, residual=self.residual,
+                        depth_subcells=self.depth_subcells or 0)
 
     def tokenizer(self) -> WordTokenizer:
         return WordTokenizer(list(self.vocabulary), self.instruction_length)
@@ -115,25 +163,49 @@ class JointObjective(nn.Module):
         self.video = config.build_video()
         self.geometry: GeometryDiT | None = None
         self.projector: nn.Module | None = None
+        self.scale_head: nn.Module | None = None
         if config.uses_geometry_dit:
             self.geometry = GeometryDiT(geo_dim, config.hidden, config.geo_hidden, config.geo_depth, config.heads,
                                         num_tokens=self.video.num_tokens)
-        elif config.variant == "repa":
+        elif config.variant in ("repa", "gf"):
             self.projector = nn.Sequential(nn.Linear(config.hidden, 2 * config.hidden), nn.SiLU(),
                                            nn.Linear(2 * config.hidden, 2 * config.hidden), nn.SiLU(),
                                            nn.Linear(2 * config.hidden, geo_dim))
+        if config.variant == "gf":  # GF's light head: normalized projection -> unnormalized teacher tokens
+            self.scale_head = nn.Sequential(nn.Linear(geo_dim, config.hidden), nn.SiLU(),
+                                            nn.Linear(config.hidden, geo_dim))
 
     def video_loss(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
-        """(L_vid, m_t) of a batch."""
+        """(L_vid, m_t) of a batch (``tesseract``: L_vid over the latent channels only)."""
+        l_vid, _, m_t = self._flow_losses(batch)
+        return l_vid, m_t
+
+    def _video_pass(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
         x_t = interpolate(batch["latents"], batch["noise"], batch["t"])
-        velocity, m_t = self.video(x_t, batch["t"], batch["first"], batch["ids"], return_mid=True)
+        return self.video(x_t, batch["t"], batch["first"], batch["ids"], return_mid=True)
+
+    def _flow_losses(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """(L_vid, the depth channels' flow loss or None, m_t): one pass of the video DiT."""
+        velocity, m_t = self._video_pass(batch)
         weights = batch.get("weights")
         if weights is not None:
             weights = weights.expand_as(velocity)
-        return flow_matching_loss(velocity, batch["latents"], batch["noise"], mask=weights), m_t
+        if not self.video.depth_channels:
+            return flow_matching_loss(velocity, batch["latents"], batch["noise"], mask=weights), None, m_t
+        split = self.video.split_channels
+        parts = zip(split(velocity), split(batch["latents"]), split(batch["noise"]),
+                    split(weights) if weights is not None else (None, None))
+        l_vid, l_depth = (flow_matching_loss(v, x, n, mask=w) for v, x, n, w in parts)
+        return l_vid, l_depth, m_t
 
-    def geometry_loss(self, batch: dict, m_t: torch.Tensor) -> torch.Tensor:
-        """L_geo given m_t: geometry flow matching (dep/static/dynamic) or REPA alignment."""
+    def geometry_loss(self, batch: dict, m_t: torch.Tensor, logs: dict | None = None) -> torch.Tensor:
+        """L_geo given m_t: geometry flow matching (dep/static/dynamic), REPA alignment, or GF's
+        angular + scale alignment (its two terms also go to ``logs`` as L_angular, L_scale)."""
+        if self.scale_head is not None:
+            angular, scale = geometry_forcing_losses(self.projector(m_t), batch["g0"], self.scale_head)
+            if logs is not None:
+                logs.update(L_angular=angular.item(), L_scale=scale.item())
+            return angular + self.config.gf_scale_weight * scale
         if self.projector is not None:
             return negative_cosine_alignment(self.projector(m_t), batch["g0"])
         g_t = interpolate(batch["g0"], batch["g_noise"], batch["t"])
@@ -143,11 +215,14 @@ class JointObjective(nn.Module):
                                   mask=mask if self.config.loss_on_masked else None)
 
     def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
-        l_vid, m_t = self.video_loss(batch)
+        """L = L_vid + alpha * L_geo (``none``: L_vid). ``tesseract``: L_geo is the same flow loss on
+        the depth channels (L_vid stays the latent channels', comparable with the other variants)."""
+        l_vid, l_depth, m_t = self._flow_losses(batch)
         if self.config.variant == "none":
             return l_vid, {"L_vid": l_vid.item()}
-        l_geo = self.geometry_loss(batch, m_t)
-        return l_vid + self.config.alpha * l_geo, {"L_vid": l_vid.item(), "L_geo": l_geo.item()}
+        logs: dict = {}
+        l_geo = l_depth if l_depth is not None else self.geometry_loss(batch, m_t, logs)
+        return l_vid + self.config.alpha * l_geo, {"L_vid": l_vid.item(), "L_geo": l_geo.item(), **logs}
 
 
 @torch.no_grad()
@@ -203,6 +278,18 @@ def standardize(tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch
     return (tokens - mean) / std, mean, std
 
 
+def fit_depth_latents(video: VideoDiT, depth: np.ndarray, batch: int = 256) -> torch.Tensor:
+    """Set ``video.depth_mean`` / ``depth_std`` (per channel, over every clip, frame and cell) from
+    depth (N, F+1, H, W) meters and return the standardized depth latents (N, F+1, D, h, w)."""
+    size = (video.height, video.width)
+    raw = torch.cat([pooled_log_depth(depth[i : i + batch], size, video.depth_subcells)
+                     for i in range(0, len(depth), batch)])
+    channels = raw.transpose(0, 2).flatten(1)  # (D, everything else)
+    video.depth_mean.copy_(channels.mean(dim=1))
+    video.depth_std.copy_(channels.std(dim=1).clamp_min(1e-3))
+    return (raw - video.depth_mean.view(-1, 1, 1)) / video.depth_std.view(-1, 1, 1)
+
+
 class WorldModelJob:
     """Clips + a frozen VAE (+ frozen teacher tokens) -> a trained video DiT of one variant."""
 
@@ -214,11 +301,10 @@ class WorldModelJob:
         latents = encode_clips(vae, clips.rgb)
         if latents.shape[1] - 1 != config.num_frames:
             raise ValueError(f"clips have {latents.shape[1] - 1} future frames, the config says {config.num_frames}")
-        self.first = latents[:, 0].contiguous()
         self.ids = config.tokenizer().encode(list(clips.instructions))
         self.g0 = None
         geo_dim = 0
-        if config.variant != "none":
+        if config.uses_geometry_targets:
             if geometry_targets is None:
                 raise ValueError(f"variant {config.variant!r} needs geometry_targets")
             if geometry_targets.shape[:2] != (len(clips), config.num_frames * (config.latent_size // config.patch) ** 2):
@@ -228,6 +314,9 @@ class WorldModelJob:
             geo_dim = self.g0.shape[-1]
         self.module = JointObjective(config, geo_dim)
         video = self.module.video
+        if video.depth_channels:  # tesseract: every frame's depth latent beside its VAE latent, I_0's included
+            latents = torch.cat([latents, fit_depth_latents(video, clips.depth)], dim=2)
+        self.first = latents[:, 0].contiguous()
         if config.residual:  # the scale of the data the flow sees: per-channel std of z_f - z_0
             change = latents[:, 1:] - latents[:, :1]
             video.residual_scale.copy_(change.transpose(0, 2).flatten(1).std(dim=1).clamp_min(1e-3))
@@ -255,7 +344,7 @@ class WorldModelJob:
         return {k: v.to(device) for k, v in out.items()}
 
     def config(self) -> dict:
-        return asdict(self.settings)
+        return self.settings.as_dict()
 
     def export(self, module: nn.Module) -> dict[str, torch.Tensor]:
         """Only the video DiT ships: the geometry branch is training-time only."""

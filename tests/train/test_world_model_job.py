@@ -68,7 +68,7 @@ def _batch(objective: JointObjective, seed=0, b=B) -> dict:
     """A batch as WorldModelJob.batch makes it, from random tensors."""
     g = torch.Generator().manual_seed(seed)
     config = objective.config
-    shape = (b, FRAMES, 4, LATENT, LATENT)
+    shape = (b, FRAMES, objective.video.channels, LATENT, LATENT)  # 4 latent channels (+ tesseract's depth)
     ids = config.tokenizer().encode([INSTRUCTIONS[(seed + i) % len(INSTRUCTIONS)] for i in range(b)])
     return {"latents": torch.randn(shape, generator=g), "first": torch.randn(shape[0], *shape[2:], generator=g),
             "ids": ids, "t": torch.rand(b, generator=g) * 0.9 + 0.05, "noise": torch.randn(shape, generator=g),
