@@ -27,8 +27,8 @@ Every value is computed with the same float operations, element for element, as 
 renderer this replaced (issue 21 item 2), so depth, ids, RGB and tracks are bit-identical on
 one host (tests/world/test_render_pinned.py, tests/world/test_renderer_paths.py). What a 64x64
 render of 9 frames still costs (`python -m gem4d_lite.bench.rendering`, warm: the textures' grids
-built): about a third in embree, a quarter in the texture weights (mostly the table's grid
-lookup), the rest in numpy (ray set-up and merging, normals, tint, packing).
+built): about a fifth in embree, a quarter in the texture weights (mostly the table's grid
+lookup), the rest in numpy (ray set-up and merging, normals, hit points in part frames, tint).
 """
 
 from __future__ import annotations
