@@ -5,6 +5,7 @@
     gem4d-lite expert-stats --seeds 200
     gem4d-lite aids --episode demo_out/episode.npz --out aids_out/
     gem4d-lite aids-eval --episodes 25 --fault-episodes 8 --out results/
+    gem4d-lite aids-attribution --split val --episodes 8 --out results/
     gem4d-lite train all                       # rebuild every shipped checkpoint
     gem4d-lite train world-model --variant dynamic --seed 0 --steps 3000
 
@@ -436,6 +437,28 @@ def cmd_aids(args) -> int:
     return 0 if result.ok else 1
 
 
+def cmd_aids_attribution(args) -> int:
+    from gem4d_lite.world.dataset import SPLIT_SIZE
+
+    check_int("--episodes", args.episodes, 1, SPLIT_SIZE)
+    check_out_dir(args.out)
+    from gem4d_lite.eval.aids_attribution import attribution_episodes, markdown, run_attribution
+    from gem4d_lite.train.loaders import depth_function
+
+    start = time.perf_counter()
+    result = run_attribution(attribution_episodes(args.split, args.episodes), depth_function())
+    seconds = time.perf_counter() - start
+    command = f"gem4d-lite aids-attribution --split {args.split} --episodes {args.episodes}"
+    text = markdown(result, args.split, args.episodes, command, seconds)
+    with OutputDir(args.out) as outputs:
+        outputs.stage("aids_attribution.md").write_text(text)
+        outputs.stage("aids_attribution.json").write_text(json_text({"split": args.split, "per_task": args.episodes,
+                                                                     "command": command, "seconds": round(seconds, 1),
+                                                                     **result}))
+    print(text)
+    return 0
+
+
 def cmd_aids_eval(args) -> int:
     from gem4d_lite.world.dataset import SEED_START, SPLIT_SIZE
 
@@ -796,6 +819,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results")
     aids_options(p)
     p.set_defaults(func=cmd_aids_eval)
+
+    p = sub.add_parser("aids-attribution", help="AIDS success per task when one stage's input is swapped for the "
+                                                "truth (estimated depth and camera otherwise), + EE pose stats")
+    p.add_argument("--split", choices=("val", "test"), default="val")
+    p.add_argument("--episodes", type=int, default=8, help="episodes per task")
+    p.add_argument("--out", default="results")
+    p.set_defaults(func=cmd_aids_attribution)
 
     p = sub.add_parser("demo", help="a held-out instruction -> world-model rollout -> AIDS -> replay, with recordings")
     p.add_argument("--task", choices=TASKS, default="reach_target")

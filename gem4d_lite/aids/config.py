@@ -106,6 +106,9 @@ class GraspConfig:
     max_approach_z: float = -0.5  # approach z-component must be below this (from above the table)
     min_center_height: float = 0.01  # meters: the EE origin must stay above this height
     jaw_clearance: float = 0.005  # meters: the whole cloud must fit within max_width/2 - this of the grasp center
+    # reach insertion (aids.trajectory.insert_reach), with a fitted target disk only:
+    reach_height: float = 0.035  # meters: EE origin above the target (fingertips 1 cm beyond it: ~2 cm above the disk)
+    reach_radius: float = 0.05  # meters: the video's EE must come this close (in the plane) to the target
 
 
 @dataclass(frozen=True)

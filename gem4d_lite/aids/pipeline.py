@@ -25,8 +25,8 @@ from gem4d_lite.aids.grounding import GroundedObject, Grounding, appearance_mask
 from gem4d_lite.aids.ik import JointTrajectory, trajectory_to_joints
 from gem4d_lite.aids.point_tracker import track_points
 from gem4d_lite.aids.shape_fit import block_cloud
-from gem4d_lite.aids.trajectory import (Waypoints, build_waypoints, closer_of_symmetric, closest_frame, smooth,
-                                        unwrap_symmetry)
+from gem4d_lite.aids.trajectory import (Waypoints, build_waypoints, closer_of_symmetric, closest_frame, insert_reach,
+                                        smooth, unwrap_symmetry)
 from gem4d_lite.world.arm import default_arm
 from gem4d_lite.world.scene import Layout
 from gem4d_lite.world.simulator import SimState, Simulator
@@ -339,11 +339,18 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
                 result.grasp_frame = closest_frame(result.trajectory, center)
                 grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
             result.grasp = grasp
+        path, target_fit = result.trajectory, grounding.target.shape
+        if task == "reach_target" and target_fit is not None and given.world_T_ee is None:
+            target_point = np.array([target_fit.x, target_fit.y, config.shape.disk_height])
+            path, k = insert_reach(result.trajectory, target_point, config.grasp.reach_height,
+                                                config.grasp.reach_radius)
+            if k >= 0:
+                result.events.append(f"frame {k}: reach inserted above the fitted target")
         place = grounding.place.centroid if grounding.place is not None else None
         if given.place_point is not None:
             place = np.asarray(given.place_point, dtype=np.float64)
         try:
-            waypoints = build_waypoints(task, result.trajectory, grasp.pose if grasp else None, result.grasp_frame,
+            waypoints = build_waypoints(task, path, grasp.pose if grasp else None, result.grasp_frame,
                                         place)
         except ValueError as err:  # e.g. a video that reaches the block only in its last frame
             return result.fail("waypoints", str(err))

@@ -73,6 +73,22 @@ def closest_frame(world_T_ee: np.ndarray, point: np.ndarray, after: int = 0, pla
     return after + int(np.nonzero(dist <= dist.min() + tie)[0][0])
 
 
+def insert_reach(world_T_ee: np.ndarray, target: np.ndarray, height: float, radius: float) -> tuple[np.ndarray, int]:
+    """Reach insertion (the reach's analogue of grasp insertion): (poses (F, 4, 4), frame replaced or -1).
+
+    The frame whose EE comes closest to the grounded target (3,) in the plane, when within `radius`
+    m, is moved to `height` m straight above the target's center (its rotation kept): the video's EE
+    height is the least reliable coordinate on estimated depth, the target's xy from its fitted shape
+    the most reliable. A trajectory that never comes within `radius` is left as the video shows it.
+    """
+    k = closest_frame(world_T_ee, np.asarray(target, dtype=np.float64), planar=True)
+    out = world_T_ee.copy()
+    if np.linalg.norm(out[k, :2, 3] - target[:2]) > radius:
+        return out, -1
+    out[k, :3, 3] = [target[0], target[1], height]
+    return out, k
+
+
 def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None = None,
                     grasp_frame: int | None = None, place_point: np.ndarray | None = None) -> Waypoints:
     """Action waypoints for a task from the recovered per-frame EE poses (F, 4, 4)."""

@@ -22,10 +22,7 @@ whose registration passed the temporal/confidence check (the rest come from the 
 
 from __future__ import annotations
 
-import json
-import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -141,23 +138,3 @@ def markdown(result: dict, split: str, per_task: int, command: str, seconds: flo
         lines.append(f"| {task} | {s['frames']} | {s['median_translation_error_m'] * 1000:.1f} mm | "
                      f"{s['median_rotation_error_deg']:.1f} deg | {s['registration_accepted_share']:.0%} |")
     return "\n".join(lines) + "\n"
-
-
-def write_attribution(out: str | Path, split: str = "val", per_task: int = 8, depth_fn=None, command: str = "",
-                      progress: bool = True) -> dict:
-    """Run the attribution and write aids_attribution.md / .json under `out`; returns the result (with "markdown")."""
-    if depth_fn is None:
-        from gem4d_lite.train.loaders import depth_function
-
-        depth_fn = depth_function()
-    start = time.perf_counter()
-    result = run_attribution(attribution_episodes(split, per_task), depth_fn, progress)
-    seconds = time.perf_counter() - start
-    text = markdown(result, split, per_task, command, seconds)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "aids_attribution.json").write_text(json.dumps({"split": split, "per_task": per_task, "command": command,
-                                                           "seconds": round(seconds, 1), **result}, indent=1))
-    (out / "aids_attribution.md").write_text(text)
-    result["markdown"] = text
-    return result

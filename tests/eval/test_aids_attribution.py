@@ -1,0 +1,62 @@
+"""The attribution table's swaps change what they claim to, and nothing else."""
+
+import numpy as np
+import pytest
+
+from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.aids.evaluate import run_on_episode
+from gem4d_lite.aids.pipeline import GivenStages
+from gem4d_lite.eval.aids_attribution import ROWS, run_attribution, swaps, true_gripper, true_object_stages
+from gem4d_lite.world.episode import make_episode
+
+
+@pytest.fixture(scope="module")
+def pick():
+    return make_episode("pick_up_block", 21)
+
+
+def test_true_depth_swap_equals_aids_run_with_true_depth(pick):
+    swap = swaps(pick)[ROWS[1]]
+    swapped = run_on_episode(pick, swap.config, depth_fn=lambda f: np.zeros_like(pick.depth), given=swap.given)
+    plain = run_on_episode(pick, AIDSConfig(depth_source="true", camera_source="estimated"))
+    assert swap.config.depth_source == "true" and swap.config.camera_source == "estimated"
+    np.testing.assert_array_equal(swapped.translation_error, plain.translation_error)
+    assert swapped.success == plain.success
+
+
+def test_camera_swap_hands_aids_the_true_camera(pick):
+    swap = swaps(pick)[ROWS[2]]
+    report = run_on_episode(pick, swap.config, depth_fn=lambda f: pick.depth, given=swap.given, keep_result=True)
+    np.testing.assert_allclose(report.result.world_T_cam, pick.world_T_cam)
+
+
+def test_ee_object_and_gripper_swaps_replace_exactly_their_stage(pick):
+    objects = true_object_stages(pick)
+    given = GivenStages(world_T_ee=pick.world_T_ee, grasp=objects.grasp, object_center=objects.object_center,
+                        gripper=true_gripper(pick))
+    report = run_on_episode(pick, AIDSConfig(), given=given, keep_result=True)
+    result = report.result
+    assert np.nanmax(report.translation_error) < 1e-9  # the trajectory is the truth
+    np.testing.assert_allclose(result.grasp.pose, objects.grasp)
+    labels = result.waypoints.labels
+    grasp_waypoint = result.waypoints.world_T_ee[labels.index("grasp")]
+    np.testing.assert_allclose(grasp_waypoint, objects.grasp)
+    for i, label in enumerate(labels):
+        if label.startswith("frame ") and "(" not in label and i > 0:
+            assert result.waypoints.gripper[i] == given.gripper[int(label.split()[1])]
+    assert report.success
+
+
+def test_object_swap_is_empty_where_the_task_uses_no_object_pose():
+    reach = make_episode("reach_target", 22)
+    assert true_object_stages(reach) == GivenStages()
+
+
+def test_attribution_rows_on_true_depth_agree(pick):
+    """With the true depth as the 'estimate', the first row and the true-depth row are the same run."""
+    result = run_attribution([pick], lambda frames: pick.depth, progress=False)
+    outcome = result["outcomes"][0]
+    assert outcome[ROWS[0]] == outcome[ROWS[1]]
+    assert outcome[ROWS[-1]]  # everything true: the expert's own grasp and trajectory succeed
+    assert set(result["rows"]) == set(ROWS)
+    assert 0.0 <= result["ee_pose"]["all"]["registration_accepted_share"] <= 1.0
