@@ -111,5 +111,6 @@ def geometry_forcing_losses(projected: torch.Tensor, target: torch.Tensor,
     angular = negative_cosine_alignment(projected, target)
     predicted = scale_head(F.normalize(projected, dim=-1))
     if predicted.shape != target.shape:
-        raise ValueError(f"scale_head must return the target's shape {tuple(target.shape)}, got {tuple(predicted.shape)}")
+        raise ValueError(f"scale_head must return the target's shape {tuple(target.shape)}, "
+                         f"got {tuple(predicted.shape)}")
     return angular, F.mse_loss(predicted, target)

@@ -140,6 +140,7 @@ class WorldModelConfig:
     def uses_geometry_targets(self) -> bool:
         """Whether the job needs g_0 (patchified depth or teacher tokens)."""
         return self.variant not in ("none", "tesseract")
+
     @property
     def uses_geometry_dit(self) -> bool:
         return self.variant in ("dep", "static", "dynamic")
