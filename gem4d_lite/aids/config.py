@@ -85,6 +85,9 @@ class PoseConfig:
     eps_t: float = 0.3  # meters: translation jump that rejects a low-confidence pose (9-frame clips: the EE moves up to ~0.26 m per frame)
     eps_R: float = 1.0  # radians: rotation jump that rejects a low-confidence pose
     fallback: bool = True  # False: the "no fallback" ablation
+    # frame 0's pose is the start pose the robot knows from its joints (not its registration): the fallback's
+    # centroid-to-origin offset is then measured against the truth, which cancels most of a depth bias
+    anchor_start: bool = True
 
 
 @dataclass(frozen=True)
@@ -106,9 +109,15 @@ class GraspConfig:
     max_approach_z: float = -0.5  # approach z-component must be below this (from above the table)
     min_center_height: float = 0.01  # meters: the EE origin must stay above this height
     jaw_clearance: float = 0.005  # meters: the whole cloud must fit within max_width/2 - this of the grasp center
+    # with a fitted block the ranking's reference translation is the block's center, not the video's EE
+    # (on estimated depth the EE at the grasp frame sits 1.5-2.5 cm high: grasps slid to the block's top edge)
+    center_on_fitted_shape: bool = True
     # reach insertion (aids.trajectory.insert_reach), with a fitted target disk only:
     reach_height: float = 0.035  # meters: EE origin above the target (fingertips 1 cm beyond it: ~2 cm above the disk)
     reach_radius: float = 0.05  # meters: the video's EE must come this close (in the plane) to the target
+    # push insertion (aids.trajectory.insert_push), slide with a fitted block only:
+    push_height: float = 0.02  # meters: EE origin while pushing (fingertips 1 cm lower; the block is 5 cm high)
+    push_below: float = 0.08  # meters: frames whose EE is lower than this are the push phase
 
 
 @dataclass(frozen=True)

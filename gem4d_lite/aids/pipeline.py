@@ -25,8 +25,8 @@ from gem4d_lite.aids.grounding import GroundedObject, Grounding, appearance_mask
 from gem4d_lite.aids.ik import JointTrajectory, trajectory_to_joints
 from gem4d_lite.aids.point_tracker import track_points
 from gem4d_lite.aids.shape_fit import block_cloud
-from gem4d_lite.aids.trajectory import (Waypoints, build_waypoints, closer_of_symmetric, closest_frame, insert_reach,
-                                        smooth, unwrap_symmetry)
+from gem4d_lite.aids.trajectory import (Waypoints, build_waypoints, closer_of_symmetric, closest_frame, insert_push,
+                                        insert_reach, smooth, unwrap_symmetry)
 from gem4d_lite.world.arm import default_arm
 from gem4d_lite.world.scene import Layout
 from gem4d_lite.world.simulator import SimState, Simulator
@@ -308,6 +308,9 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
         frame_poses = _register_frames(depth, K, config, start_pose, result)
         if frame_poses[0].world_T_ee is None:
             return result.fail("EE pose", f"no EE registration on frame 0 ({result.estimates[0].status})")
+        if config.pose.anchor_start:  # frame 0's EE is known from the joints: the fallback's offsets start there
+            frame_poses[0] = FramePose(closer_of_symmetric(start_pose, frame_poses[0].world_T_ee), 1.0,
+                                       frame_poses[0].mask_centroid)
         seen = [t for t in range(1, F) if frame_poses[t].world_T_ee is not None or frame_poses[t].mask_centroid is not None]
         if not seen:
             return result.fail("EE pose", "the end effector is lost in every frame after frame 0 "
@@ -337,7 +340,10 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
                 if candidates.is_empty:
                     return result.fail("grasp", candidates.message)
                 result.grasp_frame = closest_frame(result.trajectory, center)
-                grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
+                reference = result.trajectory[result.grasp_frame].copy()
+                if grounding.target.shape is not None and config.grasp.center_on_fitted_shape:
+                    reference[:3, 3] = center  # the video picks the approach; the fitted shape the grasp center
+                grasp = best_grasp(candidates, reference, config.grasp)
             result.grasp = grasp
         path, target_fit = result.trajectory, grounding.target.shape
         if task == "reach_target" and target_fit is not None and given.world_T_ee is None:
@@ -346,6 +352,10 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
                                                 config.grasp.reach_radius)
             if k >= 0:
                 result.events.append(f"frame {k}: reach inserted above the fitted target")
+        if task == "slide_block_to_target" and target_fit is not None and given.world_T_ee is None:
+            path, moved = insert_push(path, config.grasp.push_height, config.grasp.push_below)
+            if len(moved):
+                result.events.append(f"frames {_ranges(moved.tolist())}: push height inserted")
         place = grounding.place.centroid if grounding.place is not None else None
         if given.place_point is not None:
             place = np.asarray(given.place_point, dtype=np.float64)

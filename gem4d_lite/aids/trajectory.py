@@ -76,17 +76,35 @@ def closest_frame(world_T_ee: np.ndarray, point: np.ndarray, after: int = 0, pla
 def insert_reach(world_T_ee: np.ndarray, target: np.ndarray, height: float, radius: float) -> tuple[np.ndarray, int]:
     """Reach insertion (the reach's analogue of grasp insertion): (poses (F, 4, 4), frame replaced or -1).
 
-    The frame whose EE comes closest to the grounded target (3,) in the plane, when within `radius`
-    m, is moved to `height` m straight above the target's center (its rotation kept): the video's EE
-    height is the least reliable coordinate on estimated depth, the target's xy from its fitted shape
-    the most reliable. A trajectory that never comes within `radius` is left as the video shows it.
+    The last frame whose EE lies within `radius` m of the grounded target (3,) in the plane (the
+    hand's final approach: a reach ends on the target) is moved to `height` m straight above the
+    target's center, its rotation kept: the video's EE height is the least reliable coordinate on
+    estimated depth, the target's xy from its fitted shape the most reliable. A trajectory that
+    never comes within `radius` is left as the video shows it.
     """
-    k = closest_frame(world_T_ee, np.asarray(target, dtype=np.float64), planar=True)
     out = world_T_ee.copy()
-    if np.linalg.norm(out[k, :2, 3] - target[:2]) > radius:
+    near = np.nonzero(np.linalg.norm(out[:, :2, 3] - np.asarray(target)[:2], axis=1) <= radius)[0]
+    near = near[near > 0]  # frame 0 is where the robot starts
+    if not len(near):
         return out, -1
+    k = int(near[-1])
     out[k, :3, 3] = [target[0], target[1], height]
     return out, k
+
+
+def insert_push(world_T_ee: np.ndarray, height: float, below: float) -> tuple[np.ndarray, np.ndarray]:
+    """Push insertion (slide): (poses (F, 4, 4), frames moved (K,)): every frame after the first whose EE is
+    lower than `below` m is moved to `height` m (the push height), its xy and rotation kept.
+
+    The push phase is the part of the video where the hand is down at the block; on estimated depth
+    its height comes out 2-4 cm high (validation episodes), enough for the fingers to pass over
+    the block's top. A video whose EE never comes below `below` is left as it is.
+    """
+    out = world_T_ee.copy()
+    low = np.nonzero(out[:, 2, 3] < below)[0]
+    low = low[low > 0]
+    out[low, 2, 3] = height
+    return out, low
 
 
 def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None = None,
