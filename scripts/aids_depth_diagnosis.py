@@ -7,6 +7,9 @@ and the failures grouped by stage and reason. Validation seeds only, so nothing 
 test episodes of Table 2.
 
     python scripts/aids_depth_diagnosis.py [--per-task 6] [--estimators STEM ...] [--out results/aids_depth.json]
+                                           [--no-shapes]
+
+--no-shapes runs the method before issue 23 (no known-shape fits, insertions or start anchoring).
 """
 
 from __future__ import annotations
@@ -28,14 +31,18 @@ from gem4d_lite.world.episode import make_episode
 from gem4d_lite.world.tasks import TASKS
 
 
-def diagnose(stem: Path, episodes: list, progress: bool = True) -> dict:
+BEFORE_ISSUE_23 = CLOSED_LOOP_AIDS.with_(shape={"enabled": False}, pose={"anchor_start": False},
+                                         grasp={"center_on_fitted_shape": False})
+
+
+def diagnose(stem: Path, episodes: list, progress: bool = True, config=CLOSED_LOOP_AIDS) -> dict:
     """AIDS on ``episodes`` with the depth of estimator ``stem``: successes, failures by stage, AbsRel."""
     depth_fn = depth_function(stem)
     outcomes, abs_rel = [], []
     for episode in tqdm(episodes, desc=stem.name, disable=not progress):
         depth = depth_fn(episode.rgb)
         abs_rel.append(np.mean([depth_metrics(depth[f], episode.depth[f])["abs_rel"] for f in range(len(depth))]))
-        report = run_on_episode(episode, CLOSED_LOOP_AIDS, depth_fn=lambda frames, d=depth: d, keep_result=True)
+        report = run_on_episode(episode, config, depth_fn=lambda frames, d=depth: d, keep_result=True)
         result = report.result
         stage = "replay" if result.ok else result.stage  # "replay": every stage passed, the replay failed
         outcomes.append({"task": episode.task, "seed": int(episode.seed), "success": bool(report.success),
@@ -51,11 +58,12 @@ def main() -> None:
     parser.add_argument("--per-task", type=int, default=6)
     parser.add_argument("--estimators", nargs="+", default=[str(checkpoint_dir() / "depth_estimator")])
     parser.add_argument("--out", default="", help="also write the outcomes as JSON here")
+    parser.add_argument("--no-shapes", action="store_true", help="the method before issue 23")
     args = parser.parse_args()
     episodes = [make_episode(task, SEED_START["val"] + i) for task in TASKS for i in range(args.per_task)]
     results = []
     for stem in args.estimators:
-        result = diagnose(Path(stem), episodes)
+        result = diagnose(Path(stem), episodes, config=BEFORE_ISSUE_23 if args.no_shapes else CLOSED_LOOP_AIDS)
         results.append(result)
         print(f"{stem}: {result['successes']}/{result['episodes']} succeed, AbsRel {result['abs_rel']:.4f}, "
               f"failures by stage {result['failures_by_stage']}")
