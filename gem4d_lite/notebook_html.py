@@ -3,7 +3,9 @@
 ``python -m gem4d_lite.notebook_html [NAME ...]`` executes each notebook's source of truth
 (notebooks/NAME.py, the jupytext pair of NAME.ipynb) headless in full mode (GEM4D_LITE_QUICK=0,
 GEM4D_LITE_HEADLESS=1), converts it to HTML with nbconvert and writes docs/notebooks/NAME.html,
-with the sha256 of the .py and the run time in docs/notebooks/index.json. A notebook whose .py
+with the sha256 of the .py, the run time, the slowest cells and the machine's load average during
+the run in docs/notebooks/index.json (the cores are shared: `unshared_seconds` scales a run time to
+a machine whose cores were free). A notebook whose .py
 hash matches its entry there is skipped (``--force`` rebuilds it anyway). Each page must stay under
 MAX_BYTES.
 """
@@ -67,6 +69,12 @@ def source_hash(name: str) -> str:
     return hashlib.sha256((NOTEBOOKS / f"{name}.py").read_bytes()).hexdigest()
 
 
+def unshared_seconds(entry: dict) -> float:
+    """A page's full-mode run time scaled to free cores: seconds * cores / max(cores, load average)."""
+    cores = entry.get("cpu_count") or 2
+    return entry["full_mode_seconds"] * cores / max(cores, entry.get("load_average", cores))
+
+
 def names() -> list[str]:
     return sorted(p.stem for p in NOTEBOOKS.glob("*.py"))
 
@@ -114,13 +122,17 @@ def build(selected: list[str] | None = None, force: bool = False) -> dict:
         if not force and not stale(name, index):
             print(f"{name}: up to date")
             continue
+        load_before = os.getloadavg()[0]
+        digest = source_hash(name)  # before the run: an edit made meanwhile leaves the page stale
         html, seconds, slowest = render(name)
+        load = max(load_before, os.getloadavg()[1])  # the 5-minute average covers most of a run
         size = len(html.encode())
         if size > MAX_BYTES:
             raise RuntimeError(f"{name}: the rendered page is {size / 1e6:.2f} MB, over {MAX_BYTES / 1e6:.0f} MB")
         (DOCS / f"{name}.html").write_text(html)
-        index[name] = {"source_sha256": source_hash(name), "full_mode_seconds": round(seconds, 1),
-                       "bytes": size, "slowest_cells": [[i, round(t, 1)] for i, t in slowest]}
+        index[name] = {"source_sha256": digest, "full_mode_seconds": round(seconds, 1),
+                       "bytes": size, "slowest_cells": [[i, round(t, 1)] for i, t in slowest],
+                       "load_average": round(load, 2), "cpu_count": os.cpu_count()}
         INDEX.write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
         print(f"{name}: executed in {seconds:.0f} s (full mode), {size / 1e6:.2f} MB")
     return index

@@ -237,7 +237,9 @@ mask_zero = [get(alpha=0.0, mask_ratio=m)["tracking_error_px"] for m in (0.0, 0.
 lines = [line({"alpha": 0.0}, {}, "alpha 0 -> 1 (mask 0.5, block 2)"),
          line({}, {"alpha": 4.0}, "alpha 1 -> 4"),
          line({"mask_ratio": 0.0}, {"mask_ratio": 1.0}, "mask ratio 0 -> 1 (alpha 1)"),
-         line({"mid_block": 1}, {"mid_block": 4}, "m_t after block 1 -> 4 (alpha 1)"),
+         line({"mid_block": 1}, {"mid_block": 4}, "m_t after block 1 -> 4 (alpha 1, mask 0.5)"),
+         line({"mid_block": 1, "mask_ratio": 1.0}, {"mid_block": 2, "mask_ratio": 1.0}, "m_t after block 1 -> 2 (alpha 1, mask 1)"),
+         line({"mid_block": 2, "mask_ratio": 1.0}, {"mid_block": 4, "mask_ratio": 1.0}, "m_t after block 2 -> 4 (alpha 1, mask 1)"),
          line({}, {"geometry_reads": "m_t + noisy frames"}, "head reads m_t only -> also the noisy frames"),
          line({}, {"geometry_reads": "m_t + pixels"}, "head reads m_t only -> also the clean pixels"),
          f"- One seed's spread: the second seed moves the tracking error by {seed_spread:.2f} px at alpha 1 and "
