@@ -135,7 +135,7 @@ print("sample_times quartiles, uniform (used for this toy, which needs the low-n
 torch.manual_seed(0)
 toy = ToyVelocity()
 optimizer = torch.optim.Adam(toy.parameters(), lr=2e-3)
-toy_steps = 800 if QUICK else 3000
+toy_steps = 800 if QUICK else 1500
 toy_losses = []
 for step in range(toy_steps):
     x_data = toy_data(256, g)
@@ -295,7 +295,7 @@ teacher_panel.token_figure(token_pca({k: v["tokens"] for k, v in readouts.items(
 # %%
 import ipywidgets as widgets
 
-WIDGET_STEPS = 20 if QUICK else 40
+WIDGET_STEPS = 20 if QUICK else 30
 
 
 def show_run(alpha, mask_ratio, mid_block, steps):
@@ -513,7 +513,7 @@ cost_clips = val_clips.subset(slice(0, 4))
 first_images = to_model_images(cost_clips.rgb[:, 0])
 instruction_ids = geo_config.tokenizer().encode(list(cost_clips.instructions))
 cost_noise = rollout_noise(list(range(len(cost_clips))), objective.video)
-repeats = 2 if QUICK else 3
+repeats = 2
 
 
 def run_rollout():
