@@ -3,8 +3,8 @@
 For each depth estimator given (checkpoint stems; default the shipped one), runs AIDS with the camera
 estimated from the video (the closed loop's settings) on the first ``--per-task`` validation episodes of
 every task, replays the actions, and prints per estimator: the depth error on those frames, successes,
-and the failures grouped by stage and reason. Validation seeds only, so nothing here is tuned on the
-test episodes of Table 2.
+and the failures grouped by stage and reason. Validation seeds by default, so nothing here is tuned on the
+test episodes of Table 2 (`--split test` grades those, once, at the end).
 
     python scripts/aids_depth_diagnosis.py [--per-task 6] [--estimators STEM ...] [--out results/aids_depth.json]
                                            [--no-shapes]
@@ -24,6 +24,7 @@ from tqdm.auto import tqdm
 
 from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS
+from gem4d_lite.eval.task_success import SuccessConfig, table2_episodes
 from gem4d_lite.metrics.depth import depth_metrics
 from gem4d_lite.train.loaders import checkpoint_dir, depth_function
 from gem4d_lite.world.dataset import SEED_START
@@ -49,7 +50,10 @@ def diagnose(stem: Path, episodes: list, progress: bool = True, config=CLOSED_LO
                          "stage": "success" if report.success else stage,
                          "reason": "" if result.ok else result.reason})
     failures = collections.Counter(o["stage"] for o in outcomes if not o["success"])
+    by_task = {t: float(np.mean([o["success"] for o in outcomes if o["task"] == t])) for t in TASKS
+               if any(o["task"] == t for o in outcomes)}
     return {"estimator": str(stem), "episodes": len(episodes), "successes": sum(o["success"] for o in outcomes),
+            "success_by_task": by_task,
             "abs_rel": float(np.mean(abs_rel)), "failures_by_stage": dict(failures), "outcomes": outcomes}
 
 
@@ -59,14 +63,20 @@ def main() -> None:
     parser.add_argument("--estimators", nargs="+", default=[str(checkpoint_dir() / "depth_estimator")])
     parser.add_argument("--out", default="", help="also write the outcomes as JSON here")
     parser.add_argument("--no-shapes", action="store_true", help="the method before issue 23")
+    parser.add_argument("--split", choices=("val", "test"), default="val",
+                        help="test: mini Table 2's test episodes (run once, at the end; never tune on them)")
     args = parser.parse_args()
-    episodes = [make_episode(task, SEED_START["val"] + i) for task in TASKS for i in range(args.per_task)]
+    if args.split == "test":
+        episodes = table2_episodes(SuccessConfig(episodes_per_task=args.per_task))
+    else:
+        episodes = [make_episode(task, SEED_START["val"] + i) for task in TASKS for i in range(args.per_task)]
     results = []
     for stem in args.estimators:
         result = diagnose(Path(stem), episodes, config=BEFORE_ISSUE_23 if args.no_shapes else CLOSED_LOOP_AIDS)
         results.append(result)
         print(f"{stem}: {result['successes']}/{result['episodes']} succeed, AbsRel {result['abs_rel']:.4f}, "
               f"failures by stage {result['failures_by_stage']}")
+        print("    by task: " + ", ".join(f"{t} {r:.0%}" for t, r in result["success_by_task"].items()))
         reasons = collections.Counter(o["reason"].split(":")[-1].strip() for o in result["outcomes"] if o["reason"])
         for reason, count in reasons.most_common():
             print(f"    {count} x {reason}")
