@@ -60,3 +60,11 @@ def test_attribution_rows_on_true_depth_agree(pick):
     assert outcome[ROWS[-1]]  # everything true: the expert's own grasp and trajectory succeed
     assert set(result["rows"]) == set(ROWS)
     assert 0.0 <= result["ee_pose"]["all"]["registration_accepted_share"] <= 1.0
+
+
+def test_cli_rejects_bad_attribution_arguments(capsys):
+    from gem4d_lite.cli import main
+
+    assert main(["aids-attribution", "--episodes", "0", "--out", "unused_out"]) == 2
+    assert "--episodes" in capsys.readouterr().err
+    assert main(["aids-attribution", "--split", "train"]) == 2
