@@ -441,15 +441,28 @@ def cmd_aids_attribution(args) -> int:
     from gem4d_lite.world.dataset import SPLIT_SIZE
 
     check_int("--episodes", args.episodes, 1, SPLIT_SIZE)
+    check_int("--rollout-episodes", args.rollout_episodes, 0, SPLIT_SIZE)
     check_out_dir(args.out)
-    from gem4d_lite.eval.aids_attribution import attribution_episodes, markdown, run_attribution
+    from gem4d_lite.eval.aids_attribution import (attribution_episodes, markdown, rollout_attribution,
+                                                  rollout_markdown, run_attribution)
     from gem4d_lite.train.loaders import depth_function
 
     start = time.perf_counter()
-    result = run_attribution(attribution_episodes(args.split, args.episodes), depth_function())
+    depth_fn = depth_function()
+    result = run_attribution(attribution_episodes(args.split, args.episodes), depth_fn)
+    rollouts = None
+    if args.rollout_episodes:
+        from gem4d_lite.train.loaders import checkpoint_dir
+
+        rollouts = rollout_attribution(attribution_episodes(args.split, args.rollout_episodes),
+                                       checkpoint_dir() / args.model, depth_fn)
     seconds = time.perf_counter() - start
-    command = f"gem4d-lite aids-attribution --split {args.split} --episodes {args.episodes}"
+    command = (f"gem4d-lite aids-attribution --split {args.split} --episodes {args.episodes}"
+               + (f" --rollout-episodes {args.rollout_episodes} --model {args.model}" if rollouts else ""))
     text = markdown(result, args.split, args.episodes, command, seconds)
+    if rollouts:
+        text += rollout_markdown(rollouts, args.rollout_episodes)
+        result["rollouts"] = rollouts
     with OutputDir(args.out) as outputs:
         outputs.stage("aids_attribution.md").write_text(text)
         outputs.stage("aids_attribution.json").write_text(json_text({"split": args.split, "per_task": args.episodes,
@@ -824,6 +837,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                 "truth (estimated depth and camera otherwise), + EE pose stats")
     p.add_argument("--split", choices=("val", "test"), default="val")
     p.add_argument("--episodes", type=int, default=8, help="episodes per task")
+    p.add_argument("--rollout-episodes", type=int, default=0,
+                   help="also the swaps on one world-model rollout of this many episodes per task")
+    p.add_argument("--model", default="world_dynamic_s0", help="the world-model checkpoint of the rollouts")
     p.add_argument("--out", default="results")
     p.set_defaults(func=cmd_aids_attribution)
 

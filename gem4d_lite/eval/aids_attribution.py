@@ -23,6 +23,7 @@ whose registration passed the temporal/confidence check (the rest come from the 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -90,11 +91,13 @@ def ee_pose_stats(reports: list[EpisodeReport]) -> dict:
     t = np.concatenate([r.translation_error for r in reports])
     r = np.concatenate([r.rotation_error for r in reports])
     accepted = [x.result.recovered.accepted for x in reports if x.result is not None and x.result.recovered is not None]
+    later = np.concatenate([a[1:] for a in accepted]) if accepted else np.zeros(0, dtype=bool)
     accepted = np.concatenate(accepted) if accepted else np.zeros(0, dtype=bool)
     return {"frames": int(np.isfinite(t).sum()),
             "median_translation_error_m": float(np.nanmedian(t)) if np.isfinite(t).any() else float("nan"),
             "median_rotation_error_deg": float(np.degrees(np.nanmedian(r))) if np.isfinite(r).any() else float("nan"),
-            "registration_accepted_share": float(accepted.mean()) if len(accepted) else float("nan")}
+            "registration_accepted_share": float(accepted.mean()) if len(accepted) else float("nan"),
+            "registration_accepted_share_after_frame0": float(later.mean()) if len(later) else float("nan")}
 
 
 def run_attribution(episodes: list[Episode], depth_fn, progress: bool = True) -> dict:
@@ -122,6 +125,47 @@ def run_attribution(episodes: list[Episode], depth_fn, progress: bool = True) ->
     return {"rows": rows, "ee_pose": ee, "outcomes": outcomes}
 
 
+ROLLOUT_ROWS = (ROWS[0], "method before issue 23", *ROWS[2:6], "all true but depth")
+
+
+def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int = 0, steps: int = 20,
+                        progress: bool = True) -> dict:
+    """The swaps on world-model rollouts of the episodes: AIDS on the generated frames and their estimated depth.
+
+    The truth handed in is the episode's (the video the instruction should have produced): a rollout
+    has no true depth, so the depth row is left out, and "method before issue 23" runs the previous
+    AIDS (no shape fits, insertions or start anchoring) on the same rollout. stem: a world-model checkpoint.
+    """
+    from dataclasses import replace
+
+    from gem4d_lite.eval.closed_loop import closed_loop
+    from gem4d_lite.eval.protocol import noise_seed
+    from gem4d_lite.train.loaders import load_vae, load_world_model
+
+    video, model_config, _ = load_world_model(stem)
+    vae, tokenizer = load_vae(), model_config.tokenizer()
+    before = BASE.with_(shape={"enabled": False}, pose={"anchor_start": False},
+                        grasp={"center_on_fitted_shape": False})
+    outcomes = []
+    for episode in tqdm(episodes, desc=f"rollout attribution {Path(stem).name}", disable=not progress):
+        run = closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed(episode.seed, generation, 0), steps)
+        dreamed = replace(episode, rgb=run.generated, depth=run.depth)
+        depth = lambda frames, d=run.depth: d  # noqa: E731
+        rows = swaps(episode)
+        row = {"task": episode.task, "seed": int(episode.seed), ROWS[0]: bool(run.report.success),
+               "method before issue 23": bool(run_on_episode(dreamed, before, depth_fn=depth).success)}
+        for name in ROWS[2:6]:
+            row[name] = bool(run_on_episode(dreamed, rows[name].config, depth_fn=depth, given=rows[name].given).success)
+        all_but_depth = rows[ROWS[6]]
+        row["all true but depth"] = bool(run_on_episode(dreamed, all_but_depth.config.with_(depth_source="estimator"),
+                                                        depth_fn=depth, given=all_but_depth.given).success)
+        outcomes.append(row)
+    tasks = [t for t in TASKS if any(o["task"] == t for o in outcomes)]
+    return {"rows": {name: {**{t: float(np.mean([o[name] for o in outcomes if o["task"] == t])) for t in tasks},
+                            "all": float(np.mean([o[name] for o in outcomes]))} for name in ROLLOUT_ROWS},
+            "outcomes": outcomes, "model": str(stem)}
+
+
 def markdown(result: dict, split: str, per_task: int, command: str, seconds: float) -> str:
     """The attribution table and the EE pose table as Markdown."""
     columns = [*[t for t in TASKS if t in result["rows"][ROWS[0]]], "all"]
@@ -132,9 +176,23 @@ def markdown(result: dict, split: str, per_task: int, command: str, seconds: flo
     for name, rates in result["rows"].items():
         lines.append(f"| {name} | " + " | ".join(f"{rates[c]:.0%}" for c in columns) + " |")
     lines += ["", "## EE pose on estimated depth (first row)", "",
-              "| task | frames | median translation error | median rotation error | registration passes the check |",
-              "|---|---|---|---|---|"]
+              "| task | frames | median translation error | median rotation error | registration passes the check "
+              "| same, frames after 0 |", "|---|---|---|---|---|---|"]
     for task, s in result["ee_pose"].items():
         lines.append(f"| {task} | {s['frames']} | {s['median_translation_error_m'] * 1000:.1f} mm | "
-                     f"{s['median_rotation_error_deg']:.1f} deg | {s['registration_accepted_share']:.0%} |")
+                     f"{s['median_rotation_error_deg']:.1f} deg | {s['registration_accepted_share']:.0%} | "
+                     f"{s['registration_accepted_share_after_frame0']:.0%} |")
+    lines += ["", "Frame 0 is the start pose the robot knows (`PoseConfig.anchor_start`) and always passes; "
+              "the other frames come from the geometry-kinematics fallback where the registration fails the check."]
+    return "\n".join(lines) + "\n"
+
+
+def rollout_markdown(result: dict, per_task: int) -> str:
+    """The rollout attribution rows as a Markdown section."""
+    columns = [*[t for t in TASKS if t in result["rows"][ROWS[0]]], "all"]
+    lines = ["", f"## On world-model rollouts ({Path(result['model']).name}, {per_task} episodes per task, one rollout "
+             "each; estimated depth on the generated frames)", "",
+             "| swapped in | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    for name, rates in result["rows"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{rates[c]:.0%}" for c in columns) + " |")
     return "\n".join(lines) + "\n"
