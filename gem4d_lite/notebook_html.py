@@ -2,7 +2,8 @@
 
 ``python -m gem4d_lite.notebook_html [NAME ...]`` executes each notebook's source of truth
 (notebooks/NAME.py, the jupytext pair of NAME.ipynb) headless in full mode (GEM4D_LITE_QUICK=0,
-GEM4D_LITE_HEADLESS=1), converts it to HTML with nbconvert and writes docs/notebooks/NAME.html,
+GEM4D_LITE_HEADLESS=1), converts it to HTML with nbconvert (re-encoding its PNGs as palettes only
+when the page would exceed MAX_BYTES) and writes docs/notebooks/NAME.html,
 with the sha256 of the .py, the run time, the slowest cells and the machine's load average during
 the run in docs/notebooks/index.json (the cores are shared: `unshared_seconds` scales a run time to
 a machine whose cores were free). A notebook whose .py
@@ -109,8 +110,10 @@ def render(name: str) -> tuple[str, float, list]:
         for k, v in saved.items():
             os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
     slowest = sorted(cell_seconds(nb), key=lambda x: -x[1])[:3]
-    shrink_images(nb)
     html, _ = nbconvert.HTMLExporter().from_notebook_node(nb)
+    if len(html.encode()) > MAX_BYTES:  # palettes band colour scales a little: only where the page needs it
+        shrink_images(nb)
+        html, _ = nbconvert.HTMLExporter().from_notebook_node(nb)
     return html, seconds, slowest
 
 
