@@ -5,8 +5,7 @@
 GEM4D_LITE_HEADLESS=1), converts it to HTML with nbconvert (re-encoding its PNGs as palettes only
 when the page would exceed MAX_BYTES) and writes docs/notebooks/NAME.html,
 with the sha256 of the .py, the run time, the slowest cells and the machine's load average during
-the run in docs/notebooks/index.json (the cores are shared: `unshared_seconds` scales a run time to
-a machine whose cores were free). A notebook whose .py
+the run in docs/notebooks/index.json (a record of the build, taken on whatever cores it had). A notebook whose .py
 hash matches its entry there is skipped (``--force`` rebuilds it anyway). Each page must stay under
 MAX_BYTES.
 """
@@ -68,12 +67,6 @@ def cell_seconds(nb) -> list[tuple[int, float]]:
 def source_hash(name: str) -> str:
     """sha256 of notebooks/NAME.py (the notebook's source of truth)."""
     return hashlib.sha256((NOTEBOOKS / f"{name}.py").read_bytes()).hexdigest()
-
-
-def unshared_seconds(entry: dict) -> float:
-    """A page's full-mode run time scaled to free cores: seconds * cores / max(cores, load average)."""
-    cores = entry.get("cpu_count") or 2
-    return entry["full_mode_seconds"] * cores / max(cores, entry.get("load_average", cores))
 
 
 def names() -> list[str]:
