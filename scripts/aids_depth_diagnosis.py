@@ -32,8 +32,7 @@ from gem4d_lite.world.episode import make_episode
 from gem4d_lite.world.tasks import TASKS
 
 
-BEFORE_ISSUE_23 = CLOSED_LOOP_AIDS.with_(shape={"enabled": False}, pose={"anchor_start": False},
-                                         grasp={"center_on_fitted_shape": False})
+BEFORE_ISSUE_23 = CLOSED_LOOP_AIDS.with_(shape={"enabled": False}, pose={"anchor_start": False})
 
 
 def diagnose(stem: Path, episodes: list, progress: bool = True, config=CLOSED_LOOP_AIDS) -> dict:

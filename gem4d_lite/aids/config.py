@@ -109,9 +109,9 @@ class GraspConfig:
     max_approach_z: float = -0.5  # approach z-component must be below this (from above the table)
     min_center_height: float = 0.01  # meters: the EE origin must stay above this height
     jaw_clearance: float = 0.005  # meters: the whole cloud must fit within max_width/2 - this of the grasp center
-    # with a fitted block the ranking's reference translation is the block's center, not the video's EE
-    # (on estimated depth the EE at the grasp frame sits 1.5-2.5 cm high: grasps slid to the block's top edge)
-    center_on_fitted_shape: bool = True
+    # with a fitted block only grasps centered on it within this (meters) are kept, > 0.05: all; the video's EE
+    # sits 1.5-2.5 cm high at the grasp frame on estimated depth and pulled the grasp to the block's top edge
+    fitted_center_tolerance: float = 0.01
     # reach insertion (aids.trajectory.insert_reach), with a fitted target disk only:
     reach_height: float = 0.035  # meters: EE origin above the target (fingertips 1 cm beyond it: ~2 cm above the disk)
     reach_radius: float = 0.05  # meters: the video's EE must come this close (in the plane) to the target

@@ -320,6 +320,17 @@ def sample_antipodal_grasps(points: np.ndarray, config: GraspConfig, rng: np.ran
     return GraspCandidates(poses[keep], widths[keep], quality[keep], contacts[keep])
 
 
+def centered(candidates: GraspCandidates, center: np.ndarray, tolerance: float) -> GraspCandidates:
+    """The candidates whose grasp center lies within `tolerance` m of `center` (3,); all of them if none does."""
+    if candidates.is_empty:
+        return candidates
+    keep = np.linalg.norm(candidates.poses[:, :3, 3] - np.asarray(center, dtype=np.float64), axis=1) <= tolerance
+    if not keep.any():
+        return candidates
+    return GraspCandidates(candidates.poses[keep], candidates.widths[keep], candidates.quality[keep],
+                           candidates.contacts[keep], candidates.message)
+
+
 # ----------------------------------------------------------------------------- ranking
 
 

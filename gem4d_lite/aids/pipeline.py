@@ -20,7 +20,7 @@ from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.ee_pose import EEPoseEstimate, register_ee
 from gem4d_lite.aids.fallback import FramePose, RecoveredTrajectory, recover_trajectory
 from gem4d_lite.aids.gated_tracker import GatedTrack, track_ee
-from gem4d_lite.aids.grasp import GraspCandidates, SelectedGrasp, best_grasp, sample_antipodal_grasps
+from gem4d_lite.aids.grasp import GraspCandidates, SelectedGrasp, best_grasp, centered, sample_antipodal_grasps
 from gem4d_lite.aids.grounding import GroundedObject, Grounding, appearance_mask, ground_scene, lift_mask
 from gem4d_lite.aids.ik import JointTrajectory, trajectory_to_joints
 from gem4d_lite.aids.point_tracker import track_points
@@ -239,13 +239,17 @@ def _grasp_candidates(target: GroundedObject, world_T_cam0: np.ndarray, config: 
     """Grasp candidates on the target and its center (3,) world m.
 
     With a fitted block shape: on the fitted cube's model cloud (complete, exact normals), so the
-    grasp does not depend on the depth; otherwise on the lifted cloud, completed by symmetry.
+    grasp does not depend on the depth, and only those within `fitted_center_tolerance` of the
+    cube's center (the video's EE then picks the approach among them, not the grasp height: on
+    estimated depth it sits 1.5-2.5 cm high at the grasp frame); otherwise on the lifted cloud,
+    completed by symmetry.
     """
     if target.shape is not None and target.shape.kind == "block":
         points, normals = block_cloud(target.shape, config.shape)
         grasp_config = replace(config.grasp, complete_symmetry=False)
         center = np.array([target.shape.x, target.shape.y, config.shape.block_size / 2])
-        return sample_antipodal_grasps(points, grasp_config, rng, normals=normals), center
+        candidates = sample_antipodal_grasps(points, grasp_config, rng, normals=normals)
+        return centered(candidates, center, config.grasp.fitted_center_tolerance), center
     candidates = sample_antipodal_grasps(target.points, config.grasp, rng, viewpoint=world_T_cam0[:3, 3])
     return candidates, target.centroid
 
@@ -340,10 +344,7 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
                 if candidates.is_empty:
                     return result.fail("grasp", candidates.message)
                 result.grasp_frame = closest_frame(result.trajectory, center)
-                reference = result.trajectory[result.grasp_frame].copy()
-                if grounding.target.shape is not None and config.grasp.center_on_fitted_shape:
-                    reference[:3, 3] = center  # the video picks the approach; the fitted shape the grasp center
-                grasp = best_grasp(candidates, reference, config.grasp)
+                grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
             result.grasp = grasp
         path, target_fit = result.trajectory, grounding.target.shape
         if task == "reach_target" and target_fit is not None and given.world_T_ee is None:

@@ -144,8 +144,7 @@ def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int
 
     video, model_config, _ = load_world_model(stem)
     vae, tokenizer = load_vae(), model_config.tokenizer()
-    before = BASE.with_(shape={"enabled": False}, pose={"anchor_start": False},
-                        grasp={"center_on_fitted_shape": False})
+    before = BASE.with_(shape={"enabled": False}, pose={"anchor_start": False})
     outcomes = []
     for episode in tqdm(episodes, desc=f"rollout attribution {Path(stem).name}", disable=not progress):
         run = closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed(episode.seed, generation, 0), steps)
