@@ -117,3 +117,13 @@ def test_grasp_tasks_succeed_on_smoothed_depth_with_shapes_and_fail_without(task
     without = run_on_episode(ep, config.with_(shape={"enabled": False}), depth_fn=_smoothed_depth(ep))
     assert with_shapes.success, with_shapes.reason
     assert not without.success
+
+
+def test_centered_keeps_the_grasps_near_the_block_center_and_all_when_none_is():
+    from gem4d_lite.aids.grasp import GraspCandidates, centered
+
+    poses = np.stack([top_down([0.1 + dx, 0.0, 0.025]) for dx in (0.0, 0.005, 0.02)])
+    candidates = GraspCandidates(poses, np.full(3, S), np.ones(3), np.zeros((3, 2, 3)))
+    kept = centered(candidates, np.array([0.1, 0.0, 0.025]), 0.01)
+    assert len(kept) == 2 and np.allclose(kept.poses[:, 0, 3], [0.1, 0.105])
+    assert len(centered(candidates, np.array([0.5, 0.0, 0.0]), 0.01)) == 3
