@@ -285,11 +285,12 @@ def levers_markdown(result: dict) -> str:
                  f"{_cell(by_task[t].get('object_of_ceiling'), '{:.2f}')}" for t in tasks]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     costs = result["step_costs_s"]
-    cost_text = ", ".join(f"{t} {1e3 * s:.0f} ms ({result['steps'].get(t, '-')} steps)" for t, s in costs.items()
-                          if t != "shipped")
+    cost_text = ", ".join(f"{t} {1e3 * s:.0f} ms ({result['steps'][t]} steps)" for t, s in costs.items()
+                          if t in result["steps"] and t in LEVERS)
     lines += ["", f"{result['episodes']} validation episodes, one rollout each (20 Heun steps, the protocol's noise "
               f"for generation 0). Lever runs: the shipped `none` recipe with one change and the instruction "
               f"dropped in {result['instruction_dropout']:.0%} of the training clips, at the compute of "
-              f"{result['budget_steps']} shipped steps ({1e3 * costs['shipped']:.0f} ms each): {cost_text}. "
+              f"{result['budget_steps']} shipped steps ({1e3 * costs['shipped']:.0f} CPU ms each on one thread): "
+              f"{cost_text}. "
               f"Command: `{result['command']}` ({result['seconds'] / 60:.1f} min)."]
     return "\n".join(lines) + "\n"

@@ -38,12 +38,13 @@ def test_the_markdown_names_every_row_and_the_compute(episodes):
     truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
     result = {"summaries": {"true video": summarize(truth, truth), "zero motion": summarize(grade_motion(None, episodes),
                                                                                          truth)},
-              "step_costs_s": {"shipped": 0.25, "width 224": 0.5}, "steps": {"width 224": 1500},
+              "step_costs_s": {"shipped": 0.25, "width 224": 0.5, "8x8-pixel tokens": 1.4}, "steps": {"width 224": 1500},
               "episodes": len(episodes), "instruction_dropout": 0.1, "budget_steps": 3000, "command": "gem4d-lite levers",
               "seconds": 60.0}
     text = levers_markdown(result)
     assert "| true video | 1.00 | 1.00 |" in text and "| zero motion | 0.00 | 0.00 |" in text
     assert "width 224 500 ms (1500 steps)" in text and "`gem4d-lite levers`" in text
+    assert "8x8-pixel tokens" not in text  # a lever that was not run is not listed
 
 
 def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
