@@ -210,9 +210,12 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     if unknown:
         raise ValueError(f"unknown levers {unknown}; known: {list(LEVERS)}")
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
+    earlier = _earlier_result(Path(out), episodes, budget_steps, quick)
     costs_path = Path(cache) / "levers" / "step_costs.json"
     if costs_path.exists():  # measured once, on a quiet machine, before the first lever trained
         costs = json.loads(costs_path.read_text())
+    elif earlier and set(titles) <= set(earlier["step_costs_s"]):  # the costs the earlier levers were sized by
+        costs = earlier["step_costs_s"]
     else:
         costs = step_costs(titles, rounds=1, steps=1) if quick else step_costs(titles)
         costs_path.parent.mkdir(parents=True, exist_ok=True)
@@ -239,16 +242,44 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
                                     steps=4 if quick else 20, guidance=guidance)
             rows[f"{title}, {setting}"] = grade_motion(frames, val)
     summaries = {name: summarize(grades, ceiling) for name, grades in rows.items()}
+    commands = [{"command": command, "minutes": round((time.perf_counter() - start) / 60, 1)}]
+    if earlier and earlier["validation_seeds"] == [int(e.seed) for e in val]:
+        commands = keep_earlier_levers(earlier, titles, summaries, steps_of) + commands
     seconds = time.perf_counter() - start
-    result = {"command": command, "seconds": round(seconds, 1), "episodes": episodes, "budget_steps": budget_steps,
-              "step_costs_s": costs, "steps": steps_of, "instruction_dropout": INSTRUCTION_DROPOUT,
-              "validation_seeds": [int(e.seed) for e in val], "summaries": summaries}
+    result = {"command": command, "commands": commands, "seconds": round(seconds, 1), "episodes": episodes,
+              "budget_steps": budget_steps, "step_costs_s": costs, "steps": steps_of,
+              "instruction_dropout": INSTRUCTION_DROPOUT, "validation_seeds": [int(e.seed) for e in val],
+              "summaries": summaries}
     result["markdown"] = levers_markdown(result)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "levers.json").write_text(json.dumps(_finite(result), indent=1, allow_nan=False))
     (out / "levers.md").write_text(result["markdown"])
     return result
+
+
+def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool) -> dict | None:
+    """The levers.json already under ``out`` when it was graded at the same size and compute (its rows of
+    levers that are not rerun are kept, so one lever can be added at a time); None otherwise."""
+    path = out / "levers.json"
+    if quick or not path.exists():
+        return None
+    earlier = json.loads(path.read_text())
+    if earlier.get("episodes") != episodes or earlier.get("budget_steps") != budget_steps:
+        return None
+    if "commands" not in earlier:  # written before one table could gather several runs
+        earlier["commands"] = [{"command": earlier["command"], "minutes": round(earlier["seconds"] / 60, 1)}]
+    return earlier
+
+
+def keep_earlier_levers(earlier: dict, titles: list[str], summaries: dict, steps_of: dict) -> list[dict]:
+    """Add to ``summaries`` and ``steps_of`` (in place) the rows of the levers that ``earlier`` graded and this
+    run does not rerun; returns the earlier commands when any row was kept, else []."""
+    kept = [t for t in earlier["steps"] if t in LEVERS and t not in titles]
+    summaries.update({name: grades for name, grades in earlier["summaries"].items()
+                      if any(name.startswith(f"{t}, ") for t in kept)})
+    steps_of.update({t: earlier["steps"][t] for t in kept})
+    return earlier["commands"] if kept else []
 
 
 def _finite(value):
@@ -292,5 +323,6 @@ def levers_markdown(result: dict) -> str:
               f"dropped in {result['instruction_dropout']:.0%} of the training clips, at the compute of "
               f"{result['budget_steps']} shipped steps ({1e3 * costs['shipped']:.0f} CPU ms each on one thread): "
               f"{cost_text}. "
-              f"Command: `{result['command']}` ({result['seconds'] / 60:.1f} min)."]
+              + "Commands: " + "; ".join(f"`{c['command']}` ({c['minutes']:.1f} min)" for c in result["commands"])
+              + "."]
     return "\n".join(lines) + "\n"

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gem4d_lite.eval.levers import GUIDANCE, LEVERS, grade_motion, lever_name, levers_markdown, summarize
+from gem4d_lite.eval.levers import (GUIDANCE, LEVERS, grade_motion, keep_earlier_levers, lever_name, levers_markdown,
+                                     summarize)
 
 
 @pytest.fixture(scope="module")
@@ -39,11 +40,11 @@ def test_the_markdown_names_every_row_and_the_compute(episodes):
     result = {"summaries": {"true video": summarize(truth, truth), "zero motion": summarize(grade_motion(None, episodes),
                                                                                          truth)},
               "step_costs_s": {"shipped": 0.25, "width 224": 0.5, "8x8-pixel tokens": 1.4}, "steps": {"width 224": 1500},
-              "episodes": len(episodes), "instruction_dropout": 0.1, "budget_steps": 3000, "command": "gem4d-lite levers",
-              "seconds": 60.0}
+              "episodes": len(episodes), "instruction_dropout": 0.1, "budget_steps": 3000,
+              "commands": [{"command": "gem4d-lite levers", "minutes": 1.0}]}
     text = levers_markdown(result)
     assert "| true video | 1.00 | 1.00 |" in text and "| zero motion | 0.00 | 0.00 |" in text
-    assert "width 224 500 ms (1500 steps)" in text and "`gem4d-lite levers`" in text
+    assert "width 224 500 ms (1500 steps)" in text and "`gem4d-lite levers` (1.0 min)" in text
     assert "8x8-pixel tokens" not in text  # a lever that was not run is not listed
 
 
@@ -68,3 +69,18 @@ def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
     assert costs["recipe + dropout"] == costs["weight on every moving part"] == costs["shipped"] == 160 / 16
     assert costs["width 224"] == 224 / 16 and costs["8x8-pixel tokens"] == 160 / 4
     assert len(calls) == 2 * 3  # three architectures, two rounds
+
+
+def test_a_second_run_keeps_the_rows_of_levers_it_does_not_rerun():
+    earlier = {"steps": {"shipped none s0 (no dropout)": 3000, "recipe + dropout": 3000, "width 224": 1824},
+               "summaries": {"recipe + dropout, w 1": {"all": {"x": 1}}, "width 224, w 1": {"all": {"x": 2}},
+                             "shipped none s0 (no dropout), w 1": {"all": {"x": 0}}},
+               "commands": [{"command": "gem4d-lite levers --only 'recipe + dropout'", "minutes": 5.6}]}
+    summaries = {"shipped none s0 (no dropout), w 1": {"all": {"x": 9}}, "width 224, w 1": {"all": {"x": 3}}}
+    steps_of = {"shipped none s0 (no dropout)": 3000, "width 224": 1824}
+    commands = keep_earlier_levers(earlier, ["width 224"], summaries, steps_of)
+    assert summaries["recipe + dropout, w 1"] == {"all": {"x": 1}}  # kept from the earlier run
+    assert summaries["width 224, w 1"] == {"all": {"x": 3}}  # rerun: this run's grade, not the earlier one
+    assert summaries["shipped none s0 (no dropout), w 1"] == {"all": {"x": 9}}  # regraded every run
+    assert steps_of["recipe + dropout"] == 3000 and commands == earlier["commands"]
+    assert keep_earlier_levers(earlier, ["recipe + dropout", "width 224"], {}, {}) == []
