@@ -40,7 +40,7 @@
 #
 # At inference the geometry branch is dropped.
 #
-# **Lite substitutes** (DESIGN.md section 2):
+# **Lite substitutes** (docs/design.md §2 Lite substitutes):
 #
 # | paper | gem4d_lite |
 # |---|---|
@@ -224,7 +224,7 @@ print(f"VAE reconstruction PSNR: {all_psnr.mean():.2f} dB over the {all_psnr.siz
 dual_flow_panel.reconstruction_figure(shown, recon, recon_psnr)
 
 # %% [markdown]
-# The VAE is blurry (textures are low-frequency blobs on purpose, DESIGN.md section 9): its PSNR is roughly the
+# The VAE is blurry (textures are low-frequency blobs on purpose, docs/design.md §9): its PSNR is roughly the
 # ceiling of every rollout below, since every generated frame is a decoded latent.
 
 # %% [markdown]
@@ -382,8 +382,8 @@ dual_flow_panel.probe_figure(reports)
 # %% [markdown]
 # How to read it: a higher $R^2$ for the geometry-enhanced model means its $m_t$ holds more of that quantity in a
 # linearly readable form, which is what the geometry loss asks of $m_t$ (Eq. 8's second term acts on exactly these
-# tokens). It says nothing yet about the samples: DESIGN.md section 9 records spikes where the probes changed a lot
-# and the rollouts very little. A difference of a few hundredths on 8 test clips can easily be within what another
+# tokens). It says nothing yet about the samples: the probes can change a lot while the rollouts change very
+# little (docs/design.md §9). A difference of a few hundredths on 8 test clips can easily be within what another
 # seed or another set of clips would change.
 #
 # ## 5. Rollouts beside the truth
@@ -392,7 +392,7 @@ dual_flow_panel.probe_figure(reports)
 # instruction (Heun, 20 steps), and decodes them with the VAE; each clip's starting noise comes from its own seed, so
 # both models get **the same noise per clip** (a paired comparison). `eval.competence.clip_psnr` grades the future
 # frames against the truth, beside the **copy-$I_0$ floor**: predicting every future frame as $I_0$. Until a model
-# beats that floor, comparing variants means little (DESIGN.md section 9).
+# beats that floor, comparing variants means little (docs/design.md §9).
 
 # %%
 rollout_clips = val_clips.subset(slice(0, 4 if QUICK else 8))
@@ -491,7 +491,7 @@ print(f"share of the loss weight on moved-object cells in this clip: "
       f"{((weights - 1).sum() / weights.sum()).item():.0%}")
 
 # %% [markdown]
-# Four clips (eight in full mode) are far too few to rank models (DESIGN.md section 9: differences of a tenth of a dB need dozens of clips
+# Four clips (eight in full mode) are far too few to rank models (docs/design.md §9: differences of a tenth of a dB need dozens of clips
 # and several seeds per arm, paired per clip); this is a look, not a table. Frame 0 of every row is the true $I_0$.
 #
 # ## 6. The geometry branch costs nothing at inference, measured

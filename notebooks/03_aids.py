@@ -33,7 +33,7 @@
 # mask and its rotation by slerp); grasp insertion ranked by $\lambda_t\|\mathbf t - \mathbf t_{ref}\| +
 # \lambda_R\, d_{geo}(\mathbf R, \mathbf R_{ref})$; smoothing and inverse kinematics.
 #
-# **Lite substitutes** (DESIGN.md section 2): Qwen-VL + SAM 2 grounding → an instruction parser and color
+# **Lite substitutes** (docs/design.md §2): Qwen-VL + SAM 2 grounding → an instruction parser and color
 # segmentation (`aids.grounding`); FoundationPose → multi-hypothesis ICP of the gripper's CAD mesh with an
 # explicit confidence (`aids.ee_pose`), seeded frame to frame with the previous fit; CoTracker3 → OpenCV
 # Lucas-Kanade with a forward-backward check (`aids.point_tracker`); GraspGen → an antipodal parallel-jaw

@@ -1,6 +1,6 @@
 """Is a world model competent? Rollouts on held-out clips against the two trivial floors.
 
-DESIGN.md section 9: comparing variants means nothing until the pixel-only model beats
+docs/design.md §9: comparing variants means nothing until the pixel-only model beats
 
 - the **copy-I_0 floor** (PSNR of predicting every future frame as the first one), and
 - the **zero-motion floor** (TAP-Vid delta_avg of keeping every query point where it was

@@ -1,4 +1,4 @@
-"""The flow-matching path and its time convention (DESIGN.md section 4; stated here once).
+"""The flow-matching path and its time convention (docs/design.md §4 Conventions; stated here once).
 
 Convention used everywhere in gem4d_lite, as in the paper's text::
 
@@ -102,7 +102,7 @@ def sample_times(
     """Training times t, shape (batch,).
 
     ``"logit_normal"`` (default): ``t = sigmoid(mean + std * N(0, 1))``, in (0, 1). With the
-    default mean 0.8 > 0 it is biased toward high noise (t near 1), which DESIGN.md section 9
+    default mean 0.8 > 0 it is biased toward high noise (t near 1), which docs/design.md §9
     found necessary for a CPU-sized model (as in SD3). ``"uniform"``: t ~ U[0, 1).
 
     Args:

@@ -1,6 +1,6 @@
 """Rigid motions: SO(3) rotations and SE(3) poses as numpy float64 arrays.
 
-Conventions (DESIGN.md section 4):
+Conventions (docs/design.md §4 Conventions):
 
 - A pose is a 4x4 homogeneous matrix named ``A_T_B``: it maps points given in frame B
   to frame A, ``x_A = R x_B + t``. Poses compose like their names: ``A_T_C = A_T_B @ B_T_C``.

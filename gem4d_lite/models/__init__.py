@@ -1,4 +1,4 @@
-"""Neural networks of gem4d_lite (DESIGN.md sections 1.2-1.3 and 2).
+"""Neural networks of gem4d_lite (docs/design.md §1.2-1.3 and §2).
 
 - :mod:`gem4d_lite.models.dit`: shared DiT pieces as in facebookresearch/DiT (timestep
   embedder, adaLN-Zero block, final layer, frozen sin-cos space-time positions, patchify).

@@ -1,4 +1,4 @@
-"""The evaluation depth estimator (the Depth Anything stand-in, DESIGN.md section 2).
+"""The evaluation depth estimator (the Depth Anything stand-in, docs/design.md §2 Lite substitutes).
 
 A small monocular U-Net, deliberately unlike the geometry teacher (convolutions, one frame
 at a time, no temporal context) and trained separately, so that grading generated frames

@@ -1,4 +1,4 @@
-"""The geometry DiT (paper section 3.3, Eq. 8; DESIGN.md section 1.3).
+"""The geometry DiT (paper section 3.3, Eq. 8; docs/design.md §1.3).
 
 A small DiT predicting the flow velocity of noised geometry tokens g_t (B, N, geo_dim)
 (teacher features g_0 noised with :func:`gem4d_lite.flow.path.interpolate`; t = 0 data,

@@ -1,4 +1,4 @@
-"""The frozen geometry teacher G (paper Eq. 5; the PAGE-4D / VGGT stand-in, DESIGN.md section 2).
+"""The frozen geometry teacher G (paper Eq. 5; the PAGE-4D / VGGT stand-in, docs/design.md §2).
 
 A tiny cross-frame transformer over a whole RGB clip, built like VGGT at toy scale:
 

@@ -1,5 +1,5 @@
 """Tiny per-frame VAE: 64x64x3 RGB in [-1, 1] <-> a 16x16x4 latent (the lite stand-in for
-the video backbones' 3D VAE; DESIGN.md sections 2 and 9).
+the video backbones' 3D VAE; docs/design.md §2 and §9).
 
 Encoder: conv -> [ResBlock, stride-2 conv] x 2 -> ResBlock -> (mean, log-variance), so the
 latent is 4x smaller per side. Decoder: the mirror image with nearest-neighbour upsampling.

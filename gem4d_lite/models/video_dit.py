@@ -1,10 +1,10 @@
-"""The video DiT (paper section 3.2: backbone E + head U; DESIGN.md sections 1.2 and 9).
+"""The video DiT (paper section 3.2: backbone E + head U; docs/design.md §1.2 and §9).
 
 Predicts the flow velocity ``v = noise - x_data`` (:mod:`gem4d_lite.flow.path`; t = 0 data,
 t = 1 noise) of a noised latent clip of ``num_frames`` FUTURE frames, given
 
 - the clean latent of the first frame I_0, concatenated on the CHANNEL axis to every noisy
-  frame (image-to-video conditioning, DESIGN.md section 9), so each patch token sees
+  frame (image-to-video conditioning, docs/design.md §9), so each patch token sees
   ``[x_t frame, I_0]`` at its location;
 - an instruction as token ids (B, L), L = ``instruction_length`` (padded with id 0): learned
   word embeddings, CONCATENATED in order and mapped by a small MLP to the hidden size (a mean

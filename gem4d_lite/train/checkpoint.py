@@ -1,4 +1,4 @@
-"""Checkpoints: safetensors weights + a JSON config, written atomically (DESIGN.md section 4).
+"""Checkpoints: safetensors weights + a JSON config, written atomically (docs/design.md §4 Conventions).
 
 A checkpoint ``<stem>`` is two files side by side:
 

@@ -7,7 +7,7 @@ import torch
 
 
 def to_model_images(rgb: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """uint8 (..., H, W, 3) -> float32 (..., 3, H, W) in [-1, 1] (DESIGN.md section 4)."""
+    """uint8 (..., H, W, 3) -> float32 (..., 3, H, W) in [-1, 1] (docs/design.md §4 Conventions)."""
     x = torch.as_tensor(np.asarray(rgb)) if not isinstance(rgb, torch.Tensor) else rgb
     if x.dtype != torch.uint8 or x.shape[-1] != 3:
         raise ValueError(f"rgb must be uint8 (..., H, W, 3), got {x.dtype} {tuple(x.shape)}")

@@ -7,6 +7,6 @@
 - `viz.plots` has the colors and point clouds the other two share, and matplotlib strips of
   frames (with tracks) and depth maps for notebooks.
 
-The package never imports viz (DESIGN.md section 3); only the CLI and notebooks do, so the
+The package never imports viz (docs/design.md §3 Layers); only the CLI and notebooks do, so the
 heavy viewers (rerun, meshcat) are loaded only when something is drawn.
 """

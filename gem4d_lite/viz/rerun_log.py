@@ -19,7 +19,7 @@ notebook viewer is installed. Entity paths (all under `world/` are in world mete
     plots/gripper                Scalars: gripper opening, meters
     plots/joints/<joint>         Scalars: arm joint angle, radians (one entity per joint)
 
-Pixel convention: the package puts pixel centers at integer (u, v) (DESIGN.md section 4),
+Pixel convention: the package puts pixel centers at integer (u, v) (docs/design.md §4 Conventions),
 rerun puts them at +0.5 (pixel (0, 0) covers [0, 1] x [0, 1]). Points2D and the pinhole's
 principal point are therefore shifted by `RERUN_PIXEL_OFFSET`, so that 2D tracks sit on
 their pixels and 3D points project where the images show them.

@@ -4,7 +4,7 @@ Every object's frame has its origin at the center of its bottom face, z up, so a
 resting on the table has a pose with z = 0. Textures are fixed to the object: a few
 high-contrast blobs (darker or lighter spots, a few pixels wide at 64x64) placed on the
 surface in object coordinates, so that a point tracker can follow the surface and a tiny
-VAE can still reproduce it (DESIGN.md section 9: trackable but low-frequency).
+VAE can still reproduce it (docs/design.md §9: trackable but low-frequency).
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ def test_shapes_and_zero_output_at_init():
 
 def test_default_model_size():
     model = VideoDiT(latent_channels=4, latent_size=8, num_frames=7)
-    assert model.num_tokens == 112  # 16 tokens per frame (DESIGN.md section 9)
+    assert model.num_tokens == 112  # 16 tokens per frame (docs/design.md §9)
     assert 1.5e6 < sum(p.numel() for p in model.parameters()) < 2.5e6
 
 

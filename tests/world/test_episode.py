@@ -1,4 +1,4 @@
-"""The Episode data contract (DESIGN.md section 5), determinism and files."""
+"""The Episode data contract (docs/design.md §5 Data contract), determinism and files."""
 
 import numpy as np
 import pytest
