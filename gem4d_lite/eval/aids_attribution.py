@@ -22,7 +22,7 @@ whose registration passed the temporal/confidence check (the rest come from the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,9 @@ from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.evaluate import EpisodeReport, run_on_episode
 from gem4d_lite.aids.pipeline import GivenStages
 from gem4d_lite.aids.trajectory import CLOSED, OPEN
+from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
+from gem4d_lite.eval.closed_loop import closed_loop
+from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.world import assets
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import Episode, make_episode
@@ -136,18 +139,13 @@ def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int
     has no true depth, so the depth row is left out, and "method before issue 23" runs the previous
     AIDS (no shape fits, insertions or start anchoring) on the same rollout. stem: a world-model checkpoint.
     """
-    from dataclasses import replace
-
-    from gem4d_lite.eval.closed_loop import closed_loop
-    from gem4d_lite.eval.protocol import noise_seed
-    from gem4d_lite.train.loaders import load_vae, load_world_model
-
     video, model_config, _ = load_world_model(stem)
     vae, tokenizer = load_vae(), model_config.tokenizer()
     before = BASE.with_(shape={"enabled": False}, pose={"anchor_start": False})
-    outcomes = []
+    outcomes, reports = [], []
     for episode in tqdm(episodes, desc=f"rollout attribution {Path(stem).name}", disable=not progress):
         run = closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed(episode.seed, generation, 0), steps)
+        reports.append(run.report)
         dreamed = replace(episode, rgb=run.generated, depth=run.depth)
         depth = lambda frames, d=run.depth: d  # noqa: E731
         rows = swaps(episode)
@@ -162,6 +160,8 @@ def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int
     tasks = [t for t in TASKS if any(o["task"] == t for o in outcomes)]
     return {"rows": {name: {**{t: float(np.mean([o[name] for o in outcomes if o["task"] == t])) for t in tasks},
                             "all": float(np.mean([o[name] for o in outcomes]))} for name in ROLLOUT_ROWS},
+            "ee_pose": {**{t: ee_pose_stats([r for r in reports if r.task == t]) for t in tasks},
+                        "all": ee_pose_stats(reports)},
             "outcomes": outcomes, "model": str(stem)}
 
 
@@ -174,16 +174,21 @@ def markdown(result: dict, split: str, per_task: int, command: str, seconds: flo
              "| swapped in | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
     for name, rates in result["rows"].items():
         lines.append(f"| {name} | " + " | ".join(f"{rates[c]:.0%}" for c in columns) + " |")
-    lines += ["", "## EE pose on estimated depth (first row)", "",
-              "| task | frames | median translation error | median rotation error | registration passes the check "
-              "| same, frames after 0 |", "|---|---|---|---|---|---|"]
-    for task, s in result["ee_pose"].items():
+    lines += ["", "## EE pose on estimated depth (first row)", "", *ee_pose_table(result["ee_pose"]), "",
+              "Frame 0 is the start pose the robot knows (`PoseConfig.anchor_start`) and always passes; "
+              "the other frames come from the geometry-kinematics fallback where the registration fails the check."]
+    return "\n".join(lines) + "\n"
+
+
+def ee_pose_table(stats: dict) -> list[str]:
+    """Markdown rows of :func:`ee_pose_stats` per task."""
+    lines = ["| task | frames | median translation error | median rotation error | registration passes the check "
+             "| same, frames after 0 |", "|---|---|---|---|---|---|"]
+    for task, s in stats.items():
         lines.append(f"| {task} | {s['frames']} | {s['median_translation_error_m'] * 1000:.1f} mm | "
                      f"{s['median_rotation_error_deg']:.1f} deg | {s['registration_accepted_share']:.0%} | "
                      f"{s['registration_accepted_share_after_frame0']:.0%} |")
-    lines += ["", "Frame 0 is the start pose the robot knows (`PoseConfig.anchor_start`) and always passes; "
-              "the other frames come from the geometry-kinematics fallback where the registration fails the check."]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def rollout_markdown(result: dict, per_task: int) -> str:
@@ -194,4 +199,7 @@ def rollout_markdown(result: dict, per_task: int) -> str:
              "| swapped in | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
     for name, rates in result["rows"].items():
         lines.append(f"| {name} | " + " | ".join(f"{rates[c]:.0%}" for c in columns) + " |")
+    if "ee_pose" in result:
+        lines += ["", "EE pose of AIDS on the rollouts (first row), against the episode's true EE path: the error "
+                  "measures the generated motion and its extraction together.", "", *ee_pose_table(result["ee_pose"])]
     return "\n".join(lines) + "\n"

@@ -68,3 +68,18 @@ def test_cli_rejects_bad_attribution_arguments(capsys):
     assert main(["aids-attribution", "--episodes", "0", "--out", "unused_out"]) == 2
     assert "--episodes" in capsys.readouterr().err
     assert main(["aids-attribution", "--split", "train"]) == 2
+
+
+def test_rollout_attribution_reports_the_ee_pose_of_aids_on_the_rollout(pick):
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function
+    from gem4d_lite.eval.aids_attribution import rollout_attribution, rollout_markdown
+
+    result = rollout_attribution([pick], checkpoint_dir() / "world_none_s0", depth_function(), steps=2,
+                                 progress=False)
+    stats = result["ee_pose"]
+    assert set(stats) == {"pick_up_block", "all"} and stats["all"] == stats["pick_up_block"]
+    assert stats["all"]["frames"] == len(pick.rgb)  # every frame of the rollout is scored against the truth
+    assert 0.0 <= stats["all"]["registration_accepted_share_after_frame0"] <= 1.0
+    assert stats["all"]["median_translation_error_m"] > 0
+    text = rollout_markdown(result, per_task=1)
+    assert "EE pose of AIDS on the rollouts" in text and f"| pick_up_block | {len(pick.rgb)} |" in text
