@@ -3,7 +3,7 @@
 The fixture `render_pinned.npz` (written by ``python tests/world/test_render_pinned.py --write``
 before the renderer was optimized, issue 21 item 2) holds, per episode, SHA-256 digests of the
 full arrays plus frames 0, 4 and 8 in full (depth every second row and column). On the host
-that wrote it (same CPU model, numpy and embreex versions) everything must match bit for bit;
+that wrote it (same CPU model and SIMD level, numpy and embreex versions) everything must match bit for bit;
 on another host within the tolerances of tests/test_tiny_data.py: a rare off-by-one RGB
 intensity, float32 depth noise below 1e-4 m, and as rare a flipped id or visibility.
 """
@@ -28,15 +28,23 @@ FRAMES = [0, 4, 8]
 DIGESTED = ("rgb", "depth", "instance", "tracks", "visible", "track_points")
 
 
-def host_fingerprint() -> dict[str, str]:
-    """What decides float rounding here: CPU model, architecture, numpy and embreex versions."""
+SIMD_FLAGS = ("avx2", "fma", "avx512f")  # they pick numpy's and embree's kernels, hence the last bit
+
+
+def host_fingerprint() -> dict:
+    """What decides float rounding here: CPU model and SIMD level, architecture, numpy and embreex versions.
+
+    The model name alone is not enough: "AMD EPYC" names both AVX2-only and AVX-512 hosts, whose depths
+    differ in the last float32 bit.
+    """
     try:
-        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                   if line.startswith("model name"))
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+        cpu = next(line.split(":", 1)[1].strip() for line in lines if line.startswith("model name"))
+        flags = set(next(line.split(":", 1)[1].split() for line in lines if line.startswith("flags")))
     except (OSError, StopIteration):
-        cpu = platform.processor()
-    return {"cpu": cpu, "machine": platform.machine(), "numpy": np.__version__,
-            "embreex": importlib.metadata.version("embreex")}
+        cpu, flags = platform.processor(), set()
+    return {"cpu": cpu, "simd": [f for f in SIMD_FLAGS if f in flags], "machine": platform.machine(),
+            "numpy": np.__version__, "embreex": importlib.metadata.version("embreex")}
 
 
 def digest(array: np.ndarray) -> str:
