@@ -60,7 +60,7 @@ from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.ee_pose import ee_pose_error
 from gem4d_lite.aids.evaluate import fault_table, fault_table_markdown, run_on_episode
 from gem4d_lite.aids.faults import FAULTS
-from gem4d_lite.aids.pipeline import EE_DEPTH_BAND, replay_actions
+from gem4d_lite.aids.pipeline import replay_actions
 from gem4d_lite.geometry.se3 import geodesic_distance
 from gem4d_lite.viz import aids_views, pose_views
 from gem4d_lite.viz.plots import frame_strip
@@ -218,7 +218,7 @@ aids_views.mask_strip(episode, result)
 pose_cfg = config.pose
 print(f"kappa_floor {pose_cfg.kappa_floor}, kappa* {pose_cfg.kappa_star}, eps_t {pose_cfg.eps_t} m, "
       f"eps_R {pose_cfg.eps_R} rad, track_kappa {pose_cfg.track_kappa}, centroid_tolerance "
-      f"{pose_cfg.centroid_tolerance} m, EE depth band {EE_DEPTH_BAND} m")
+      f"{pose_cfg.centroid_tolerance} m, EE depth band {pose_cfg.ee_depth_band} m")
 recovered = result.recovered
 for t in range(episode.num_frames):
     est = result.estimates[t]

@@ -60,7 +60,7 @@ class CameraPoseEstimate:
 
 
 def lift_pixels(uv: np.ndarray, depth: np.ndarray, K: np.ndarray,
-                max_depth_jump: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
+                max_depth_jump: float = CameraPoseConfig.max_depth_jump) -> tuple[np.ndarray, np.ndarray]:
     """Camera-frame points (N, 3) m of pixels uv (N, 2) and a validity mask (N,) bool.
 
     Depth is interpolated bilinearly in inverse depth (1/z is affine in (u, v) on a plane, so a
@@ -84,7 +84,8 @@ def lift_pixels(uv: np.ndarray, depth: np.ndarray, K: np.ndarray,
     return unproject(uv, z, np.asarray(K, dtype=np.float64)), valid
 
 
-def lifting_spread(uv: np.ndarray, depth: np.ndarray, K: np.ndarray, max_depth_jump: float = 0.03) -> np.ndarray:
+def lifting_spread(uv: np.ndarray, depth: np.ndarray, K: np.ndarray,
+                   max_depth_jump: float = CameraPoseConfig.max_depth_jump) -> np.ndarray:
     """(N,) m^2 per px^2: how far a lifted point moves when its pixel moves, ||dX/du||^2 + ||dX/dv||^2.
 
     A track error of sigma px lifts to a 3D error of about sigma * sqrt(spread) m: small where the

@@ -39,6 +39,9 @@ class TrackerConfig:
     photometric_scale: float = 20.0  # gray levels: LK's mean patch difference that drops confidence by 1/e
     min_eigenvalue: float = 1e-5  # OpenCV's minEigThreshold: flatter (textureless) windows are not tracked
     color: bool = False  # LK on RGB, not gray: delta_avg +0.013 overall (gripper 0.06 -> 0.11), ~2.5x slower
+    # a tracked point is reliable when visible and its confidence exceeds this: the default cut of
+    # PointTracks.reliable(), the only matches that move the tracker's anchor, and V_t of the gate
+    reliable_confidence: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -65,7 +68,9 @@ class PoseConfig:
     prune_after: int = 6  # coarse iterations on every hypothesis, after which only the best...
     prune_keep: int = 24  # ...this many go on
     coarse_points: int = 40  # observed points used in the coarse stage (a subsample, for speed)
-    refine_top_k: int = 5  # coarse winners refined at every opening (+ init_pose when given)
+    refine_top_k: int = 5  # coarse winners refined at every opening (+ init_pose when given)...
+    distinct_translation: float = 0.01  # ...distinct: no kept pose within this many meters...
+    distinct_rotation: float = 0.25  # ...and this many radians (beyond the pi symmetry)
     trim_start: float = 0.03  # meters: coarse ICP ignores correspondences farther than this at first...
     trim_end: float = 0.012  # ...shrinking to this
     trim_fine_start: float = 0.02  # meters: the fine ICP (each opening) starts at this trim, shrinking to trim_end
@@ -85,6 +90,8 @@ class PoseConfig:
     eps_t: float = 0.3  # meters: translation jump that rejects a low-confidence pose (9-frame clips: the EE moves up to ~0.26 m per frame)
     eps_R: float = 1.0  # radians: rotation jump that rejects a low-confidence pose
     fallback: bool = True  # False: the "no fallback" ablation
+    openings: tuple[float, ...] = (0.0, 0.05, 0.075)  # meters: gripper openings the CAD is registered at
+    ee_depth_band: float = 0.05  # meters around the median depth of the EE mask (the gripper spans less along a ray)
     # frame 0's pose is the start pose the robot knows from its joints (not its registration): the fallback's
     # centroid-to-origin offset is then measured against the truth, which cancels most of a depth bias
     anchor_start: bool = True
@@ -132,6 +139,7 @@ class CameraPoseConfig:
     table_height: float = 0.003  # meters: |world z| of a query pixel on the table (target disks are 4 mm)
     mask_margin: int = 2  # pixels between a query and the excluded masks
     border: int = 3  # pixels between a query and the image border (the LK window)
+    background_tracks: int = 48  # table points sampled in frame 0 and tracked through the clip
     seed: int = 0
 
 
@@ -156,6 +164,25 @@ class ShapeConfig:
 
 
 @dataclass(frozen=True)
+class TrajectoryConfig:
+    """From the recovered EE trajectory to action waypoints (aids.trajectory)."""
+
+    pregrasp_height: float = 0.08  # meters back along the grasp's approach axis
+    release_tie: float = 0.01  # meters: a put releases at the earliest frame this close to the closest to the place
+    smoothing_subdivisions: int = 2  # every segment between two waypoints is cut into this many
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """Inverse kinematics of the waypoints (aids.ik)."""
+
+    pos_tolerance: float = 1e-3  # meters: a frame converged when its position error is below this ...
+    rot_tolerance: float = 1e-2  # radians: ... and its rotation error below this
+    retries: int = 2  # rounds of retries for the frames that did not converge
+    random_seeds: int = 24  # random joint configurations added to the starts of each retry
+
+
+@dataclass(frozen=True)
 class AIDSConfig:
     depth_source: str = "true"  # "true" (the episode's depth) or "estimator" (evaluation depth model)
     camera_source: str = "estimated"  # "estimated" (from tracked background) or "true" (episode poses)
@@ -166,6 +193,8 @@ class AIDSConfig:
     grasp: GraspConfig = field(default_factory=GraspConfig)
     camera_pose: CameraPoseConfig = field(default_factory=CameraPoseConfig)
     shape: ShapeConfig = field(default_factory=ShapeConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    ik: IKConfig = field(default_factory=IKConfig)
     seed: int = 0
 
     def __post_init__(self):

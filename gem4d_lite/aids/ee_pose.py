@@ -64,7 +64,6 @@ from scipy.spatial import cKDTree
 from gem4d_lite.aids.config import PoseConfig
 from gem4d_lite.geometry.se3 import geodesic_distance, invert_pose, make_pose, rotation_z
 
-DEFAULT_OPENINGS: tuple[float, ...] = (0.0, 0.05, 0.075)
 TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # EE z down, y along world x
 
 
@@ -200,7 +199,7 @@ def _nearest_grid(tree: cKDTree, origin: np.ndarray, shape: tuple[int, int, int]
 
 
 @lru_cache(maxsize=16)
-def cad_models(openings: tuple[float, ...], spacing: float = 0.002, grid_cell: float = 0.003,
+def cad_models(openings: tuple[float, ...], spacing: float = PoseConfig.cad_spacing, grid_cell: float = 0.003,
                grid_margin: float = 0.04) -> CadModels:
     """The EE CAD (`ToyArm.gripper_cad_mesh(opening)`) at each opening, sampled every `spacing` meters (cached)."""
     from gem4d_lite.world.arm import default_arm  # the robot model is loaded on first use only
@@ -432,8 +431,8 @@ def _symmetric_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
 
 
-def _distinct(poses: np.ndarray, order: np.ndarray, count: int, min_translation: float = 0.01,
-              min_rotation: float = 0.25) -> list[int]:
+def _distinct(poses: np.ndarray, order: np.ndarray, count: int, min_translation: float,
+              min_rotation: float) -> list[int]:
     """The first `count` indices in `order` whose poses (H, 4, 4) differ (beyond the pi symmetry) from those kept."""
     world = invert_pose(poses)
     same = ((np.linalg.norm(world[:, None, :3, 3] - world[None, :, :3, 3], axis=-1) < min_translation)
@@ -506,7 +505,8 @@ def _coarse_search(local: np.ndarray, models: CadModels, num_points: int, config
                  lambda q: models.nearest_approx(q, which), trims[config.prune_after:], config.icp_method)
     _, _, dist = models.nearest_approx(apply_poses(coarse, points), which)
     kappa = confidence(*registration_scores(dist, config.inlier_distance), num_points, config)
-    return coarse[_distinct(coarse, np.argsort(-kappa, kind="stable"), config.refine_top_k)]
+    return coarse[_distinct(coarse, np.argsort(-kappa, kind="stable"), config.refine_top_k,
+                            config.distinct_translation, config.distinct_rotation)]
 
 
 @dataclass
@@ -568,14 +568,15 @@ def _track(local: np.ndarray, poses: np.ndarray, models: CadModels, config: Pose
 
 
 def register_ee(observed_points: np.ndarray, config: PoseConfig = PoseConfig(), init_pose: np.ndarray | None = None,
-                openings: tuple[float, ...] = DEFAULT_OPENINGS, view: CameraView | None = None) -> EEPoseEstimate:
+                openings: tuple[float, ...] | None = None, view: CameraView | None = None) -> EEPoseEstimate:
     """Register the EE CAD model to an observed EE point cloud (M, 3), world meters (see the module docstring).
 
     init_pose: optional (4, 4) world_T_ee, e.g. the previous frame's pose. It is refined first
     (as it is, and moved onto the cloud's centroid); if that reaches kappa >= `track_kappa`
     the estimate is returned at once (tracking, as FoundationPose's tracking mode), otherwise
     the global search runs with these two poses added to its hypotheses.
-    openings: gripper openings (meters) at which the CAD is tried; the best one is reported.
+    openings: gripper openings (meters) at which the CAD is tried (default `config.openings`); the best
+        one is reported.
     view: optional CameraView of the frame; with it kappa also checks free space (see CameraView).
     Non-finite points are dropped. Fewer than `config.min_points` points: a kappa-0 estimate
     with status "too_few_points" (never an exception).
@@ -583,7 +584,7 @@ def register_ee(observed_points: np.ndarray, config: PoseConfig = PoseConfig(), 
     start = time.perf_counter()
     points = np.asarray(observed_points, dtype=np.float64).reshape(-1, 3)
     points = points[np.all(np.isfinite(points), axis=1)]
-    openings = tuple(float(o) for o in openings)
+    openings = tuple(float(o) for o in (config.openings if openings is None else openings))
     if not openings:
         raise ValueError("openings must name at least one gripper opening")
     if init_pose is not None and np.asarray(init_pose).shape != (4, 4):

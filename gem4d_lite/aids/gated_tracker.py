@@ -29,8 +29,6 @@ from gem4d_lite.aids.config import GateConfig, SegmentationConfig, TrackerConfig
 from gem4d_lite.aids.point_tracker import track_points
 from gem4d_lite.aids.segmentation import ee_mask, prompted_mask
 
-RELIABLE_CONFIDENCE = 0.5  # a keypoint counts in V_t when visible and confidence above this
-
 
 @dataclass
 class GateEvent:
@@ -70,7 +68,7 @@ class _Anchors:
             queries = np.concatenate([np.full((self.count, 1), float(start)), points], 1)
             result = track_points(frames, queries, tracker)
             self.tracks = result.tracks
-            self.reliable = result.visible & (result.confidence > RELIABLE_CONFIDENCE)
+            self.reliable = result.reliable(tracker.reliable_confidence)  # V_t: visible and confident
             self.reliable[start] = True
             # V_t is a subset of V_t0: once lost, an anchor stays lost
             self.reliable[start:] = np.logical_and.accumulate(self.reliable[start:], axis=0)

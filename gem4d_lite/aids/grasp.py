@@ -97,7 +97,8 @@ def _checked_points(points: np.ndarray, name: str = "points") -> np.ndarray:
     return points
 
 
-def estimate_normals(points: np.ndarray, k: int = 8, viewpoint: np.ndarray | None = None) -> np.ndarray:
+def estimate_normals(points: np.ndarray, k: int = GraspConfig.normal_neighbors,
+                     viewpoint: np.ndarray | None = None) -> np.ndarray:
     """Unit normals (N, 3) of a point cloud (N, 3) by PCA of each point's k nearest neighbors.
 
     The normal is the direction of least variance of the neighborhood (the eigenvector of the
@@ -124,7 +125,7 @@ def estimate_normals(points: np.ndarray, k: int = 8, viewpoint: np.ndarray | Non
     return normals
 
 
-def top_face_center(points: np.ndarray, tolerance: float = 0.004) -> np.ndarray:
+def top_face_center(points: np.ndarray, tolerance: float = GraspConfig.top_face_tolerance) -> np.ndarray:
     """(x, y) in meters of the top face's center: the points within `tolerance` m of the highest one,
     and the center of their minimum-area bounding rectangle (cv2.minAreaRect).
 
@@ -141,7 +142,7 @@ def top_face_center(points: np.ndarray, tolerance: float = 0.004) -> np.ndarray:
 
 
 def complete_by_symmetry(points: np.ndarray, normals: np.ndarray,
-                         tolerance: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
+                         tolerance: float = GraspConfig.top_face_tolerance) -> tuple[np.ndarray, np.ndarray]:
     """Add the half-turn image of a single-view cloud about the vertical axis through its top-face center.
 
     points, normals: (N, 3) world (z up). Returns (2N, 3) points and normals: the input followed

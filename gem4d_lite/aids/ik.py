@@ -20,13 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gem4d_lite.aids.config import IKConfig
 from gem4d_lite.geometry.se3 import geodesic_distance
 from gem4d_lite.world.arm import ToyArm, default_arm, single_torch_thread
 from gem4d_lite.world.expert import IK_SEEDS
-
-POS_TOLERANCE = 1e-3  # m: a frame converged when its position error is below this ...
-ROT_TOLERANCE = 1e-2  # rad: ... and its rotation error below this
-
 
 @dataclass
 class JointTrajectory:
@@ -55,14 +52,14 @@ def _random_configurations(arm: ToyArm, count: int, rng: np.random.Generator) ->
     return low + rng.random((count, 6)) * (high - low)
 
 
-def _retry(arm: ToyArm, goals: np.ndarray, seeds: np.ndarray,
-           previous: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _retry(arm: ToyArm, goals: np.ndarray, seeds: np.ndarray, previous: np.ndarray,
+           config: IKConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One batched IK call for goals (N, 4, 4) from seeds (M, 6).
 
     Per goal: the converged solution closest to previous[i] (N, 6), else the least-error one.
     Returns joints (N, 6), converged (N,), error score (N,) = err_pos + 0.1 err_rot.
     """
-    ik = arm.solve_ik_all(goals, seeds, pos_tolerance=POS_TOLERANCE, rot_tolerance=ROT_TOLERANCE)
+    ik = arm.solve_ik_all(goals, seeds, pos_tolerance=config.pos_tolerance, rot_tolerance=config.rot_tolerance)
     score = ik.err_pos + 0.1 * ik.err_rot  # (N, M)
     distance = np.linalg.norm(ik.joints - previous[:, None], axis=-1)
     pick = np.where(ik.converged.any(1), np.where(ik.converged, distance, np.inf).argmin(1), score.argmin(1))
@@ -71,12 +68,12 @@ def _retry(arm: ToyArm, goals: np.ndarray, seeds: np.ndarray,
 
 
 def trajectory_to_joints(world_T_ee: np.ndarray, arm: ToyArm | None = None, start_joints: np.ndarray | None = None,
-                         retries: int = 2, random_seeds: int = 24, seed: int = 0) -> JointTrajectory:
+                         config: IKConfig = IKConfig(), seed: int = 0) -> JointTrajectory:
     """Joint positions for an EE trajectory world_T_ee (T, 4, 4) (meters), continuing from start_joints (6,).
 
     First pass: `ToyArm.solve_ik_path` from the elbow-up IK_SEEDS (and start_joints). Then up to
-    `retries` rounds for the frames that failed, each from the neighbors' solutions plus
-    `random_seeds` random configurations within the joint limits (generator seeded by `seed`).
+    `config.retries` rounds for the frames that failed, each from the neighbors' solutions plus
+    `config.random_seeds` random configurations within the joint limits (generator seeded by `seed`).
     Unreachable frames are listed in `unreachable_frames`; they hold their least-error solution.
     """
     arm = arm or default_arm()
@@ -94,29 +91,31 @@ def trajectory_to_joints(world_T_ee: np.ndarray, arm: ToyArm | None = None, star
             raise ValueError(f"start_joints must be 6 finite values, got shape {start.shape}")
         seeds = np.concatenate([start[None], IK_SEEDS])
     with single_torch_thread():
-        return _solve(arm, goals, seeds, start, retries, random_seeds, seed)
+        return _solve(arm, goals, seeds, start, config, seed)
 
 
-def _solve(arm: ToyArm, goals: np.ndarray, seeds: np.ndarray, start: np.ndarray | None, retries: int,
-           random_seeds: int, seed: int) -> JointTrajectory:
+def _solve(arm: ToyArm, goals: np.ndarray, seeds: np.ndarray, start: np.ndarray | None, config: IKConfig,
+           seed: int) -> JointTrajectory:
     """The body of `trajectory_to_joints` on validated input."""
-    path = arm.solve_ik_path(goals, seeds, start=start, pos_tolerance=POS_TOLERANCE, rot_tolerance=ROT_TOLERANCE)
+    path = arm.solve_ik_path(goals, seeds, start=start, pos_tolerance=config.pos_tolerance,
+                             rot_tolerance=config.rot_tolerance)
     joints, converged = path.joints.copy(), path.converged.copy()
     score = path.err_pos + 0.1 * path.err_rot  # least-error bookkeeping for frames that keep failing
     rng = np.random.default_rng(seed)
-    for _ in range(retries):
+    for _ in range(config.retries):
         failed = np.nonzero(~converged)[0]
         if len(failed) == 0:
             break
         neighbors = [joints[g] for f in failed for g in (f - 1, f + 1) if 0 <= g < len(goals) and converged[g]]
-        tries = np.concatenate([np.reshape(neighbors, (-1, 6)), seeds, _random_configurations(arm, random_seeds, rng)])
+        randoms = _random_configurations(arm, config.random_seeds, rng)
+        tries = np.concatenate([np.reshape(neighbors, (-1, 6)), seeds, randoms])
         previous = np.stack([joints[f - 1] if f > 0 else seeds[0] for f in failed])
-        q, ok, err = _retry(arm, goals[failed], tries, previous)
+        q, ok, err = _retry(arm, goals[failed], tries, previous, config)
         better = ok | (err < score[failed])
         joints[failed[better]], converged[failed[better]], score[failed[better]] = q[better], ok[better], err[better]
     joints = np.clip(joints, arm.joint_limits[:, 0], arm.joint_limits[:, 1])
     err_pos, err_rot = _fk_errors(arm, joints, goals)
-    converged = (err_pos < POS_TOLERANCE) & (err_rot < ROT_TOLERANCE)
+    converged = (err_pos < config.pos_tolerance) & (err_rot < config.rot_tolerance)
     previous = np.concatenate([[start if start is not None else joints[0]], joints[:-1]])
     max_step = np.abs(joints - previous).max(1)
     return JointTrajectory(joints, converged, err_pos, err_rot, np.nonzero(~converged)[0].tolist(), max_step)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gem4d_lite.aids.camera_pose import background_queries, estimate_camera_poses
-from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.aids.config import AIDSConfig, PoseConfig
 from gem4d_lite.aids.ee_pose import EEPoseEstimate, register_ee
 from gem4d_lite.aids.fallback import FramePose, RecoveredTrajectory, recover_trajectory
 from gem4d_lite.aids.gated_tracker import GatedTrack, track_ee
@@ -32,10 +32,7 @@ from gem4d_lite.world.scene import Layout
 from gem4d_lite.world.simulator import SimState, Simulator
 from gem4d_lite.world.tasks import TaskSpec, get_task
 
-BACKGROUND_TRACKS = 48
-SMOOTHING_SUBDIVISIONS = 2
 LOST = ": treated as lost"  # ends the event of a frame _clean_frames zeroed
-EE_DEPTH_BAND = 0.05  # meters around the median depth of the EE mask (the gripper spans less along a ray)
 
 
 @dataclass(frozen=True)
@@ -187,7 +184,7 @@ def _grounding_reasons(grounding: Grounding, rgb: np.ndarray, raw_depth: np.ndar
     return "; ".join(_depth_cause(o, rgb, raw_depth, config) or o.reason for o in grounding.objects() if not o.found)
 
 
-def depth_consistent(mask: np.ndarray, depth: np.ndarray, band: float = EE_DEPTH_BAND) -> np.ndarray:
+def depth_consistent(mask: np.ndarray, depth: np.ndarray, band: float = PoseConfig.ee_depth_band) -> np.ndarray:
     """The mask (H, W) without pixels whose depth is more than `band` meters from the mask's median depth.
 
     A mask grown by blur or a wrong component picks up table pixels behind the gripper; their depth
@@ -204,7 +201,7 @@ def _estimate_camera_motion(rgb, depth, K, world_T_cam0, grounding: Grounding, c
                             rng: np.random.Generator, result: AIDSResult) -> bool:
     """Camera poses (F, 4, 4) from tracked table points into result.world_T_cam; False after a failure."""
     exclude = np.any([o.mask for o in grounding.objects()], axis=0)
-    queries = background_queries(rgb[0], depth[0], K, world_T_cam0, exclude, BACKGROUND_TRACKS, rng,
+    queries = background_queries(rgb[0], depth[0], K, world_T_cam0, exclude, config.camera_pose.background_tracks, rng,
                                  config.camera_pose)
     if len(queries) < config.camera_pose.min_points:
         result.fail("camera motion", f"only {len(queries)} table pixels to track")
@@ -221,7 +218,7 @@ def _register_frames(depth, K, config: AIDSConfig, start_pose: np.ndarray, resul
     """Register the EE CAD in every frame's gated mask; fills result.estimates, returns the FramePoses."""
     frame_poses, previous, reference = [], None, start_pose
     for t in range(len(depth)):
-        mask = depth_consistent(result.gate.masks[t], depth[t])
+        mask = depth_consistent(result.gate.masks[t], depth[t], config.pose.ee_depth_band)
         points = lift_mask(mask, depth[t], K, result.world_T_cam[t])
         est = register_ee(points, config.pose, init_pose=previous)
         result.estimates.append(est)
@@ -362,17 +359,17 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
             place = np.asarray(given.place_point, dtype=np.float64)
         try:
             waypoints = build_waypoints(task, path, grasp.pose if grasp else None, result.grasp_frame,
-                                        place)
+                                        place, config.trajectory)
         except ValueError as err:  # e.g. a video that reaches the block only in its last frame
             return result.fail("waypoints", str(err))
         if given.gripper is not None:
             _give_gripper(waypoints, np.asarray(given.gripper, dtype=np.float64))
         waypoints.world_T_ee[0] = start_pose  # the robot starts where it is
-        result.waypoints = smooth(waypoints, SMOOTHING_SUBDIVISIONS)
+        result.waypoints = smooth(waypoints, config.trajectory.smoothing_subdivisions)
 
     with _Timer(result, "IK"):
         result.ik = trajectory_to_joints(result.waypoints.world_T_ee[1:], arm, start_joints=start_joints,
-                                         seed=config.seed)
+                                         config=config.ik, seed=config.seed)
     result.actions_joints = result.ik.joints
     result.actions_gripper = result.waypoints.gripper[1:]
     if not result.ik.all_converged:

@@ -56,8 +56,6 @@ import numpy as np
 
 from gem4d_lite.aids.config import TrackerConfig
 
-RELIABLE_CONFIDENCE = 0.5  # default cut of PointTracks.reliable()
-
 
 @dataclass(frozen=True)
 class PointTracks:
@@ -80,7 +78,7 @@ class PointTracks:
     def num_points(self) -> int:
         return self.tracks.shape[1]
 
-    def reliable(self, min_confidence: float = RELIABLE_CONFIDENCE) -> np.ndarray:
+    def reliable(self, min_confidence: float = TrackerConfig.reliable_confidence) -> np.ndarray:
         """(F, N) bool: visible and confident (CoTracker practice: visibility * confidence > cut)."""
         return self.visible & (self.confidence > min_confidence)
 
@@ -127,7 +125,7 @@ def track_points(frames: np.ndarray, queries: np.ndarray, config: TrackerConfig 
                 tracks[target, idx] = np.where(ok[:, None], uv, anchor_uv[idx])
                 visible[target, idx] = ok
                 confidence[target, idx] = conf
-                moved = ok & (conf > RELIABLE_CONFIDENCE)  # only a confident match becomes the anchor
+                moved = ok & (conf > config.reliable_confidence)  # only a confident match becomes the anchor
                 anchor_frame[idx[moved]] = target
                 anchor_uv[idx[moved]] = uv[moved]
     return PointTracks(tracks, visible, confidence)

@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gem4d_lite.aids.config import TrajectoryConfig
 from gem4d_lite.geometry.se3 import geodesic_distance, interpolate_pose, rotation_z
 
-OPEN, CLOSED = 0.08, 0.0  # fully open: releases a block held even at a slant
-PREGRASP_HEIGHT = 0.08  # meters back along the approach axis
+OPEN, CLOSED = 0.08, 0.0  # gripper commands, meters: fully open releases a block held even at a slant
 
 
 @dataclass
@@ -108,7 +108,8 @@ def insert_push(world_T_ee: np.ndarray, height: float, below: float) -> tuple[np
 
 
 def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None = None,
-                    grasp_frame: int | None = None, place_point: np.ndarray | None = None) -> Waypoints:
+                    grasp_frame: int | None = None, place_point: np.ndarray | None = None,
+                    config: TrajectoryConfig = TrajectoryConfig()) -> Waypoints:
     """Action waypoints for a task from the recovered per-frame EE poses (F, 4, 4)."""
     F = len(world_T_ee)
     labels = [f"frame {t}" for t in range(F)]
@@ -116,7 +117,7 @@ def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None 
         if grasp is None or grasp_frame is None:
             raise ValueError(f"{task} needs a grasp pose and its frame")
         pre = grasp.copy()
-        pre[:3, 3] -= PREGRASP_HEIGHT * grasp[:3, 2]
+        pre[:3, 3] -= config.pregrasp_height * grasp[:3, 2]
         poses = [*world_T_ee[:grasp_frame], pre, grasp, grasp, *world_T_ee[grasp_frame + 1:]]
         labels = [*labels[:grasp_frame], "pre-grasp", "grasp", "grasp (close)", *labels[grasp_frame + 1:]]
         closed_from = grasp_frame + 2
@@ -128,7 +129,7 @@ def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None 
             if closed_from + 1 >= len(stacked):
                 raise ValueError("the gripper reaches the block only in the last frame: no frame is left to "
                                  "carry it to the bin")
-            release = closest_frame(stacked, place_point, after=closed_from + 1, planar=True, tie=0.01)
+            release = closest_frame(stacked, place_point, after=closed_from + 1, planar=True, tie=config.release_tie)
             # arrive above the place closed, then open in place
             poses.insert(release + 1, poses[release])
             labels.insert(release + 1, labels[release] + " (release)")
@@ -143,7 +144,7 @@ def build_waypoints(task: str, world_T_ee: np.ndarray, grasp: np.ndarray | None 
     raise ValueError(f"unknown task {task!r}")
 
 
-def smooth(waypoints: Waypoints, subdivisions: int = 2) -> Waypoints:
+def smooth(waypoints: Waypoints, subdivisions: int = TrajectoryConfig.smoothing_subdivisions) -> Waypoints:
     """Insert `subdivisions - 1` interpolated poses (lerp + slerp) inside every segment."""
     if subdivisions < 1:
         raise ValueError(f"subdivisions must be >= 1, got {subdivisions}")

@@ -18,8 +18,7 @@ import pytest
 import trimesh
 
 from gem4d_lite.aids.config import PoseConfig
-from gem4d_lite.aids.ee_pose import (DEFAULT_OPENINGS, CameraView, batched_kabsch, ee_pose_error, register_ee,
-                                     sample_mesh_surface)
+from gem4d_lite.aids.ee_pose import CameraView, batched_kabsch, ee_pose_error, register_ee, sample_mesh_surface
 from gem4d_lite.aids.grounding import lift_mask
 from gem4d_lite.geometry.camera import look_at
 from gem4d_lite.geometry.registration import kabsch
@@ -48,7 +47,7 @@ def view_of(episode, frame: int) -> CameraView:
 
 
 def nearest_opening(opening: float) -> float:
-    return min(DEFAULT_OPENINGS, key=lambda o: abs(o - opening))
+    return min(CONFIG.openings, key=lambda o: abs(o - opening))
 
 
 def _errors(estimates, truths) -> tuple[np.ndarray, np.ndarray]:
@@ -112,7 +111,7 @@ def test_synthetic_cloud_at_a_known_pose_is_recovered():
     hits, errors = 0, []
     trials = 24
     for k in range(trials):
-        opening = DEFAULT_OPENINGS[k % 3]
+        opening = CONFIG.openings[k % 3]
         mesh = arm.gripper_cad_mesh(opening)
         truth = make_pose(random_rotation(rng), rng.uniform([-0.2, -0.2, 0.0], [0.2, 0.2, 0.4]))
         points, faces = trimesh.sample.sample_surface(mesh, 800, seed=int(rng.integers(2**30)))

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from gem4d_lite.aids.ik import POS_TOLERANCE, trajectory_to_joints
+from gem4d_lite.aids.config import IKConfig
+from gem4d_lite.aids.ik import trajectory_to_joints
 from gem4d_lite.geometry.se3 import geodesic_distance
 from gem4d_lite.world.arm import default_arm
 from gem4d_lite.world.expert import IK_SEEDS
@@ -47,7 +48,7 @@ def test_retries_reach_poses_the_elbow_up_seeds_miss():
     low, high = arm.joint_limits[:, 0], arm.joint_limits[:, 1]
     goals = arm.ee_pose(low + rng.random((40, 6)) * (high - low))
     goals = goals[goals[:, 2, 3] > 0.02]  # above the table
-    plain = arm.solve_ik_path(goals, IK_SEEDS, pos_tolerance=POS_TOLERANCE)
+    plain = arm.solve_ik_path(goals, IK_SEEDS, pos_tolerance=IKConfig().pos_tolerance)
     assert not plain.all_converged  # the elbow-up seeds alone miss some of them
     result = trajectory_to_joints(goals, arm)
     assert result.all_converged, result.unreachable_frames
