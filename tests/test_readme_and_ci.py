@@ -4,7 +4,6 @@ import os
 import re
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -105,28 +104,46 @@ def test_the_readme_python_snippet_runs():
         assert result.returncode == 0, result.stderr
 
 
-def _help(*args: str) -> str:
-    return subprocess.run([sys.executable, "-m", "gem4d_lite.cli", *args, "--help"], capture_output=True, text=True,
-                          check=True).stdout
+_HELPS = """
+import contextlib, io, json, runpy, sys
+out = {}
+for sub in sys.argv[1:]:
+    buffer = io.StringIO()
+    sys.argv = ["gem4d-lite"] + ([sub] if sub else []) + ["--help"]
+    with contextlib.redirect_stdout(buffer), contextlib.suppress(SystemExit):
+        runpy.run_module("gem4d_lite.cli", run_name="__main__", alter_sys=True)
+    out[sub] = buffer.getvalue()
+print(json.dumps(out))
+"""
+
+
+def _helps(*subcommands: str) -> dict[str, str]:
+    """`gem4d-lite SUB --help` for each SUB ("" for the top level), in one process (the CLI's imports load once)."""
+    import json
+
+    result = subprocess.run([sys.executable, "-c", _HELPS, *subcommands], capture_output=True, text=True, check=True)
+    return json.loads(result.stdout.splitlines()[-1])
 
 
 def test_every_command_the_readme_shows_exists_with_its_options():
     """Each `gem4d-lite SUB --opt ...` in the README: SUB is a command and each --opt one of its options."""
-    shown = re.findall(r"`gem4d-lite ([a-z][\w-]*)([^`]*)`", README.read_text())
-    commands = {sub for sub, _ in shown} | set(re.findall(r"/ `([a-z][\w-]*)`", README.read_text()))
-    top = _help()
-    assert [sub for sub in commands if not re.search(rf"\b{re.escape(sub)}\b", top)] == []
-    with ThreadPoolExecutor(4) as pool:
-        helps = dict(zip(sorted(commands), pool.map(_help, sorted(commands))))
+    text = README.read_text()
+    shown = re.findall(r"`gem4d-lite ([a-z][\w-]*)([^`]*)`", text)
+    commands = sorted({sub for sub, _ in shown} | set(re.findall(r"/ `([a-z][\w-]*)`", text)))
+    helps = _helps("", *commands)
+    assert [sub for sub in commands if not re.search(rf"\b{re.escape(sub)}\b", helps[""])] == []
+    for sub in commands:
+        assert f"usage: gem4d-lite {sub}" in " ".join(helps[sub].split()), f"gem4d-lite {sub} --help printed no usage"
     for sub, rest in shown:
         for option in re.findall(r"(--[a-z][\w-]*)", rest):
             assert option in helps[sub], f"gem4d-lite {sub} has no {option}"
-    for option in re.findall(r"`(--[a-z][\w-]*)`", _section(README.read_text(), "What the demo writes")):
+    for option in re.findall(r"`(--[a-z][\w-]*)`", _section(text, "What the demo writes")):
         assert option in helps["demo"], option
 
 
 def test_console_script_help_lists_the_commands():
-    out = _help()
+    out = subprocess.run([sys.executable, "-m", "gem4d_lite.cli", "--help"], capture_output=True, text=True,
+                         check=True).stdout
     for command in ("world", "dataset", "expert-stats", "demo"):
         assert command in out
 
