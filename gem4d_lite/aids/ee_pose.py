@@ -55,13 +55,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import lru_cache
 
-import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
+from gem4d_lite.aids.cad_model import CadModels, cad_models
 from gem4d_lite.aids.config import PoseConfig
+from gem4d_lite.aids.free_space import CameraView, free_space_violation
+from gem4d_lite.aids.icp import apply_poses, icp, registration_scores
 from gem4d_lite.geometry.se3 import geodesic_distance, invert_pose, make_pose, rotation_z
 
 TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # EE z down, y along world x
@@ -84,141 +85,6 @@ class EEPoseEstimate:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
-
-
-# ----------------------------------------------------------------------------- the CAD model
-
-
-def sample_mesh_surface(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points (N, 3) on a regular grid over every triangle, about `spacing` meters apart, and their
-    unit normals (N, 3) (the triangle's; outward for a closed mesh).
-
-    Each triangle is parametrized from its widest-angle corner a as a + u (b - a) + v (c - a),
-    with u, v at cell centers ((i + 1/2) / n) and u + v <= 1: for the right triangles of a box
-    face this is a square grid, and no sample sits on an edge, so the nearest sample of a point
-    on a face lies on that face and carries its normal (point-to-plane ICP needs that).
-    Deterministic, unlike random surface sampling, so every run sees the same model.
-    """
-    points, normals = [], []
-    for tri in vertices[faces]:
-        cosines = []
-        for i in range(3):
-            e1, e2 = tri[(i + 1) % 3] - tri[i], tri[(i + 2) % 3] - tri[i]
-            cosines.append(np.dot(e1, e2) / (np.linalg.norm(e1) * np.linalg.norm(e2) + 1e-12))
-        i = int(np.argmin(cosines))  # the widest angle
-        a, b, c = tri[i], tri[(i + 1) % 3], tri[(i + 2) % 3]
-        nb = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
-        nc = max(1, int(np.ceil(np.linalg.norm(c - a) / spacing)))
-        u, v = np.meshgrid((np.arange(nb) + 0.5) / nb, (np.arange(nc) + 0.5) / nc, indexing="ij")
-        keep = u + v <= 1.0
-        points.append(a + u[keep, None] * (b - a) + v[keep, None] * (c - a))
-        normal = np.cross(b - a, c - a)
-        normal = normal / np.linalg.norm(normal) * np.sign(np.dot(normal, np.cross(tri[1] - tri[0], tri[2] - tri[0])))
-        normals.append(np.repeat(normal[None], keep.sum(), 0))
-    return np.concatenate(points), np.concatenate(normals)
-
-
-@dataclass(eq=False)
-class CadModels:
-    """The gripper CAD at several openings, sampled densely, with two nearest-point lookups (ee_link frame).
-
-    All openings share one voxel grid geometry, so a batch of poses can mix openings: pose h
-    is compared with the model at `openings[which[h]]`.
-    """
-
-    openings: tuple[float, ...]
-    points: list[np.ndarray]  # per opening (N_o, 3) surface samples, meters, ee_link frame
-    normals: list[np.ndarray]  # per opening (N_o, 3) their outward unit normals
-    trees: list[cKDTree]  # per opening, exact nearest neighbour
-    all_points: np.ndarray  # (sum N_o, 3) every opening's samples, concatenated
-    all_normals: np.ndarray  # (sum N_o, 3) their normals
-    grid_origin: np.ndarray  # (3,) corner of the voxel grid, meters
-    grid_cell: float  # voxel side, meters
-    grid_nearest: np.ndarray  # (O, X, Y, Z) int32: row of all_points nearest to each voxel
-
-    def centroid(self, index: int) -> np.ndarray:
-        """(3,) centroid of the samples at openings[index]."""
-        return self.points[index].mean(axis=0)
-
-    def visible_centroids(self, world_R_ee: np.ndarray, toward_camera: np.ndarray | None, index: int) -> np.ndarray:
-        """(H, 3) ee-frame centroid of the surface a camera sees, for H orientations world_R_ee (H, 3, 3).
-
-        toward_camera: (3,) world unit vector from the object to the camera. Each sample counts
-        with the cosine between its normal and that direction (a depth camera samples surfaces
-        uniformly in the image, i.e. by projected area) and back faces not at all; occlusion by
-        other parts is ignored. With no camera direction: the centroid of all samples.
-        """
-        if toward_camera is None:
-            return np.repeat(self.centroid(index)[None], len(world_R_ee), 0)
-        groups, counts, sums = self.normal_groups[index]
-        cosine = np.clip(np.einsum("hij,gj,i->hg", world_R_ee, groups, toward_camera), 0.0, None)  # (H, G)
-        return (cosine @ sums) / np.maximum(cosine @ counts, 1e-12)[:, None]
-
-    @cached_property
-    def normal_groups(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """Per opening: the distinct normals (G, 3), how many samples carry each (G,) and their sums (G, 3)."""
-        out = []
-        for points, normals in zip(self.points, self.normals):
-            groups, member = np.unique(np.round(normals, 6), axis=0, return_inverse=True)
-            member = member.reshape(-1)
-            counts = np.bincount(member, minlength=len(groups)).astype(np.float64)
-            sums = np.stack([np.bincount(member, points[:, k], len(groups)) for k in range(3)], -1)
-            out.append((groups, counts, sums))
-        return out
-
-    def nearest(self, query: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact nearest samples (H, M, 3), their normals (H, M, 3) and distances (H, M) of query points
-        (H, M, 3) in the ee frame; which (H,): the opening index of each pose."""
-        nn, normal, dist = np.empty_like(query), np.empty_like(query), np.empty(query.shape[:-1])
-        for o in np.unique(which):
-            rows = which == o
-            d, idx = self.trees[o].query(query[rows].reshape(-1, 3))
-            nn[rows] = self.points[o][idx].reshape(-1, query.shape[1], 3)
-            normal[rows] = self.normals[o][idx].reshape(-1, query.shape[1], 3)
-            dist[rows] = d.reshape(-1, query.shape[1])
-        return nn, normal, dist
-
-    def nearest_approx(self, query: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Like `nearest`, by voxel lookup: the error is up to about one voxel; outside the grid, its border."""
-        _, X, Y, Z = self.grid_nearest.shape
-        cell = ((query - self.grid_origin) * (1.0 / self.grid_cell)).astype(np.int32)
-        np.clip(cell, 0, np.array([X - 1, Y - 1, Z - 1], dtype=np.int32), out=cell)
-        first = np.asarray(which, np.int32) * (X * Y * Z)  # where each pose's opening grid starts
-        flat = cell[..., 0] * (Y * Z) + cell[..., 1] * Z + cell[..., 2] + first[:, None]
-        index = self.grid_nearest.reshape(-1)[flat]
-        nn = self.all_points[index]
-        diff = query - nn
-        return nn, self.all_normals[index], np.sqrt(np.einsum("hmi,hmi->hm", diff, diff))
-
-
-def _nearest_grid(tree: cKDTree, origin: np.ndarray, shape: tuple[int, int, int], cell: float) -> np.ndarray:
-    """(X, Y, Z) int32: per voxel, the index of the sample nearest to the voxel's center (exact, once)."""
-    axes = [origin[k] + (np.arange(n) + 0.5) * cell for k, n in enumerate(shape)]
-    centers = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    return tree.query(centers)[1].reshape(shape).astype(np.int32)
-
-
-@lru_cache(maxsize=16)
-def cad_models(openings: tuple[float, ...], spacing: float = PoseConfig.cad_spacing, grid_cell: float = 0.003,
-               grid_margin: float = 0.04) -> CadModels:
-    """The EE CAD (`ToyArm.gripper_cad_mesh(opening)`) at each opening, sampled every `spacing` meters (cached)."""
-    from gem4d_lite.world.arm import default_arm  # the robot model is loaded on first use only
-
-    arm = default_arm()
-    points, normals = [], []
-    for opening in openings:
-        mesh = arm.gripper_cad_mesh(float(opening))
-        p, n = sample_mesh_surface(np.asarray(mesh.vertices), np.asarray(mesh.faces), spacing)
-        points.append(p)
-        normals.append(n)
-    stacked = np.concatenate(points)
-    origin = stacked.min(axis=0) - grid_margin
-    shape = tuple(int(n) for n in np.ceil((stacked.max(axis=0) + grid_margin - origin) / grid_cell) + 1)
-    offsets = np.cumsum([0] + [len(p) for p in points])
-    trees = [cKDTree(p) for p in points]
-    grids = np.stack([_nearest_grid(tree, origin, shape, grid_cell) + offsets[o] for o, tree in enumerate(trees)])
-    return CadModels(tuple(float(o) for o in openings), points, normals, trees, stacked, np.concatenate(normals),
-                     origin, grid_cell, grids)
 
 
 # ----------------------------------------------------------------------------- hypotheses
@@ -252,161 +118,11 @@ def hypothesis_rotations(directions: int, yaws: int) -> np.ndarray:
     return rotations
 
 
-# ----------------------------------------------------------------------------- ICP
-
-
-def batched_kabsch(src: np.ndarray, dst: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """dst_T_src (H, 4, 4) for H problems: src (M, 3) or (H, M, 3), dst (H, M, 3), weights (H, M) >= 0.
-
-    Same math as `geometry.registration.kabsch`, vectorized over H. A problem whose weights sum
-    to zero keeps the identity.
-    """
-    src = np.broadcast_to(src, dst.shape)
-    total = weights.sum(axis=1, keepdims=True)
-    w = (weights / np.maximum(total, 1e-12))[..., None]  # (H, M, 1)
-    mu_src = (w * src).sum(axis=1)
-    mu_dst = (w * dst).sum(axis=1)
-    cov = np.swapaxes(w * (src - mu_src[:, None]), 1, 2) @ (dst - mu_dst[:, None])  # (H, 3, 3)
-    U, _, Vt = np.linalg.svd(cov)
-    V, Ut = np.swapaxes(Vt, 1, 2), np.swapaxes(U, 1, 2)
-    V[:, :, 2] *= np.where(np.linalg.det(V @ Ut) < 0, -1.0, 1.0)[:, None]  # no reflections
-    R = V @ Ut
-    t = mu_dst - (R @ mu_src[..., None])[..., 0]
-    T = np.tile(np.eye(4), (len(dst), 1, 1))
-    good = total[:, 0] > 0
-    T[good, :3, :3], T[good, :3, 3] = R[good], t[good]
-    return T
-
-
-def apply_poses(poses: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Points (M, 3) moved by each of H poses (H, 4, 4): (H, M, 3)."""
-    return points @ np.swapaxes(poses[:, :3, :3], 1, 2) + poses[:, None, :3, 3]
-
-
-def _rodrigues(rotvec: np.ndarray) -> np.ndarray:
-    """Rotation matrices (H, 3, 3) of rotation vectors (H, 3) (a lean, batched `se3.so3_exp` for the ICP loop)."""
-    theta = np.sqrt((rotvec**2).sum(axis=-1))[:, None, None]
-    x, y, z = rotvec[:, 0], rotvec[:, 1], rotvec[:, 2]
-    zero = np.zeros_like(x)
-    W = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(-1, 3, 3)
-    safe = np.maximum(theta, 1e-12)
-    A = np.where(theta < 1e-6, 1.0, np.sin(safe) / safe)
-    B = np.where(theta < 1e-6, 0.5, (1.0 - np.cos(safe)) / safe**2)
-    return np.eye(3) + A * W + B * (W @ W)
-
-
-def point_to_plane_step(query: np.ndarray, nn: np.ndarray, normals: np.ndarray, weights: np.ndarray,
-                        damping: float = 1e-9) -> np.ndarray:
-    """Small motions (H, 4, 4) that best move query points (H, M, 3) onto the tangent planes of their
-    nearest model points nn (H, M, 3) with normals (H, M, 3): the linearized point-to-plane problem
-
-        min_{w, v} sum_i weights_i ((q_i + w x q_i + v - nn_i) . n_i)^2
-
-    solved as 6x6 normal equations per pose, damped so that a direction the points cannot pin
-    down (sliding along a single plane) stays put; the rotation is exp(w).
-    """
-    residual = np.einsum("hmi,hmi->hm", query - nn, normals)
-    q, n = query, normals
-    A = np.empty(query.shape[:-1] + (6,))  # rows [q x n, n]
-    A[..., 0] = q[..., 1] * n[..., 2] - q[..., 2] * n[..., 1]
-    A[..., 1] = q[..., 2] * n[..., 0] - q[..., 0] * n[..., 2]
-    A[..., 2] = q[..., 0] * n[..., 1] - q[..., 1] * n[..., 0]
-    A[..., 3:] = n
-    AwT = np.swapaxes(A * weights[..., None], 1, 2)  # (H, 6, M)
-    lhs = AwT @ A + damping * np.eye(6)
-    delta = np.linalg.solve(lhs, -(AwT @ residual[..., None]))[..., 0]
-    step = np.zeros((len(delta), 4, 4))
-    step[:, :3, :3], step[:, :3, 3], step[:, 3, 3] = _rodrigues(delta[:, :3]), delta[:, 3:], 1.0
-    return step
-
-
-def icp(points: np.ndarray, ee_T_world: np.ndarray, lookup, trims: np.ndarray,
-        method: str = "point_to_plane") -> np.ndarray:
-    """ICP of observed world points (M, 3) onto the model, for H poses at once.
-
-    ee_T_world: (H, 4, 4) start poses (model frame <- world). lookup(query (H, M, 3)) returns the
-    nearest model points, their normals and the distances. trims (I,): per iteration,
-    correspondences farther than this (meters) get weight 0 (all are kept where fewer than 3
-    would remain). method: "point_to_plane" (Gauss-Newton step on the tangent planes; converges
-    in a few iterations on the gripper's flat faces) or "point_to_point" (Kabsch on the
-    correspondences). Returns (H, 4, 4).
-    """
-    if method not in ("point_to_plane", "point_to_point"):
-        raise ValueError(f"unknown ICP method {method!r}")
-    for trim in trims:
-        query = apply_poses(ee_T_world, points)
-        nn, normals, dist = lookup(query)
-        weights = (dist < trim).astype(np.float64)
-        weights[weights.sum(axis=1) < 3] = 1.0
-        if method == "point_to_plane":
-            ee_T_world = point_to_plane_step(query, nn, normals, weights) @ ee_T_world
-        else:
-            ee_T_world = batched_kabsch(points, nn, weights)
-    return ee_T_world
-
-
-def registration_scores(distances: np.ndarray, inlier_distance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Fitness (H,) and inlier RMSE (H,) from point-to-model distances (H, M), as Open3D reports them.
-
-    fitness = inliers / points; RMSE over the inliers (distance < inlier_distance); with no
-    inlier the RMSE is reported as inlier_distance (Open3D reports 0, which would read as perfect).
-    """
-    inlier = distances < inlier_distance
-    count = inlier.sum(axis=1)
-    rmse = np.sqrt(np.where(inlier, distances**2, 0.0).sum(axis=1) / np.maximum(count, 1))
-    return inlier.mean(axis=1), np.where(count > 0, rmse, inlier_distance)
-
-
 def confidence(fitness: np.ndarray, inlier_rmse: np.ndarray, num_points: int, config: PoseConfig) -> np.ndarray:
     """kappa = fitness * (1 - rmse / inlier_distance) * min(1, M / full_support_points), in [0, 1]."""
     fit_quality = np.clip(1.0 - np.asarray(inlier_rmse) / config.inlier_distance, 0.0, 1.0)
     support = min(1.0, num_points / config.full_support_points)
     return np.clip(np.asarray(fitness) * fit_quality * support, 0.0, 1.0)
-
-
-@dataclass(frozen=True)
-class CameraView:
-    """The camera that saw the EE cloud: world_T_cam (4, 4), and optionally depth (H, W) meters and K (3, 3).
-
-    Given to `register_ee`, the camera position tells which side of the CAD the camera sees
-    (hypotheses are placed by the centroid of that side). With depth and K it also lets the
-    score check free space, the lite version of FoundationPose's render-and-compare: model
-    surface facing the camera must not float in front of what the camera actually saw there
-    (it may hide behind it: occlusion is fine).
-    """
-
-    world_T_cam: np.ndarray
-    depth: np.ndarray | None = None
-    K: np.ndarray | None = None
-
-
-def free_space_violation(world_T_ee: np.ndarray, which: np.ndarray, models: CadModels, view: CameraView,
-                         margin: float) -> np.ndarray:
-    """(H,) fraction of the camera-facing CAD samples that lie more than `margin` meters in front of the seen depth.
-
-    world_T_ee (H, 4, 4) with opening indices which (H,). The seen depth is min-filtered over
-    3 x 3 pixels so that samples on the silhouette, which round to a background pixel, are not
-    counted. Samples outside the image are ignored; a pose with none in view scores 0.
-    """
-    depth = np.asarray(view.depth, dtype=np.float32)
-    seen = cv2.erode(np.where(np.isfinite(depth), depth, np.inf).astype(np.float32), np.ones((3, 3), np.uint8))
-    cam_T_world = invert_pose(np.asarray(view.world_T_cam, dtype=np.float64))
-    eye = np.asarray(view.world_T_cam, dtype=np.float64)[:3, 3]
-    K = np.asarray(view.K, dtype=np.float64)
-    H, W = depth.shape
-    out = np.zeros(len(world_T_ee))
-    for h, (pose, o) in enumerate(zip(world_T_ee, which)):
-        x = models.points[o] @ pose[:3, :3].T + pose[:3, 3]
-        facing = np.einsum("ni,ni->n", eye - x, models.normals[o] @ pose[:3, :3].T) > 0
-        x_cam = x[facing] @ cam_T_world[:3, :3].T + cam_T_world[:3, 3]
-        z = x_cam[:, 2]
-        ahead = z > 1e-6
-        u = np.round(K[0, 0] * x_cam[ahead, 0] / z[ahead] + K[0, 2]).astype(int)
-        v = np.round(K[1, 1] * x_cam[ahead, 1] / z[ahead] + K[1, 2]).astype(int)
-        inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
-        if inside.any():
-            out[h] = np.mean(z[ahead][inside] < seen[v[inside], u[inside]] - margin)
-    return out
 
 
 # ----------------------------------------------------------------------------- registration

@@ -21,7 +21,8 @@ from gem4d_lite.aids.ee_pose import EEPoseEstimate, register_ee
 from gem4d_lite.aids.fallback import FramePose, RecoveredTrajectory, recover_trajectory
 from gem4d_lite.aids.gated_tracker import GatedTrack, track_ee
 from gem4d_lite.aids.grasp import GraspCandidates, SelectedGrasp, best_grasp, centered, sample_antipodal_grasps
-from gem4d_lite.aids.grounding import GroundedObject, Grounding, appearance_mask, ground_scene, lift_mask
+from gem4d_lite.aids.grounding import GroundedObject, Grounding, ground_scene, lift_mask
+from gem4d_lite.aids.inputs import LOST, camera_problem, clean_frames, frame_ranges, grounding_reasons
 from gem4d_lite.aids.ik import JointTrajectory, trajectory_to_joints
 from gem4d_lite.aids.point_tracker import track_points
 from gem4d_lite.aids.shape_fit import block_cloud
@@ -32,7 +33,6 @@ from gem4d_lite.world.scene import Layout
 from gem4d_lite.world.simulator import SimState, Simulator
 from gem4d_lite.world.tasks import TaskSpec, get_task
 
-LOST = ": treated as lost"  # ends the event of a frame _clean_frames zeroed
 
 
 @dataclass(frozen=True)
@@ -102,86 +102,6 @@ class _Timer:
 
     def __exit__(self, *exc):
         self.result.seconds[self.name] = self.result.seconds.get(self.name, 0.0) + time.perf_counter() - self.start
-
-
-def _clean_frames(rgb: np.ndarray, depth: np.ndarray, result: AIDSResult) -> tuple[np.ndarray, np.ndarray]:
-    """uint8 frames and float depth; non-finite frames are zeroed and reported (treated as lost).
-
-    A frame is lost when its rgb has a non-finite value or its depth has no finite positive value.
-    Works on copies: the caller's arrays are never modified.
-    """
-    rgb = np.array(rgb)
-    depth = np.array(depth, dtype=np.float64)
-    if rgb.ndim != 4 or rgb.shape[-1] != 3:
-        raise ValueError(f"rgb must be (F, H, W, 3), got shape {rgb.shape}")
-    if depth.shape != rgb.shape[:3]:
-        raise ValueError(f"depth must be {rgb.shape[:3]} to match rgb, got shape {depth.shape}")
-    if rgb.dtype != np.uint8:
-        rgb_ok = np.isfinite(rgb).all(axis=(1, 2, 3))
-        scale = 255.0 if np.nanmax(np.abs(rgb), initial=0.0) <= 1.0 + 1e-6 else 1.0
-        rgb = np.where(np.isfinite(rgb), rgb * scale, 0.0).clip(0, 255).astype(np.uint8)
-    else:
-        rgb_ok = np.ones(len(rgb), dtype=bool)
-    flat = depth.reshape(len(depth), -1)
-    depth_finite = np.isfinite(flat).any(axis=1)
-    with np.errstate(invalid="ignore"):
-        depth_ok = (np.isfinite(flat) & (flat > 0)).any(axis=1)
-    for t in np.nonzero(~(rgb_ok & depth_ok))[0]:
-        what = ("is not finite (rgb has non-finite values)" if not rgb_ok[t]
-                else "is not finite (depth is non-finite everywhere)" if not depth_finite[t]
-                else "has no depth (zero or negative everywhere)")
-        result.events.append(f"frame {t} {what}{LOST}")
-    finite = rgb_ok & depth_ok
-    depth = np.where(np.isfinite(depth), depth, 0.0)
-    depth[~finite] = 0.0
-    rgb[~finite] = 0
-    return rgb, depth
-
-
-def camera_problem(K: np.ndarray, world_T_cam0: np.ndarray) -> str:
-    """Why the intrinsics or the first camera pose cannot be used ("" when they can)."""
-    K, world_T_cam0 = np.asarray(K, dtype=np.float64), np.asarray(world_T_cam0, dtype=np.float64)
-    if K.shape != (3, 3):
-        raise ValueError(f"K must be (3, 3), got shape {K.shape}")
-    if world_T_cam0.shape != (4, 4):
-        raise ValueError(f"world_T_cam0 must be (4, 4), got shape {world_T_cam0.shape}")
-    if not np.isfinite(K).all():
-        return f"the intrinsics K are not finite ({int((~np.isfinite(K)).sum())} of 9 entries are NaN or inf)"
-    if K[0, 0] <= 0 or K[1, 1] <= 0:
-        return f"the intrinsics K have non-positive focal lengths ({K[0, 0]}, {K[1, 1]})"
-    if not np.isfinite(world_T_cam0).all():
-        return "the first camera pose world_T_cam0 has non-finite entries"
-    return ""
-
-
-def _depth_cause(obj: GroundedObject, rgb: np.ndarray, raw_depth: np.ndarray, config: AIDSConfig) -> str:
-    """'depth is non-finite over the <object> in N of F frames' when bad depth hid `obj`, else ""."""
-    if obj.found or obj.depthless == 0:
-        return ""
-    label = obj.name.replace("_", " ")
-    bad = []
-    for t in range(len(rgb)):
-        looks = appearance_mask(rgb[t], obj.color, obj.kind, config.segmentation)
-        if (looks & ~np.isfinite(raw_depth[t])).sum() >= config.segmentation.min_pixels:
-            bad.append(t)
-    if not bad:
-        return f"depth is zero or negative over the {label} in frame 0 ({obj.depthless} pixels)"
-    return f"depth is non-finite over the {label} in {len(bad)} of {len(rgb)} frames (frames {_ranges(bad)})"
-
-
-def _ranges(frames: list[int]) -> str:
-    """[0, 1, 2, 5] -> '0-2, 5'."""
-    parts, start = [], frames[0]
-    for a, b in zip(frames, frames[1:] + [None]):
-        if b != a + 1:
-            parts.append(f"{start}" if start == a else f"{start}-{a}")
-            start = b
-    return ", ".join(parts)
-
-
-def _grounding_reasons(grounding: Grounding, rgb: np.ndarray, raw_depth: np.ndarray, config: AIDSConfig) -> str:
-    """The reasons grounding failed, with bad depth named as the cause where it was."""
-    return "; ".join(_depth_cause(o, rgb, raw_depth, config) or o.reason for o in grounding.objects() if not o.found)
 
 
 def depth_consistent(mask: np.ndarray, depth: np.ndarray, band: float = PoseConfig.ee_depth_band) -> np.ndarray:
@@ -271,31 +191,12 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
     rng = np.random.default_rng(config.seed)
     arm = default_arm()
     raw_depth = np.asarray(depth)
-    rgb, depth = _clean_frames(rgb, depth, result)
-    problem = camera_problem(K, world_T_cam0)
-    if problem:
-        return result.fail("input", problem)
-    lost0 = next((e for e in result.events if e.startswith("frame 0 ") and e.endswith(LOST)), "")
-    if lost0 or not rgb[0].any():
-        return result.fail("input", lost0.removesuffix(LOST) if lost0 else "frame 0 is empty (all black)")
-    F = len(rgb)
-    with _Timer(result, "grounding"):
-        try:
-            grounding = ground_scene(rgb[0], depth[0], K, world_T_cam0, instruction, config.segmentation, config.shape)
-        except ValueError as err:
-            return result.fail("grounding", str(err))
-    result.grounding, result.task = grounding, grounding.instruction.task
-    if not grounding.ok:
-        return result.fail("grounding", _grounding_reasons(grounding, rgb, raw_depth, config))
-
+    rgb, depth = clean_frames(rgb, depth, result.events)
+    grounding = _ground(rgb, depth, raw_depth, K, world_T_cam0, instruction, config, result)
+    if grounding is None:
+        return result
     with _Timer(result, "camera motion"):
-        if config.camera_source == "true":
-            if world_T_cam is None or np.asarray(world_T_cam).shape != (F, 4, 4):
-                raise ValueError(f"camera_source='true' needs world_T_cam of shape ({F}, 4, 4)")
-            result.world_T_cam = np.asarray(world_T_cam, dtype=np.float64)
-            if not np.isfinite(result.world_T_cam).all():
-                return result.fail("camera motion", "the given world_T_cam has non-finite entries")
-        elif not _estimate_camera_motion(rgb, depth, K, world_T_cam0, grounding, config, rng, result):
+        if not _camera_motion(rgb, depth, K, world_T_cam0, world_T_cam, grounding, config, rng, result):
             return result
 
     with _Timer(result, "gated tracking"):
@@ -306,17 +207,8 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
 
     start_pose = arm.ee_pose(np.asarray(start_joints, dtype=np.float64))
     with _Timer(result, "EE pose"):
-        frame_poses = _register_frames(depth, K, config, start_pose, result)
-        if frame_poses[0].world_T_ee is None:
-            return result.fail("EE pose", f"no EE registration on frame 0 ({result.estimates[0].status})")
-        if config.pose.anchor_start:  # frame 0's EE is known from the joints: the fallback's offsets start there
-            frame_poses[0] = FramePose(closer_of_symmetric(start_pose, frame_poses[0].world_T_ee), 1.0,
-                                       frame_poses[0].mask_centroid)
-        seen = [t for t in range(1, F) if frame_poses[t].world_T_ee is not None or frame_poses[t].mask_centroid is not None]
-        if not seen:
-            return result.fail("EE pose", "the end effector is lost in every frame after frame 0 "
-                                          "(no tracked keypoint, no mask, no registration)")
-        result.recovered = recover_trajectory(frame_poses, config.pose)
+        if not _recover_ee(depth, K, config, start_pose, result):
+            return result
     for t, reason in enumerate(result.recovered.reasons):
         if reason:
             result.events.append(f"frame {t}: pose rejected ({reason}) -> {result.recovered.source[t]}")
@@ -325,47 +217,9 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
         result.trajectory = unwrap_symmetry(np.asarray(given.world_T_ee, dtype=np.float64), start=start_pose)
         result.events.append("EE trajectory given by the caller")
 
-    task = result.task
     with _Timer(result, "grasp"):
-        grasp = None
-        if task in ("pick_up_block", "put_block_in_bin"):
-            if given.grasp is not None:
-                center = np.asarray(given.object_center if given.object_center is not None
-                                    else given.grasp[:3, 3], dtype=np.float64)
-                result.grasp_frame = closest_frame(result.trajectory, center)
-                grasp = SelectedGrasp(np.asarray(given.grasp, dtype=np.float64), 0.0, 1.0, 0.0, -1)
-                result.events.append("grasp given by the caller")
-            else:
-                candidates, center = _grasp_candidates(grounding.target, result.world_T_cam[0], config, rng)
-                result.grasp_candidates, result.num_grasp_candidates = candidates, len(candidates)
-                if candidates.is_empty:
-                    return result.fail("grasp", candidates.message)
-                result.grasp_frame = closest_frame(result.trajectory, center)
-                grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
-            result.grasp = grasp
-        path, target_fit = result.trajectory, grounding.target.shape
-        if task == "reach_target" and target_fit is not None and given.world_T_ee is None:
-            target_point = np.array([target_fit.x, target_fit.y, config.shape.disk_height])
-            path, k = insert_reach(result.trajectory, target_point, config.grasp.reach_height,
-                                                config.grasp.reach_radius)
-            if k >= 0:
-                result.events.append(f"frame {k}: reach inserted above the fitted target")
-        if task == "slide_block_to_target" and target_fit is not None and given.world_T_ee is None:
-            path, moved = insert_push(path, config.grasp.push_height, config.grasp.push_below)
-            if len(moved):
-                result.events.append(f"frames {_ranges(moved.tolist())}: push height inserted")
-        place = grounding.place.centroid if grounding.place is not None else None
-        if given.place_point is not None:
-            place = np.asarray(given.place_point, dtype=np.float64)
-        try:
-            waypoints = build_waypoints(task, path, grasp.pose if grasp else None, result.grasp_frame,
-                                        place, config.trajectory)
-        except ValueError as err:  # e.g. a video that reaches the block only in its last frame
-            return result.fail("waypoints", str(err))
-        if given.gripper is not None:
-            _give_gripper(waypoints, np.asarray(given.gripper, dtype=np.float64))
-        waypoints.world_T_ee[0] = start_pose  # the robot starts where it is
-        result.waypoints = smooth(waypoints, config.trajectory.smoothing_subdivisions)
+        if not _plan_waypoints(grounding, config, given, start_pose, rng, result):
+            return result
 
     with _Timer(result, "IK"):
         result.ik = trajectory_to_joints(result.waypoints.world_T_ee[1:], arm, start_joints=start_joints,
@@ -376,6 +230,124 @@ def extract_actions(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, world_T_c
         labels = [result.waypoints.labels[i + 1] for i in result.ik.unreachable_frames]
         return result.fail("IK", f"unreachable waypoints: {', '.join(labels)}")
     return result
+
+
+def _ground(rgb, depth, raw_depth, K, world_T_cam0, instruction: str, config: AIDSConfig,
+            result: AIDSResult) -> Grounding | None:
+    """The checked inputs, then the grounded scene of frame 0 (into result); None after a failure."""
+    problem = camera_problem(K, world_T_cam0)
+    if problem:
+        result.fail("input", problem)
+        return None
+    lost0 = next((e for e in result.events if e.startswith("frame 0 ") and e.endswith(LOST)), "")
+    if lost0 or not rgb[0].any():
+        result.fail("input", lost0.removesuffix(LOST) if lost0 else "frame 0 is empty (all black)")
+        return None
+    with _Timer(result, "grounding"):
+        try:
+            grounding = ground_scene(rgb[0], depth[0], K, world_T_cam0, instruction, config.segmentation, config.shape)
+        except ValueError as err:
+            result.fail("grounding", str(err))
+            return None
+    result.grounding, result.task = grounding, grounding.instruction.task
+    if not grounding.ok:
+        result.fail("grounding", grounding_reasons(grounding, rgb, raw_depth, config))
+        return None
+    return grounding
+
+
+def _camera_motion(rgb, depth, K, world_T_cam0, world_T_cam, grounding: Grounding, config: AIDSConfig,
+                   rng: np.random.Generator, result: AIDSResult) -> bool:
+    """result.world_T_cam (F, 4, 4): given (camera_source "true") or estimated; False after a failure."""
+    F = len(rgb)
+    if config.camera_source == "true":
+        if world_T_cam is None or np.asarray(world_T_cam).shape != (F, 4, 4):
+            raise ValueError(f"camera_source='true' needs world_T_cam of shape ({F}, 4, 4)")
+        result.world_T_cam = np.asarray(world_T_cam, dtype=np.float64)
+        if not np.isfinite(result.world_T_cam).all():
+            result.fail("camera motion", "the given world_T_cam has non-finite entries")
+            return False
+        return True
+    return _estimate_camera_motion(rgb, depth, K, world_T_cam0, grounding, config, rng, result)
+
+
+def _recover_ee(depth, K, config: AIDSConfig, start_pose: np.ndarray, result: AIDSResult) -> bool:
+    """Registration in every frame, then the fallback: result.recovered; False after a failure."""
+    frame_poses = _register_frames(depth, K, config, start_pose, result)
+    if frame_poses[0].world_T_ee is None:
+        result.fail("EE pose", f"no EE registration on frame 0 ({result.estimates[0].status})")
+        return False
+    if config.pose.anchor_start:  # frame 0's EE is known from the joints: the fallback's offsets start there
+        frame_poses[0] = FramePose(closer_of_symmetric(start_pose, frame_poses[0].world_T_ee), 1.0,
+                                   frame_poses[0].mask_centroid)
+    seen = [t for t in range(1, len(depth))
+            if frame_poses[t].world_T_ee is not None or frame_poses[t].mask_centroid is not None]
+    if not seen:
+        result.fail("EE pose", "the end effector is lost in every frame after frame 0 "
+                               "(no tracked keypoint, no mask, no registration)")
+        return False
+    result.recovered = recover_trajectory(frame_poses, config.pose)
+    return True
+
+
+def _choose_grasp(grounding: Grounding, config: AIDSConfig, given: GivenStages, rng: np.random.Generator,
+                  result: AIDSResult) -> SelectedGrasp | None:
+    """The grasp of a pick or put (given, or sampled and ranked) and its frame, into result; None on failure."""
+    if given.grasp is not None:
+        center = np.asarray(given.object_center if given.object_center is not None
+                            else given.grasp[:3, 3], dtype=np.float64)
+        result.grasp_frame = closest_frame(result.trajectory, center)
+        result.events.append("grasp given by the caller")
+        result.grasp = SelectedGrasp(np.asarray(given.grasp, dtype=np.float64), 0.0, 1.0, 0.0, -1)
+        return result.grasp
+    candidates, center = _grasp_candidates(grounding.target, result.world_T_cam[0], config, rng)
+    result.grasp_candidates, result.num_grasp_candidates = candidates, len(candidates)
+    if candidates.is_empty:
+        result.fail("grasp", candidates.message)
+        return None
+    result.grasp_frame = closest_frame(result.trajectory, center)
+    result.grasp = best_grasp(candidates, result.trajectory[result.grasp_frame], config.grasp)
+    return result.grasp
+
+
+def _insertions(grounding: Grounding, config: AIDSConfig, given: GivenStages, result: AIDSResult) -> np.ndarray:
+    """The trajectory (F, 4, 4) with the reach or push insertion of a fitted target or block."""
+    path, target_fit, task = result.trajectory, grounding.target.shape, result.task
+    if task == "reach_target" and target_fit is not None and given.world_T_ee is None:
+        target_point = np.array([target_fit.x, target_fit.y, config.shape.disk_height])
+        path, k = insert_reach(result.trajectory, target_point, config.grasp.reach_height, config.grasp.reach_radius)
+        if k >= 0:
+            result.events.append(f"frame {k}: reach inserted above the fitted target")
+    if task == "slide_block_to_target" and target_fit is not None and given.world_T_ee is None:
+        path, moved = insert_push(path, config.grasp.push_height, config.grasp.push_below)
+        if len(moved):
+            result.events.append(f"frames {frame_ranges(moved.tolist())}: push height inserted")
+    return path
+
+
+def _plan_waypoints(grounding: Grounding, config: AIDSConfig, given: GivenStages, start_pose: np.ndarray,
+                    rng: np.random.Generator, result: AIDSResult) -> bool:
+    """Grasp, insertions, waypoints and smoothing: result.waypoints; False after a failure."""
+    grasp = None
+    if result.task in ("pick_up_block", "put_block_in_bin"):
+        grasp = _choose_grasp(grounding, config, given, rng, result)
+        if grasp is None:
+            return False
+    path = _insertions(grounding, config, given, result)
+    place = grounding.place.centroid if grounding.place is not None else None
+    if given.place_point is not None:
+        place = np.asarray(given.place_point, dtype=np.float64)
+    try:
+        waypoints = build_waypoints(result.task, path, grasp.pose if grasp else None, result.grasp_frame,
+                                    place, config.trajectory)
+    except ValueError as err:  # e.g. a video that reaches the block only in its last frame
+        result.fail("waypoints", str(err))
+        return False
+    if given.gripper is not None:
+        _give_gripper(waypoints, np.asarray(given.gripper, dtype=np.float64))
+    waypoints.world_T_ee[0] = start_pose  # the robot starts where it is
+    result.waypoints = smooth(waypoints, config.trajectory.smoothing_subdivisions)
+    return True
 
 
 def replay_actions(result: AIDSResult, layout: Layout, spec: TaskSpec, start_joints: np.ndarray,

@@ -17,9 +17,12 @@ import numpy as np
 import pytest
 import trimesh
 
+from gem4d_lite.aids.cad_model import sample_mesh_surface
 from gem4d_lite.aids.config import PoseConfig
-from gem4d_lite.aids.ee_pose import CameraView, batched_kabsch, ee_pose_error, register_ee, sample_mesh_surface
+from gem4d_lite.aids.ee_pose import ee_pose_error, register_ee
+from gem4d_lite.aids.free_space import CameraView
 from gem4d_lite.aids.grounding import lift_mask
+from gem4d_lite.aids.icp import batched_kabsch
 from gem4d_lite.geometry.camera import look_at
 from gem4d_lite.geometry.registration import kabsch
 from gem4d_lite.geometry.se3 import make_pose, random_rotation, rotation_x, rotation_z
