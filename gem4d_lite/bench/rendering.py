@@ -20,11 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from gem4d_lite.world.arm import default_arm
-from gem4d_lite.world.assets import BlobTexture
 from gem4d_lite.world.episode import WorldConfig, make_episode, run_expert
 from gem4d_lite.world.parts import episode_parts
-from gem4d_lite.world.renderer import EpisodeRenderer, _build_scene
+from gem4d_lite.world.raycast import build_scene
+from gem4d_lite.world.renderer import EpisodeRenderer
 from gem4d_lite.world.tasks import get_task
+from gem4d_lite.world.textures import BlobTexture
 
 
 @dataclass
@@ -69,7 +70,7 @@ def measure_render_speed(repeats: int = 20, size: int = 64, rounds: int = 3) -> 
     renderer, world_T_cam = bench_renderer(size)
     frames = renderer.num_frames
     mesh = renderer.parts[0].mesh
-    scene = _build_scene(mesh.vertices, mesh.faces)
+    scene = build_scene(mesh.vertices, mesh.faces)
     origins = np.zeros((frames * size * size, 3), np.float32)
     directions = np.random.default_rng(0).normal(size=(frames * size * size, 3)).astype(np.float32)
     renderer.render(world_T_cam)  # warm: caches, allocator

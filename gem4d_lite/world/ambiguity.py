@@ -30,7 +30,7 @@ import trimesh
 
 from gem4d_lite.geometry.camera import intrinsics_from_fov, look_at, transform_points
 from gem4d_lite.geometry.correspondence import correspond, relative_camera_motion, scene_flow_in_camera
-from gem4d_lite.world import assets
+from gem4d_lite.world import assets, textures
 from gem4d_lite.world.camera_motion import CameraMotion, camera_trajectory
 from gem4d_lite.world.renderer import EpisodeRenderer, RenderPart
 from gem4d_lite.world.tracks import TABLE_REGION, compute_tracks
@@ -174,11 +174,11 @@ def _static_camera(num_frames: int) -> np.ndarray:
 def _room_and_table(rng: np.random.Generator, table: bool = True) -> list[RenderPart]:
     room = assets.room_mesh()
     parts = [RenderPart("room", 0, room, assets.FIXED_COLORS["room"],
-                        assets.make_blob_texture(room, rng, 0.05, density=0.05, contrast=0.35))]
+                        textures.make_blob_texture(room, rng, 0.05, density=0.05, contrast=0.35))]
     if table:
         mesh = assets.table_mesh()
         parts.append(RenderPart("table", 1, mesh, assets.FIXED_COLORS["table"],
-                                assets.make_blob_texture(mesh, rng, 0.013, density=0.035, contrast=0.7)))
+                                textures.make_blob_texture(mesh, rng, 0.013, density=0.035, contrast=0.7)))
     return parts
 
 
@@ -199,7 +199,7 @@ def _block_scene(num_frames: int, seed: int, num_tracks: int) -> _Scene:
     block = assets.block_mesh()
     for name, color, iid in (("red_block", "red", 2), ("blue_block", "blue", 3)):
         parts.append(RenderPart(name, iid, block, assets.PALETTE[color],
-                                assets.make_blob_texture(block, rng, 0.008, density=0.07)))
+                                textures.make_blob_texture(block, rng, 0.008, density=0.07)))
     s = np.linspace(0.0, 1.0, num_frames)[:, None]
     poses = {
         "room": _translation((0, 0, 0), num_frames),
@@ -226,7 +226,7 @@ def _scaled(scene: _Scene, scale: float) -> _Scene:
     for p in scene.parts:
         mesh = p.mesh.copy()
         mesh.apply_scale(scale)
-        texture = None if p.texture is None else assets.BlobTexture(
+        texture = None if p.texture is None else textures.BlobTexture(
             p.texture.centers * scale, p.texture.amplitudes.copy(), p.texture.radius * scale)
         parts.append(RenderPart(p.name, p.instance_id, mesh, p.color, texture))
 
@@ -282,8 +282,8 @@ def _belt_scene(num_frames: int, seed: int, num_tracks: int, speed: float, textu
     block = assets.block_mesh()
     belt = trimesh.creation.box(extents=(BELT_LENGTH, BELT_WIDTH, BELT_THICKNESS))
     belt.apply_translation((0, 0, BELT_THICKNESS / 2))
-    belt_texture = assets.make_blob_texture(belt, rng, 0.012, density=0.07)  # drawn either way: same tracks
-    block_texture = assets.make_blob_texture(block, rng, 0.008, density=0.07)
+    belt_texture = textures.make_blob_texture(belt, rng, 0.012, density=0.07)  # drawn either way: same tracks
+    block_texture = textures.make_blob_texture(block, rng, 0.008, density=0.07)
     parts += [RenderPart("belt", 2, belt, assets.PALETTE["green"], belt_texture if textured else None),
               RenderPart("red_block", 3, block, assets.PALETTE["red"], block_texture)]
     x = speed * np.arange(num_frames)
@@ -339,7 +339,7 @@ class StripeTexture:
     """Albedo = base color x (1 + amplitude sin(2 pi (x . normal) / period)): parallel stripes.
 
     `normal` (2,) is the unit direction across the stripes in the part's xy plane; the albedo
-    is constant along the stripes. Same interface as `assets.BlobTexture.albedo`.
+    is constant along the stripes. Same interface as `textures.BlobTexture.albedo`.
     """
 
     normal: np.ndarray  # (2,) unit vector
@@ -360,7 +360,7 @@ def _floor_scene(num_frames: int, seed: int, num_tracks: int, step_xy: np.ndarra
     parts = _room_and_table(rng, table=False)
     floor = trimesh.creation.box(extents=(BELT_LENGTH, BELT_LENGTH, BELT_THICKNESS))
     floor.apply_translation((0, 0, BELT_THICKNESS / 2))
-    blobs = assets.make_blob_texture(floor, rng, 0.012, density=0.02)  # drawn either way: same tracks
+    blobs = textures.make_blob_texture(floor, rng, 0.012, density=0.02)  # drawn either way: same tracks
     texture = StripeTexture(stripe_normal, period) if stripes else blobs
     parts.append(RenderPart("floor", 1, floor, assets.PALETTE["yellow"], texture))
     offsets = np.arange(num_frames)[:, None] * np.array([step_xy[0], step_xy[1], 0.0])

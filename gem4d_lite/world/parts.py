@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gem4d_lite.world import assets
+from gem4d_lite.world import assets, textures
 from gem4d_lite.world.arm import GRIPPER_LINKS, ToyArm
 from gem4d_lite.world.renderer import RenderPart
 from gem4d_lite.world.scene import Layout
@@ -33,7 +33,7 @@ def arm_parts(arm: ToyArm) -> list[RenderPart]:
         parts = []
         for link, mesh in arm.link_meshes.items():
             kind = "gripper" if link in GRIPPER_LINKS else "arm"
-            texture = assets.make_blob_texture(mesh, rng, BLOB_RADIUS["arm"], density=0.05, contrast=0.6)
+            texture = textures.make_blob_texture(mesh, rng, BLOB_RADIUS["arm"], density=0.05, contrast=0.6)
             parts.append(RenderPart(f"link/{link}", FIXED_INSTANCES.index(kind), mesh, assets.FIXED_COLORS[kind],
                                     texture))
         _ARM_PARTS[id(arm)] = parts
@@ -45,14 +45,14 @@ def episode_parts(layout: Layout, arm: ToyArm, rng: np.random.Generator) -> tupl
     room, table = assets.room_mesh(), assets.table_mesh()
     parts = [
         RenderPart("room", 0, room, assets.FIXED_COLORS["room"],
-                   assets.make_blob_texture(room, rng, BLOB_RADIUS["room"], density=0.05, contrast=0.35)),
+                   textures.make_blob_texture(room, rng, BLOB_RADIUS["room"], density=0.05, contrast=0.35)),
         RenderPart("table", 1, table, assets.FIXED_COLORS["table"],
-                   assets.make_blob_texture(table, rng, BLOB_RADIUS["table"], density=0.035, contrast=0.7)),
+                   textures.make_blob_texture(table, rng, BLOB_RADIUS["table"], density=0.035, contrast=0.7)),
     ]
     names = list(FIXED_INSTANCES)
     for obj in layout.objects:
         mesh = _MESH_OF_KIND[obj.kind]()
-        texture = assets.make_blob_texture(mesh, rng, BLOB_RADIUS[obj.kind], density=0.07)
+        texture = textures.make_blob_texture(mesh, rng, BLOB_RADIUS[obj.kind], density=0.07)
         parts.append(RenderPart(obj.name, len(names), mesh, object_color(obj.kind, obj.color), texture))
         names.append(obj.name)
     return parts + arm_parts(arm), names

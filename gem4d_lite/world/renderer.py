@@ -17,8 +17,8 @@ z-depth. Every embree scene is built once per renderer (never per frame or per r
 Shading is one vectorized pass over all pixels of all frames: world normals and their dot
 with the light come from (face, frame) tables built once; only the blob-texture weights (the
 nearest blob of each hit point: `BlobTexture.weight`, a grid lookup that returns cKDTree's answer
-bit for bit, see assets.BlobTexture) and the hit points in moving parts' frames are per part; the
-blob tint (`assets.tint`) is then one pass over all blob-textured pixels. Albedo (base color x
+bit for bit, see textures.BlobTexture) and the hit points in moving parts' frames are per part; the
+blob tint (`textures.tint`) is then one pass over all blob-textured pixels. Albedo (base color x
 blob texture) times (ambient + diffuse * max(0, n . l)). Row gathers use np.take (fancy indexing
 of (N, 3) rows is several times slower) and (N, 3) x (N,) products go one color channel at a time:
 the same values, copied or computed element by element with the same operations.
@@ -37,11 +37,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
-from embreex import rtcore_scene
-from embreex.mesh_construction import TriangleMesh
 
 from gem4d_lite.geometry.camera import pixel_grid, project, transform_points
-from gem4d_lite.world.assets import BlobTexture, tint
+from gem4d_lite.world.raycast import Hits, StaticScene, build_scene, is_box
+from gem4d_lite.world.textures import BlobTexture, tint
 
 LIGHT_DIRECTION = np.array([-0.35, -0.55, 1.0]) / np.linalg.norm([-0.35, -0.55, 1.0])
 AMBIENT, DIFFUSE = 0.45, 0.6
@@ -62,7 +61,7 @@ class RenderPart:
     def embree_scene(self):
         """The part's embree scene in its local frame (built once, cached on the part)."""
         if self._scene is None:
-            self._scene = _build_scene(self.mesh.vertices, self.mesh.faces)
+            self._scene = build_scene(self.mesh.vertices, self.mesh.faces)
         return self._scene
 
 
@@ -71,71 +70,6 @@ class RenderedFrames:
     rgb: np.ndarray  # (F, H, W, 3) uint8
     depth: np.ndarray  # (F, H, W) float32 meters
     instance: np.ndarray  # (F, H, W) int16
-
-
-def _build_scene(vertices: np.ndarray, faces: np.ndarray):
-    """An embree scene of one triangle mesh: vertices (V, 3) meters, faces (T, 3) vertex indices."""
-    scene = rtcore_scene.EmbreeScene()
-    TriangleMesh(scene=scene, vertices=np.ascontiguousarray(vertices, dtype=np.float32),
-                 indices=np.ascontiguousarray(faces, dtype=np.int32))
-    return scene
-
-
-def _is_box(mesh: trimesh.Trimesh) -> bool:
-    """Whether the mesh is an axis-aligned box in its own frame (its 8 vertices are its bounds' corners)."""
-    vertices = np.asarray(mesh.vertices)
-    lo, hi = mesh.bounds
-    return len(vertices) == 8 and bool(np.all((vertices == lo) | (vertices == hi)))
-
-
-class _Hits:
-    """Nearest hit per ray over several scenes: depth (N,) meters, part index (N,), face of that part's mesh (N,)."""
-
-    def __init__(self, n: int):
-        self.depth = np.full(n, np.inf)
-        self.part = np.full(n, -1, dtype=np.int64)
-        self.face = np.full(n, -1, dtype=np.int64)
-
-    def merge(self, ray_idx: np.ndarray, tfar: np.ndarray, face: np.ndarray, part_idx) -> None:
-        """Keep the hits (ray_idx (n,), tfar (n,), face (n,)) that are strictly closer than the current ones."""
-        closer = tfar < self.depth[ray_idx]
-        ray_idx = ray_idx[closer]
-        self.depth[ray_idx] = tfar[closer]
-        self.face[ray_idx] = face[closer]
-        self.part[ray_idx] = part_idx if np.isscalar(part_idx) else part_idx[closer]
-
-
-class _StaticScene:
-    """Static parts merged into one world-frame scene, with each merged face's part and local face index."""
-
-    def __init__(self, parts: list[RenderPart], indices: list[int], poses: dict[str, np.ndarray]):
-        vertices, faces, count = [], [], 0
-        for i in indices:
-            mesh = parts[i].mesh
-            vertices.append(transform_points(poses[parts[i].name][0], mesh.vertices))
-            faces.append(mesh.faces + count)
-            count += len(mesh.vertices)
-        self.face_part = np.concatenate([np.full(len(parts[i].mesh.faces), i) for i in indices])
-        self.face_local = np.concatenate([np.arange(len(parts[i].mesh.faces)) for i in indices])
-        self.scene = _build_scene(np.concatenate(vertices), np.concatenate(faces))
-
-    def cast(self, hits: _Hits, origins: np.ndarray, dirs: np.ndarray, ray_idx: np.ndarray | None = None) -> None:
-        """Cast float32 rays origins (n, 3), dirs (n, 3) and merge their hits (rays ray_idx, or all)."""
-        out = self.scene.run(origins, dirs, output=1)
-        hit = out["geomID"] >= 0
-        idx = np.nonzero(hit)[0] if ray_idx is None else ray_idx[hit]
-        merged = out["primID"][hit].astype(np.int64)
-        hits.merge(idx, out["tfar"][hit].astype(np.float64), self.face_local[merged], self.face_part[merged])
-
-    def first_hits(self, origins: np.ndarray, dirs: np.ndarray) -> _Hits:
-        """The hits of float32 rays origins (N, 3), dirs (N, 3): what `cast` merges into fresh hits, without merging."""
-        out = self.scene.run(origins, dirs, output=1)
-        hit = out["geomID"] >= 0
-        hits = _Hits(0)
-        hits.depth = np.where(hit, out["tfar"].astype(np.float64), np.inf)
-        hits.part = np.where(hit, self.face_part[out["primID"]], -1)
-        hits.face = np.where(hit, self.face_local[out["primID"]], -1)
-        return hits
 
 
 class EpisodeRenderer:
@@ -180,8 +114,8 @@ class EpisodeRenderer:
         """The embree scenes, once: the enclosure's, the other static parts' merged, the moving parts' own."""
         self._enclosure = self._find_enclosure()
         inner = [i for i in self.static_parts if i != self._enclosure]
-        self._inner_scene = _StaticScene(self.parts, inner, self.poses) if inner else None
-        self._enclosure_scene = (_StaticScene(self.parts, [self._enclosure], self.poses)
+        self._inner_scene = StaticScene(self.parts, inner, self.poses) if inner else None
+        self._enclosure_scene = (StaticScene(self.parts, [self._enclosure], self.poses)
                                  if self._enclosure is not None else None)
         for i in self.moving_parts:
             self.parts[i].embree_scene()
@@ -202,7 +136,7 @@ class EpisodeRenderer:
         """The static box part that holds every other part at every frame ENCLOSURE_MARGIN inside it, if any."""
         world_corners = transform_points(self._stacked_poses, np.array(self._corners)[:, None])  # (P, F, 8, 3)
         for e in self.static_parts:
-            if not _is_box(self.parts[e].mesh):
+            if not is_box(self.parts[e].mesh):
                 continue
             others = np.delete(world_corners, e, axis=0)
             if self._inside_enclosure(e, transform_points(np.linalg.inv(self._stacked_poses[e, 0]), others)):
@@ -220,7 +154,7 @@ class EpisodeRenderer:
         return self._inside_enclosure(e, transform_points(np.linalg.inv(self._stacked_poses[e, 0]), world_T_cam[:, :3, 3]))
 
     # ------------------------------------------------------------------ casting
-    def cast(self, frame_index: np.ndarray, dirs_cam: np.ndarray, world_T_cam: np.ndarray) -> _Hits:
+    def cast(self, frame_index: np.ndarray, dirs_cam: np.ndarray, world_T_cam: np.ndarray) -> Hits:
         """Nearest hits of rays from each frame's camera center along camera-frame directions (z = 1).
 
         frame_index: (N,) frame of each ray; dirs_cam: (N, 3); world_T_cam: (F, 4, 4). Returns hits
@@ -236,7 +170,7 @@ class EpisodeRenderer:
         return self._cast(frame_index, dirs_world, world_T_cam, sel)
 
     def _cast(self, frame_index: np.ndarray, dirs_world: np.ndarray, world_T_cam: np.ndarray, sel: list[np.ndarray]
-              ) -> _Hits:
+              ) -> Hits:
         """Nearest hits of the world rays from the camera centers of frames frame_index (N,) of world_T_cam (F, 4, 4)
         along dirs_world (N, 3); sel[m]: the rays (n_m,) that moving part self.moving_parts[m] may hit."""
         origins32 = np.take(world_T_cam[:, :3, 3].astype(np.float32), frame_index, axis=0)
@@ -245,7 +179,7 @@ class EpisodeRenderer:
         if self._inner_scene is not None and (enclosure_last or self._enclosure is None):
             hits = self._inner_scene.first_hits(origins32, dirs32)
         else:
-            hits = _Hits(len(frame_index))
+            hits = Hits(len(frame_index))
             if self._enclosure is not None:
                 self._enclosure_scene.cast(hits, origins32, dirs32)
             if self._inner_scene is not None:
@@ -259,7 +193,7 @@ class EpisodeRenderer:
                                            missed)
         return hits
 
-    def _cast_moving(self, hits: _Hits, sel: list[np.ndarray], frame_index: np.ndarray, centers: np.ndarray,
+    def _cast_moving(self, hits: Hits, sel: list[np.ndarray], frame_index: np.ndarray, centers: np.ndarray,
                      dirs_world: np.ndarray) -> None:
         """Move the rays sel[m] into moving part m's frame (all parts in one batch), cast them into the part's own
         scene and merge the hits, part after part."""
@@ -346,7 +280,7 @@ class EpisodeRenderer:
         )
 
     # ------------------------------------------------------------------ shading
-    def _shade(self, hits: _Hits, frame_index: np.ndarray, points_world: np.ndarray, dirs_world: np.ndarray
+    def _shade(self, hits: Hits, frame_index: np.ndarray, points_world: np.ndarray, dirs_world: np.ndarray
                ) -> np.ndarray:
         """Linear RGB (N, 3), [0, 1] before clipping, of the hits: albedo * (ambient + diffuse * max(0, n . l)), n
         turned toward the camera."""

@@ -1,7 +1,7 @@
 """The blob textures' grid lookup returns cKDTree's nearest blob bit for bit (distance and index).
 
 `BlobTexture.albedo` no longer asks the KD-tree about every surface point but a grid of per-cell
-candidate lists (`assets._BlobGrid`); rendering stays pinned only if the grid's (dist, idx) are
+candidate lists (`textures._BlobGrid`); rendering stays pinned only if the grid's (dist, idx) are
 exactly the tree's. Checked on random points inside and outside the grid, on surface points,
 near-ties, duplicate centers, and the points a real render looks up.
 """
@@ -13,17 +13,17 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from gem4d_lite.world import assets
+from gem4d_lite.world import assets, textures
 
 
-def _grid_query(texture: assets.BlobTexture, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _grid_query(texture: textures.BlobTexture, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The grid's answer, whatever the size thresholds of `BlobTexture.nearest`."""
-    return assets._BlobGrid(texture._tree).nearest(points)
+    return textures._BlobGrid(texture._tree).nearest(points)
 
 
-def _assert_same(texture: assets.BlobTexture, points: np.ndarray, grid: assets._BlobGrid | None = None) -> None:
+def _assert_same(texture: textures.BlobTexture, points: np.ndarray, grid: textures._BlobGrid | None = None) -> None:
     d0, i0 = texture._tree.query(points, k=1)
-    d1, i1 = (grid or assets._BlobGrid(texture._tree)).nearest(points)
+    d1, i1 = (grid or textures._BlobGrid(texture._tree)).nearest(points)
     assert d1.dtype == d0.dtype and i1.dtype == i0.dtype
     np.testing.assert_array_equal(i1, i0)
     assert d1.tobytes() == d0.tobytes()  # bit for bit, not merely close
@@ -55,7 +55,7 @@ def test_grid_matches_tree_on_textures(name):
     make_mesh, radius, density = MESHES[name]
     mesh = make_mesh()
     rng = np.random.default_rng(len(name))
-    texture = assets.make_blob_texture(mesh, rng, radius, density=density)
+    texture = textures.make_blob_texture(mesh, rng, radius, density=density)
     lo, hi = mesh.bounds
     span = hi - lo
     surface, _ = trimesh.sample.sample_surface(mesh, 60_000, seed=1)
@@ -66,7 +66,7 @@ def test_grid_matches_tree_on_textures(name):
         rng.uniform(lo, hi, (20_000, 3)),  # inside the bounds: hollow interiors, far from every blob
         [[1e6, -1e6, 3.0], [0.0, 0.0, 0.0]],
     ])
-    grid = assets._BlobGrid(texture._tree)
+    grid = textures._BlobGrid(texture._tree)
     _assert_same(texture, points, grid)
     _assert_same(texture, points[::-1].copy(), grid)  # the cells built by the first call answer again
     f = np.floor((points - grid.origin) * grid.inv_h)
@@ -80,7 +80,7 @@ def test_grid_matches_tree_on_ties_and_duplicates():
     centers = rng.uniform(0, 1, (200, 3))
     centers = np.concatenate([centers, centers[:20]])  # exact duplicates
     centers = np.concatenate([centers, np.round(rng.uniform(0, 1, (100, 3)), 1)])  # on a lattice: many ties
-    texture = assets.BlobTexture(centers, np.ones(len(centers)), 0.05)
+    texture = textures.BlobTexture(centers, np.ones(len(centers)), 0.05)
     a, b = centers[rng.integers(0, len(centers), 20_000)], centers[rng.integers(0, len(centers), 20_000)]
     lattice = np.round(rng.uniform(-0.2, 1.2, (20_000, 3)), 2)
     points = np.concatenate([0.5 * (a + b), centers, lattice, rng.uniform(0, 1, (20_000, 3))])
@@ -91,7 +91,7 @@ def test_grid_matches_tree_on_ties_and_duplicates():
 def test_grid_matches_tree_on_few_blobs(count):
     rng = np.random.default_rng(count)
     centers = rng.uniform(-0.02, 0.02, (count, 3))
-    texture = assets.BlobTexture(centers, rng.uniform(-1, 1, count), 0.01)
+    texture = textures.BlobTexture(centers, rng.uniform(-1, 1, count), 0.01)
     _assert_same(texture, rng.uniform(-0.05, 0.05, (5_000, 3)))
 
 
@@ -99,7 +99,7 @@ def test_albedo_unchanged_and_thresholds():
     """albedo through the grid equals the tree-based formula it replaced, below and above the size thresholds."""
     mesh = assets.table_mesh()
     rng = np.random.default_rng(7)
-    texture = assets.make_blob_texture(mesh, rng, 0.013, density=0.035)
+    texture = textures.make_blob_texture(mesh, rng, 0.013, density=0.035)
     base = np.array(assets.FIXED_COLORS["table"])
     tree = cKDTree(texture.centers)
     for n in (10, 600, 5_000, 40_000):
@@ -121,7 +121,7 @@ def test_grid_matches_tree_on_render_points():
         if part.texture is not None:
             def record(points, _texture=part.texture, _name=part.name):
                 asked.setdefault(_name, []).append(np.array(points))
-                return assets.BlobTexture.nearest(_texture, points)
+                return textures.BlobTexture.nearest(_texture, points)
             part.texture.nearest = record
     try:
         renderer.render(world_T_cam)
@@ -140,13 +140,13 @@ def test_every_blob_candidate_path_matches_tree():
     rng = np.random.default_rng(11)
     lattice = np.round(rng.uniform(0, 0.05, (12, 3)), 2)
     for centers in (rng.uniform(-0.03, 0.03, (16, 3)), np.concatenate([lattice, lattice[:3]])):
-        texture = assets.BlobTexture(centers, rng.uniform(-1, 1, len(centers)), 0.01)
+        texture = textures.BlobTexture(centers, rng.uniform(-1, 1, len(centers)), 0.01)
         points = np.concatenate([rng.uniform(-0.06, 0.06, (2_500, 3)), np.round(rng.uniform(0, 0.05, (1_000, 3)), 2),
                                  0.5 * (centers[rng.integers(0, len(centers), 500)]
                                         + centers[rng.integers(0, len(centers), 500)])])
-        assert len(points) * len(centers) <= assets.BRUTE_PAIRS
+        assert len(points) * len(centers) <= textures.BRUTE_PAIRS
         d0, i0 = texture._tree.query(points, k=1)
-        for d1, i1 in (assets._nearest_among(texture._tree, points), texture.nearest(points)):
+        for d1, i1 in (textures._nearest_among(texture._tree, points), texture.nearest(points)):
             np.testing.assert_array_equal(i1, i0)
             assert d1.tobytes() == d0.tobytes()
         assert texture._grid is None

@@ -5,7 +5,7 @@ import pytest
 
 from gem4d_lite.geometry.camera import intrinsics_from_fov, look_at
 from gem4d_lite.geometry.se3 import make_pose, rotation_z
-from gem4d_lite.world import assets
+from gem4d_lite.world import assets, textures
 from gem4d_lite.world.renderer import EpisodeRenderer, RenderPart
 
 
@@ -15,8 +15,8 @@ def _parts():
     return [
         RenderPart("room", 0, assets.room_mesh(), (0.7, 0.7, 0.7)),
         RenderPart("table", 1, assets.table_mesh(), (0.7, 0.5, 0.3),
-                   assets.make_blob_texture(assets.table_mesh(), rng, 0.013, density=0.05)),
-        RenderPart("block", 2, block, (0.9, 0.1, 0.1), assets.make_blob_texture(block, rng, 0.008)),
+                   textures.make_blob_texture(assets.table_mesh(), rng, 0.013, density=0.05)),
+        RenderPart("block", 2, block, (0.9, 0.1, 0.1), textures.make_blob_texture(block, rng, 0.008)),
     ]
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from gem4d_lite.geometry.camera import intrinsics_from_fov, look_at
 from gem4d_lite.geometry.se3 import make_pose, rotation_z
-from gem4d_lite.world import assets
+from gem4d_lite.world import assets, textures
 from gem4d_lite.world.renderer import EpisodeRenderer, RenderPart
 
 F, SIZE = 4, 40
@@ -15,9 +15,9 @@ def _scene(block_offset: float = 0.0):
     rng = np.random.default_rng(1)
     block, table = assets.block_mesh(), assets.table_mesh()
     parts = [
-        RenderPart("room", 0, assets.room_mesh(), (0.7, 0.7, 0.7), assets.make_blob_texture(assets.room_mesh(), rng, 0.05)),
-        RenderPart("table", 1, table, (0.7, 0.5, 0.3), assets.make_blob_texture(table, rng, 0.013, density=0.05)),
-        RenderPart("block", 2, block, (0.9, 0.1, 0.1), assets.make_blob_texture(block, rng, 0.008)),
+        RenderPart("room", 0, assets.room_mesh(), (0.7, 0.7, 0.7), textures.make_blob_texture(assets.room_mesh(), rng, 0.05)),
+        RenderPart("table", 1, table, (0.7, 0.5, 0.3), textures.make_blob_texture(table, rng, 0.013, density=0.05)),
+        RenderPart("block", 2, block, (0.9, 0.1, 0.1), textures.make_blob_texture(block, rng, 0.008)),
         RenderPart("target", 3, assets.target_mesh(), (0.1, 0.2, 0.9)),
     ]
     eye = np.repeat(np.eye(4)[None], F, 0)
