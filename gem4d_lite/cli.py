@@ -359,7 +359,7 @@ def _depth_fn(args):
     """The shipped evaluation depth estimator as AIDS's depth, when --depth estimator."""
     if args.depth != "estimator":
         return None
-    from gem4d_lite.train.loaders import depth_function
+    from gem4d_lite.checkpoints.loaders import depth_function
 
     return depth_function()
 
@@ -443,16 +443,16 @@ def cmd_aids_attribution(args) -> int:
     check_int("--episodes", args.episodes, 1, SPLIT_SIZE)
     check_int("--rollout-episodes", args.rollout_episodes, 0, SPLIT_SIZE)
     check_out_dir(args.out)
-    from gem4d_lite.eval.aids_attribution import (attribution_episodes, markdown, rollout_attribution,
-                                                  rollout_markdown, run_attribution)
-    from gem4d_lite.train.loaders import depth_function
+    from gem4d_lite.checkpoints.loaders import depth_function
+    from gem4d_lite.eval.aids_attribution import (attribution_episodes, markdown, rollout_attribution, rollout_markdown,
+                                                  run_attribution)
 
     start = time.perf_counter()
     depth_fn = depth_function()
     result = run_attribution(attribution_episodes(args.split, args.episodes), depth_fn)
     rollouts = None
     if args.rollout_episodes:
-        from gem4d_lite.train.loaders import checkpoint_dir
+        from gem4d_lite.checkpoints.loaders import checkpoint_dir
 
         rollouts = rollout_attribution(attribution_episodes(args.split, args.rollout_episodes),
                                        checkpoint_dir() / args.model, depth_fn)
@@ -478,7 +478,7 @@ def cmd_aids_eval(args) -> int:
     check_int("--episodes", args.episodes, 1, SPLIT_SIZE - AIDS_EVAL_SEED_OFFSET)
     check_int("--fault-episodes", args.fault_episodes, 0, args.episodes)
     check_out_dir(args.out)
-    from gem4d_lite.aids.evaluate import (evaluate, fault_table, fault_table_markdown, task_table_markdown)
+    from gem4d_lite.aids.evaluate import evaluate, fault_table, fault_table_markdown, task_table_markdown
     from gem4d_lite.aids.faults import FAULTS
     from gem4d_lite.world.episode import make_episode
 
@@ -518,7 +518,7 @@ def check_train(args) -> None:
 
 def cmd_train(args) -> int:
     check_train(args)
-    from gem4d_lite.train import recipes
+    from gem4d_lite.studies import recipes
 
     common = {"quick": args.quick, "progress": not args.no_progress, "device": args.device}
     defaults = {"vae": 2000, "teacher": 1500, "depth": 600, "world-model": recipes.WORLD_STEPS,
@@ -587,8 +587,8 @@ def _command_line(args) -> str:
 
 
 def cmd_investigate(args) -> int:
-    from gem4d_lite.eval.investigation import STUDIES, investigate
     from gem4d_lite.eval.protocol import ProtocolConfig
+    from gem4d_lite.studies.investigation import STUDIES, investigate
 
     if args.list:
         for title, settings in STUDIES.items():
@@ -605,7 +605,7 @@ def cmd_investigate(args) -> int:
 
 
 def cmd_levers(args) -> int:
-    from gem4d_lite.eval.levers import LEVERS, run_levers
+    from gem4d_lite.studies.levers import LEVERS, run_levers
 
     if args.list:
         for title, settings in LEVERS.items():
@@ -688,8 +688,8 @@ def cmd_demo(args) -> int:
 
     from tqdm.auto import tqdm
 
+    from gem4d_lite.checkpoints.loaders import depth_function, load_vae, load_world_model, world_model_stem
     from gem4d_lite.eval.closed_loop import closed_loop
-    from gem4d_lite.train.loaders import depth_function, load_vae, load_world_model, world_model_stem
     from gem4d_lite.viz.aids_views import log_aids, write_aids_html
     from gem4d_lite.world.dataset import SEED_START
     from gem4d_lite.world.episode import make_episode
@@ -878,7 +878,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
 
-    from gem4d_lite.eval.investigation import DEFAULT as STUDY_DEFAULT
+    from gem4d_lite.studies.investigation import DEFAULT as STUDY_DEFAULT
 
     p = sub.add_parser("investigate", help="one-factor studies of the recipe (alpha, m_t block, mask ratio, teacher "
                                            "layer, data size, time distribution, width), trained and graded on "
@@ -910,7 +910,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_levers)
 
-    from gem4d_lite.train.world_model_job import VARIANTS
+    from gem4d_lite.models.world_model_config import VARIANTS
 
     p = sub.add_parser("train", help="train a model (or `all`: rebuild every shipped checkpoint)")
     p.add_argument("model", choices=("vae", "teacher", "depth", "world-model", "all"))

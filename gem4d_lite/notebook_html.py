@@ -12,12 +12,20 @@ MAX_BYTES.
 
 from __future__ import annotations
 
+import base64
 import hashlib
+import io
 import json
 import os
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
+
+import jupytext
+import nbconvert
+from nbclient import NotebookClient
+from PIL import Image
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"
@@ -29,11 +37,6 @@ CELL_TIMEOUT_S = 300
 
 def shrink_images(nb) -> int:
     """Re-encode every PNG output as a 256-colour palette PNG where that is smaller (the pages only); bytes saved."""
-    import base64
-    import io
-
-    from PIL import Image
-
     saved = 0
     for cell in nb.cells:
         for output in cell.get("outputs", []):
@@ -52,8 +55,6 @@ def shrink_images(nb) -> int:
 
 def cell_seconds(nb) -> list[tuple[int, float]]:
     """(cell index, seconds) of every executed code cell, from nbclient's timing metadata."""
-    from datetime import datetime
-
     out = []
     for i, cell in enumerate(nb.cells):
         timing = cell.get("metadata", {}).get("execution", {})
@@ -86,10 +87,6 @@ def stale(name: str, index: dict | None = None) -> bool:
 
 def render(name: str) -> tuple[str, float, list]:
     """Execute notebooks/NAME.py in full mode, headless; return (html, seconds, the 3 slowest (cell, seconds))."""
-    import jupytext
-    import nbconvert
-    from nbclient import NotebookClient
-
     nb = jupytext.read(NOTEBOOKS / f"{name}.py")
     env = {"GEM4D_LITE_QUICK": "0", "GEM4D_LITE_HEADLESS": "1"}
     saved = {k: os.environ.get(k) for k in env}

@@ -16,7 +16,9 @@ import sys
 from pathlib import Path
 
 from gem4d_lite.paths import tiny_data_dir
+from gem4d_lite.world.arm import write_robot_assets
 from gem4d_lite.world.dataset import SEED_START
+from gem4d_lite.world.episode import make_episode, save_episode
 from gem4d_lite.world.tasks import TASKS
 
 # one sample episode per task, from the test split (never used for training)
@@ -66,9 +68,6 @@ def check_manifest(root: Path | None = None) -> list[str]:
 
 
 def regenerate(root: Path | None = None) -> None:
-    from gem4d_lite.world.episode import make_episode, save_episode
-    from gem4d_lite.world.robot_description import write_robot_assets
-
     root = root or tiny_data_dir()
     write_robot_assets(root / "robot")
     for task, seed in SAMPLE_EPISODES:

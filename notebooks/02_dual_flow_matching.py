@@ -70,18 +70,19 @@ import torch
 from IPython.display import display
 from torch import nn
 
+from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model, world_model_stem
+from gem4d_lite.data.clips import load_clips
+from gem4d_lite.data.images import to_model_images
 from gem4d_lite.eval.competence import clip_psnr, generate_clips
+from gem4d_lite.eval.probes import mid_features, probe_report
 from gem4d_lite.flow.losses import flow_matching_loss
 from gem4d_lite.flow.path import interpolate, sample_times, target_velocity
 from gem4d_lite.flow.samplers import sample
+from gem4d_lite.models.teacher import TeacherConfig
+from gem4d_lite.models.vae import encode_clips
 from gem4d_lite.models.world_model import rollout, rollout_noise
-from gem4d_lite.train.analysis import mid_features, probe_report
-from gem4d_lite.train.checkpoint import read_header
-from gem4d_lite.train.clips import load_clips
-from gem4d_lite.train.geometry_jobs import TeacherConfig
-from gem4d_lite.train.jobs import to_model_images
-from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model, world_model_stem
-from gem4d_lite.train.world_model_job import JointObjective, encode_clips
+from gem4d_lite.train.world_model_job import JointObjective
 from gem4d_lite.viz import dual_flow_panel
 from gem4d_lite.world.dataset import build_dataset
 
@@ -195,7 +196,7 @@ dual_flow_panel.toy_figure(data, {"Euler, 2 steps": toy_samples["euler", 2], "He
 # The world models work on VAE latents of 64×64 frames. Two small sets of episodes are built here (or reused
 # from `cache/notebook02`): **held-out** clips from the validation split (seeds the world models never trained on)
 # for the probes, the rollouts and the timing, and a few **training** clips for the short joint runs of section 3.
-# `train.clips.load_clips` turns a built split into dense arrays (frames, depth, moving-object masks, camera poses,
+# `data.clips.load_clips` turns a built split into dense arrays (frames, depth, moving-object masks, camera poses,
 # exact tracks).
 
 # %%
@@ -233,15 +234,15 @@ dual_flow_panel.reconstruction_figure(shown, recon, recon_psnr)
 # The geometry flow distils the frozen teacher's tokens $\mathbf g_0 = G(\{\mathbf I_t\})$. The tokens themselves
 # are 128 numbers per 16×16-pixel patch, so what they *hold* is shown through the teacher's own heads, which read the
 # same final tokens: per-pixel depth, a per-pixel "this moves" probability and the camera pose relative to frame 0.
-# Below, both shipped teachers (`train.loaders.load_teacher("dynamic" | "static")`) on the held-out clip where a block
+# Below, both shipped teachers (`checkpoints.loaders.load_teacher("dynamic" | "static")`) on the held-out clip where a block
 # moves most, beside the simulator's truth (`eval.teacher_view`, figures by `viz.teacher_panel`). The **dynamic**
 # teacher (PAGE-4D stand-in) was trained on every task, the **static** one (VGGT stand-in) on static twins where only
 # the camera moves, so it never learnt a motion mask. Then $\mathbf g_0$ itself: each teacher's tokens projected on
 # their first three principal axes and drawn as colours, one 4×4 grid per frame.
 
 # %%
+from gem4d_lite.checkpoints.loaders import load_teacher
 from gem4d_lite.eval.teacher_view import pick_moving_block_clip, teacher_errors, teacher_readout, token_pca
-from gem4d_lite.train.loaders import load_teacher
 from gem4d_lite.viz import teacher_panel
 
 shown_clip = pick_moving_block_clip(val_clips.moved_objects)
@@ -336,10 +337,10 @@ fig
 # ## 4. What do the shipped world models' $m_t$ know? Linear probes
 #
 # The shipped world models (`tiny_data/checkpoints/world_<variant>_s0`) were trained by the same recipe
-# (`train.recipes.train_world_model`, same clips, same seed; their step counts are printed below): `none`
-# ($\alpha = 0$, no geometry branch) and `dynamic` (the geometry flow on the dynamic teacher's tokens). `train.analysis.mid_features` runs each video DiT once on the held-out
+# (`studies.recipes.train_world_model`, same clips, same seed; their step counts are printed below): `none`
+# ($\alpha = 0$, no geometry branch) and `dynamic` (the geometry flow on the dynamic teacher's tokens). `eval.probes.mid_features` runs each video DiT once on the held-out
 # clips, noised to $t = 0.5$ with per-clip seeded noise, and keeps $m_t$ (the output of block 2).
-# `train.analysis.probe_report` fits a ridge regression from each $m_t$ token to three per-token quantities of the
+# `eval.probes.probe_report` fits a ridge regression from each $m_t$ token to three per-token quantities of the
 # *true* clip (mean inverse depth, the horizontal pixel motion the camera alone would cause from the previous frame,
 # the fraction of pixels that move) on half of the held-out clips and reports $R^2$ on the other half.
 # $R^2 = 1$: a linear map of $m_t$ recovers the quantity on clips it has not seen; $0$: no better than predicting its

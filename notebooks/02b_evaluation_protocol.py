@@ -43,10 +43,10 @@ import numpy as np
 from IPython.display import Markdown, display
 from matplotlib.figure import Figure
 
+from gem4d_lite.checkpoints.loaders import load_vae, load_world_model, world_model_stem
 from gem4d_lite.eval.competence import generate_clips
-from gem4d_lite.eval.protocol import ProtocolConfig, noise_seeds, paired_difference, Row
+from gem4d_lite.eval.protocol import ProtocolConfig, Row, noise_seeds, paired_difference
 from gem4d_lite.eval.tables import load_test_clips, run_table
-from gem4d_lite.train.loaders import load_vae, load_world_model, world_model_stem
 from gem4d_lite.viz.protocol_views import tracked_rollouts, tracks_figure
 
 QUICK = os.environ.get("GEM4D_LITE_QUICK") == "1"

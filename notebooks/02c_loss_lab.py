@@ -55,8 +55,8 @@ import numpy as np
 import torch
 from IPython.display import display
 
-from gem4d_lite.eval import loss_lab_sweep as sweep
 from gem4d_lite.eval.loss_lab import LabConfig, make_lab_data, run_setting
+from gem4d_lite.studies import loss_lab_sweep as sweep
 from gem4d_lite.viz import loss_lab_panel
 
 QUICK = os.environ.get("GEM4D_LITE_QUICK", "0") == "1"
@@ -90,7 +90,7 @@ loss_lab_panel.tracks_figure(first_frames, true_shown, pixel_shown, {}, visible_
 # %% [markdown]
 # ## 2. The cached sweep
 #
-# `python -m gem4d_lite.eval.loss_lab_sweep` trained each setting once, 300 steps from scratch on the same clips and
+# `python -m gem4d_lite.studies.loss_lab_sweep` trained each setting once, 300 steps from scratch on the same clips and
 # the same seed: $\alpha \in \{0, 1, 4\}$ × mask ratio $\in \{0, 0.5, 1\}$ × $m_t$ after block $\{1, 2, 4\}$, the two
 # controls at mask ratios 0.5 and 1, and a second seed of $\alpha = 0$ and $\alpha = 1$ (the spread one seed gives). Its file,
 # `notebooks/data/loss_lab_sweep.json`, is what the widget reads.

@@ -43,9 +43,9 @@ import numpy as np
 from IPython.display import Markdown, display
 
 from gem4d_lite.aids.ee_pose import ee_pose_error
-from gem4d_lite.eval.closed_loop import closed_loop
+from gem4d_lite.checkpoints.loaders import depth_function, load_vae, load_world_model, world_model_stem
+from gem4d_lite.eval.closed_loop import closed_loop, fallback_frames, true_video_run
 from gem4d_lite.eval.task_success import SuccessConfig, run_table2
-from gem4d_lite.train.loaders import depth_function, load_vae, load_world_model, world_model_stem
 from gem4d_lite.viz import aids_views
 from gem4d_lite.viz.closed_loop_views import summary_rows, trajectory_figure
 from gem4d_lite.viz.dual_flow_panel import rollout_figure
@@ -70,52 +70,75 @@ print("quick mode" if QUICK else "full mode", "| files go to", OUT)
 # ## 1. One instruction, two world models
 #
 # `run_both` builds a held-out test episode (its seed lies outside every training split), generates a rollout with
-# each model **from the same noise**, and runs the closed loop on each. Change the task, the episode or the noise in
-# the widgets below; the first call runs here so that the notebook also works headless.
+# each model **from the same noise**, and runs the closed loop on each. Beside them, the row **true video, estimated
+# depth** runs AIDS on the episode's own frames with their depth estimated exactly as a rollout's is
+# (`eval.closed_loop.true_video_run`): the closed loop with a perfect world model, the ceiling a rollout row is read
+# against. Change the task, the episode or the noise in the widgets below, or switch that row off; the first call
+# runs here so that the notebook also works headless. Under each call: on how many frames the pose came from the
+# fallback.
 
 # %%
-def run_both(task: str = "reach_target", seed: int = 0, noise_seed: int = 0, steps: int = 10 if QUICK else 20):
+TRUE_VIDEO = "true video, estimated depth"
+
+
+def run_both(task: str = "reach_target", seed: int = 0, noise_seed: int = 0, steps: int = 10 if QUICK else 20,
+             true_video: bool = True):
     episode = make_episode(task, SEED_START["test"] + 900_000 + seed)
-    runs = {variant: closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed=noise_seed, steps=steps)
-            for variant, (video, tokenizer) in models.items()}
+    runs = {TRUE_VIDEO: true_video_run(episode, depth_fn)} if true_video else {}
+    runs.update({variant: closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed=noise_seed, steps=steps)
+                 for variant, (video, tokenizer) in models.items()})
     return episode, runs
+
+
+def print_fallbacks(runs):
+    """Per run: the frames whose EE pose came from the geometry-kinematics fallback (eval.closed_loop.fallback_frames)."""
+    for label, run in runs.items():
+        frames, F = fallback_frames(run), run.episode.num_frames
+        if frames is None:
+            print(f"{label}: AIDS stopped at {run.report.result.stage} before any pose was recovered")
+            continue
+        after = [t for t in frames if t > 0]
+        print(f"{label}: pose from the fallback on {len(after)} of the {F - 1} frames after frame 0 {after}; "
+              f"the registration's own pose kept on {F - 1 - len(after)}; replay "
+              f"{'success' if run.report.success else 'failure'}")
 
 
 def show(episode, runs):
     truth = episode.rgb[None]
-    generated = {variant: run.generated[None] for variant, run in runs.items()}
+    generated = {variant: run.generated[None] for variant, run in runs.items() if variant in models}  # rollouts only
     display(rollout_figure(truth, generated, [episode.instruction], [0]))
     display(Markdown(summary_rows(runs)))
     extracted = {variant: run.report.result.trajectory for variant, run in runs.items()}
     display(trajectory_figure(episode.world_T_ee, extracted, title=f'"{episode.instruction}"'))
+    print_fallbacks(runs)
 
 
 episode, runs = run_both()
 show(episode, runs)
-for variant, run in runs.items():
-    recovered = run.report.result.recovered
-    if recovered is None:
-        print(f"{variant}: AIDS stopped at {run.report.result.stage} before any pose was recovered")
-        continue
-    fallback = [t for t, source in enumerate(recovered.source) if source != "registration"]
-    print(f"{variant}: poses from the geometry-kinematics fallback on {len(fallback)} of {len(recovered.source)} frames "
-          f"{fallback}; the registration's own pose was kept on the rest")
+recovered = [frames for frames in (fallback_frames(runs[v]) for v in models) if frames is not None]
+print(f"\non the rollouts, the fallback gave {sum(len([t for t in f if t > 0]) for f in recovered)} of the "
+      f"{len(recovered) * (episode.num_frames - 1)} poses after frame 0")
 
 # %% [markdown]
-# On generated frames the gripper is blurred: where its CAD registration falls below the $\kappa$ floor or jumps too
-# far, the pose comes from the **fallback** (the lifted EE mask's centroid and slerped rotations). The lines above
-# count, for this episode, on how many frames that happened; when it is all frames after frame 0, AIDS ran on the
-# fallback throughout and the extracted path is only as good as the blurred mask's centroid. Section 4 states how
-# often the closed loop succeeds.
+# **On rollouts AIDS runs on the fallback almost throughout.** Where the gripper's CAD registration falls below the
+# $\kappa$ floor or jumps too far, the pose comes from the **fallback** (the lifted EE mask's centroid plus the
+# offset measured at frame 0, and slerped rotations); the lines above count it frame by frame. On the rollouts it is
+# nearly every frame after frame 0, so the extracted path is only as good as the generated gripper mask's centroid.
+# The true-video row shows that this alone is not what fails: with estimated depth the registration rarely passes on
+# the *true* frames either (docs/aids.md: on 3% of the frames after frame 0; estimated depth flattens and widens the
+# gripper's cloud), and there AIDS still succeeds on 97% of test episodes, because the true frames' mask is sharp and
+# follows the expert's motion. What a rollout has to get right is the motion the fallback follows. Section 4 states
+# how often the closed loop succeeds.
 
 # %%
 import ipywidgets as widgets
 
-def on_change(task, seed, noise_seed):
-    show(*run_both(task, seed, noise_seed))
+def on_change(task, seed, noise_seed, true_video):
+    show(*run_both(task, seed, noise_seed, true_video=true_video))
 
 widgets.interact_manual(on_change, task=widgets.Dropdown(options=list(TASKS), value="reach_target"),
-                        seed=widgets.IntSlider(value=0, min=0, max=50), noise_seed=widgets.IntSlider(value=0, min=0, max=20));
+                        seed=widgets.IntSlider(value=0, min=0, max=50), noise_seed=widgets.IntSlider(value=0, min=0, max=20),
+                        true_video=widgets.Checkbox(value=True, description=TRUE_VIDEO));
 
 # %% [markdown]
 # ## 2. The replay in 3D (meshcat) and on timelines (rerun)
@@ -126,6 +149,8 @@ widgets.interact_manual(on_change, task=widgets.Dropdown(options=list(TASKS), va
 
 # %%
 for variant, run in runs.items():
+    if variant not in models:  # the rollouts only (the true video's scene is notebook 03's)
+        continue
     dreamed = replace(run.episode, rgb=run.generated, depth=run.depth)  # what AIDS saw
     try:
         display(Markdown(f"**{variant}**"))

@@ -23,10 +23,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from gem4d_lite.aids.evaluate import run_on_episode
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS
 from gem4d_lite.eval.task_success import SuccessConfig, table2_episodes
 from gem4d_lite.metrics.depth import depth_metrics
-from gem4d_lite.train.loaders import checkpoint_dir, depth_function
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import make_episode
 from gem4d_lite.world.tasks import TASKS

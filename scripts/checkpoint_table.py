@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from gem4d_lite.train.loaders import checkpoint_dir
+from gem4d_lite.checkpoints.loaders import checkpoint_dir
 
 
 def _size(stem: Path) -> str:

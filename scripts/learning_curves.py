@@ -24,8 +24,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from gem4d_lite.eval.learning_curve import learning_curve  # noqa: E402
-from gem4d_lite.train.clips import load_clips  # noqa: E402
-from gem4d_lite.train.loaders import checkpoint_dir, load_vae  # noqa: E402
+from gem4d_lite.data.clips import load_clips
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae
 
 ROOT = Path(__file__).resolve().parents[1]
 

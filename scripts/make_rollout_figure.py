@@ -15,8 +15,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from gem4d_lite.eval.competence import clip_psnr, generate_clips  # noqa: E402
-from gem4d_lite.train.clips import load_clips  # noqa: E402
-from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model  # noqa: E402
+from gem4d_lite.data.clips import load_clips
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -37,12 +37,12 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
+from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
 from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.eval.tables import shipped_stems
-from gem4d_lite.train.clips import clips_from_episodes
-from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model
 from gem4d_lite.viz.dual_flow_panel import vae_reconstructions
 from gem4d_lite.world.dataset import build_dataset, open_dataset
 

@@ -12,13 +12,13 @@ import argparse
 import numpy as np
 import torch
 
+from gem4d_lite.checkpoints.io import read_header, read_tensors, save_checkpoint, stored_precision
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_depth_estimator, load_vae
+from gem4d_lite.data.clips import load_clips
+from gem4d_lite.data.images import to_model_images
 from gem4d_lite.metrics.depth import depth_metrics
+from gem4d_lite.studies.recipes import episode_count, vae_validation_psnr
 from gem4d_lite.tiny_data import write_manifest
-from gem4d_lite.train.checkpoint import read_header, read_tensors, save_checkpoint, stored_precision
-from gem4d_lite.train.clips import load_clips
-from gem4d_lite.train.jobs import to_model_images
-from gem4d_lite.train.loaders import checkpoint_dir, load_depth_estimator, load_vae
-from gem4d_lite.train.recipes import episode_count, vae_validation_psnr
 
 
 def main() -> None:

@@ -18,10 +18,10 @@ import shutil
 import sys
 from pathlib import Path
 
+from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.loaders import checkpoint_dir
+from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, WORLD_MODEL_PLAN
 from gem4d_lite.tiny_data import SIZE_LIMIT_BYTES, write_manifest
-from gem4d_lite.train.checkpoint import read_header
-from gem4d_lite.train.loaders import checkpoint_dir
-from gem4d_lite.train.recipes import EQUAL_COMPUTE_NAME, WORLD_MODEL_PLAN
 
 NAMES = [f"world_{variant}_s{seed}" for variant, seed in WORLD_MODEL_PLAN] + [EQUAL_COMPUTE_NAME]
 

@@ -22,7 +22,7 @@ from gem4d_lite.viz.aids_views import AIDS_ENTITY_PATHS, TRUE_RGB
 
 def _fake_models(monkeypatch, make_generated):
     import gem4d_lite.eval.closed_loop as closed_loop_module
-    import gem4d_lite.train.loaders as loaders
+    import gem4d_lite.checkpoints.loaders as loaders
 
     monkeypatch.setattr(loaders, "load_world_model", lambda stem: (None, SimpleNamespace(tokenizer=lambda: None), {}))
     monkeypatch.setattr(loaders, "load_vae", lambda: None)

@@ -37,7 +37,8 @@ class EpisodeReport:
     success: bool
     status: str
     reason: str
-    translation_error: np.ndarray  # (F',) meters per frame seen (nan where the frame is a fake)
+    translation_error: np.ndarray  # (F',) meters per frame seen (a fake against the frame it was faked from;
+    #                                 nan where AIDS has no pose)
     rotation_error: np.ndarray  # (F',) radians (gripper symmetry taken into account)
     events: list[str] = field(default_factory=list)
     seconds: float = 0.0
@@ -59,20 +60,22 @@ def run_on_episode(episode: Episode, config: AIDSConfig = AIDSConfig(), fault: s
 
     With ``config.depth_source == "estimator"`` the depth AIDS sees is ``depth_fn(frames)`` of the
     (corrupted) frames, uint8 (F, H, W, 3) -> meters (F, H, W), e.g. the shipped evaluation depth
-    estimator (`gem4d_lite.train.loaders.depth_function()`); aids does not load models itself.
+    estimator (`gem4d_lite.checkpoints.loaders.depth_function()`); aids does not load models itself.
     ``given``: stage outputs that replace AIDS's own (the attribution study's swaps, built by the caller).
     """
     ee_masks = episode.instance == episode.instance_names.index("gripper")
-    clip = inject_fault(episode.rgb, episode.depth, fault, strength, np.random.default_rng(fault_seed), ee_masks)
+    clip = inject_fault(episode.rgb, episode.depth, fault, strength, np.random.default_rng(fault_seed), ee_masks,
+                        world_T_ee=episode.world_T_ee)
     if config.depth_source == "estimator":
         if depth_fn is None:
-            raise ValueError("depth_source='estimator' needs depth_fn, e.g. gem4d_lite.train.loaders.depth_function()")
+            raise ValueError("depth_source='estimator' needs depth_fn, "
+                             "e.g. gem4d_lite.checkpoints.loaders.depth_function()")
         depth = np.asarray(depth_fn(clip.rgb), dtype=np.float32)
         if depth.shape != clip.depth.shape:
             raise ValueError(f"depth_fn returned shape {depth.shape}, expected {clip.depth.shape}")
         clip = replace(clip, depth=depth)
-    src = clip.source_frame
-    cams = episode.world_T_cam[np.maximum(src, 0)]
+    src = clip.truth_frame  # a fake frame's truth: the frame it was faked from (aids.faults)
+    cams = episode.world_T_cam[src]
     start = time.perf_counter()
     result = extract_actions(clip.rgb, clip.depth, episode.K, episode.world_T_cam[0], episode.instruction,
                              episode.joints[0], config, world_T_cam=cams, given=given)
@@ -80,9 +83,8 @@ def run_on_episode(episode: Episode, config: AIDSConfig = AIDSConfig(), fault: s
     F = len(src)
     t_err, r_err = np.full(F, np.nan), np.full(F, np.nan)
     if result.trajectory is not None:
-        for t in range(F):
-            if src[t] >= 0:
-                t_err[t], r_err[t] = ee_pose_error(result.trajectory[t], episode.world_T_ee[src[t]])
+        for t in range(F):  # every frame has a truth, a faked one included
+            t_err[t], r_err[t] = ee_pose_error(result.trajectory[t], clip.world_T_ee[t])
     success = False
     if result.ok:
         spec = TaskSpec(episode.task, episode.instruction, episode.task_objects)

@@ -9,3 +9,11 @@
 
 Timings never become test assertions; ``benchmarks/README.md`` records runs.
 """
+
+from gem4d_lite.bench.suite import as_json, format_table, run_bench
+
+__all__ = [
+    "as_json",
+    "format_table",
+    "run_bench",
+]

@@ -17,7 +17,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
+from tqdm.auto import tqdm
 
+from gem4d_lite.bench.aids_speed import aids_seconds
+from gem4d_lite.bench.rendering import render_fps
+from gem4d_lite.bench.world_model import compile_speed, measure_sizes, measure_world_model, mm_flops_per_second
 from gem4d_lite.paths import REPO_ROOT
 
 DEMO_GOAL_S = 60.0
@@ -46,8 +50,6 @@ class Row:
 def world_model_rows(**measure) -> list[Row]:
     """Training FLOP/s / torch.mm, joint step / video step, sampling with / without the branch, and
     the step with 4x finer tokens / the shipped step (``measure``: keyword arguments of :func:`measure_world_model`)."""
-    from gem4d_lite.bench.world_model import measure_world_model
-
     s = measure_world_model(**measure)
     achieved = s.video_flops_per_step / s.step_none_s
     identical = "bit-identical" if s.bit_identical else "NOT bit-identical"
@@ -66,8 +68,6 @@ def world_model_rows(**measure) -> list[Row]:
 def size_rows(**measure) -> list[Row]:
     """Video-DiT training FLOP/s / fp32 torch.mm at the shipped size, twice the width and 8x8-pixel tokens,
     then the compiled step against the eager one (and how many steps pay for the compile)."""
-    from gem4d_lite.bench.world_model import compile_speed, measure_sizes, mm_flops_per_second
-
     sizes = measure_sizes(**measure)
     mm = mm_flops_per_second()
     rows = [Row(f"video DiT training FLOP/s, {s.name} ({s.step_s * 1e3:.0f} ms/step)", s.flops_per_s / 1e9,
@@ -81,16 +81,12 @@ def size_rows(**measure) -> list[Row]:
 
 
 def rendering_rows() -> list[Row]:
-    from gem4d_lite.bench.rendering import render_fps
-
     fps, bare = render_fps()
     return [Row("rendering 64x64", fps, "frames/s", bare, "bare embree cast of the same rays", "(floor)")]
 
 
 def aids_rows(episodes_per_task: int = 4) -> list[Row]:
     """AIDS per clip against its goal, then each stage's share of it."""
-    from gem4d_lite.bench.aids_speed import aids_seconds
-
     totals, stages = aids_seconds(episodes_per_task)
     total = float(totals.mean())
     rows = [Row(f"AIDS per clip ({len(totals)} clips)", total, "s", AIDS_GOAL_S, "goal, s", "<= 1")]
@@ -147,8 +143,6 @@ def notebook_seconds(junit_xml: str | Path) -> dict[str, float]:
 
 def run_bench(skip_tests: bool = False, progress: bool = True) -> list[Row]:
     """Every measurement, one after the other on a quiet machine (the rows' order is the table's)."""
-    from tqdm.auto import tqdm
-
     parts = [world_model_rows, size_rows, rendering_rows, aids_rows, demo_rows] + ([] if skip_tests else [test_rows])
     rows: list[Row] = []
     for part in tqdm(parts, desc="bench", disable=not progress):

@@ -8,11 +8,12 @@ from dataclasses import dataclass
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.world_model import rollout, rollout_noise
+from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
-from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
-from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig
+from gem4d_lite.train.world_model_job import JointObjective
 
 TEACHER_DIM = 128  # channels of the dynamic teacher's tokens (the geometry DiT's target width)
 

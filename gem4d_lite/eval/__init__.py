@@ -1,5 +1,34 @@
 """Evaluation of world models on held-out episodes.
 
 competence (the two trivial floors), learning_curve, protocol + tables (mini Tables 1 and 3),
-closed_loop + task_success (the whole system and mini Table 2).
+closed_loop + task_success (the whole system and mini Table 2), part_motion (motion by part),
+aids_attribution (AIDS's stages swapped for the truth), the loss lab of notebook 02c.
+
+The functions named like their module (``competence.competence``, ``closed_loop.closed_loop``,
+``learning_curve.learning_curve``) are imported from the module, so the package attribute stays the module.
+
+eval loads checkpoints (:mod:`gem4d_lite.checkpoints`) and grades them; it never trains a model of
+the recipes (the studies that do are in :mod:`gem4d_lite.studies`).
 """
+
+from gem4d_lite.eval.closed_loop import ClosedLoopRun
+from gem4d_lite.eval.competence import Competence, competence_4d, floors, generate_clips
+from gem4d_lite.eval.learning_curve import snapshot_stems, write_curve
+from gem4d_lite.eval.protocol import ProtocolConfig, Row
+from gem4d_lite.eval.tables import run_table
+from gem4d_lite.eval.task_success import SuccessConfig, run_table2
+
+__all__ = [
+    "ClosedLoopRun",
+    "Competence",
+    "competence_4d",
+    "floors",
+    "generate_clips",
+    "snapshot_stems",
+    "write_curve",
+    "ProtocolConfig",
+    "Row",
+    "run_table",
+    "SuccessConfig",
+    "run_table2",
+]

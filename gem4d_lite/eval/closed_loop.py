@@ -17,8 +17,8 @@ import numpy as np
 
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.evaluate import EpisodeReport, run_on_episode
+from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import clip_psnr, generate_clips, tracking_scores
-from gem4d_lite.train.clips import clips_from_episodes
 from gem4d_lite.world.episode import Episode
 
 CLOSED_LOOP_AIDS = AIDSConfig(depth_source="estimator")  # camera estimated from the video, depth estimated
@@ -55,8 +55,8 @@ def closed_loop(episode: Episode, video, vae, tokenizer, depth_fn, noise_seed: i
                 aids_config: AIDSConfig = CLOSED_LOOP_AIDS) -> ClosedLoopRun:
     """Generate, extract, replay one held-out episode (see the module docstring).
 
-    video, vae, tokenizer: a world model (``train.loaders.load_world_model`` + ``load_vae``);
-    depth_fn: uint8 (F, H, W, 3) -> meters (F, H, W), e.g. ``train.loaders.depth_function()``.
+    video, vae, tokenizer: a world model (``checkpoints.loaders.load_world_model`` + ``load_vae``);
+    depth_fn: uint8 (F, H, W, 3) -> meters (F, H, W), e.g. ``checkpoints.loaders.depth_function()``.
     """
     if aids_config.depth_source != "estimator":
         raise ValueError("a generated video has no true depth: use an AIDSConfig with depth_source='estimator'")
@@ -76,3 +76,33 @@ def closed_loop(episode: Episode, video, vae, tokenizer, depth_fn, noise_seed: i
     return ClosedLoopRun(episode, generated, depth, report, grades,
                          {"rollout": round(rollout_seconds, 3), "depth": round(depth_seconds, 3),
                           "aids_and_replay": round(report.seconds, 3)})
+
+
+def true_video_run(episode: Episode, depth_fn, aids_config: AIDSConfig = CLOSED_LOOP_AIDS) -> ClosedLoopRun:
+    """AIDS on the episode's own (true) frames with their depth estimated as a rollout's is, replayed: the
+    closed loop with a perfect world model, the ceiling every rollout row is read against.
+
+    The same AIDS settings and depth estimator as :func:`closed_loop`; `generated` holds the true frames, so
+    the rollout grades are those of the truth itself (PSNR infinite; tracking: the LK tracker on true frames).
+    """
+    if aids_config.depth_source != "estimator":
+        raise ValueError("the closed loop's ceiling uses estimated depth: depth_source='estimator'")
+    clips = clips_from_episodes([episode])
+    start = time.perf_counter()
+    depth = np.asarray(depth_fn(episode.rgb), dtype=np.float32)
+    depth_seconds = time.perf_counter() - start
+    report = run_on_episode(episode, aids_config, keep_result=True, depth_fn=lambda frames: depth)
+    tracking, tracking_moving = tracking_scores(episode.rgb, clips.tracks[0], clips.visible[0], clips.track_moving[0],
+                                                episode.rgb.shape[1:3])
+    grades = {"psnr_db": float("inf"), "tracking_delta_avg": tracking, "tracking_delta_avg_moving": tracking_moving}
+    return ClosedLoopRun(episode, episode.rgb, depth, report, grades,
+                         {"rollout": 0.0, "depth": round(depth_seconds, 3), "aids_and_replay": round(report.seconds, 3)})
+
+
+def fallback_frames(run: ClosedLoopRun) -> list[int] | None:
+    """The frames whose EE pose came from the geometry-kinematics fallback rather than the registration
+    (None when AIDS stopped before any pose was recovered)."""
+    recovered = run.report.result.recovered if run.report.result is not None else None
+    if recovered is None:
+        return None
+    return [t for t, source in enumerate(recovered.source) if source != "registration"]

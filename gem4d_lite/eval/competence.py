@@ -16,16 +16,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from gem4d_lite.aids.point_tracker import track_points
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.images import to_model_images, to_uint8_images
+from gem4d_lite.data.tokenizer import WordTokenizer
+from gem4d_lite.metrics.depth import depth_metrics
 from gem4d_lite.metrics.tracking import tapvid_metrics, zero_motion_tracks
 from gem4d_lite.metrics.video import psnr
-from gem4d_lite.models.tokenizer import WordTokenizer
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_dit import VideoDiT
-from gem4d_lite.models.world_model import Guidance, rollout, rollout_noise
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.jobs import to_model_images, to_uint8_images
+from gem4d_lite.models.world_model import Guidance, rollout, rollout_4d, rollout_noise
 
 
 def generate_clips(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
@@ -170,3 +172,27 @@ def competence(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: C
     scores = _scores(generated, clips)
     return Competence(psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),
                       tracking=scores[:, 0], tracking_moving=scores[:, 1], **values)
+
+
+@torch.no_grad()
+def competence_4d(video, vae, tokenizer, clips, noise_seed: int = 0, steps: int = 20, batch: int = 32) -> dict:
+    """:func:`competence`'s summary for a video DiT with depth channels (``tesseract``), which is given
+    each clip's TRUE first-frame depth, plus the AbsRel / delta_1 of its generated depth (frames 1..F, meters) against the true depth (``depth_abs_rel``, ``depth_delta_1``).
+    The same noise per clip as competence (seed ``noise_seed + i``; its latent channels equal theirs)."""
+    generated, depths = [], []
+    for start in range(0, len(clips), batch):
+        part = clips.subset(slice(start, start + batch))
+        noise = rollout_noise([noise_seed + start + i for i in range(len(part))], video)
+        first_depth = torch.from_numpy(part.depth[:, 0].astype(np.float32))
+        frames, depth = rollout_4d(video, vae, to_model_images(part.rgb[:, 0]), first_depth,
+                                   tokenizer.encode(list(part.instructions)), noise, steps)
+        generated.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))
+        depths.append(depth.numpy())
+    generated, depths = np.concatenate(generated), np.concatenate(depths)
+    scores = np.array([tracking_scores(g, clips.tracks[i], clips.visible[i], clips.track_moving[i], g.shape[1:3])
+                       for i, g in enumerate(generated)])
+    graded = Competence(psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),
+                        tracking=scores[:, 0], tracking_moving=scores[:, 1], **floors(clips))
+    depth_scores = [depth_metrics(d, t[1:].astype(np.float32)) for d, t in zip(depths, clips.depth)]
+    return {**graded.summary(), "depth_abs_rel": float(np.mean([s["abs_rel"] for s in depth_scores])),
+            "depth_delta_1": float(np.mean([s["delta_1"] for s in depth_scores]))}

@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.loaders import load_world_model
+from gem4d_lite.data.clips import Clips
 from gem4d_lite.eval.competence import competence, floors
 from gem4d_lite.models.vae import TinyVAE
-from gem4d_lite.train.checkpoint import read_header
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.loaders import load_world_model
 
 
 def snapshot_stems(run_dir: str | Path, every: int = 1) -> list[Path]:

@@ -30,6 +30,9 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from gem4d_lite.checkpoints.loaders import load_world_model
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.images import to_model_images
 from gem4d_lite.eval.competence import clip_psnr, generate_clips, tracking_scores
 from gem4d_lite.geometry.camera import depth_to_points
 from gem4d_lite.metrics.depth import depth_metrics
@@ -38,8 +41,6 @@ from gem4d_lite.metrics.video import frechet_distance, ssim
 from gem4d_lite.models.depth_estimator import DepthEstimator
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_encoder import VideoEncoder
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.jobs import to_model_images
 
 CLIP_METRICS = ("psnr", "ssim", "depth_abs_rel", "depth_delta_1", "depth_delta_2", "chamfer_l1", "tracking",
                 "tracking_moving")
@@ -201,8 +202,6 @@ def model_row(name: str, stems: list[Path], vae: TinyVAE, clips: Clips, graders:
               config: ProtocolConfig, progress: bool = True) -> Row:
     """Grade k rollouts per episode of every checkpoint in ``stems`` (one per training seed; ``vae``:
     the autoencoder they were trained on)."""
-    from gem4d_lite.train.loaders import load_world_model
-
     grades, seeds, steps, seconds = [], [], [], []
     bar = tqdm(total=len(stems) * config.k, desc=f"grading {name}", disable=not progress)
     for stem in stems:

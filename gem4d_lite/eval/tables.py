@@ -16,18 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gem4d_lite.eval.protocol import (
-    CLIP_METRICS,
-    HIGHER_IS_BETTER,
-    Graders,
-    ProtocolConfig,
-    Row,
-    model_row,
-    paired_difference,
-    reference_rows,
-    video_features,
-)
-from gem4d_lite.train.clips import Clips, load_clips
+from gem4d_lite.checkpoints.loaders import (checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder,
+                                            load_world_model)
+from gem4d_lite.data.clips import Clips, load_clips
+from gem4d_lite.eval.probes import mid_features, probe_report
+from gem4d_lite.eval.protocol import (CLIP_METRICS, HIGHER_IS_BETTER, Graders, ProtocolConfig, Row, model_row,
+                                      paired_difference, reference_rows, video_features)
 from gem4d_lite.world.dataset import build_dataset
 
 TABLE_VARIANTS = {1: ("none", "repa", "dynamic"), 3: ("none", "dep", "static", "dynamic")}
@@ -96,10 +90,7 @@ PROBE_CLIPS = 64  # validation clips of the m_t probes (half fit the probe, half
 
 
 def probe_table(stems: dict[str, list[Path]], vae, clips: Clips) -> dict[str, list[dict[str, float]]]:
-    """name -> one linear-probe report of m_t per training seed (`train.analysis.probe_report`)."""
-    from gem4d_lite.train.analysis import mid_features, probe_report
-    from gem4d_lite.train.loaders import load_world_model
-
+    """name -> one linear-probe report of m_t per training seed (`eval.probes.probe_report`)."""
     out = {}
     for name, paths in stems.items():
         out[name] = []
@@ -163,8 +154,6 @@ def run_table(table: int, cache: str | Path, out: str | Path, config: ProtocolCo
     ``probe_clip_count`` validation clips (built into ``cache`` when missing; 0: no probes) grade the
     linear probes of m_t.
     """
-    from gem4d_lite.train.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
-
     start = time.perf_counter()
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
     variants = tuple(variants or TABLE_VARIANTS[table])

@@ -25,8 +25,10 @@ from tqdm.auto import tqdm
 
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.evaluate import run_on_episode
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function, load_vae, load_world_model
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop
 from gem4d_lite.eval.protocol import noise_seed
+from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import Episode, make_episode
 from gem4d_lite.world.tasks import TASKS
@@ -81,8 +83,6 @@ def true_video_row(episodes: list[Episode], aids_config: AIDSConfig, depth_fn=No
 def model_success_row(name: str, stems: list[Path], vae, depth_fn, episodes: list[Episode], config: SuccessConfig,
                       progress: bool = True) -> dict:
     """AIDS on k rollouts per episode of every checkpoint in ``stems``; success (S, K, N)."""
-    from gem4d_lite.train.loaders import load_world_model
-
     success, seeds, median_error = [], [], []
     bar = tqdm(total=len(stems) * config.k * len(episodes), desc=f"closed loop {name}", disable=not progress)
     for stem in stems:
@@ -126,9 +126,6 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
                checkpoints: str | Path | None = None, progress: bool = True, command: str = "",
                max_seeds: int | None = None) -> dict:
     """Write table2.md / table2.json under ``out``; returns the result (with "markdown")."""
-    from gem4d_lite.eval.tables import shipped_stems
-    from gem4d_lite.train.loaders import checkpoint_dir, depth_function, load_vae
-
     start = time.perf_counter()
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
     stems = {v: shipped_stems(v, checkpoints)[:max_seeds] for v in variants}

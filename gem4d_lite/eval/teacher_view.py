@@ -1,6 +1,6 @@
 """What the frozen geometry teachers see in one clip: their depth, camera and motion mask beside the truth.
 
-`teacher_readout(teacher, clip_rgb)` runs a teacher (`train.loaders.load_teacher`) on one clip and
+`teacher_readout(teacher, clip_rgb)` runs a teacher (`checkpoints.loaders.load_teacher`) on one clip and
 returns its predictions and its tokens g_0; `teacher_errors` grades them against the simulator's
 truth; `token_pca` projects g_0 tokens of several teachers onto shared principal axes so that they
 can be drawn as colours. Notebook 02 shows them with `viz.teacher_panel`.
@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from gem4d_lite.data.images import to_model_images
 from gem4d_lite.geometry.se3 import geodesic_distance
-from gem4d_lite.train.jobs import to_model_images
 
 
 @torch.no_grad()

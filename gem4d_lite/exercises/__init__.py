@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+__all__ = ["NotSolved", "attempt", "call"]
+
 
 class NotSolved(Exception):
     """The learner's function has not been written yet (it raised NotImplementedError or returned None)."""

@@ -9,6 +9,7 @@ import torch
 from gem4d_lite.exercises import call
 from gem4d_lite.flow.path import interpolate, target_velocity
 from gem4d_lite.flow.samplers import sample
+from gem4d_lite.viz.dual_flow_panel import backbone_gradients, block_norms, update, warmed_objective
 
 
 def check_time_convention(answer: Callable, seed: int = 3, n: int = 500) -> str:
@@ -28,16 +29,12 @@ def check_time_convention(answer: Callable, seed: int = 3, n: int = 500) -> str:
 
 def reference_geometry_gradient(objective, batch: dict) -> dict[str, torch.Tensor]:
     """Joint minus appearance gradient of every video DiT parameter (Eq. 8's second term, alpha included)."""
-    from gem4d_lite.viz.dual_flow_panel import backbone_gradients
-
     grads = backbone_gradients(objective, batch)
     return {n: grads["joint"][n] - grads["appearance"][n] for n in grads["joint"]}
 
 
 def check_geometry_gradient(answer: Callable, blocks_answer: Callable, objective, batch: dict) -> str:
     """Exercise 1: ``answer(objective, batch)`` -> name -> gradient; ``blocks_answer(mid_block, depth)`` -> 1-indexed blocks."""
-    from gem4d_lite.viz.dual_flow_panel import block_norms
-
     reference = reference_geometry_gradient(objective, batch)
     yours = call(answer, objective, batch)
     missing = set(reference) - set(yours)
@@ -60,8 +57,6 @@ def check_geometry_gradient(answer: Callable, blocks_answer: Callable, objective
 
 def check_alpha_zero(answer: Callable, clips, vae, steps: int = 10, **run) -> str:
     """Exercise 2: ``answer()`` -> {"geometry_norm": float, "geometry_dit_learns": bool} for a run at alpha = 0."""
-    from gem4d_lite.viz.dual_flow_panel import update, warmed_objective
-
     yours = call(answer)
     _, rows = update(clips, vae, alpha=0.0, steps=steps, every=max(1, steps // 5), **run)
     norms = [r["geometry_norm"] for r in rows]

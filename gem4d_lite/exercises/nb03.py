@@ -8,13 +8,12 @@ import numpy as np
 
 from gem4d_lite.exercises import call
 from gem4d_lite.geometry.se3 import geodesic_distance
+from gem4d_lite.viz.aids_views import extract_with
 from gem4d_lite.world.episode import Episode
 
 
 def check_no_drop_test(answer: Callable[[], dict], episode: Episode) -> str:
     """Exercise 1: ``answer()`` -> {"event_kind": the gate event that replaces re-grounding, "succeeds": bool} at delta = 1."""
-    from gem4d_lite.viz.aids_views import extract_with
-
     yours = call(answer)
     outcome = extract_with(episode, delta=1.0)
     kinds = {e.kind for e in outcome["gate_events"]}
@@ -30,8 +29,6 @@ def check_no_drop_test(answer: Callable[[], dict], episode: Episode) -> str:
 
 def check_checked_frames(answer: Callable, episode: Episode, kappa_stars: tuple[float, ...] = (1.0, 0.9, 0.8)) -> str:
     """Exercise 2: ``answer(kappa (F,), kappa_floor, kappa_star)`` -> the frames that go through the temporal check."""
-    from gem4d_lite.viz.aids_views import extract_with
-
     lines = []
     for kappa_star in kappa_stars:
         outcome = extract_with(episode, kappa_star=kappa_star)
@@ -48,8 +45,6 @@ def check_checked_frames(answer: Callable, episode: Episode, kappa_stars: tuple[
 
 def collapsed_fakes(episode: Episode, fault_seeds=range(8)) -> list[dict]:
     """For each fault seed, the collapsed clip's fake frame: its kappa and its pose jump (m, rad) with every check off."""
-    from gem4d_lite.viz.aids_views import extract_with
-
     fakes = []
     for seed in fault_seeds:
         raw = extract_with(episode, fault="collapse", fault_seed=seed, kappa_star=0.0, kappa_floor=0.0)
@@ -67,8 +62,6 @@ def check_floor(answer: Callable, episode: Episode, fakes: list[dict], pose_cfg)
 
     Checked against the pipeline with the floor off and at its default, for every fake of ``fakes``.
     """
-    from gem4d_lite.viz.aids_views import extract_with
-
     accepted = {}
     for floor in (0.0, pose_cfg.kappa_floor):
         accepted[floor] = []

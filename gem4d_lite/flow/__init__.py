@@ -8,3 +8,17 @@
 - :mod:`gem4d_lite.flow.samplers`: fixed-step ODE solvers (Euler, Heun, midpoint) from
   noise (t = 1) to data (t = 0).
 """
+
+from gem4d_lite.flow.losses import flow_matching_loss, geometry_forcing_losses, negative_cosine_alignment
+from gem4d_lite.flow.path import interpolate, sample_times, target_velocity
+from gem4d_lite.flow.samplers import sample
+
+__all__ = [
+    "flow_matching_loss",
+    "geometry_forcing_losses",
+    "negative_cosine_alignment",
+    "interpolate",
+    "sample_times",
+    "target_velocity",
+    "sample",
+]

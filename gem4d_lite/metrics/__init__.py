@@ -9,3 +9,24 @@ video      PSNR (dB), SSIM with Wang et al.'s settings (as scikit-image with gau
 depth      AbsRel, delta_1, delta_2 with optional median or least-squares scale+shift alignment.
 points     Chamfer-L1: half the sum of the mean unsquared nearest-neighbour distances both ways (m).
 """
+
+from gem4d_lite.metrics.depth import align_depth, depth_metrics
+from gem4d_lite.metrics.points import chamfer_l1
+from gem4d_lite.metrics.tracking import (mean_over_videos, query_points_first, tapvid_metrics, tapvid_metrics_batch,
+                                         zero_motion_tracks)
+from gem4d_lite.metrics.video import frechet_distance, frechet_distance_from_stats, psnr, ssim
+
+__all__ = [
+    "align_depth",
+    "depth_metrics",
+    "chamfer_l1",
+    "mean_over_videos",
+    "query_points_first",
+    "tapvid_metrics",
+    "tapvid_metrics_batch",
+    "zero_motion_tracks",
+    "frechet_distance",
+    "frechet_distance_from_stats",
+    "psnr",
+    "ssim",
+]

@@ -8,6 +8,8 @@ with it does not grade a world model with its own distillation teacher. Input on
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -54,3 +56,13 @@ class DepthEstimator(nn.Module):
         depth = self(images).exp()
         self.train(was_training)
         return depth
+
+
+@dataclass
+class DepthEstimatorConfig:
+    """Architecture of :class:`DepthEstimator`."""
+
+    widths: tuple[int, ...] = (16, 32, 64, 96)
+
+    def build(self) -> DepthEstimator:
+        return DepthEstimator(widths=tuple(self.widths))

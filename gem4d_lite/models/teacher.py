@@ -19,6 +19,8 @@ on static twins only (only the camera moves) the ``static`` one.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -148,3 +150,22 @@ def teacher_loss(prediction: dict[str, torch.Tensor], depth: torch.Tensor, movin
     loss = depth_loss + motion_loss + 10.0 * (rotation_loss + translation_loss)
     return loss, {"depth_l1_log": depth_loss.item(), "motion_bce": motion_loss.item(),
                   "rotation": rotation_loss.item(), "translation_m": translation_loss.item()}
+
+
+@dataclass
+class TeacherConfig:
+    """Architecture of :class:`GeometryTeacher` (``flavor``: "dynamic" or "static", for the record)."""
+
+    flavor: str = "dynamic"
+    image_size: int = 64
+    num_frames: int = 9
+    patch: int = 16
+    hidden: int = 128
+    depth: int = 4
+    heads: int = 4
+    feature_layer: int = 4
+
+    def build(self) -> GeometryTeacher:
+        return GeometryTeacher(image_size=self.image_size, num_frames=self.num_frames, patch=self.patch,
+                               hidden=self.hidden, depth=self.depth, heads=self.heads,
+                               feature_layer=self.feature_layer)

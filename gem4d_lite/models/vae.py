@@ -13,9 +13,14 @@ so its flow path starts from unit-variance data, as Stable Diffusion's ``scale_f
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from gem4d_lite.data.images import to_model_images
 
 
 def _norm(channels: int) -> nn.GroupNorm:
@@ -126,3 +131,24 @@ def vae_loss(images: torch.Tensor, reconstruction: torch.Tensor, mean: torch.Ten
     l1 = (reconstruction - images).abs().mean()
     kl = 0.5 * (mean.pow(2) + logvar.exp() - 1.0 - logvar).mean()
     return mse + l1 + kl_weight * kl, {"mse": mse.item(), "l1": l1.item(), "kl": kl.item()}
+
+
+@dataclass
+class VAEConfig:
+    """latent_channels, widths: the architecture; kl_weight: weight of the mean KL term."""
+
+    latent_channels: int = 4
+    widths: tuple[int, int, int] = (16, 32, 64)
+    kl_weight: float = 1e-4
+
+    def build(self) -> TinyVAE:
+        return TinyVAE(latent_channels=self.latent_channels, widths=tuple(self.widths))
+
+
+@torch.no_grad()
+def encode_clips(vae: TinyVAE, rgb: np.ndarray, batch: int = 256) -> torch.Tensor:
+    """Standardized VAE latents of clips: uint8 (N, F, H, W, 3) -> (N, F, C, h, w)."""
+    n, f = rgb.shape[:2]
+    frames = rgb.reshape(n * f, *rgb.shape[2:])
+    latents = torch.cat([vae.encode(to_model_images(frames[i : i + batch])) for i in range(0, len(frames), batch)])
+    return latents.view(n, f, *latents.shape[1:])

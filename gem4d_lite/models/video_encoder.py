@@ -3,7 +3,7 @@
 FVD compares real and generated videos in the feature space of I3D, a video network trained to
 recognise human actions. Its lite counterpart is trained on the world's own clips to recognise
 what the clip shows: the task and the color of the object the instruction names (4 tasks x 4
-colors = 16 classes, :func:`clip_labels`). A clip in which the wrong block moves, or nothing
+colors = 16 classes, :func:`gem4d_lite.data.labels.clip_labels`). A clip in which the wrong block moves, or nothing
 moves, looks different to it from a clip that does the task.
 
 Architecture ((2+1)-D, as small video classifiers are): every frame, together with its change
@@ -15,29 +15,12 @@ Input: clips (B, F, 3, H, W) in [-1, 1], H and W divisible by 8.
 
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
+
 import torch
 from torch import nn
 
-from gem4d_lite.world.assets import PALETTE
-from gem4d_lite.world.tasks import TASKS
-
-NUM_CLASSES = len(TASKS) * len(PALETTE)
-
-
-def clip_labels(tasks: np.ndarray, instructions: np.ndarray) -> np.ndarray:
-    """Class of each clip (N,) int64: task index * 4 + index of the first palette color named.
-
-    tasks, instructions: (N,) strings as stored in :class:`gem4d_lite.train.clips.Clips`.
-    """
-    colors = list(PALETTE)
-    labels = []
-    for task, text in zip(tasks, instructions):
-        named = [w for w in str(text).split() if w in colors]
-        if str(task) not in TASKS or not named:
-            raise ValueError(f"cannot label clip: task {task!r}, instruction {text!r}")
-        labels.append(TASKS.index(str(task)) * len(colors) + colors.index(named[0]))
-    return np.array(labels, np.int64)
+from gem4d_lite.data.labels import NUM_CLASSES
 
 
 def _down(in_channels: int, out_channels: int) -> nn.Sequential:
@@ -74,3 +57,15 @@ class VideoEncoder(nn.Module):
     def forward(self, clips: torch.Tensor) -> torch.Tensor:
         """(B, F, 3, H, W) -> class logits (B, NUM_CLASSES)."""
         return self.head(torch.nn.functional.silu(self.features(clips)))
+
+
+@dataclass
+class VideoEncoderConfig:
+    """Architecture of :class:`VideoEncoder`."""
+
+    widths: tuple[int, ...] = (16, 32, 64)
+    hidden: int = 128
+    feature_dim: int = 16
+
+    def build(self) -> VideoEncoder:
+        return VideoEncoder(widths=tuple(self.widths), hidden=self.hidden, feature_dim=self.feature_dim)

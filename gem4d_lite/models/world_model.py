@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import torch
 
+from gem4d_lite.data.tokenizer import PAD_ID
 from gem4d_lite.flow.samplers import sample
-from gem4d_lite.models.tokenizer import PAD_ID
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_dit import VideoDiT
 

@@ -2,33 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import torch
 from torch import nn
 
-from gem4d_lite.models.depth_estimator import DepthEstimator
-from gem4d_lite.models.teacher import GeometryTeacher, teacher_loss
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.jobs import random_indices, to_model_images
-
-
-@dataclass
-class TeacherConfig:
-    """Architecture of :class:`GeometryTeacher` (``flavor``: "dynamic" or "static", for the record)."""
-
-    flavor: str = "dynamic"
-    image_size: int = 64
-    num_frames: int = 9
-    patch: int = 16
-    hidden: int = 128
-    depth: int = 4
-    heads: int = 4
-    feature_layer: int = 4
-
-    def build(self) -> GeometryTeacher:
-        return GeometryTeacher(self.image_size, self.num_frames, self.patch, self.hidden, self.depth, self.heads,
-                               self.feature_layer)
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.images import to_model_images
+from gem4d_lite.models.depth_estimator import DepthEstimator, DepthEstimatorConfig
+from gem4d_lite.models.teacher import GeometryTeacher, TeacherConfig, teacher_loss
+from gem4d_lite.train.jobs import random_indices
 
 
 class _TeacherLoss(nn.Module):
@@ -63,16 +46,6 @@ class TeacherJob:
 
     def export(self, module: nn.Module) -> dict[str, torch.Tensor]:
         return module.teacher.state_dict()
-
-
-@dataclass
-class DepthEstimatorConfig:
-    """Architecture of :class:`DepthEstimator`."""
-
-    widths: tuple[int, ...] = (16, 32, 64, 96)
-
-    def build(self) -> DepthEstimator:
-        return DepthEstimator(tuple(self.widths))
 
 
 def gradient_matching_loss(residual: torch.Tensor, scales: int = 3) -> torch.Tensor:

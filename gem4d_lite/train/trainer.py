@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import hashlib
 import json
 import math
 import os
@@ -33,18 +34,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+import rerun as rr
 import torch
 import torch.distributed as dist
 from torch import nn
 from tqdm.auto import tqdm
 
-from gem4d_lite.train.checkpoint import (
-    CheckpointError,
-    load_state,
-    read_header,
-    read_tensors,
-    save_checkpoint,
-)
+from gem4d_lite.checkpoints.io import CheckpointError, load_state, read_header, read_tensors, save_checkpoint
 
 
 @dataclass
@@ -157,8 +153,6 @@ class _Logger:
     """log.csv + log.json + train.rrd (rank 0 only)."""
 
     def __init__(self, out: Path, kind: str, resumed_from: int) -> None:
-        import rerun as rr
-
         append = resumed_from > 0
         self.json_path = out / "log.json"
         rows = json.loads(self.json_path.read_text()) if append and self.json_path.exists() else []
@@ -339,8 +333,6 @@ def _restore(stem: Path, job: TrainJob, loop: LoopConfig, module: nn.Module, opt
 
 def file_sha256(path: str | Path) -> str:
     """sha256 (hex) of a file's bytes: how ``depends_on`` names an input (a checkpoint, a data file)."""
-    import hashlib
-
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 

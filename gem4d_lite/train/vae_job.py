@@ -2,26 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 import torch
 from torch import nn
 
-from gem4d_lite.models.vae import TinyVAE, vae_loss
-from gem4d_lite.train.jobs import random_indices, to_model_images
-
-
-@dataclass
-class VAEConfig:
-    """latent_channels, widths: the architecture; kl_weight: weight of the mean KL term."""
-
-    latent_channels: int = 4
-    widths: tuple[int, int, int] = (16, 32, 64)
-    kl_weight: float = 1e-4
-
-    def build(self) -> TinyVAE:
-        return TinyVAE(self.latent_channels, tuple(self.widths))
+from gem4d_lite.data.images import to_model_images
+from gem4d_lite.models.vae import TinyVAE, VAEConfig, vae_loss
+from gem4d_lite.train.jobs import random_indices
 
 
 class _VAELoss(nn.Module):

@@ -2,26 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from torch import nn
 
-from gem4d_lite.models.video_encoder import VideoEncoder, clip_labels
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.jobs import random_indices, to_model_images
-
-
-@dataclass
-class VideoEncoderConfig:
-    """Architecture of :class:`VideoEncoder`."""
-
-    widths: tuple[int, ...] = (16, 32, 64)
-    hidden: int = 128
-    feature_dim: int = 16
-
-    def build(self) -> VideoEncoder:
-        return VideoEncoder(tuple(self.widths), self.hidden, self.feature_dim)
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.images import to_model_images
+from gem4d_lite.data.labels import clip_labels
+from gem4d_lite.models.video_encoder import VideoEncoder, VideoEncoderConfig
+from gem4d_lite.train.jobs import random_indices
 
 
 class _ClassificationLoss(nn.Module):

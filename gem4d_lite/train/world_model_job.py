@@ -1,6 +1,6 @@
 """Training job of the world model: the joint objective ``L = L_vid + alpha * L_geo`` (paper Eq. 7).
 
-Variants (one option, :data:`VARIANTS`):
+Variants (one option, :data:`gem4d_lite.models.world_model_config.VARIANTS`):
 
 - ``none``: alpha = 0, no geometry branch (the pixel-only baseline);
 - ``dep``: the geometry latent g_0 is the patchified log-depth map (4 x 4 average-pooled
@@ -34,125 +34,22 @@ input), which is paper Eq. 8 and is checked numerically in tests.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
-
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.images import to_model_images
+from gem4d_lite.data.tokenizer import PAD_ID
 from gem4d_lite.flow.losses import flow_matching_loss, geometry_forcing_losses, negative_cosine_alignment
 from gem4d_lite.flow.path import interpolate, sample_times
 from gem4d_lite.models.geometry_dit import GeometryDiT
 from gem4d_lite.models.teacher import GeometryTeacher
-from gem4d_lite.models.tokenizer import PAD_ID, WordTokenizer
-from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.models.vae import TinyVAE, encode_clips
 from gem4d_lite.models.video_dit import VideoDiT, pooled_log_depth
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.jobs import random_indices, to_model_images
-
-VARIANTS = ("none", "dep", "static", "dynamic", "repa", "gf", "tesseract")
-TEACHER_OF = {"static": "static", "dynamic": "dynamic", "repa": "dynamic", "gf": "dynamic"}
-TESSERACT_SUBCELLS = 2  # 2 x 2 log depths per latent cell: D = 4 channels, as many as the VAE latent's
-GF_SCALE_WEIGHT = 1.0  # weight of GF's scale term beside its angular term (the release's default)
-
-
-@dataclass
-class WorldModelConfig:
-    """Everything that defines a world-model run (saved in its checkpoint).
-
-    variant: one of VARIANTS; alpha: weight of L_geo (ignored for ``none``); mask_ratio: the
-    fraction of geometry tokens replaced by the mask token; loss_on_masked: L_geo on the masked
-    tokens only (else on all); mid_block: the block whose output is m_t; hidden, depth, heads,
-    patch: video DiT size; geo_hidden, geo_depth: geometry DiT size; time_mean, time_std: the
-    logit-normal training-time schedule; vocabulary, instruction_length: the tokenizer; residual:
-    the flow generates latent changes from I_0 (:class:`VideoDiT`'s residual parameterization);
-    object_weight: extra weight of L_vid on the latent cells that show a moved object in frame f or
-    in I_0 (:func:`object_weights`; 0 = the plain flow-matching mean; the shipped recipe is 20, which
-    moves the block in every task, README *Which motion is learned*); instruction_dropout: the
-    fraction of training clips whose instruction is replaced by padding ids (the null condition of
-    classifier-free guidance, :class:`gem4d_lite.models.world_model.Guidance`; 0 = never);
-    weight_parts: which pixels ``object_weight`` weights, ``"objects"`` (the moved objects) or
-    ``"moving"`` (everything that moves: the arm and the gripper too);
-    gf_scale_weight: ``gf`` only, the weight of its scale term in L_geo (None = :data:`GF_SCALE_WEIGHT`);
-    depth_subcells: ``tesseract`` only, s x s log depths per latent cell (None = :data:`TESSERACT_SUBCELLS`).
-    The last two stay None for the other variants, so their configs (and checkpoints written before
-    these fields existed) mean exactly what they meant before; see :meth:`as_dict`.
-    """
-
-    variant: str = "none"
-    alpha: float = 1.0
-    mask_ratio: float = 0.25
-    loss_on_masked: bool = False
-    mid_block: int = 2
-    hidden: int = 160  # 3.0 M parameters; 112 (1.5 M) learned too little motion (README, investigation)
-    depth: int = 6
-    heads: int = 4
-    patch: int = 4
-    geo_hidden: int = 96
-    geo_depth: int = 2
-    time_mean: float = 0.8
-    time_std: float = 0.8
-    latent_channels: int = 4
-    latent_size: int = 16
-    num_frames: int = 8
-    vocabulary: list[str] = field(default_factory=list)
-    instruction_length: int = 12
-    residual: bool = True
-    object_weight: float = 20.0  # 0 (the plain mean) moved the block only when it was carried to the bin
-    instruction_dropout: float = 0.0
-    weight_parts: str = "objects"
-    gf_scale_weight: float | None = None
-    depth_subcells: int | None = None
-
-    def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
-        if not self.object_weight >= 0:
-            raise ValueError(f"object_weight must be >= 0, got {self.object_weight}")
-        if self.weight_parts not in ("objects", "moving"):
-            raise ValueError(f"weight_parts must be 'objects' or 'moving', got {self.weight_parts!r}")
-        if not 0 <= self.instruction_dropout < 1:
-            raise ValueError(f"instruction_dropout must lie in [0, 1), got {self.instruction_dropout}")
-        self._resolve("gf_scale_weight", "gf", GF_SCALE_WEIGHT)
-        self._resolve("depth_subcells", "tesseract", TESSERACT_SUBCELLS)
-        if self.variant == "gf" and not self.gf_scale_weight >= 0:
-            raise ValueError(f"gf_scale_weight must be >= 0, got {self.gf_scale_weight}")
-        if self.variant == "tesseract" and not (isinstance(self.depth_subcells, int) and self.depth_subcells >= 1):
-            raise ValueError(f"depth_subcells must be an int >= 1, got {self.depth_subcells!r}")
-
-    def _resolve(self, name: str, variant: str, default) -> None:
-        """A variant-specific field: its default for ``variant``, and None (unset) for the others."""
-        if self.variant == variant:
-            if getattr(self, name) is None:
-                setattr(self, name, default)
-        elif getattr(self, name) is not None:
-            raise ValueError(f"{name} applies to variant {variant!r} only, got {getattr(self, name)!r} "
-                             f"for {self.variant!r}")
-
-    def as_dict(self) -> dict:
-        """The config as its checkpoint records it: every field, less the variant-specific ones left
-        None (so the other variants' records are byte for byte those written before these fields)."""
-        return {k: v for k, v in asdict(self).items()
-                if not (k in ("gf_scale_weight", "depth_subcells") and v is None)}
-
-    @property
-    def uses_geometry_targets(self) -> bool:
-        """Whether the job needs g_0 (patchified depth or teacher tokens)."""
-        return self.variant not in ("none", "tesseract")
-
-    @property
-    def uses_geometry_dit(self) -> bool:
-        return self.variant in ("dep", "static", "dynamic")
-
-    def build_video(self) -> VideoDiT:
-        return VideoDiT(self.latent_channels, self.latent_size, self.num_frames, self.patch, self.hidden, self.depth,
-                        self.heads, vocab_size=len(self.vocabulary) + 1, mid_block=self.mid_block,
-                        instruction_length=self.instruction_length, residual=self.residual,
-                        depth_subcells=self.depth_subcells or 0)
-
-    def tokenizer(self) -> WordTokenizer:
-        return WordTokenizer(list(self.vocabulary), self.instruction_length)
+from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.train.jobs import random_indices
 
 
 class JointObjective(nn.Module):
@@ -224,15 +121,6 @@ class JointObjective(nn.Module):
         logs: dict = {}
         l_geo = l_depth if l_depth is not None else self.geometry_loss(batch, m_t, logs)
         return l_vid + self.config.alpha * l_geo, {"L_vid": l_vid.item(), "L_geo": l_geo.item(), **logs}
-
-
-@torch.no_grad()
-def encode_clips(vae: TinyVAE, rgb: np.ndarray, batch: int = 256) -> torch.Tensor:
-    """Standardized VAE latents of clips: uint8 (N, F, H, W, 3) -> (N, F, C, h, w)."""
-    n, f = rgb.shape[:2]
-    frames = rgb.reshape(n * f, *rgb.shape[2:])
-    latents = torch.cat([vae.encode(to_model_images(frames[i : i + batch])) for i in range(0, len(frames), batch)])
-    return latents.view(n, f, *latents.shape[1:])
 
 
 def depth_tokens(depth: np.ndarray, patch: int = 16, pool: int = 4) -> torch.Tensor:

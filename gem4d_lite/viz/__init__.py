@@ -7,6 +7,19 @@
 - `viz.plots` has the colors and point clouds the other two share, and matplotlib strips of
   frames (with tracks) and depth maps for notebooks.
 
-The package never imports viz (docs/design.md §3 Layers); only the CLI and notebooks do, so the
-heavy viewers (rerun, meshcat) are loaded only when something is drawn.
+Nothing below viz imports it (docs/design.md §3 Layers); the CLI imports it inside the commands that
+draw, so the heavy viewers (rerun, meshcat) are loaded only when something is drawn.
 """
+
+from gem4d_lite.viz.meshcat_scene import episode_scene, write_scene_html
+from gem4d_lite.viz.plots import depth_strip, frame_strip, track_colors
+from gem4d_lite.viz.rerun_log import log_episode
+
+__all__ = [
+    "episode_scene",
+    "write_scene_html",
+    "depth_strip",
+    "frame_strip",
+    "track_colors",
+    "log_episode",
+]

@@ -27,10 +27,13 @@ import numpy as np
 import torch
 from matplotlib.figure import Figure
 
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.images import to_model_images, to_uint8_images
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.metrics.video import psnr
+from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.train.analysis import short_run
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.jobs import to_model_images, to_uint8_images
+from gem4d_lite.train.world_model_job import WorldModelJob, depth_tokens
 
 APPEARANCE_COLOR, GEOMETRY_COLOR = "#006eb8", "#c2185b"  # the paper's Eq. 8 boxes: NavyBlue, WildStrawberry
 ZERO_FLOOR = 1e-12  # where an exact 0 is drawn on a log axis
@@ -210,13 +213,6 @@ def warmed_objective(clips: Clips, vae, alpha: float = 1.0, mask_ratio: float = 
     """The joint objective of :func:`update` ("dep", from scratch) after ``steps`` AdamW steps, and one
     fresh batch: (JointObjective, batch). Past step 0 the geometry DiT's zero-initialized output layer
     has moved, so L_geo depends on m_t and the geometry-induced gradient is non-zero (for alpha > 0)."""
-    from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
-    from gem4d_lite.train.world_model_job import (
-        WorldModelConfig,
-        WorldModelJob,
-        depth_tokens,
-    )
-
     torch.manual_seed(seed)
     config = WorldModelConfig(variant="dep", alpha=float(alpha), mask_ratio=float(mask_ratio), mid_block=int(mid_block),
                               hidden=hidden, depth=depth, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
@@ -268,7 +264,7 @@ def block_norms(gradients: dict[str, torch.Tensor], depth: int) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 
 def probe_figure(reports: dict[str, dict[str, float]]) -> Figure:
-    """Grouped bars: the held-out probe R^2 of each target (``analysis.probe_report``) for each model."""
+    """Grouped bars: the held-out probe R^2 of each target (``eval.probes.probe_report``) for each model."""
     if not reports:
         raise ValueError("reports is empty")
     fig = Figure(figsize=(8.5, 3.2), layout="constrained")

@@ -17,6 +17,8 @@ import os
 import threading
 from pathlib import Path
 
+from IPython.display import display
+
 
 def headless() -> bool:
     """True when no front end will display widgets (GEM4D_LITE_HEADLESS=1)."""
@@ -54,7 +56,7 @@ def show_recording(path: Path, width: int = 900, height: int = 520):
         return None
     os.environ["RERUN_NOTEBOOK_ASSET"] = "serve-local"  # read when rerun_notebook is first imported
     try:
-        import rerun_notebook
+        import rerun_notebook  # imported here: importing it starts its asset server
     except ImportError:
         print("rerun-notebook is not installed: open the file with the rerun viewer instead")
         return None
@@ -76,7 +78,5 @@ def show_scene(vis, path: Path):
     if headless():
         print("(headless run: the scene is not embedded)")
     else:
-        from IPython.display import display
-
         display(vis.render_static())
     return path

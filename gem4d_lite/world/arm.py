@@ -18,7 +18,7 @@ import torch
 import trimesh
 
 from gem4d_lite.paths import robot_dir
-from gem4d_lite.world.robot_description import ARM_JOINTS, FINGER_JOINTS
+from gem4d_lite.world.robot_description import ARM_JOINTS, FINGER_JOINTS, urdf_text
 
 GRIPPER_LINKS = ("hand", "left_finger_link", "right_finger_link")
 
@@ -197,3 +197,18 @@ class ToyArm:
 def default_arm() -> ToyArm:
     """The shipped toy arm (cached)."""
     return ToyArm()
+
+
+def write_robot_assets(folder: Path) -> dict[str, Path]:
+    """Write toy_arm.urdf and ee_gripper.stl (the EE CAD model, in the ee_link frame) to `folder`.
+
+    The mesh is built by a ToyArm loaded from the URDF just written.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    urdf_path = folder / "toy_arm.urdf"
+    urdf_path.write_text(urdf_text())
+    arm = ToyArm(urdf_path)
+    mesh_path = folder / "ee_gripper.stl"
+    arm.gripper_cad_mesh().export(mesh_path)
+    return {"urdf": urdf_path, "ee_mesh": mesh_path}

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
+import torch
 from tqdm.auto import tqdm
 
 from gem4d_lite.world.episode import Episode, WorldConfig, load_episode, make_episode, save_episode
@@ -38,8 +39,6 @@ def episode_ids(split: str, count: int, tasks: tuple[str, ...] = TASKS) -> list[
 
 def _build_one(args) -> str:
     task, seed, config_dict, path, freeze_scene = args
-    import torch
-
     torch.set_num_threads(1)
     save_episode(make_episode(task, seed, WorldConfig.from_dict(config_dict), freeze_scene=freeze_scene), path)
     return path

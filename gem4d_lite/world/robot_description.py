@@ -2,7 +2,7 @@
 
 A 6-DoF arm (base yaw, shoulder pitch, elbow pitch, forearm roll, wrist pitch, wrist roll)
 with a parallel-jaw gripper, built from boxes and cylinders. The files in tiny_data/robot are
-produced by `write_robot_assets` (a test checks that they match this module).
+produced by `gem4d_lite.world.arm.write_robot_assets` (a test checks that they match this module).
 
 End-effector frame `ee_link` (the point the expert and AIDS track): the grasp center between
 the fingertips, z = approach direction (out of the palm), y = finger closing axis, x = y cross z.
@@ -12,7 +12,6 @@ Dimensions in meters.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -132,17 +131,3 @@ def urdf_text(dims: ArmDimensions = ArmDimensions()) -> str:
     )
     xml = f'<?xml version="1.0"?>\n<robot name="toy_arm">{materials}{body}{"".join(joints)}</robot>\n'
     return xml.replace("><", ">\n<")
-
-
-def write_robot_assets(folder: Path) -> dict[str, Path]:
-    """Write toy_arm.urdf and ee_gripper.stl (the EE CAD model, in the ee_link frame) to `folder`."""
-    from gem4d_lite.world.arm import ToyArm  # the mesh is built from the URDF it writes
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    urdf_path = folder / "toy_arm.urdf"
-    urdf_path.write_text(urdf_text())
-    arm = ToyArm(urdf_path)
-    mesh_path = folder / "ee_gripper.stl"
-    arm.gripper_cad_mesh().export(mesh_path)
-    return {"urdf": urdf_path, "ee_mesh": mesh_path}

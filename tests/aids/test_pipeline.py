@@ -129,9 +129,9 @@ def test_estimator_depth_source_uses_the_given_depth_function():
 def test_shipped_depth_estimator_drives_aids():
     from gem4d_lite.aids.config import AIDSConfig
     from gem4d_lite.aids.evaluate import run_on_episode
+    from gem4d_lite.checkpoints.loaders import depth_function
     from gem4d_lite.metrics.depth import depth_metrics
     from gem4d_lite.tiny_data import sample_path
-    from gem4d_lite.train.loaders import depth_function
     from gem4d_lite.world.episode import load_episode
 
     episode = load_episode(sample_path("pick_up_block"))

@@ -8,8 +8,8 @@ import torch
 
 from gem4d_lite import cli
 from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.checkpoints.loaders import depth_function, load_vae, load_world_model, world_model_stem
 from gem4d_lite.eval.closed_loop import closed_loop
-from gem4d_lite.train.loaders import depth_function, load_vae, load_world_model, world_model_stem
 from gem4d_lite.viz.closed_loop_views import summary_rows
 
 torch.set_num_threads(1)

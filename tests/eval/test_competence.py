@@ -6,20 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from gem4d_lite.eval.competence import (
-    clip_psnr,
-    floors,
-    generate_clips,
-    track_parts,
-    tracking_by_part,
-    tracking_scores,
-)
+from gem4d_lite.data.clips import clips_from_episodes, moving_mask
+from gem4d_lite.data.vocabulary import world_vocabulary
+from gem4d_lite.eval.competence import clip_psnr, floors, generate_clips, track_parts, tracking_by_part, tracking_scores
 from gem4d_lite.metrics.video import psnr
 from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.tiny_data import sample_path
-from gem4d_lite.train.clips import clips_from_episodes, moving_mask
-from gem4d_lite.train.vocabulary import world_vocabulary
-from gem4d_lite.train.world_model_job import WorldModelConfig
 from gem4d_lite.world.episode import load_episode
 from gem4d_lite.world.tasks import TASKS
 

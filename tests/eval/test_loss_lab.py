@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from gem4d_lite.eval import loss_lab_sweep
 from gem4d_lite.eval.loss_lab import LabConfig, LabModel, make_lab_data, patch_displacement, run_setting
+from gem4d_lite.studies import loss_lab_sweep
 
 torch.set_num_threads(1)
 

@@ -6,22 +6,12 @@ import numpy as np
 import pytest
 import torch
 
+from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import tracking_scores
-from gem4d_lite.eval.protocol import (
-    CLIP_METRICS,
-    Graders,
-    ProtocolConfig,
-    Row,
-    clip_chamfer,
-    grade_clips,
-    noise_seeds,
-    paired_difference,
-    reference_rows,
-    video_features,
-)
+from gem4d_lite.eval.protocol import (CLIP_METRICS, Graders, ProtocolConfig, Row, clip_chamfer, grade_clips,
+                                      noise_seeds, paired_difference, reference_rows, video_features)
 from gem4d_lite.models.depth_estimator import DepthEstimator
 from gem4d_lite.models.video_encoder import VideoEncoder
-from gem4d_lite.train.clips import clips_from_episodes
 
 torch.set_num_threads(1)
 

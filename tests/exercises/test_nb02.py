@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
+from gem4d_lite.data.clips import Clips
 from gem4d_lite.exercises import nb02 as checks
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.solutions import nb02 as solutions
-from gem4d_lite.train.clips import Clips
 from gem4d_lite.viz import dual_flow_panel as panel
 
 torch.set_num_threads(1)

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from gem4d_lite.models.tokenizer import PAD_ID
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.tokenizer import PAD_ID
+from gem4d_lite.data.vocabulary import world_vocabulary
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_dit import VideoDiT
 from gem4d_lite.models.world_model import Guidance, guided_velocity, rollout, rollout_noise
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.vocabulary import world_vocabulary
-from gem4d_lite.train.world_model_job import WorldModelConfig, WorldModelJob
+from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.train.world_model_job import WorldModelJob
 
 torch.set_num_threads(1)
 

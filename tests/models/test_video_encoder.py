@@ -1,22 +1,12 @@
-"""The FVD-lite video encoder: labels, shapes, and that it learns to tell clips apart."""
+"""The FVD-lite video encoder: shapes, and that it learns to tell clips apart (its labels: tests/data/test_labels.py)."""
 
-import numpy as np
 import pytest
 import torch
 
-from gem4d_lite.models.video_encoder import NUM_CLASSES, VideoEncoder, clip_labels
+from gem4d_lite.data.labels import NUM_CLASSES
+from gem4d_lite.models.video_encoder import VideoEncoder
 
 torch.set_num_threads(1)
-
-
-def test_clip_labels_combine_task_and_the_first_named_color():
-    labels = clip_labels(np.array(["reach_target", "slide_block_to_target", "put_block_in_bin"]),
-                         np.array(["touch the blue target", "push the red block onto the green target",
-                                   "drop the yellow block into the bin"]))
-    assert labels.tolist() == [0 * 4 + 2, 2 * 4 + 0, 3 * 4 + 3]  # palette order red, green, blue, yellow
-    assert NUM_CLASSES == 16
-    with pytest.raises(ValueError, match="cannot label"):
-        clip_labels(np.array(["reach_target"]), np.array(["touch the target"]))
 
 
 def test_features_and_logits_have_the_documented_shapes():

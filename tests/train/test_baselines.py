@@ -11,17 +11,18 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from gem4d_lite.flow.path import interpolate
+from gem4d_lite.checkpoints.io import save_checkpoint
+from gem4d_lite.checkpoints.loaders import load_world_model
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.images import to_model_images
+from gem4d_lite.data.vocabulary import world_vocabulary
 from gem4d_lite.flow.losses import geometry_forcing_losses, negative_cosine_alignment
-from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.flow.path import interpolate
+from gem4d_lite.models.vae import TinyVAE, encode_clips
 from gem4d_lite.models.video_dit import pooled_log_depth
 from gem4d_lite.models.world_model import rollout, rollout_4d, rollout_noise
-from gem4d_lite.train.checkpoint import save_checkpoint
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.jobs import to_model_images
-from gem4d_lite.train.loaders import load_world_model
-from gem4d_lite.train.vocabulary import world_vocabulary
-from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig, WorldModelJob, encode_clips
+from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.train.world_model_job import JointObjective, WorldModelJob
 
 torch.set_num_threads(1)
 

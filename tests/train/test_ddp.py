@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from gem4d_lite.train.checkpoint import read_header, read_tensors
+from gem4d_lite.checkpoints.io import read_header, read_tensors
 from gem4d_lite.train.trainer import train
 
 torch.set_num_threads(1)
@@ -41,9 +41,9 @@ SCRIPT = textwrap.dedent('''
     import torch.distributed as dist
 
     from gem4d_lite.models.vae import TinyVAE
-    from gem4d_lite.train.clips import Clips
+    from gem4d_lite.data.clips import Clips
     from gem4d_lite.train.trainer import LoopConfig, train
-    from gem4d_lite.train.vocabulary import world_vocabulary
+    from gem4d_lite.data.vocabulary import world_vocabulary
     from gem4d_lite.train.world_model_job import WorldModelConfig, WorldModelJob
 
     torch.set_num_threads(1)

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from gem4d_lite.train.checkpoint import save_checkpoint
-from gem4d_lite.train.vocabulary import world_vocabulary
-from gem4d_lite.train.world_model_job import WorldModelConfig
+from gem4d_lite.checkpoints.io import save_checkpoint
+from gem4d_lite.data.vocabulary import world_vocabulary
+from gem4d_lite.models.world_model_config import WorldModelConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
 from ship_rebuild import NAMES, check_rebuild, ship  # noqa: E402

@@ -9,10 +9,11 @@ from __future__ import annotations
 import pytest
 import torch
 
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models import dit
+from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
-from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
-from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig
+from gem4d_lite.train.world_model_job import JointObjective
 
 torch.set_num_threads(1)
 

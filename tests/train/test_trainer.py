@@ -16,17 +16,13 @@ import pytest
 import torch
 from torch import nn
 
+from gem4d_lite.checkpoints.io import CheckpointError, load_state, read_header, read_tensors
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.vocabulary import world_vocabulary
 from gem4d_lite.models.vae import TinyVAE
-from gem4d_lite.train.checkpoint import (
-    CheckpointError,
-    load_state,
-    read_header,
-    read_tensors,
-)
-from gem4d_lite.train.clips import Clips
+from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.train.trainer import LoopConfig, learning_rate, train
-from gem4d_lite.train.vocabulary import world_vocabulary
-from gem4d_lite.train.world_model_job import WorldModelConfig, WorldModelJob
+from gem4d_lite.train.world_model_job import WorldModelJob
 
 torch.set_num_threads(1)
 

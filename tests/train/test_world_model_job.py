@@ -1,4 +1,4 @@
-"""World-model training job and rollout: zero inference cost, Eq. 8, a pixel-blind geometry DiT,
+"""World-model training job: zero inference cost (the rollout without the geometry branch), Eq. 8, a pixel-blind geometry DiT,
 falling losses for every variant, WorldModelJob batches and exports, depth tokens, standardization."""
 
 from __future__ import annotations
@@ -9,25 +9,17 @@ import numpy as np
 import pytest
 import torch
 
+from gem4d_lite.data.clips import Clips
+from gem4d_lite.data.images import to_model_images
+from gem4d_lite.data.vocabulary import world_vocabulary
 from gem4d_lite.flow.path import interpolate
 from gem4d_lite.models.geometry_dit import GeometryDiT
 from gem4d_lite.models.teacher import GeometryTeacher
-from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.models.vae import TinyVAE, encode_clips
 from gem4d_lite.models.world_model import rollout, rollout_noise
-from gem4d_lite.train.clips import Clips
-from gem4d_lite.train.jobs import to_model_images
-from gem4d_lite.train.vocabulary import world_vocabulary
-from gem4d_lite.train.world_model_job import (
-    VARIANTS,
-    JointObjective,
-    WorldModelConfig,
-    WorldModelJob,
-    depth_tokens,
-    encode_clips,
-    object_weights,
-    standardize,
-    teacher_tokens,
-)
+from gem4d_lite.models.world_model_config import VARIANTS, WorldModelConfig
+from gem4d_lite.train.world_model_job import (JointObjective, WorldModelJob, depth_tokens, object_weights, standardize,
+                                              teacher_tokens)
 
 torch.set_num_threads(1)
 
@@ -147,29 +139,6 @@ def test_exported_video_dit_alone_reproduces_the_rollout():
     noise = rollout_noise([0, 1], video)
     assert torch.equal(rollout(video, vae, first, job.ids[:B], noise, steps=2),
                        rollout(job.module.video, vae, first, job.ids[:B], noise, steps=2))
-
-
-def test_rollout_restores_training_mode_and_depends_on_the_instruction():
-    objective = _objective("none")
-    vae = _vae()
-    objective.video.train()
-    ids = objective.config.tokenizer().encode(INSTRUCTIONS[:2])
-    noise = rollout_noise([5, 5], objective.video)  # the same noise for both clips
-    frames = rollout(objective.video, vae, _first_images(seed=1)[:1].expand(2, -1, -1, -1), ids, noise, steps=2)
-    assert objective.video.training
-    assert (frames[0] - frames[1]).abs().max() > 1e-4  # only the instruction differs
-
-
-def test_rollout_noise_is_per_seed_regardless_of_batch():
-    video = _objective("none").video
-    a = rollout_noise([5, 9], video)
-    assert a.shape == (2, FRAMES, 4, LATENT, LATENT)
-    assert torch.equal(a[1], rollout_noise([9], video)[0])
-    assert torch.equal(a[1], rollout_noise([1, 2, 9], video)[2])
-    assert torch.equal(a[0], rollout_noise([7, 5, 3], video)[1])
-    assert not torch.allclose(a[0], a[1])
-    torch.manual_seed(123)
-    assert torch.equal(rollout_noise([5], video)[0], a[0])  # the global RNG plays no part
 
 
 # ---------------------------------------------------------------------------- 2. Eq. 8
@@ -503,8 +472,8 @@ def test_standardize_gives_zero_mean_unit_std_per_channel():
 def test_a_checkpoint_from_before_object_weight_loads_as_the_plain_mean(tmp_path):
     from dataclasses import asdict
 
-    from gem4d_lite.train.checkpoint import save_checkpoint
-    from gem4d_lite.train.loaders import load_world_model
+    from gem4d_lite.checkpoints.io import save_checkpoint
+    from gem4d_lite.checkpoints.loaders import load_world_model
 
     config = _config("none", object_weight=20.0)
     video = config.build_video()

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import torch
 
+from gem4d_lite.data.clips import Clips
 from gem4d_lite.metrics.video import psnr
 from gem4d_lite.models.vae import TinyVAE
-from gem4d_lite.train.clips import Clips
 from gem4d_lite.viz import dual_flow_panel as panel
 
 torch.set_num_threads(1)

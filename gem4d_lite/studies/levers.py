@@ -32,12 +32,20 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
+from gem4d_lite.data.clips import Clips, clips_from_episodes
+from gem4d_lite.data.images import to_model_images, to_uint8_images
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.eval.competence import generate_clips
 from gem4d_lite.eval.part_motion import followed_centroids, path_progress
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.models.world_model import Guidance
-from gem4d_lite.train.clips import Clips, clips_from_episodes
-from gem4d_lite.train.jobs import to_model_images, to_uint8_images
+from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.studies.recipes import QUICK_STEPS, ensure_data, train_world_model
+from gem4d_lite.train.trainer import LoopConfig, make_optimizer
+from gem4d_lite.train.world_model_job import JointObjective
+from gem4d_lite.world.dataset import build_dataset, open_dataset
 
 INSTRUCTION_DROPOUT = 0.1
 LEVERS: dict[str, dict] = {
@@ -66,8 +74,6 @@ def cpu_step_seconds(objective, batch: dict, steps: int) -> float:
     Thread CPU time, not wall time: a core shared with other work slices the wall clock, not the
     work, so the costs of two models compare on a busy host too (wall-time ratios there swung 2x).
     """
-    from gem4d_lite.train.trainer import LoopConfig, make_optimizer
-
     optimizer = make_optimizer(list(objective.parameters()), LoopConfig(lr=1e-4))
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -88,10 +94,6 @@ def cpu_step_seconds(objective, batch: dict, steps: int) -> float:
 def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, float]:
     """CPU seconds per training step (batch 16, one thread) of each lever's model, median over ``rounds``
     interleaved rounds, with the shipped recipe as ``"shipped"``: the costs that set equal compute."""
-    from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
-    from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
-    from gem4d_lite.train.world_model_job import JointObjective, WorldModelConfig
-
     def architecture(change: dict) -> tuple:  # what sets a step's cost: the model's size, not its loss
         return tuple(sorted((k, v) for k, v in change.items() if k in ARCHITECTURE_FIELDS))
 
@@ -115,8 +117,6 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
                  costs: dict[str, float], quick: bool = False, progress: bool = True) -> dict[str, Path]:
     """Train (or resume, or reuse) each lever for ``budget_steps`` shipped steps' worth of compute;
     returns title -> checkpoint stem under ``cache/levers``."""
-    from gem4d_lite.train.recipes import QUICK_STEPS, ensure_data, train_world_model
-
     ensure_data(cache, quick=quick)
     out = Path(cache) / "levers"
     out.mkdir(parents=True, exist_ok=True)
@@ -201,9 +201,6 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
                progress: bool = True, command: str = "") -> dict:
     """Measure the step costs, train the missing levers, grade them beside the shipped `none` seed 0 on the
     first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
-    from gem4d_lite.train.loaders import checkpoint_dir, load_vae, load_world_model
-    from gem4d_lite.world.dataset import build_dataset, open_dataset
-
     start = time.perf_counter()
     titles = list(titles or LEVERS)
     unknown = sorted(set(titles) - set(LEVERS))

@@ -9,19 +9,15 @@ import pytest
 import torch
 
 from gem4d_lite import cli
+from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.loaders import (load_depth_estimator, load_teacher, load_vae, load_video_encoder,
+                                            load_world_model)
 from gem4d_lite.eval.protocol import ProtocolConfig
 from gem4d_lite.eval.tables import run_table
-from gem4d_lite.train.checkpoint import read_header
-from gem4d_lite.train.loaders import (
-    load_depth_estimator,
-    load_teacher,
-    load_vae,
-    load_video_encoder,
-    load_world_model,
-)
-from gem4d_lite.train.recipes import EQUAL_COMPUTE_NAME, WORLD_MODEL_PLAN
+from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, WORLD_MODEL_PLAN
 
 torch.set_num_threads(1)
+pytestmark = pytest.mark.xdist_group("rebuilt")  # one worker builds the module's quick rebuild, not each
 
 
 @pytest.fixture(scope="module")
@@ -96,8 +92,8 @@ def test_eval_writes_table1_with_every_seed_and_the_paired_comparisons(rebuilt, 
 
 
 def test_equal_compute_steps_give_none_the_wall_clock_time_of_dynamic(tmp_path):
-    from gem4d_lite.train.checkpoint import save_checkpoint
-    from gem4d_lite.train.recipes import equal_compute_steps
+    from gem4d_lite.checkpoints.io import save_checkpoint
+    from gem4d_lite.studies.recipes import equal_compute_steps
 
     def ship(name: str, seconds: float) -> None:
         save_checkpoint(tmp_path / name, {"w": torch.zeros(1)}, "world_model", {}, {"seconds": seconds})
@@ -119,7 +115,7 @@ def test_equal_compute_steps_give_none_the_wall_clock_time_of_dynamic(tmp_path):
 
 @pytest.mark.slow
 def test_investigation_trains_a_study_and_grades_it_beside_the_shipped_seeds(rebuilt, tmp_path):
-    from gem4d_lite.eval.investigation import investigate, study_name
+    from gem4d_lite.studies.investigation import investigate, study_name
 
     title, twin = "dynamic, 1/4 of the data", "none, 1/4 of the data"
     config = ProtocolConfig(episodes=2, k=1, steps=2, reference_clips=2, bootstrap=20)
@@ -139,10 +135,10 @@ def test_investigation_trains_a_study_and_grades_it_beside_the_shipped_seeds(reb
 
 @pytest.mark.slow
 def test_teacher_layer_study_reads_g0_from_an_earlier_teacher_block(rebuilt):
-    from gem4d_lite.eval.investigation import study_name, train_studies
-    from gem4d_lite.train.clips import load_clips
-    from gem4d_lite.train.jobs import to_model_images
-    from gem4d_lite.train.recipes import geometry_targets_for
+    from gem4d_lite.data.clips import load_clips
+    from gem4d_lite.data.images import to_model_images
+    from gem4d_lite.studies.investigation import study_name, train_studies
+    from gem4d_lite.studies.recipes import geometry_targets_for
 
     cache = rebuilt.parent / "cache"
     clips = load_clips(cache, "train", count=2, progress=False)
@@ -165,8 +161,8 @@ def test_teacher_layer_study_reads_g0_from_an_earlier_teacher_block(rebuilt):
 
 @pytest.mark.slow
 def test_a_cached_study_from_another_recipe_is_refused_by_name(rebuilt):
-    from gem4d_lite.eval.investigation import study_name, train_studies
-    from gem4d_lite.train.checkpoint import read_tensors, save_checkpoint
+    from gem4d_lite.checkpoints.io import read_tensors, save_checkpoint
+    from gem4d_lite.studies.investigation import study_name, train_studies
 
     cache = rebuilt.parent / "cache"
     title = "none, width 224"
@@ -182,7 +178,7 @@ def test_a_cached_study_from_another_recipe_is_refused_by_name(rebuilt):
 
 @pytest.mark.slow
 def test_world_settings_reach_every_rebuilt_world_model(rebuilt, tmp_path):
-    from gem4d_lite.train.recipes import rebuild_all
+    from gem4d_lite.studies.recipes import rebuild_all
 
     out = tmp_path / "ckpt"
     out.mkdir()

@@ -1,4 +1,4 @@
-"""Checkpoints: safetensors weights + a JSON config, written atomically (docs/design.md §4 Conventions).
+"""Checkpoint files: safetensors weights + a JSON config, written atomically (docs/design.md §4 Conventions).
 
 A checkpoint ``<stem>`` is two files side by side:
 
@@ -10,8 +10,9 @@ A checkpoint ``<stem>`` is two files side by side:
 
 Weights can be stored narrower than they were trained (``precision``): ``"float16"``, or
 ``"int8"``: every weight matrix as int8 with one float32 scale per output row (symmetric,
-``w ~= q * scale``, ``|w - q * scale| <= scale / 2``), the rest as float16. ``read_tensors``
-gives the dequantized tensors back, so loading code never sees the storage format.
+``w ~= q * scale``, ``|w - q * scale| <= scale / 2``), the rest as float16
+(:mod:`gem4d_lite.checkpoints.quantization`). ``read_tensors`` gives the dequantized tensors back,
+so loading code never sees the storage format.
 
 Integrity: the two files seal each other, so that nothing loads wrong.
 
@@ -43,8 +44,10 @@ from typing import Any
 import torch
 from safetensors import SafetensorError
 from safetensors.torch import load as load_bytes
-from safetensors.torch import save_file
+from safetensors.torch import load_file, save_file
 from torch import nn
+
+from gem4d_lite.checkpoints.quantization import PRECISIONS, SCALE_SUFFIX, dequantize_rows, narrowed
 
 FORMAT_VERSION = 2  # 2: the files seal each other (weights_sha256 in the JSON, config_sha256 in the weights)
 
@@ -59,43 +62,6 @@ def checkpoint_paths(stem: str | Path) -> tuple[Path, Path]:
     if stem.suffix in (".safetensors", ".json"):
         stem = stem.with_suffix("")
     return stem.with_name(stem.name + ".safetensors"), stem.with_name(stem.name + ".json")
-
-
-PRECISIONS = {"float32": "as trained", "float16": "float16", "int8": "int8 rows + float16"}
-SCALE_SUFFIX = ".int8_row_scale"  # key of the per-row scales of an int8-stored tensor
-INT8_MIN_NUMEL = 1024  # smaller tensors (biases, norms, embeddings of a few rows) stay float16
-
-
-def quantize_rows(weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Symmetric per-row int8: (R, ...) float -> (q int8 (R, ...) in [-127, 127], scale float32 (R,)).
-
-    ``scale = max |row| / 127``, so every row uses the full int8 range and ``q * scale`` is within
-    ``scale / 2`` of the weight.
-    """
-    rows = weight.detach().reshape(weight.shape[0], -1).float()
-    scale = rows.abs().amax(dim=1).clamp_min(1e-12) / 127
-    q = torch.round(rows / scale[:, None]).clamp(-127, 127).to(torch.int8)
-    return q.reshape(weight.shape), scale
-
-
-def dequantize_rows(q: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
-    """Inverse of :func:`quantize_rows`: int8 (R, ...) and float32 (R,) -> float32 (R, ...)."""
-    return (q.reshape(q.shape[0], -1).float() * scale[:, None]).reshape(q.shape)
-
-
-def _narrowed(tensors: dict[str, torch.Tensor], precision: str) -> dict[str, torch.Tensor]:
-    """The tensors as stored under ``precision`` (integer tensors are never changed)."""
-    if precision == "float32":
-        return tensors
-    out = {}
-    for name, t in tensors.items():
-        if not t.is_floating_point():
-            out[name] = t
-        elif precision == "int8" and t.dim() >= 2 and t.numel() >= INT8_MIN_NUMEL:
-            out[name], out[name + SCALE_SUFFIX] = quantize_rows(t)
-        else:
-            out[name] = t.half()
-    return out
 
 
 def config_sha256(kind: str, config: dict[str, Any]) -> str:
@@ -128,7 +94,7 @@ def save_checkpoint(stem: str | Path, tensors: dict[str, torch.Tensor], kind: st
     if any(name.endswith(SCALE_SUFFIX) for name in tensors):
         raise ValueError(f"tensor names may not end in {SCALE_SUFFIX!r} (reserved for int8 scales)")
     config = json.loads(json.dumps(config))  # what the JSON will hold (tuples become lists)
-    return write_sealed(stem, _narrowed(tensors, precision), kind, config,
+    return write_sealed(stem, narrowed(tensors, precision), kind, config,
                         {**(meta or {}), "stored_dtype": PRECISIONS[precision]})
 
 
@@ -167,7 +133,7 @@ def read_header(stem: str | Path, kind: str | None = None) -> dict[str, Any]:
     if not isinstance(header, dict):
         raise CheckpointError(f"{config_path}: expected a JSON object, got {type(header).__name__}")
     if "format_version" in header and header["format_version"] != FORMAT_VERSION:
-        hint = (" (an older, unsealed checkpoint: re-save it with gem4d_lite.train.checkpoint.upgrade_checkpoint)"
+        hint = (" (an older, unsealed checkpoint: re-save it with gem4d_lite.checkpoints.io.upgrade_checkpoint)"
                 if header["format_version"] == 1 else "")
         raise CheckpointError(f"{config_path}: field 'format_version' is {header['format_version']}, "
                               f"this code reads {FORMAT_VERSION}{hint}")
@@ -236,8 +202,6 @@ def read_tensors(stem: str | Path) -> dict[str, torch.Tensor]:
 
 def upgrade_checkpoint(stem: str | Path) -> Path:
     """Re-save a format-1 (unsealed) checkpoint as format 2 with the same stored tensors, bit for bit."""
-    from safetensors.torch import load_file
-
     weights_path, config_path = checkpoint_paths(stem)
     header = json.loads(config_path.read_text())
     if header.get("format_version") != 1:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gem4d_lite.models.tokenizer import WordTokenizer, words
+from gem4d_lite.data.tokenizer import WordTokenizer, words
 from gem4d_lite.world.assets import PALETTE
 from gem4d_lite.world.tasks import TEMPLATES
 

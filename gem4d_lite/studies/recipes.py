@@ -10,17 +10,33 @@ pose error, ...) are computed on the VALIDATION split and stored in the checkpoi
 
 from __future__ import annotations
 
+import json
+import statistics
+import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from gem4d_lite.checkpoints.io import read_header, save_checkpoint
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_teacher, load_vae, load_world_model
+from gem4d_lite.data.clips import load_clips
+from gem4d_lite.data.images import to_model_images, to_uint8_images
+from gem4d_lite.data.labels import clip_labels
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
+from gem4d_lite.eval.competence import competence, competence_4d
+from gem4d_lite.geometry.se3 import geodesic_distance
+from gem4d_lite.metrics.depth import depth_metrics
 from gem4d_lite.metrics.video import psnr
-from gem4d_lite.train.checkpoint import read_header, save_checkpoint
-from gem4d_lite.train.clips import load_clips
-from gem4d_lite.train.jobs import to_model_images, to_uint8_images
+from gem4d_lite.models.teacher import TeacherConfig
+from gem4d_lite.models.vae import VAEConfig
+from gem4d_lite.models.world_model_config import TEACHER_OF, WorldModelConfig
+from gem4d_lite.tiny_data import write_manifest
+from gem4d_lite.train.geometry_jobs import DepthEstimatorJob, TeacherJob
 from gem4d_lite.train.trainer import LoopConfig, train
-from gem4d_lite.train.vae_job import VAEConfig, VAEJob
+from gem4d_lite.train.vae_job import VAEJob
+from gem4d_lite.train.video_encoder_job import VideoEncoderJob
+from gem4d_lite.train.world_model_job import WorldModelJob, depth_tokens, teacher_tokens
 from gem4d_lite.world.dataset import build_dataset
 
 TRAIN_EPISODES = 1536
@@ -89,9 +105,6 @@ def teacher_validation(teacher, clips, batch: int = 32) -> dict[str, float]:
     """Held-out accuracy of a teacher: depth AbsRel, motion-mask IoU (0 on static clips, whose true
     mask is empty: read ``predicted_moving_fraction`` there), camera rotation (deg) and translation
     (cm) errors of frames 1..F-1 relative to frame 0."""
-    from gem4d_lite.geometry.se3 import geodesic_distance
-    from gem4d_lite.metrics.depth import depth_metrics
-
     absrel, iou_num, iou_den, predicted_moving, pixels, rot, trans = [], 0.0, 0.0, 0.0, 0, [], []
     for start in range(0, len(clips), batch):
         part = clips.subset(slice(start, start + batch))
@@ -117,8 +130,6 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
                   batch_size: int = 16, seed: int = 0, quick: bool = False, progress: bool = True,
                   device: str = "cpu") -> Path:
     """Train the ``dynamic`` (all training clips) or ``static`` (static twins) geometry teacher."""
-    from gem4d_lite.train.geometry_jobs import TeacherConfig, TeacherJob
-
     if flavor not in ("dynamic", "static"):
         raise ValueError(f"flavor must be 'dynamic' or 'static', got {flavor!r}")
     torch.manual_seed(seed)
@@ -153,9 +164,6 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = DEPTH
                           seed: int = 1, quick: bool = False, progress: bool = True, device: str = "cpu",
                           gradient_weight: float = DEPTH_GRADIENT_WEIGHT, name: str = "depth_estimator") -> Path:
     """Train the evaluation depth estimator (its own architecture and seed, never a teacher)."""
-    from gem4d_lite.metrics.depth import depth_metrics
-    from gem4d_lite.train.geometry_jobs import DepthEstimatorJob
-
     torch.manual_seed(seed)
     clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     job = DepthEstimatorJob(clips, gradient_weight=gradient_weight)
@@ -182,9 +190,6 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = DEPTH
 def train_video_encoder(cache: str | Path, out: str | Path, steps: int = 800, batch_size: int = 32, seed: int = 2,
                         quick: bool = False, progress: bool = True, device: str = "cpu") -> Path:
     """Train the FVD-lite feature extractor (a task x color classifier); report validation accuracy."""
-    from gem4d_lite.models.video_encoder import clip_labels
-    from gem4d_lite.train.video_encoder_job import VideoEncoderJob
-
     torch.manual_seed(seed)
     clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     job = VideoEncoderJob(clips)
@@ -213,13 +218,6 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
     ``teacher_layer``: read the teacher's tokens after this block (1-indexed) instead of its
     ``feature_layer`` (the last block); only for the teacher variants (static, dynamic, repa, gf).
     """
-    from gem4d_lite.train.loaders import load_teacher
-    from gem4d_lite.train.world_model_job import (
-        TEACHER_OF,
-        depth_tokens,
-        teacher_tokens,
-    )
-
     if teacher_layer is not None and variant not in TEACHER_OF:
         raise ValueError(f"teacher_layer applies to the teacher variants {sorted(TEACHER_OF)}, not {variant!r}")
     if variant in ("none", "tesseract"):  # tesseract's depth channels come from the clips (WorldModelJob)
@@ -251,11 +249,6 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     ``teacher_layer``: g_0 from this teacher block instead of the last (recorded in meta);
     ``overrides``: fields of WorldModelConfig (alpha, mid_block, mask_ratio, ...).
     """
-    from gem4d_lite.eval.competence import competence
-    from gem4d_lite.train.loaders import load_vae
-    from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
-    from gem4d_lite.train.world_model_job import TEACHER_OF, WorldModelConfig, WorldModelJob
-
     name = name or f"world_{variant}_s{seed}"
     available = episode_count("train", quick=quick)
     if train_episodes is not None and not 1 <= train_episodes <= available:
@@ -276,7 +269,6 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     result = train(job, loop, Path(cache) / "runs" / name, name="world_model", depends_on=depends_on)
     if not _is_main_process():  # under torchrun only rank 0 grades and ships
         return result.checkpoint
-    from gem4d_lite.train.loaders import load_world_model
 
     header = read_header(result.checkpoint.with_suffix(""))
     video, config, _ = load_world_model(result.checkpoint.with_suffix(""))
@@ -295,35 +287,6 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                            precision=WORLD_PRECISION)  # int8 rounding is idempotent: the same bytes again
 
 
-@torch.no_grad()
-def competence_4d(video, vae, tokenizer, clips, noise_seed: int = 0, steps: int = 20, batch: int = 32) -> dict:
-    """:func:`gem4d_lite.eval.competence.competence`'s summary for a video DiT with depth channels
-    (``tesseract``), which is given each clip's TRUE first-frame depth, plus the AbsRel / delta_1 of
-    its generated depth (frames 1..F, meters) against the true depth (``depth_abs_rel``, ``depth_delta_1``).
-    The same noise per clip as competence (seed ``noise_seed + i``; its latent channels equal theirs)."""
-    from gem4d_lite.eval.competence import Competence, clip_psnr, floors, tracking_scores
-    from gem4d_lite.metrics.depth import depth_metrics
-    from gem4d_lite.models.world_model import rollout_4d, rollout_noise
-
-    generated, depths = [], []
-    for start in range(0, len(clips), batch):
-        part = clips.subset(slice(start, start + batch))
-        noise = rollout_noise([noise_seed + start + i for i in range(len(part))], video)
-        first_depth = torch.from_numpy(part.depth[:, 0].astype(np.float32))
-        frames, depth = rollout_4d(video, vae, to_model_images(part.rgb[:, 0]), first_depth,
-                                   tokenizer.encode(list(part.instructions)), noise, steps)
-        generated.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))
-        depths.append(depth.numpy())
-    generated, depths = np.concatenate(generated), np.concatenate(depths)
-    scores = np.array([tracking_scores(g, clips.tracks[i], clips.visible[i], clips.track_moving[i], g.shape[1:3])
-                       for i, g in enumerate(generated)])
-    graded = Competence(psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),
-                        tracking=scores[:, 0], tracking_moving=scores[:, 1], **floors(clips))
-    depth_scores = [depth_metrics(d, t[1:].astype(np.float32)) for d, t in zip(depths, clips.depth)]
-    return {**graded.summary(), "depth_abs_rel": float(np.mean([s["abs_rel"] for s in depth_scores])),
-            "depth_delta_1": float(np.mean([s["delta_1"] for s in depth_scores]))}
-
-
 WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("none", 2), ("dynamic", 2),
                     ("repa", 0), ("dep", 0), ("static", 0))
 EQUAL_COMPUTE_NAME = "world_none_eqc_s0"  # `none` trained for the wall-clock time of `dynamic` (issue 4)
@@ -336,8 +299,6 @@ def equal_compute_steps(out: str | Path, steps: int) -> int:
     own wall time) as the median over the seeds for which both `none` and `dynamic` exist, so one run
     slowed by a busy host does not set it. It is the measured cost of the joint objective on this machine.
     """
-    import statistics
-
     ratios = []
     for none_path in sorted(Path(out).glob("world_none_s[0-9]*.safetensors")):
         dynamic_path = none_path.with_name(none_path.name.replace("world_none_", "world_dynamic_"))
@@ -359,9 +320,6 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
     ``world_settings``: WorldModelConfig fields for every world model (a recipe change being rebuilt,
     e.g. ``{"object_weight": 0.0}`` for the plain flow-matching mean).
     """
-    import json
-    import time
-
     def steps(full: int) -> int:
         return QUICK_STEPS if quick else full
 
@@ -404,8 +362,6 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
     log = Path(out) / "training_times.json"
     previous = json.loads(log.read_text()) if log.exists() else {}
     log.write_text(json.dumps({**previous, **times}, indent=1, sort_keys=True))
-    from gem4d_lite.tiny_data import write_manifest
-    from gem4d_lite.train.loaders import checkpoint_dir
 
     if Path(out).resolve() == checkpoint_dir().resolve():
         write_manifest()

@@ -7,9 +7,9 @@ import itertools
 import pytest
 import torch
 
-from gem4d_lite.models.tokenizer import PAD, WordTokenizer, words
+from gem4d_lite.data.tokenizer import PAD, WordTokenizer, words
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_tokenizer, world_vocabulary
 from gem4d_lite.models.video_dit import VideoDiT
-from gem4d_lite.train.vocabulary import MAX_WORDS, world_tokenizer, world_vocabulary
 from gem4d_lite.world.assets import PALETTE
 from gem4d_lite.world.tasks import TEMPLATES
 

@@ -8,23 +8,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from gem4d_lite.models.depth_estimator import DepthEstimator
-from gem4d_lite.models.teacher import GeometryTeacher
-from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.checkpoints.io import CheckpointError, load_state, read_header, read_tensors
+from gem4d_lite.data.images import to_model_images
+from gem4d_lite.models.depth_estimator import DepthEstimator, DepthEstimatorConfig
+from gem4d_lite.models.teacher import GeometryTeacher, TeacherConfig
+from gem4d_lite.models.vae import TinyVAE, VAEConfig
 from gem4d_lite.models.video_dit import VideoDiT
-from gem4d_lite.models.video_encoder import VideoEncoder
+from gem4d_lite.models.video_encoder import VideoEncoder, VideoEncoderConfig
+from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.paths import tiny_data_dir
-from gem4d_lite.train.checkpoint import (
-    CheckpointError,
-    load_state,
-    read_header,
-    read_tensors,
-)
-from gem4d_lite.train.geometry_jobs import DepthEstimatorConfig, TeacherConfig
-from gem4d_lite.train.jobs import to_model_images
-from gem4d_lite.train.vae_job import VAEConfig
-from gem4d_lite.train.video_encoder_job import VideoEncoderConfig
-from gem4d_lite.train.world_model_job import WorldModelConfig
 
 
 def checkpoint_dir() -> Path:

@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gem4d_lite.eval.levers import (GUIDANCE, LEVERS, grade_motion, keep_earlier_levers, lever_name, levers_markdown,
-                                     summarize)
+from gem4d_lite.studies.levers import (
+    GUIDANCE,
+    LEVERS,
+    grade_motion,
+    keep_earlier_levers,
+    lever_name,
+    levers_markdown,
+    summarize,
+)
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +62,8 @@ def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
 
 
 def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
-    from gem4d_lite.eval import levers
-    from gem4d_lite.eval.levers import step_costs
+    from gem4d_lite.studies import levers
+    from gem4d_lite.studies.levers import step_costs
 
     calls = []
 

@@ -17,11 +17,18 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import asdict
 from pathlib import Path
 
-from gem4d_lite.eval.protocol import Graders, ProtocolConfig, Row, model_row, paired_difference, reference_rows, video_features
+from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
+from gem4d_lite.data.clips import load_clips
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
+from gem4d_lite.eval.protocol import (Graders, ProtocolConfig, Row, model_row, paired_difference, reference_rows,
+                                      video_features)
 from gem4d_lite.eval.tables import COLUMNS, difference_cell, runs_cell, shipped_stems, summary_cell
-from gem4d_lite.train.clips import load_clips
+from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.studies.recipes import QUICK_STEPS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS, episode_count, train_world_model
 from gem4d_lite.world.dataset import build_dataset
 
 STUDIES: dict[str, dict] = {
@@ -58,12 +65,6 @@ def check_study_recipe(stem: Path, variant: str, settings: dict, steps: int) -> 
     """Raise if a cached study was trained with another recipe than the study asks for today (say,
     before the shipped width changed): its config must equal WorldModelConfig(variant, **settings)
     field by field, and its step count must be ``steps``."""
-    from dataclasses import asdict
-
-    from gem4d_lite.train.checkpoint import read_header
-    from gem4d_lite.train.vocabulary import MAX_WORDS, world_vocabulary
-    from gem4d_lite.train.world_model_job import WorldModelConfig
-
     header = read_header(stem, "world_model")
     fields = {k: v for k, v in settings.items() if k != "teacher_layer"}
     expected = asdict(WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
@@ -81,8 +82,6 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
     ``steps`` key changes the training length; ``quick``: the smoke sizes);
     returns title -> checkpoint stem under ``cache/studies`` (the VAE and teachers are linked there
     from ``checkpoints``)."""
-    from gem4d_lite.train.recipes import QUICK_STEPS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS, episode_count, train_world_model
-
     out = Path(cache) / "studies"
     out.mkdir(parents=True, exist_ok=True)
     for name in ("vae", "teacher_dynamic", "teacher_static"):  # what the recipe reads beside its output
@@ -118,8 +117,6 @@ def investigate(cache: str | Path, out: str | Path, titles: list[str] | None = N
     """Train the studies, grade them beside the shipped ``none`` / ``dynamic`` seeds on validation
     episodes (the first ``config.episodes``; the next ``config.reference_clips`` are FVD-lite's
     reference set). Writes investigation.md / .json under ``out``."""
-    from gem4d_lite.train.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
-
     start = time.perf_counter()
     titles = list(titles or STUDIES)
     unknown = sorted(set(titles) - set(STUDIES))

@@ -1,6 +1,6 @@
 """The loss lab's cached sweep: every setting the notebook's widget can show without training.
 
-``python -m gem4d_lite.eval.loss_lab_sweep [PATH] [--all]`` trains each setting of `sweep_configs` once
+``python -m gem4d_lite.studies.loss_lab_sweep [PATH] [--all]`` trains each setting of `sweep_configs` once
 (about 20-40 s each on one core) on the same clips and writes PATH (default
 notebooks/data/loss_lab_sweep.json; settings already there are kept unless ``--all``):
 per setting the numbers of `loss_lab.run_setting`, its gradient rows and the predicted tracks of
@@ -15,6 +15,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from gem4d_lite.eval.loss_lab import LabConfig, LabData, make_lab_data, run_setting
 
@@ -64,8 +65,6 @@ def load(path: Path = DEFAULT_PATH) -> dict:
 
 def main(path: Path = DEFAULT_PATH, only_missing: bool = True) -> None:
     """Train the settings of `sweep_configs` (with ``only_missing``, those not yet in ``path``) and write ``path``."""
-    import torch
-
     torch.set_num_threads(1)
     train, test = lab_data()
     settings = load(path)["settings"] if only_missing and Path(path).exists() else {}
@@ -78,7 +77,7 @@ def main(path: Path = DEFAULT_PATH, only_missing: bool = True) -> None:
               f"geometry grad {result['geometry_gradient_late']:.3f} ({result['seconds']:.0f} s)", flush=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"num_train": NUM_TRAIN, "num_test": NUM_TEST, "train_seed": TRAIN_SEED, "test_seed": TEST_SEED,
-            "track_stride": TRACK_STRIDE, "shown_clips": SHOWN_CLIPS, "command": "python -m gem4d_lite.eval.loss_lab_sweep"}
+            "track_stride": TRACK_STRIDE, "shown_clips": SHOWN_CLIPS, "command": "python -m gem4d_lite.studies.loss_lab_sweep"}
     path.write_text(json.dumps({"meta": meta, "settings": settings}, separators=(",", ":")) + "\n")
     print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB)")
 

@@ -9,19 +9,9 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from gem4d_lite.train.checkpoint import (
-    FORMAT_VERSION,
-    SCALE_SUFFIX,
-    CheckpointError,
-    checkpoint_paths,
-    load_state,
-    prefixed,
-    read_header,
-    read_tensors,
-    save_checkpoint,
-    stored_precision,
-    write_sealed,
-)
+from gem4d_lite.checkpoints.io import (FORMAT_VERSION, CheckpointError, checkpoint_paths, load_state, prefixed,
+                                       read_header, read_tensors, save_checkpoint, stored_precision, write_sealed)
+from gem4d_lite.checkpoints.quantization import SCALE_SUFFIX
 
 torch.set_num_threads(1)
 

@@ -17,18 +17,12 @@ import pytest
 import torch
 from torch import nn
 
+from gem4d_lite.checkpoints import io as ckpt
+from gem4d_lite.checkpoints import loaders
+from gem4d_lite.checkpoints.io import (CheckpointError, checkpoint_paths, read_stored, read_tensors, save_checkpoint,
+                                       write_sealed)
+from gem4d_lite.checkpoints.quantization import SCALE_SUFFIX
 from gem4d_lite.tiny_data import check_manifest, write_manifest
-from gem4d_lite.train import checkpoint as ckpt
-from gem4d_lite.train import loaders
-from gem4d_lite.train.checkpoint import (
-    SCALE_SUFFIX,
-    CheckpointError,
-    checkpoint_paths,
-    read_stored,
-    read_tensors,
-    save_checkpoint,
-    write_sealed,
-)
 from gem4d_lite.train.trainer import LoopConfig, train
 
 torch.set_num_threads(1)
@@ -262,7 +256,7 @@ def test_a_torn_resume_state_is_refused_in_one_line(tmp_path, monkeypatch):
 
 
 def test_a_world_model_recipe_records_what_it_depends_on(tmp_path):
-    from gem4d_lite.train.recipes import ensure_data, train_world_model
+    from gem4d_lite.studies.recipes import ensure_data, train_world_model
 
     out = tmp_path / "ckpt"
     out.mkdir()
@@ -331,9 +325,9 @@ def checkpoints_section(folder: Path) -> str:
     intro = ("Every load checks the seal between a checkpoint's two files (the weights' sha256 recorded in the JSON, "
              "the config's sha256 recorded in the weights), then that every int8 matrix has its scales, and every "
              "tensor name and shape against the model, with nothing extra under the prefix being loaded "
-             "(`gem4d_lite/train/checkpoint.py`). Generated from `DAMAGE_CASES` and `RESUME_CASES` in "
-             "`tests/train/test_checkpoint_integrity.py` (rewrite it with "
-             "`python tests/train/test_checkpoint_integrity.py`).")
+             "(`gem4d_lite/checkpoints/io.py`). Generated from `DAMAGE_CASES` and `RESUME_CASES` in "
+             "`tests/checkpoints/test_checkpoint_integrity.py` (rewrite it with "
+             "`python tests/checkpoints/test_checkpoint_integrity.py`).")
     return "## Checkpoints\n\n" + textwrap.fill(intro, 110) + "\n\n" + "\n".join(rows) + "\n"
 
 
@@ -346,7 +340,7 @@ def _section(text: str, heading: str) -> str:
 def test_the_checkpoints_table_of_the_docs_is_generated_from_the_cases(tmp_path):
     assert {test for _, test, _ in RESUME_CASES} <= set(globals())
     assert _section(DOC.read_text(), "## Checkpoints") == checkpoints_section(tmp_path), (
-        "docs/bad_inputs.md is out of date: run python tests/train/test_checkpoint_integrity.py")
+        "docs/bad_inputs.md is out of date: run python tests/checkpoints/test_checkpoint_integrity.py")
 
 
 if __name__ == "__main__":
