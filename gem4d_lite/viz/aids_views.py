@@ -692,7 +692,7 @@ def pose_error_plot(report: EpisodeReport, kappa_star: float | None = None, kapp
         axes[2].set_ylim(-0.05, 1.05)
         axes[2].set_ylabel("$\\kappa_t$")
         axes[2].legend(fontsize=7, loc="lower left")
-    axes[-1].set_xlabel("frame (fakes have no truth: no error)")
+    axes[-1].set_xlabel("frame (a fake is scored against the frame it was faked from)")
     axes[-1].set_xticks(frames)
     median_t = np.nanmedian(t_err) if np.isfinite(t_err).any() else np.nan
     axes[0].set_title(f"{report.task} seed {report.seed}, fault {report.fault}: success {report.success}, "

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.aids.faults import FAULTS, inject_fault
 
 
@@ -45,3 +46,37 @@ def test_each_fault_does_what_it_says(clip):
 def test_unknown_fault_is_refused(clip):
     with pytest.raises(ValueError, match="unknown fault"):
         inject_fault(clip[0], clip[1], "glitter")
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_every_frame_carries_a_true_pose(episodes_by_task, fault):
+    """A frame is scored against the original frame it shows; a fake (collapse) against the frame it was faked
+    from, so no frame is left without a truth."""
+    ep = episodes_by_task["pick_up_block"]
+    masks = ep.instance == ep.instance_names.index("gripper")
+    out = inject_fault(ep.rgb, ep.depth, fault, rng=np.random.default_rng(3), ee_masks=masks, world_T_ee=ep.world_T_ee)
+    assert out.truth_frame.shape == out.source_frame.shape and (out.truth_frame >= 0).all()
+    shown = out.source_frame >= 0
+    np.testing.assert_array_equal(out.truth_frame[shown], out.source_frame[shown])
+    np.testing.assert_array_equal(out.world_T_ee, ep.world_T_ee[out.truth_frame])
+    if fault == "collapse":
+        t = int(np.nonzero(~shown)[0][0])
+        assert out.truth_frame[t] == t  # faked from its own frame's patches, at its own time
+        np.testing.assert_array_equal(out.world_T_ee[t], ep.world_T_ee[t])
+    else:
+        assert shown.all()
+    assert inject_fault(ep.rgb, ep.depth, fault, rng=np.random.default_rng(3), ee_masks=masks).world_T_ee is None
+    with pytest.raises(ValueError, match="world_T_ee"):
+        inject_fault(ep.rgb, ep.depth, fault, world_T_ee=ep.world_T_ee[:2])
+
+
+def test_a_fake_frame_is_scored_against_its_source(episodes_by_task):
+    """run_on_episode measures every frame, the collapsed one against the pose of the frame it was faked from."""
+    ep = episodes_by_task["pick_up_block"]
+    report = run_on_episode(ep, fault="collapse", fault_seed=3, keep_result=True)
+    assert np.isfinite(report.translation_error).all() and np.isfinite(report.rotation_error).all()
+    clip = inject_fault(ep.rgb, ep.depth, "collapse", rng=np.random.default_rng(3),
+                        ee_masks=ep.instance == ep.instance_names.index("gripper"))
+    t = int(np.nonzero(clip.source_frame < 0)[0][0])
+    expected = np.linalg.norm(report.result.trajectory[t][:3, 3] - ep.world_T_ee[t][:3, 3])
+    assert report.translation_error[t] == pytest.approx(expected)

@@ -103,7 +103,8 @@ def test_a_collapse_changes_the_events_at_the_fake_frame(clean, collapsed):
     event = next(e for e in collapsed["gate_events"] if e.frame == fake)
     assert event.retention == collapsed["result"].gate.retention[fake] < clean["result"].gate.retention[fake]
     assert collapsed["result"].kappa[fake] < clean["result"].kappa[fake] - 0.2  # the fake frame registers badly
-    assert np.isnan(collapsed["report"].translation_error[fake])  # a fake frame has no truth
+    # every frame is scored: the fake against the frame it was faked from (aids.faults: truth_frame)
+    assert collapsed["clip"].truth_frame[fake] == fake and np.isfinite(collapsed["report"].translation_error).all()
 
 
 def test_the_kappa_floor_rejects_a_fit_the_jump_test_lets_through(episode):
