@@ -55,7 +55,9 @@ def summary_rows(runs: dict) -> str:
         s = run.summary()
         aids = s["aids_status"] + (f" ({s['aids_reason']})" if s["aids_reason"] else "")
         error = s["median_ee_translation_error_m"]
-        lines.append(f"| {label} | {s['rollout']['psnr_db']:.2f} | {s['rollout']['tracking_delta_avg']:.3f} | {aids} | "
+        psnr = s["rollout"]["psnr_db"]  # infinite for the true video itself
+        psnr = "true frames" if np.isinf(psnr) else f"{psnr:.2f}"
+        lines.append(f"| {label} | {psnr} | {s['rollout']['tracking_delta_avg']:.3f} | {aids} | "
                      f"{'-' if np.isnan(error) else f'{error * 100:.1f} cm'} | "
                      f"{'success' if s['success'] else 'failure'} |")
     return "\n".join(lines) + "\n"
