@@ -61,6 +61,7 @@ from gem4d_lite.aids.ee_pose import ee_pose_error
 from gem4d_lite.aids.evaluate import fault_table, fault_table_markdown, run_on_episode
 from gem4d_lite.aids.faults import FAULTS
 from gem4d_lite.aids.pipeline import replay_actions
+from gem4d_lite.eval import aids_flips
 from gem4d_lite.geometry.se3 import geodesic_distance
 from gem4d_lite.viz import aids_views, pose_views
 from gem4d_lite.viz.plots import frame_strip
@@ -318,26 +319,66 @@ aids_views.fault_gallery(episode, [f for f in FAULTS if f != "none"])
 # ### The widget
 #
 # Every threshold of the gate and the fallback ($\kappa_{floor}$ included), the artifact with its strength,
-# and the fault seed (the frame a drop, duplicate, collapse or occlusion hits, and the random noise). Each change re-runs AIDS on the
-# clip (about a second) through `aids_views.extract_with`, which the tests call too, and prints success,
-# the median pose error and where the gate and the fallback acted. Things to try: a collapse with `delta`
-# at 1.0 (the drop test off); `eps_t` at 0.02 m on the clean clip (the EE moves several cm per frame, so
-# correct poses get rejected); `kappa*` at 0 under blur (no temporal check: only the floor is left);
-# `kappa floor` at 0 on a collapse, for a few fault seeds (exercise 3).
+# the fault seed (the frame a drop, duplicate, collapse or occlusion hits, and the random noise) and the clip.
+# Each change re-runs AIDS on the clip (about a second) through `aids_views.extract_with`, which the tests
+# call too, and prints success, the median and the largest pose error and where the gate and the fallback
+# acted. **Every frame is scored**: a faked (collapsed) frame against the true pose of the frame it was faked
+# from (`aids.faults` carries it: `FaultyClip.truth_frame`), so a fake pose that gets through shows up as an
+# error, not as a gap.
+#
+# **Where the outcome flips.** On most clips no single setting changes success: with true depth, the
+# fallback's mask centroid carries a pick even when every registration is rejected (section 1's clip still
+# succeeds with $\epsilon_t$ = 2 cm, under blur, and under a collapse with the floor off).
+# `gem4d_lite.eval.aids_flips` searched clips, fault seeds and the widget's ranges for settings that do, and
+# found them on a slide, whose push is decided by the EE height that a wrong pose gets wrong. The widget opens
+# on that clip, collapsed on frame 4 (fault seed 1), where AIDS succeeds: the fake frame's fit scores
+# $\kappa$ 0.35, under the floor, and its pose is interpolated. Each of these single changes makes it fail
+# (`tests/eval/test_aids_flips.py` reruns them):
+#
+# | move | what happens |
+# |---|---|
+# | kappa floor to 0.3 or lower | the fake fit ($\kappa$ 0.35) is kept: it lands within $\epsilon_t$ and $\epsilon_R$ of the previous pose, 18 cm off |
+# | kappa floor to 0.9, eps_t to 0.1 m or lower, or eps_R to 0.1 rad | every pose is rejected (the floor lies above every fit; the EE moves up to 10.6 cm per frame, so correct poses jump too far), and the fake frame, with no accepted neighbor to interpolate from, takes its collapsed mask's centroid, 18 cm off (on the clean clip the floor at 0.9 still succeeds) |
+# | strength to 0.25 or 0.5 | a milder collapse: its fit ($\kappa$ 0.65) passes the floor and the jump test |
+# | delta to 0.8 or higher | no re-grounding: the re-anchored tracker loses the EE on frames 3 and 5 |
+# | artifact to occlusion | the occluded fits ($\kappa$ 0.6-0.7) pass the floor 4-5 cm off |
+# | kappa floor to 0 with fault seed 4, 6, 7 or 11 | the same as seed 1: the floor was what caught the fake |
+#
+# **kappa\* never flips it, by design.** $\kappa$ never reaches 0.88 (a perfect fit scores about 0.87,
+# section 3), and the default $\kappa^\ast = 0.9$ sits above that on purpose (`aids/config.py`: on
+# validation clips, wrongly flipped fits scored 0.80-0.87, as high as correct ones), so every registered
+# frame goes through the jump test. Lowering $\kappa^\ast$ lets fits skip the jump test, but the floor still
+# catches this fake frame. $\kappa^\ast$ decides only with the floor off, on a clip whose fake pose the jump
+# test catches: on `aids_flips.KAPPA_STAR_CLIP` (a pick collapsed on frame 7, fake fit $\kappa$ 0.56) with
+# the floor at 0, AIDS succeeds at $\kappa^\ast \ge 0.7$ and fails at $\kappa^\ast \le 0.5$ (IK cannot
+# reach the fake pose). The clip menu also offers section 1's pick: there a collapse with fault seed 1 does
+# not flip anywhere on a coarse grid of the widget's ranges, not even with the floor at 0, where the fake
+# pose is kept 14.5 cm off; a pick's outcome is decided around its grasp frame.
 
 # %%
 import ipywidgets as widgets
 
-def show_extraction(tau, delta, kappa_floor, kappa_star, eps_t, eps_R, fault, strength, fault_seed):
-    outcome = aids_views.extract_with(episode, tau=tau, delta=delta, kappa_star=kappa_star, eps_t=eps_t,
+widget_episode = aids_flips.clip_episode(aids_flips.WIDGET_CLIP)  # the slide on which the outcome flips
+clips = [(f"slide, test seed {widget_episode.seed} (flips)", widget_episode),
+         (f"pick, test seed {episode.seed} (section 1)", episode)]
+
+
+def show_extraction(clip, tau, delta, kappa_floor, kappa_star, eps_t, eps_R, fault, strength, fault_seed):
+    outcome = aids_views.extract_with(clip, tau=tau, delta=delta, kappa_star=kappa_star, eps_t=eps_t,
                                       eps_R=eps_R, fault=fault, strength=strength, fault_seed=fault_seed,
                                       kappa_floor=kappa_floor)
     print(aids_views.describe(outcome))
+    errors = outcome["report"].translation_error
+    if np.isfinite(errors).any():
+        worst = int(np.nanargmax(errors))
+        print(f"largest EE error: {1000 * errors[worst]:.0f} mm at frame {worst} "
+              f"(scored against the true pose of frame {outcome['clip'].truth_frame[worst]})")
     if outcome["result"].gate is not None:
         display(aids_views.gate_plot(outcome["result"]))  # the thresholds of outcome["result"].config
     display(pose_views.pose_error_plot(outcome["report"]))
 
 controls = dict(
+    clip=widgets.Dropdown(options=clips, value=widget_episode, description="clip"),
     tau=widgets.FloatSlider(value=config.gate.tau, min=0.0, max=1.0, step=0.05, description="tau"),
     delta=widgets.FloatSlider(value=config.gate.delta, min=0.0, max=1.0, step=0.05, description="delta"),
     kappa_floor=widgets.FloatSlider(value=config.pose.kappa_floor, min=0.0, max=1.0, step=0.05,
@@ -345,29 +386,45 @@ controls = dict(
     kappa_star=widgets.FloatSlider(value=config.pose.kappa_star, min=0.0, max=1.0, step=0.05, description="kappa*"),
     eps_t=widgets.FloatSlider(value=config.pose.eps_t, min=0.01, max=0.5, step=0.01, description="eps_t (m)"),
     eps_R=widgets.FloatSlider(value=config.pose.eps_R, min=0.05, max=3.14, step=0.05, description="eps_R (rad)"),
-    fault=widgets.Dropdown(options=list(FAULTS), value="collapse", description="artifact"),
+    fault=widgets.Dropdown(options=list(FAULTS), value=aids_flips.WIDGET_BASE["fault"], description="artifact"),
     strength=widgets.FloatSlider(value=1.0, min=0.0, max=2.0, step=0.25, description="strength"),
-    fault_seed=widgets.IntSlider(value=0, min=0, max=20, description="fault seed"),
+    fault_seed=widgets.IntSlider(value=aids_flips.WIDGET_BASE["fault_seed"], min=0, max=20, description="fault seed"),
 )
 widgets.interactive(show_extraction, {"manual": True, "manual_name": "extract"}, **controls)
 
 # %% [markdown]
-# Without a live kernel the widget does not run, so here are two calls as plain numbers: the collapsed
-# clip with the default thresholds (what the fallback made of its fake frame), and the clean clip with the
-# jump threshold $\epsilon_t$ tightened to 2 cm.
+# Without a live kernel the widget does not run, so here are two calls as plain numbers: the widget's
+# defaults (the slide, collapsed on frame 4), where AIDS succeeds, and the same with the kappa floor at 0,
+# where it fails; then the floor over its range, and section 1's pick with the jump threshold $\epsilon_t$
+# tightened to 2 cm, which does not flip.
 
 # %%
-collapsed = aids_views.extract_with(episode, fault="collapse")
-fake = int(np.nonzero(collapsed["clip"].source_frame < 0)[0][0])
-verdict = collapsed["result"].recovered.reasons[fake] or "accepted"
-print(f"{collapsed['clip'].description}: kappa on the fake frame {collapsed['result'].kappa[fake]:.3f} "
-      f"(floor {pose_cfg.kappa_floor}) -> {verdict}")
-print(aids_views.describe(collapsed))
+kept = aids_views.extract_with(widget_episode, **aids_flips.WIDGET_BASE)
+unfloored = aids_views.extract_with(widget_episode, **aids_flips.WIDGET_BASE, kappa_floor=0.0)
+fake = int(np.nonzero(kept["clip"].source_frame < 0)[0][0])
+print(f'"{widget_episode.instruction}" (test seed {widget_episode.seed}), {kept["clip"].description}')
+for name, outcome in (("default thresholds", kept), ("kappa floor 0", unfloored)):
+    res, errors = outcome["result"], outcome["report"].translation_error
+    verdict = res.recovered.reasons[fake] or "kept as registered"
+    print(f"\n{name}: kappa on the fake frame {res.kappa[fake]:.2f} (floor {outcome['config'].pose.kappa_floor}) "
+          f"-> {verdict}; its pose lies {1000 * errors[fake]:.0f} mm from the true pose of frame "
+          f"{outcome['clip'].truth_frame[fake]}, the frame it was faked from")
+    print(aids_views.describe(outcome))
+assert kept["success"] and not unfloored["success"]  # the flip (tests/eval/test_aids_flips.py checks it too)
+print(f"\nlargest kappa on this clip {np.nanmax(kept['result'].kappa):.3f} < kappa* {kept['config'].pose.kappa_star}: "
+      "every fit goes through the jump test (kappa* sits above a perfect fit's ~0.87 on purpose)")
+
+# %%
+floors = [0.3, 0.35, 0.9] if QUICK else [0.0, 0.25, 0.3, 0.35, 0.4, 0.6, 0.75, 0.85, 0.9]
+print("the kappa floor on the collapsed slide (aids_flips.one_at_a_time):")
+for trial in aids_flips.one_at_a_time(widget_episode, aids_flips.WIDGET_BASE, {"kappa_floor": floors}):
+    print("  " + trial.row())
 tight = aids_views.extract_with(episode, eps_t=0.02)
 true_steps = np.linalg.norm(np.diff(episode.world_T_ee[:, :3, 3], axis=0), axis=1)
-print("\nclean clip, eps_t = 0.02 m:\n" + aids_views.describe(tight))
+print("\nsection 1's pick, clean, eps_t = 0.02 m:\n" + aids_views.describe(tight))
 print(f"the true EE moves up to {100 * true_steps.max():.1f} cm per frame here: a 2 cm threshold rejects "
-      f"{len(tight['fallback_frames'])} of the {episode.num_frames - 1} correct poses after frame 0")
+      f"{len(tight['fallback_frames'])} of the {episode.num_frames - 1} correct poses after frame 0, and the "
+      f"fallback's mask centroids still {'carry' if tight['success'] else 'do not carry'} the pick")
 
 # %% [markdown]
 # ## 9. A small fault study, computed live
@@ -375,7 +432,7 @@ print(f"the true EE moves up to {100 * true_steps.max():.1f} cm per frame here: 
 # Full AIDS against its two ablations (`aids.evaluate.VARIANTS`: the gate off, the fallback off) on a few
 # held-out episodes, clean and under a collapse and an occlusion. `fault_table` injects each fault with
 # the episode's seed, so the faulty frame differs between episodes. Each cell: success rate (median EE
-# translation error over the frames that have a truth). Below the table: what full AIDS made of each
+# translation error over every frame, a fake one against the frame it was faked from). Below the table: what full AIDS made of each
 # collapsed clip's fake frame (the same runs again, with their results kept).
 
 # %%
