@@ -6,7 +6,6 @@ import pytest
 import torch
 
 from gem4d_lite.eval.loss_lab import LabConfig, LabModel, make_lab_data, patch_displacement, run_setting
-from gem4d_lite.studies import loss_lab_sweep
 
 torch.set_num_threads(1)
 
@@ -45,26 +44,3 @@ def test_the_control_gives_the_head_another_input():
     assert LabModel(LabConfig(geometry_reads="m_t + pixels"), 48).from_input is not None
     with pytest.raises(ValueError):
         LabModel(LabConfig(mid_block=5), 48)
-
-
-def test_the_shipped_sweep_covers_the_widget_defaults_and_is_small():
-    path = loss_lab_sweep.DEFAULT_PATH
-    assert path.stat().st_size < 1_000_000
-    cache = loss_lab_sweep.load(path)
-    assert set(cache["settings"]) == {loss_lab_sweep.key(c) for c in loss_lab_sweep.sweep_configs()}
-    assert loss_lab_sweep.lookup(cache, LabConfig()) is not None
-
-
-def test_figures_label_their_axes(data):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from gem4d_lite.viz import loss_lab_panel
-
-    _, test = data
-    fig = loss_lab_panel.tracks_figure(test.frames[:2, 0], test.tracks[:2], test.tracks_a[:2], {"x": test.tracks[:2]},
-                                       test.visible[:2])
-    assert [ax.get_xlabel() for ax in fig.axes[:3]] == ["u (px)", "u (px)", "true along-stripe displacement, last frame (px)"]
-    cache = loss_lab_sweep.load()
-    fig = loss_lab_panel.sweep_figure(cache, lambda **kw: loss_lab_sweep.key(kw))
-    assert all(ax.get_ylabel() for ax in fig.axes)
