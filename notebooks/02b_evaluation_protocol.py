@@ -58,7 +58,7 @@ print("quick mode" if QUICK else "full mode", "| test episodes are cached in", C
 # ## 1. The tables from the full run
 #
 # `gem4d-lite eval --table 1` and `--table 3` (32 test episodes, k = 4 generations, every shipped seed) wrote these
-# files; the README shows the same tables. Read the `below a floor` column first: a row that does not beat doing
+# files; docs/results.md shows the same tables. Read the `below a floor` column first: a row that does not beat doing
 # nothing says nothing about geometry.
 
 # %%
@@ -71,7 +71,7 @@ for table in (1, 3):
 
 # %% [markdown]
 # In these tables the paper's direction shows only in part: at equal steps the geometry variants gain a little PSNR
-# over `none` (the best is `static`, not `dynamic`), and at equal compute `none` wins (the README reads them row by
+# over `none` (the best is `static`, not `dynamic`), and at equal compute `none` wins (docs/results.md reads them row by
 # row). With the plain flow loss shipped before, it did not show at all, so `gem4d-lite investigate` changed one
 # setting of that recipe at a time (alpha, the m_t block, the data size, and for `none` the training-time
 # distribution), trained one seed of each and graded them on **validation** episodes beside every shipped seed of the
@@ -197,5 +197,5 @@ attempt(checks.check_bootstrap, exercise_2, exercise_2_narrower,
 # - A generated video is graded by the graders of real videos (depth estimator, tracker, video classifier) against the
 #   truth; each grader's own ceiling is the ground-truth row, and the floors say what doing nothing scores.
 # - Compare variants only once the baseline beats the floors, at equal steps **and** equal compute, with the spread
-#   over seeds and a paired interval. The README states what the full run shows; section 2 above is the small live
+#   over seeds and a paired interval. docs/results.md states what the full run shows; section 2 above is the small live
 #   version of it, and its interval tells you how much to trust it.

@@ -31,7 +31,7 @@ class WorldModelConfig:
     the flow generates latent changes from I_0 (:class:`VideoDiT`'s residual parameterization);
     object_weight: extra weight of L_vid on the latent cells that show a moved object in frame f or
     in I_0 (:func:`gem4d_lite.train.world_model_job.object_weights`; 0 = the plain flow-matching mean;
-    the shipped recipe is 20, which moves the block in every task, README *Which motion is learned*);
+    the shipped recipe is 20, which moves the block in every task, docs/results.md *Which motion is learned*);
     instruction_dropout: the fraction of training clips whose instruction is replaced by padding ids (the null condition of
     classifier-free guidance, :class:`gem4d_lite.models.world_model.Guidance`; 0 = never);
     weight_parts: which pixels ``object_weight`` weights, ``"objects"`` (the moved objects) or
@@ -47,7 +47,7 @@ class WorldModelConfig:
     mask_ratio: float = 0.25
     loss_on_masked: bool = False
     mid_block: int = 2
-    hidden: int = 160  # 3.0 M parameters; 112 (1.5 M) learned too little motion (README, investigation)
+    hidden: int = 160  # 3.0 M parameters; 112 (1.5 M) learned too little motion (docs/results.md)
     depth: int = 6
     heads: int = 4
     patch: int = 4
