@@ -88,10 +88,21 @@ def test_anchor_rule_matches_github():
     assert _anchors_of(text) == {"5-data-contract-episode", "mini-table-2-the-closed-loop"}
 
 
-def test_the_paths_the_readme_names_exist():
-    names = re.findall(r"`((?:gem4d_lite|scripts|docs|notebooks|tiny_data|results|tests)/[\w./-]*)`", README.read_text())
-    assert names
-    assert [name for name in names if not (ROOT / name).exists()] == []
+UNITS = "geometry|metrics|flow|world|data|models|checkpoints|aids|train|eval|viz|studies|bench|exercises|solutions"
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/design.md", "docs/results.md"])
+def test_the_paths_a_page_names_exist(page):
+    """Paths in backticks (`scripts/x.py`, `gem4d_lite/eval`, `models/vae.py` for gem4d_lite/models/vae.py) exist."""
+    text = (ROOT / page).read_text()
+    named = re.findall(r"`((?:gem4d_lite|scripts|docs|notebooks|tiny_data|results|tests)/[\w./-]*)`", text)
+    named += [f"gem4d_lite/{name}" for name in re.findall(rf"`((?:{UNITS})/[\w/]+\.py)`", text)]
+    named = [name for name in named if not re.search(r"NAME|NN_", name)]  # placeholders
+    assert named
+    assert [name for name in named if not (ROOT / name).exists()] == []
+
+
+def test_the_readme_notebooks_exist():
     for notebook in re.findall(r"^\| `(\d\d\w*)` \|", _section(README.read_text(), "Notebooks"), flags=re.M):
         assert (ROOT / "notebooks" / f"{notebook}.py").exists(), notebook
 
