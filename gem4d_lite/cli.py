@@ -403,7 +403,9 @@ def cmd_aids(args) -> int:
     import numpy as np
 
     from gem4d_lite.aids.evaluate import run_on_episode
-    from gem4d_lite.viz.aids_views import faulty_clip, log_aids, write_aids_html
+    from gem4d_lite.eval.aids_readout import faulty_clip
+    from gem4d_lite.viz.aids_meshcat import write_aids_html
+    from gem4d_lite.viz.aids_rerun import log_aids
 
     report = run_on_episode(episode, _aids_config(args), args.fault, args.strength, keep_result=True,
                             depth_fn=_depth_fn(args))
@@ -690,7 +692,8 @@ def cmd_demo(args) -> int:
 
     from gem4d_lite.checkpoints.loaders import depth_function, load_vae, load_world_model, world_model_stem
     from gem4d_lite.eval.closed_loop import closed_loop
-    from gem4d_lite.viz.aids_views import log_aids, write_aids_html
+    from gem4d_lite.viz.aids_meshcat import write_aids_html
+    from gem4d_lite.viz.aids_rerun import log_aids
     from gem4d_lite.world.dataset import SEED_START
     from gem4d_lite.world.episode import make_episode
 

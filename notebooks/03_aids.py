@@ -41,7 +41,7 @@
 # a floor $\kappa_{floor}$ below which a fit is rejected whatever its jump (`aids.fallback`, section 5 and
 # exercise 3). The clips here are *true* renders of the world, optionally corrupted by the artifacts of
 # generated video (`aids.faults`); notebook 04 feeds AIDS the world model's own rollouts. Everything is
-# computed by the package (`gem4d_lite.aids`, `gem4d_lite.viz.aids_views`); the notebook only calls and
+# computed by the package (`gem4d_lite.aids`, `gem4d_lite.eval.aids_study`, `gem4d_lite.viz.aids_plots`); the notebook only calls and
 # explains.
 #
 # Set `GEM4D_LITE_QUICK=1` to shrink the fault study (the tests do); nothing else changes.
@@ -61,9 +61,9 @@ from gem4d_lite.aids.ee_pose import ee_pose_error
 from gem4d_lite.aids.evaluate import fault_table, fault_table_markdown, run_on_episode
 from gem4d_lite.aids.faults import FAULTS
 from gem4d_lite.aids.pipeline import replay_actions
-from gem4d_lite.eval import aids_flips
+from gem4d_lite.eval import aids_flips, aids_readout, aids_study
 from gem4d_lite.geometry.se3 import geodesic_distance
-from gem4d_lite.viz import aids_views, pose_views
+from gem4d_lite.viz import aids_meshcat, aids_plots, aids_rerun, pose_views
 from gem4d_lite.viz.plots import frame_strip
 from gem4d_lite.viz.rerun_embed import show_recording, show_scene
 from gem4d_lite.world.dataset import SEED_START
@@ -114,7 +114,7 @@ print("parsed:", grounding.instruction)
 for obj in grounding.objects():
     print(f"  {obj.role:6s} {obj.name:14s} {obj.mask.sum():4d} pixels -> {len(obj.points):4d} points, "
           f"centroid {np.round(obj.centroid, 3)} m")
-aids_views.grounding_plot(episode.rgb[0], result)
+aids_plots.grounding_plot(episode.rgb[0], result)
 
 # %% [markdown]
 # ## 3. The initial EE pose: CAD registration and its confidence
@@ -175,8 +175,8 @@ after = [gate.retention[t + 1] for t in regrounds if t + 1 < len(gate.retention)
 print(f"re-grounded on {len(regrounds)} of {episode.num_frames - 1} frames after frame 0 of this clean clip; "
       f"one frame after a re-ground, {min(after):.0%} to {max(after):.0%} of the fresh anchors are still tracked")
 assert len(regrounds) >= (episode.num_frames - 1) / 2  # the note below: on half the frames or more
-display(aids_views.gate_plot(result))
-aids_views.mask_strip(episode, result)
+display(aids_plots.gate_plot(result))
+aids_plots.mask_strip(episode, result)
 
 # %% [markdown]
 # **Read this honestly.** Count the re-grounds above: on a *clean* clip the tracker already loses a large
@@ -227,8 +227,8 @@ for t in range(episode.num_frames):
           f"{recovered.source[t]:12s} error {1000 * report.translation_error[t]:5.1f} mm "
           f"{np.degrees(report.rotation_error[t]):5.1f} deg  {recovered.reasons[t]}")
 display(pose_views.pose_error_plot(report))
-blurred = aids_views.extract_with(episode, fault="blur")
-print(aids_views.describe(blurred))
+blurred = aids_study.extract_with(episode, fault="blur")
+print(aids_study.describe(blurred))
 for t, reason in enumerate(blurred["result"].recovered.reasons):
     if reason:
         print(f"  blurred frame {t}: rejected, {reason}")
@@ -249,14 +249,14 @@ pose_views.pose_error_plot(blurred["report"])
 
 # %%
 grasp = result.grasp
-candidates = aids_views.grasp_candidates(result)  # the pipeline's own set: result.grasp_candidates
-ranked = aids_views.best_ranked(candidates, result)
+candidates = aids_readout.grasp_candidates(result)  # the pipeline's own set: result.grasp_candidates
+ranked = aids_readout.best_ranked(candidates, result)
 assert candidates is result.grasp_candidates and len(candidates) == result.num_grasp_candidates
 assert ranked[0] == grasp.index  # the chosen grasp is the best-ranked candidate
 print(f"{len(candidates)} candidates sampled by the pipeline; reference = frame {result.grasp_frame}")
 print(f"chosen: candidate {grasp.index}, center {np.round(grasp.pose[:3, 3], 3)} m, width {1000 * grasp.width:.0f} mm, "
       f"quality {grasp.quality:.2f}, cost {grasp.cost:.4f}")
-aids_views.grasp_plot(result)
+aids_plots.grasp_plot(result)
 
 # %% [markdown]
 # ## 7. Waypoints, inverse kinematics, replay
@@ -297,12 +297,12 @@ print(f"replay: success {success}; holding {states[-1].held!r}; {block} lifted t
 
 # %%
 try:
-    show_scene(aids_views.aids_scene(episode, result, replay_states=states), OUT / "03_scene.html")
+    show_scene(aids_meshcat.aids_scene(episode, result, replay_states=states), OUT / "03_scene.html")
 except Exception as err:  # no meshcat server possible here: say so and carry on
     print("could not build the meshcat scene:", err)
 
 # %%
-rrd_path = aids_views.log_aids(episode, result, OUT / "03_aids.rrd", report, replay_states=states)
+rrd_path = aids_rerun.log_aids(episode, result, OUT / "03_aids.rrd", report, replay_states=states)
 show_recording(rrd_path, width=900, height=560)  # embeds a viewer that loads the file by URL; nothing headless
 
 # %% [markdown]
@@ -313,14 +313,14 @@ show_recording(rrd_path, width=900, height=560)  # embeds a viewer that loads th
 # real: it is the observation the rollout starts from). Red titles mark the frames that changed.
 
 # %%
-aids_views.fault_gallery(episode, [f for f in FAULTS if f != "none"])
+aids_plots.fault_gallery(episode, [f for f in FAULTS if f != "none"])
 
 # %% [markdown]
 # ### The widget
 #
 # Every threshold of the gate and the fallback ($\kappa_{floor}$ included), the artifact with its strength,
 # the fault seed (the frame a drop, duplicate, collapse or occlusion hits, and the random noise) and the clip.
-# Each change re-runs AIDS on the clip (about a second) through `aids_views.extract_with`, which the tests
+# Each change re-runs AIDS on the clip (about a second) through `aids_study.extract_with`, which the tests
 # call too, and prints success, the median and the largest pose error and where the gate and the fallback
 # acted. **Every frame is scored**: a faked (collapsed) frame against the true pose of the frame it was faked
 # from (`aids.faults` carries it: `FaultyClip.truth_frame`), so a fake pose that gets through shows up as an
@@ -364,17 +364,17 @@ clips = [(f"slide, test seed {widget_episode.seed} (flips)", widget_episode),
 
 
 def show_extraction(clip, tau, delta, kappa_floor, kappa_star, eps_t, eps_R, fault, strength, fault_seed):
-    outcome = aids_views.extract_with(clip, tau=tau, delta=delta, kappa_star=kappa_star, eps_t=eps_t,
+    outcome = aids_study.extract_with(clip, tau=tau, delta=delta, kappa_star=kappa_star, eps_t=eps_t,
                                       eps_R=eps_R, fault=fault, strength=strength, fault_seed=fault_seed,
                                       kappa_floor=kappa_floor)
-    print(aids_views.describe(outcome))
+    print(aids_study.describe(outcome))
     errors = outcome["report"].translation_error
     if np.isfinite(errors).any():
         worst = int(np.nanargmax(errors))
         print(f"largest EE error: {1000 * errors[worst]:.0f} mm at frame {worst} "
               f"(scored against the true pose of frame {outcome['clip'].truth_frame[worst]})")
     if outcome["result"].gate is not None:
-        display(aids_views.gate_plot(outcome["result"]))  # the thresholds of outcome["result"].config
+        display(aids_plots.gate_plot(outcome["result"]))  # the thresholds of outcome["result"].config
     display(pose_views.pose_error_plot(outcome["report"]))
 
 controls = dict(
@@ -399,8 +399,8 @@ widgets.interactive(show_extraction, {"manual": True, "manual_name": "extract"},
 # tightened to 2 cm, which does not flip.
 
 # %%
-kept = aids_views.extract_with(widget_episode, **aids_flips.WIDGET_BASE)
-unfloored = aids_views.extract_with(widget_episode, **aids_flips.WIDGET_BASE, kappa_floor=0.0)
+kept = aids_study.extract_with(widget_episode, **aids_flips.WIDGET_BASE)
+unfloored = aids_study.extract_with(widget_episode, **aids_flips.WIDGET_BASE, kappa_floor=0.0)
 fake = int(np.nonzero(kept["clip"].source_frame < 0)[0][0])
 print(f'"{widget_episode.instruction}" (test seed {widget_episode.seed}), {kept["clip"].description}')
 for name, outcome in (("default thresholds", kept), ("kappa floor 0", unfloored)):
@@ -409,7 +409,7 @@ for name, outcome in (("default thresholds", kept), ("kappa floor 0", unfloored)
     print(f"\n{name}: kappa on the fake frame {res.kappa[fake]:.2f} (floor {outcome['config'].pose.kappa_floor}) "
           f"-> {verdict}; its pose lies {1000 * errors[fake]:.0f} mm from the true pose of frame "
           f"{outcome['clip'].truth_frame[fake]}, the frame it was faked from")
-    print(aids_views.describe(outcome))
+    print(aids_study.describe(outcome))
 assert kept["success"] and not unfloored["success"]  # the flip (tests/eval/test_aids_flips.py checks it too)
 print(f"\nlargest kappa on this clip {np.nanmax(kept['result'].kappa):.3f} < kappa* {kept['config'].pose.kappa_star}: "
       "every fit goes through the jump test (kappa* sits above a perfect fit's ~0.87 on purpose)")
@@ -419,9 +419,9 @@ floors = [0.3, 0.35, 0.9] if QUICK else [0.0, 0.25, 0.3, 0.35, 0.4, 0.6, 0.75, 0
 print("the kappa floor on the collapsed slide (aids_flips.one_at_a_time):")
 for trial in aids_flips.one_at_a_time(widget_episode, aids_flips.WIDGET_BASE, {"kappa_floor": floors}):
     print("  " + trial.row())
-tight = aids_views.extract_with(episode, eps_t=0.02)
+tight = aids_study.extract_with(episode, eps_t=0.02)
 true_steps = np.linalg.norm(np.diff(episode.world_T_ee[:, :3, 3], axis=0), axis=1)
-print("\nsection 1's pick, clean, eps_t = 0.02 m:\n" + aids_views.describe(tight))
+print("\nsection 1's pick, clean, eps_t = 0.02 m:\n" + aids_study.describe(tight))
 print(f"the true EE moves up to {100 * true_steps.max():.1f} cm per frame here: a 2 cm threshold rejects "
       f"{len(tight['fallback_frames'])} of the {episode.num_frames - 1} correct poses after frame 0, and the "
       f"fallback's mask centroids still {'carry' if tight['success'] else 'do not carry'} the pick")
@@ -440,11 +440,11 @@ num_study = 4 if QUICK else 12
 study_episodes = [make_episode(TASKS[i % len(TASKS)], SEED_START["test"] + 600 + i) for i in range(num_study)]
 study = fault_table(study_episodes, ["none", "collapse", "occlusion"], config)
 display(Markdown(fault_table_markdown(study)))
-print(aids_views.fault_table_summary(study))
+print(aids_study.fault_table_summary(study))
 
 def fake_frame_verdict(ep):
     # the collapse exactly as fault_table injects it (fault seed = the episode's seed), with the result kept
-    fake = int(np.nonzero(aids_views.faulty_clip(ep, "collapse", 1.0, ep.seed).source_frame < 0)[0][0])
+    fake = int(np.nonzero(aids_readout.faulty_clip(ep, "collapse", 1.0, ep.seed).source_frame < 0)[0][0])
     kept = run_on_episode(ep, config, "collapse", 1.0, ep.seed, keep_result=True).result
     if kept.recovered is None:
         return f"AIDS failed at {kept.stage}"
@@ -480,7 +480,7 @@ print(f"\nThe fake frame of the {num_study} collapsed clips, full AIDS: "
 # $\Delta s_t < -1$ can never happen, so no frame is re-grounded for its drop (only one that follows an
 # empty EE mask still would be). Which kind of gate event appears instead on the clean clip
 # (`"re-anchor"`, `"re-ground"` or `"lost"`)? And does the extraction still succeed? (Try it in the widget, or call
-# `aids_views.extract_with(episode, delta=1.0)`.)
+# `aids_study.extract_with(episode, delta=1.0)`.)
 
 # %%
 from gem4d_lite.exercises import attempt

@@ -46,7 +46,7 @@ from gem4d_lite.aids.ee_pose import ee_pose_error
 from gem4d_lite.checkpoints.loaders import depth_function, load_vae, load_world_model, world_model_stem
 from gem4d_lite.eval.closed_loop import closed_loop, fallback_frames, true_video_run
 from gem4d_lite.eval.task_success import SuccessConfig, run_table2
-from gem4d_lite.viz import aids_views
+from gem4d_lite.viz import aids_meshcat, aids_rerun
 from gem4d_lite.viz.closed_loop_views import summary_rows, trajectory_figure
 from gem4d_lite.viz.dual_flow_panel import rollout_figure
 from gem4d_lite.viz.rerun_embed import show_scene
@@ -154,10 +154,10 @@ for variant, run in runs.items():
     dreamed = replace(run.episode, rgb=run.generated, depth=run.depth)  # what AIDS saw
     try:
         display(Markdown(f"**{variant}**"))
-        show_scene(aids_views.aids_scene(dreamed, run.report.result), OUT / f"04_{variant}_scene.html")
+        show_scene(aids_meshcat.aids_scene(dreamed, run.report.result), OUT / f"04_{variant}_scene.html")
     except Exception as err:  # no meshcat server possible here: say so and carry on
         print("could not build the meshcat scene:", err)
-    path = aids_views.log_aids(run.generated, run.report.result, OUT / f"04_{variant}.rrd", report=run.report,
+    path = aids_rerun.log_aids(run.generated, run.report.result, OUT / f"04_{variant}.rrd", report=run.report,
                                episode=run.episode)
     print(f"rerun recording of {variant}: {path}; open it with: rerun {path}")
 

@@ -17,7 +17,7 @@ from rerun.chunk import RrdReader
 from gem4d_lite import cli
 from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import ClosedLoopRun
-from gem4d_lite.viz.aids_views import AIDS_ENTITY_PATHS, TRUE_RGB
+from gem4d_lite.viz.aids_rerun import AIDS_ENTITY_PATHS, TRUE_RGB
 
 
 def _fake_models(monkeypatch, make_generated):

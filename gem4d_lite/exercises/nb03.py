@@ -8,7 +8,7 @@ import numpy as np
 
 from gem4d_lite.exercises import call
 from gem4d_lite.geometry.se3 import geodesic_distance
-from gem4d_lite.viz.aids_views import extract_with
+from gem4d_lite.eval.aids_study import extract_with
 from gem4d_lite.world.episode import Episode
 
 
