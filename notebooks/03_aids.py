@@ -415,7 +415,7 @@ print(f"\nlargest kappa on this clip {np.nanmax(kept['result'].kappa):.3f} < kap
       "every fit goes through the jump test (kappa* sits above a perfect fit's ~0.87 on purpose)")
 
 # %%
-floors = [0.3, 0.35, 0.9] if QUICK else [0.0, 0.25, 0.3, 0.35, 0.4, 0.6, 0.75, 0.85, 0.9]
+floors = [0.9] if QUICK else [0.0, 0.25, 0.3, 0.35, 0.4, 0.6, 0.75, 0.85, 0.9]
 print("the kappa floor on the collapsed slide (aids_flips.one_at_a_time):")
 for trial in aids_flips.one_at_a_time(widget_episode, aids_flips.WIDGET_BASE, {"kappa_floor": floors}):
     print("  " + trial.row())
