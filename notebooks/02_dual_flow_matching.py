@@ -75,13 +75,16 @@ from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_
 from gem4d_lite.data.clips import load_clips
 from gem4d_lite.data.images import to_model_images
 from gem4d_lite.eval.competence import clip_psnr, generate_clips
-from gem4d_lite.eval.probes import mid_features, probe_report
+from gem4d_lite.bench.timing import best_time
+from gem4d_lite.eval.probes import mid_features, probe_report, probe_sentence
+from gem4d_lite.eval.vae_reconstruction import vae_reconstructions
 from gem4d_lite.flow.losses import flow_matching_loss
 from gem4d_lite.flow.path import interpolate, sample_times, target_velocity
 from gem4d_lite.flow.samplers import sample
 from gem4d_lite.models.teacher import TeacherConfig
 from gem4d_lite.models.vae import encode_clips
 from gem4d_lite.models.world_model import rollout, rollout_noise
+from gem4d_lite.train import analysis
 from gem4d_lite.train.world_model_job import JointObjective
 from gem4d_lite.viz import dual_flow_panel
 from gem4d_lite.world.dataset import build_dataset
@@ -218,8 +221,8 @@ print(f"the video DiT sees frames 1..8 as 8 x (16/4)^2 = {8 * (16 // 4) ** 2} to
 
 # %%
 shown = val_clips.rgb[:3, ::4].reshape(-1, *val_clips.rgb.shape[2:])  # frames 0, 4, 8 of three clips
-recon, recon_psnr = dual_flow_panel.vae_reconstructions(vae, shown)
-_, all_psnr = dual_flow_panel.vae_reconstructions(vae, val_clips.rgb.reshape(-1, *val_clips.rgb.shape[2:]))
+recon, recon_psnr = vae_reconstructions(vae, shown)
+_, all_psnr = vae_reconstructions(vae, val_clips.rgb.reshape(-1, *val_clips.rgb.shape[2:]))
 print(f"VAE reconstruction PSNR: {all_psnr.mean():.2f} dB over the {all_psnr.size} frames here; "
       f"{vae_meta['val_psnr_db']} dB on the {vae_meta['val_frames']} validation frames of its checkpoint")
 dual_flow_panel.reconstruction_figure(shown, recon, recon_psnr)
@@ -277,9 +280,9 @@ teacher_panel.token_figure(token_pca({k: v["tokens"] for k, v in readouts.items(
 # **from scratch** with the `dep` variant (log-depth tokens as $\mathbf g_0$: no teacher needed), a smaller video DiT
 # (4 blocks, width 64) and the shipped VAE.
 #
-# The widget calls `dual_flow_panel.update(train_clips, vae, alpha=..., mask_ratio=..., mid_block=..., steps=...)`,
-# which returns the figure and the rows (the tests call it too). Each run trains from scratch, a few seconds per
-# 20 steps; press *train* after moving the sliders. Things to look at:
+# The widget calls `analysis.decomposition_rows(train_clips, vae, alpha=..., mask_ratio=..., mid_block=..., steps=...)`,
+# which returns the rows (the tests call it too); `dual_flow_panel.decomposition_figure` draws them. Each run
+# trains from scratch, a few seconds per 20 steps; press *train* after moving the sliders. Things to look at:
 #
 # - the **geometry-induced norm is exactly 0 at step 0**, whatever $\alpha$: the geometry DiT's output layer starts
 #   at zero (adaLN-Zero), so $\mathcal L_{geo}$ does not depend on $m_t$ until that layer has moved;
@@ -300,10 +303,10 @@ WIDGET_STEPS = 20 if QUICK else 30
 
 
 def show_run(alpha, mask_ratio, mid_block, steps):
-    fig, rows = dual_flow_panel.update(train_clips, vae, alpha=alpha, mask_ratio=mask_ratio, mid_block=mid_block,
+    rows = analysis.decomposition_rows(train_clips, vae, alpha=alpha, mask_ratio=mask_ratio, mid_block=mid_block,
                                        steps=steps)
-    print(dual_flow_panel.describe(rows))
-    display(fig)
+    print(analysis.describe_rows(rows))
+    display(dual_flow_panel.decomposition_figure(rows, dual_flow_panel.run_title(alpha, mask_ratio, mid_block, 4, steps)))
 
 
 controls = dict(
@@ -318,7 +321,8 @@ widgets.interactive(show_run, {"manual": True, "manual_name": "train"}, **contro
 # Without a live kernel the widget does not run, so here is its default call, with the rows it returns:
 
 # %%
-fig, rows = dual_flow_panel.update(train_clips, vae, alpha=1.0, mask_ratio=0.25, mid_block=2, steps=WIDGET_STEPS)
+rows = analysis.decomposition_rows(train_clips, vae, alpha=1.0, mask_ratio=0.25, mid_block=2, steps=WIDGET_STEPS)
+fig = dual_flow_panel.decomposition_figure(rows, dual_flow_panel.run_title(1.0, 0.25, 2, 4, WIDGET_STEPS))
 print(f"{'step':>4s} {'L_vid':>7s} {'L_geo':>7s} {'|appearance|':>12s} {'|geometry|':>11s} {'cosine':>7s} {'decomp. error':>13s}")
 for r in rows:
     print(f"{r['step']:4d} {r['L_vid']:7.3f} {r['L_geo']:7.3f} {r['appearance_norm']:12.4f} {r['geometry_norm']:11.4f} "
@@ -326,7 +330,7 @@ for r in rows:
 assert rows[0]["geometry_norm"] == 0.0  # the zero-initialized output layer of the geometry DiT
 assert max(r["decomposition_error"] for r in rows) < 1e-4  # grad L = appearance + geometry-induced
 later = [r for r in rows if r["step"] > 0]
-print(dual_flow_panel.describe(rows))
+print(analysis.describe_rows(rows))
 print(f"After step 0 the geometry-induced term is {min(r['geometry_norm'] / r['appearance_norm'] for r in later):.1%} "
       f"to {max(r['geometry_norm'] / r['appearance_norm'] for r in later):.1%} of the appearance term's norm, and the "
       f"cosine between them lies in [{min(r['cosine'] for r in later):+.2f}, {max(r['cosine'] for r in later):+.2f}] "
@@ -377,7 +381,7 @@ for label, (video, config) in models.items():
     reports[label] = probe_report(mid_features(video, vae, config.tokenizer(), val_clips), val_clips)
 for label, report in reports.items():
     print(f"{label:26s}", {k: round(v, 3) for k, v in report.items()})
-print("\n" + dual_flow_panel.probe_sentence(reports, NONE_LABEL, GEO_LABEL))
+print("\n" + probe_sentence(reports, NONE_LABEL, GEO_LABEL))
 dual_flow_panel.probe_figure(reports)
 
 # %% [markdown]
@@ -529,15 +533,15 @@ step_batch = {"latents": cost_latents[:, 1:], "first": cost_latents[:, 0], "ids"
               "g0": torch.randn(len(cost_clips), objective.video.num_tokens, TeacherConfig().hidden, generator=gen)}
 step_batch["g_noise"] = torch.randn(step_batch["g0"].shape, generator=gen)
 step_batch["mask_scores"] = torch.rand(step_batch["g0"].shape[:2], generator=gen)
-t_joint, _ = dual_flow_panel.best_time(lambda: objective(step_batch)[0].backward(), repeats)
-t_video, _ = dual_flow_panel.best_time(lambda: objective.video_loss(step_batch)[0].backward(), repeats)
+t_joint, _ = best_time(lambda: objective(step_batch)[0].backward(), repeats)
+t_video, _ = best_time(lambda: objective.video_loss(step_batch)[0].backward(), repeats)
 objective.zero_grad(set_to_none=True)
 
 video_params = sum(p.numel() for p in objective.video.parameters())
 branch_params = sum(p.numel() for p in objective.geometry.parameters())
-t_with, frames_with = dual_flow_panel.best_time(run_rollout, repeats)
+t_with, frames_with = best_time(run_rollout, repeats)
 objective.geometry = None  # throw the branch away
-t_without, frames_without = dual_flow_panel.best_time(run_rollout, repeats)
+t_without, frames_without = best_time(run_rollout, repeats)
 identical = torch.equal(frames_with, frames_without)
 print(f"parameters: video DiT {video_params / 1e6:.2f} M, geometry branch {branch_params / 1e6:.2f} M (training only)")
 print(f"rollout of {len(cost_clips)} clips (Heun, 20 steps = 40 video DiT passes): {t_with:.3f} s with the branch "
@@ -575,7 +579,7 @@ def exercise_0(x_t: torch.Tensor, v: torch.Tensor, t: torch.Tensor) -> tuple[tor
 attempt(checks.check_time_convention, exercise_0);
 
 # %% [markdown]
-# **Exercise 1: Eq. 8 by hand.** `dual_flow_panel.warmed_objective` gives the joint objective of section 3 after 10
+# **Exercise 1: Eq. 8 by hand.** `analysis.warmed_objective` gives the joint objective of section 3 after 10
 # training steps (so the geometry DiT's output layer has moved) and one batch. With `torch.autograd.grad`, compute the
 # geometry-induced gradient $\alpha\,\frac{\partial\mathcal L_{geo}}{\partial m_t}\frac{\partial m_t}{\partial\theta}$ of every
 # video DiT parameter **through $m_t$ only**: first the gradient of $\mathcal L_{geo}$ with respect to $m_t$
@@ -585,7 +589,7 @@ attempt(checks.check_time_convention, exercise_0);
 # the output of block `mid_block` of `depth`.
 
 # %%
-ex_objective, ex_batch = dual_flow_panel.warmed_objective(train_clips, vae, alpha=1.0, mid_block=2, steps=10)
+ex_objective, ex_batch = analysis.warmed_objective(train_clips, vae, alpha=1.0, mid_block=2, steps=10)
 
 
 def exercise_1(objective, batch: dict) -> dict:

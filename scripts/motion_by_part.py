@@ -43,7 +43,7 @@ from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, track
 from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.eval.tables import shipped_stems
-from gem4d_lite.viz.dual_flow_panel import vae_reconstructions
+from gem4d_lite.eval.vae_reconstruction import vae_reconstructions
 from gem4d_lite.world.dataset import build_dataset, open_dataset
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,7 +4,7 @@
   horizontal pixel motion, fraction of moving pixels);
 - :func:`linear_probe`: the held-out R^2 of a ridge regression from m_t tokens to them;
 - :func:`mid_features` / :func:`probe_report`: m_t of held-out clips and the probes' R^2 on them
-  (mini Table 3's probe rows, notebook 02).
+  (mini Table 3's probe rows, notebook 02); :func:`probe_sentence` compares two reports in words.
 """
 
 from __future__ import annotations
@@ -17,6 +17,9 @@ from gem4d_lite.geometry.camera import project, transform_points, unproject
 from gem4d_lite.geometry.se3 import invert_pose
 from gem4d_lite.models.vae import encode_clips
 from gem4d_lite.models.world_model import rollout_noise
+
+PROBE_LABELS = {"inverse_depth": "inverse depth", "camera_motion_u": "camera motion (u)",
+                "moving_fraction": "moving fraction"}  # probe_report's keys, in words
 
 
 def probe_targets(depth: np.ndarray, moving: np.ndarray, cam0_T_cam: np.ndarray, K: np.ndarray,
@@ -90,4 +93,14 @@ def probe_report(features: np.ndarray, clips, train_fraction: float = 0.5) -> di
     x, y = features.reshape(len(clips), -1, features.shape[-1]), targets.reshape(len(clips), -1, targets.shape[-1])
     r2 = linear_probe(x[:split].reshape(-1, x.shape[-1]), y[:split].reshape(-1, y.shape[-1]),
                       x[split:].reshape(-1, x.shape[-1]), y[split:].reshape(-1, y.shape[-1]))
-    return dict(zip(("inverse_depth", "camera_motion_u", "moving_fraction"), map(float, r2)))
+    return dict(zip(PROBE_LABELS, map(float, r2)))
+
+
+def probe_sentence(reports: dict[str, dict[str, float]], baseline: str, other: str, tolerance: float = 0.02) -> str:
+    """A sentence per target comparing ``other``'s R^2 with ``baseline``'s, worded from the numbers."""
+    parts = []
+    for name, label in PROBE_LABELS.items():
+        a, b = reports[baseline][name], reports[other][name]
+        verdict = ("about the same as" if abs(b - a) <= tolerance else "higher than" if b > a else "lower than")
+        parts.append(f"{label}: {other} {b:.2f} is {verdict} {baseline} {a:.2f}")
+    return "; ".join(parts) + f" (differences within {tolerance} called 'about the same')."

@@ -9,7 +9,7 @@ import torch
 from gem4d_lite.exercises import call
 from gem4d_lite.flow.path import interpolate, target_velocity
 from gem4d_lite.flow.samplers import sample
-from gem4d_lite.viz.dual_flow_panel import backbone_gradients, block_norms, update, warmed_objective
+from gem4d_lite.train.analysis import backbone_gradients, block_norms, decomposition_rows, warmed_objective
 
 
 def check_time_convention(answer: Callable, seed: int = 3, n: int = 500) -> str:
@@ -58,7 +58,7 @@ def check_geometry_gradient(answer: Callable, blocks_answer: Callable, objective
 def check_alpha_zero(answer: Callable, clips, vae, steps: int = 10, **run) -> str:
     """Exercise 2: ``answer()`` -> {"geometry_norm": float, "geometry_dit_learns": bool} for a run at alpha = 0."""
     yours = call(answer)
-    _, rows = update(clips, vae, alpha=0.0, steps=steps, every=max(1, steps // 5), **run)
+    rows = decomposition_rows(clips, vae, alpha=0.0, steps=steps, every=max(1, steps // 5), **run)
     norms = [r["geometry_norm"] for r in rows]
     assert all(n == float(yours["geometry_norm"]) for n in norms), (
         f"the geometry-induced norms were {sorted(set(round(n, 6) for n in norms))}, not {yours['geometry_norm']}")

@@ -120,7 +120,12 @@ class JointObjective(nn.Module):
             return l_vid, {"L_vid": l_vid.item()}
         logs: dict = {}
         l_geo = l_depth if l_depth is not None else self.geometry_loss(batch, m_t, logs)
-        return l_vid + self.config.alpha * l_geo, {"L_vid": l_vid.item(), "L_geo": l_geo.item(), **logs}
+        return self.joint_loss(l_vid, l_geo), {"L_vid": l_vid.item(), "L_geo": l_geo.item(), **logs}
+
+    def joint_loss(self, l_vid: torch.Tensor, l_geo: torch.Tensor) -> torch.Tensor:
+        """L = L_vid + alpha * L_geo (paper Eq. 7): the one place the two losses are combined (training, the
+        Eq. 8 analysis and notebook 02 all call it)."""
+        return l_vid + self.config.alpha * l_geo
 
 
 def depth_tokens(depth: np.ndarray, patch: int = 16, pool: int = 4) -> torch.Tensor:

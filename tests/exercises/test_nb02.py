@@ -8,7 +8,7 @@ from gem4d_lite.data.clips import Clips
 from gem4d_lite.exercises import nb02 as checks
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.solutions import nb02 as solutions
-from gem4d_lite.viz import dual_flow_panel as panel
+from gem4d_lite.train import analysis
 
 torch.set_num_threads(1)
 N, FRAMES, SIZE = 6, 3, 32
@@ -39,7 +39,7 @@ def vae() -> TinyVAE:
 
 @pytest.fixture(scope="module")
 def warmed(clips, vae):
-    return panel.warmed_objective(clips, vae, alpha=1.0, mid_block=2, steps=4, **SMALL)
+    return analysis.warmed_objective(clips, vae, alpha=1.0, mid_block=2, steps=4, **SMALL)
 
 
 def test_time_convention():

@@ -1,6 +1,6 @@
-"""Notebook 02's panel: the widget's rows decompose the joint gradient (Eq. 8), alpha = 0 gives an exactly zero
-geometry term, the hand-made gradient through m_t equals joint minus appearance and reaches only the blocks up to
-m_t, the figures draw the numbers they are given, and the computed sentences follow the numbers."""
+"""Notebook 02's figures (viz/dual_flow_panel.py) draw the numbers they are given: the decomposition rows of a short
+run (train/analysis.py computes them, tests/train/test_analysis.py checks them), the toy samples, the VAE
+reconstructions, the probes and the rollouts."""
 
 import matplotlib
 
@@ -11,8 +11,9 @@ import pytest
 import torch
 
 from gem4d_lite.data.clips import Clips
-from gem4d_lite.metrics.video import psnr
 from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.eval.vae_reconstruction import vae_reconstructions
+from gem4d_lite.train.analysis import decomposition_rows
 from gem4d_lite.viz import dual_flow_panel as panel
 
 torch.set_num_threads(1)
@@ -48,24 +49,8 @@ def vae() -> TinyVAE:
 
 @pytest.fixture(scope="module")
 def run(clips, vae):
-    return panel.update(clips, vae, alpha=1.0, mask_ratio=0.25, mid_block=2, steps=6, every=1, **SMALL)
-
-
-def test_update_rows_decompose_the_joint_gradient(run):
-    _, rows = run
-    assert [r["step"] for r in rows] == list(range(6))
-    assert max(r["decomposition_error"] for r in rows) < 1e-4  # grad L = appearance + geometry-induced
-    assert rows[0]["geometry_norm"] == 0.0  # the geometry DiT's output layer starts at zero (adaLN-Zero)
-    assert all(r["geometry_norm"] > 0 for r in rows[1:])  # once it has moved, L_geo depends on m_t
-    assert all(r["appearance_norm"] > 0 for r in rows)
-    assert all(-1.0 <= r["cosine"] <= 1.0 for r in rows)
-
-
-def test_alpha_zero_gives_an_exactly_zero_geometry_term(clips, vae):
-    _, rows = panel.update(clips, vae, alpha=0.0, steps=4, every=1, **SMALL)
-    assert [r["geometry_norm"] for r in rows] == [0.0] * 4
-    assert max(r["decomposition_error"] for r in rows) < 1e-6
-    assert "at most" in panel.describe(rows)
+    rows = decomposition_rows(clips, vae, alpha=1.0, mask_ratio=0.25, mid_block=2, steps=6, every=1, **SMALL)
+    return panel.decomposition_figure(rows, panel.run_title(1.0, 0.25, 2, SMALL["depth"], 6)), rows
 
 
 def test_figure_has_the_four_panels_and_draws_the_rows(run):
@@ -82,31 +67,6 @@ def test_figure_has_the_four_panels_and_draws_the_rows(run):
     assert "alpha = 1" in fig._suptitle.get_text()
 
 
-def test_update_rejects_a_mid_block_past_the_depth(clips, vae):
-    with pytest.raises(ValueError, match="mid_block"):
-        panel.update(clips, vae, mid_block=4, steps=2, **SMALL)
-
-
-def test_gradient_through_m_t_is_joint_minus_appearance_and_stops_at_m_t(clips, vae):
-    objective, batch = panel.warmed_objective(clips, vae, alpha=2.0, mid_block=1, steps=3, **SMALL)
-    named = [(n, p) for n, p in objective.video.named_parameters() if p.requires_grad]
-    _, m_t = objective.video_loss(batch)
-    l_geo = objective.geometry_loss(batch, m_t)
-    d_m = torch.autograd.grad(l_geo, m_t, retain_graph=True)[0]
-    through = torch.autograd.grad(m_t, [p for _, p in named], grad_outputs=d_m, allow_unused=True)
-    mine = {n: 2.0 * (g if g is not None else torch.zeros_like(p)) for (n, p), g in zip(named, through)}
-
-    ref = panel.backbone_gradients(objective, batch)
-    diff = torch.cat([(ref["joint"][n] - ref["appearance"][n]).flatten() for n, _ in named])
-    flat = torch.cat([mine[n].flatten() for n, _ in named])
-    assert diff.norm() > 0
-    assert ((flat - diff).norm() / diff.norm()).item() < 1e-4
-    blocks = panel.block_norms(mine, objective.config.depth)
-    assert blocks[0] > 0 and np.all(blocks[1:] == 0)  # m_t = output of block 1: blocks 2, 3 are not reached
-    head = [n for n in mine if n.startswith("final_layer")]
-    assert head and all(float(mine[n].norm()) == 0.0 for n in head)  # nor the output head U
-
-
 def test_toy_figure_titles_carry_the_sample_moments():
     data = torch.randn(200, 2, generator=torch.Generator().manual_seed(0))
     samples = data[:100] * 2.0 + 3.0
@@ -116,30 +76,6 @@ def test_toy_figure_titles_carry_the_sample_moments():
     assert f"mean ({mean[0]:.2f}, {mean[1]:.2f})" in title
     with pytest.raises(ValueError, match="shape"):
         panel.toy_figure(data, {"bad": torch.zeros(5, 3)})
-
-
-def test_vae_reconstructions_report_their_own_psnr(clips, vae):
-    frames = clips.rgb[:2, 0]
-    recon, values = panel.vae_reconstructions(vae, frames)
-    assert recon.shape == frames.shape and recon.dtype == np.uint8
-    for r, f, v in zip(recon, frames, values):
-        assert v == pytest.approx(psnr(r.astype(np.float64), f.astype(np.float64), data_range=255.0))
-    fig = panel.reconstruction_figure(frames, recon, values)
-    assert len(fig.axes) == 4 and fig.axes[2].get_title() == f"{values[0]:.1f} dB"
-    with pytest.raises(ValueError, match="uint8"):
-        panel.vae_reconstructions(vae, frames.astype(np.float32))
-
-
-def test_probe_sentence_follows_the_numbers():
-    reports = {"a": {"inverse_depth": 0.50, "camera_motion_u": 0.40, "moving_fraction": 0.30},
-               "b": {"inverse_depth": 0.70, "camera_motion_u": 0.41, "moving_fraction": 0.10}}
-    sentence = panel.probe_sentence(reports, "a", "b")
-    assert "inverse depth: b 0.70 is higher than a 0.50" in sentence
-    assert "camera motion (u): b 0.41 is about the same as a 0.40" in sentence
-    assert "moving fraction: b 0.10 is lower than a 0.30" in sentence
-    fig = panel.probe_figure(reports)
-    heights = sorted(round(p.get_height(), 2) for p in fig.axes[0].patches)
-    assert heights == sorted([0.5, 0.4, 0.3, 0.7, 0.41, 0.1])
 
 
 def test_rollout_figure_has_a_block_of_rows_per_clip(clips):
@@ -153,7 +89,16 @@ def test_rollout_figure_has_a_block_of_rows_per_clip(clips):
         panel.rollout_figure(clips.rgb, {"bad": clips.rgb[:2]}, clips.instructions, [0])
 
 
-def test_best_time_keeps_the_fastest_call():
-    calls = []
-    seconds, result = panel.best_time(lambda: calls.append(1) or len(calls), repeats=3)
-    assert result == 3 and len(calls) == 3 and 0 <= seconds < 1.0
+def test_the_reconstruction_figure_titles_each_reconstruction_with_its_psnr(clips, vae):
+    frames = clips.rgb[:2, 0]
+    recon, values = vae_reconstructions(vae, frames)
+    fig = panel.reconstruction_figure(frames, recon, values)
+    assert len(fig.axes) == 4 and fig.axes[2].get_title() == f"{values[0]:.1f} dB"
+
+
+def test_probe_figure_draws_every_report():
+    reports = {"a": {"inverse_depth": 0.50, "camera_motion_u": 0.40, "moving_fraction": 0.30},
+               "b": {"inverse_depth": 0.70, "camera_motion_u": 0.41, "moving_fraction": 0.10}}
+    fig = panel.probe_figure(reports)
+    heights = sorted(round(p.get_height(), 2) for p in fig.axes[0].patches)
+    assert heights == sorted([0.5, 0.4, 0.3, 0.7, 0.41, 0.1])
