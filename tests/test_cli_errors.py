@@ -323,7 +323,7 @@ def test_main_turns_any_late_os_or_archive_error_into_one_line(error, printed, i
 
 
 def test_large_outputs_are_written_with_allow_large_after_a_warning(capsys, monkeypatch):
-    monkeypatch.setattr(cli, "LARGE_OUTPUT_BYTES", 1_000)
+    monkeypatch.setattr(cli.checks, "LARGE_OUTPUT_BYTES", 1_000)
     cli.check_sizes({"scene.html": 5_000_000}, allow_large=True)
     assert capsys.readouterr().err == "gem4d-lite: warning: writing large outputs (scene.html about 5 MB)\n"
     with pytest.raises(cli.CLIError, match="pass --allow-large"):
@@ -392,7 +392,7 @@ def test_write_json_replaces_the_file_whole(tmp_path):
 
 
 def test_the_json_writers_of_cli_use_json_text():
-    source = (ROOT / "gem4d_lite" / "cli.py").read_text()
+    source = "".join(path.read_text() for path in sorted((ROOT / "gem4d_lite" / "cli").glob("*.py")))
     assert re.findall(r"json\.dumps\(", source) == ["json.dumps("]  # the one in json_text, with allow_nan=False
     assert "allow_nan=False" in source
 

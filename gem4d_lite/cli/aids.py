@@ -1,0 +1,215 @@
+"""`gem4d-lite aids`, `aids-eval` and `aids-attribution`: AIDS on an episode, on held-out episodes, per stage."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from gem4d_lite.cli.checks import (CLIError, aids_output_bytes, check_float, check_in_file, check_int, check_out_dir,
+                                   check_sizes)
+from gem4d_lite.cli.output import OutputDir, json_text
+from gem4d_lite.cli.world import add_allow_large
+from gem4d_lite.world.tasks import TASKS
+
+AIDS_EVAL_SEED_OFFSET = 1000  # aids-eval grades test seeds from SEED_START["test"] + 1000
+MAX_FAULT_STRENGTH = 10.0
+
+
+def _aids_config(args):
+    from gem4d_lite.aids.config import AIDSConfig
+
+    changes = {}
+    if getattr(args, "no_gate", False):
+        changes["gate"] = {"enabled": False}
+    if getattr(args, "no_fallback", False):
+        changes["pose"] = {"fallback": False}
+    return AIDSConfig(camera_source=args.camera, depth_source=args.depth).with_(**changes)
+
+
+def _depth_fn(args):
+    """The shipped evaluation depth estimator as AIDS's depth, when --depth estimator."""
+    if args.depth != "estimator":
+        return None
+    from gem4d_lite.checkpoints.loaders import depth_function
+
+    return depth_function()
+
+
+def load_episode_arg(path: str | Path, arg: str = "--episode"):
+    """The episode in `path`, or CLIError naming the file and what is wrong with it (damaged, malformed)."""
+    from gem4d_lite.aids.pipeline import camera_problem
+    from gem4d_lite.world.episode import load_episode
+
+    check_in_file(path, arg)
+    try:
+        episode = load_episode(path)
+    except (OSError, ValueError) as err:
+        raise CLIError(f"argument {arg}: {err}") from err
+    problem = camera_problem(episode.K, episode.world_T_cam[0])
+    if problem:
+        raise CLIError(f"argument {arg}: {path}: {problem}")
+    return episode
+
+
+def check_aids(args):
+    """`aids`: fault, strength, --episode (read and checked), --out and the expected output sizes; the episode."""
+    from gem4d_lite.aids.faults import FAULTS
+
+    if args.fault not in FAULTS:
+        raise CLIError(f"argument --fault: unknown fault {args.fault!r}; choose one of {', '.join(FAULTS)}")
+    check_float("--strength", args.strength, 0.0, MAX_FAULT_STRENGTH)
+    check_in_file(args.episode, "--episode")
+    check_out_dir(args.out)
+    episode = load_episode_arg(args.episode)
+    F, H, W = episode.rgb.shape[:3]
+    check_sizes(aids_output_bytes(W, H, F), args.allow_large)
+    return episode
+
+
+def cmd_aids(args) -> int:
+    episode = check_aids(args)
+    import numpy as np
+
+    from gem4d_lite.aids.evaluate import run_on_episode
+    from gem4d_lite.eval.aids_readout import faulty_clip
+    from gem4d_lite.viz.aids_meshcat import write_aids_html
+    from gem4d_lite.viz.aids_rerun import log_aids
+
+    report = run_on_episode(episode, _aids_config(args), args.fault, args.strength, keep_result=True,
+                            depth_fn=_depth_fn(args))
+    result = report.result
+    arrays = {"trajectory": result.trajectory, "actions_joints": result.actions_joints,
+              "actions_gripper": result.actions_gripper,
+              "waypoints": result.waypoints.world_T_ee if result.waypoints is not None else None}
+    summary = report.to_dict()
+    summary.update({"stage": result.stage, "waypoint_labels": result.waypoints.labels if result.waypoints else [],
+                    "kappa": result.kappa.tolist(), "config": _aids_config(args).to_dict()})
+    seen = faulty_clip(episode, args.fault, args.strength) if args.fault != "none" else episode
+    with OutputDir(args.out) as outputs:
+        np.savez(outputs.stage("trajectory.npz"), **{k: v for k, v in arrays.items() if v is not None})
+        outputs.stage("report.json").write_text(json_text(summary))
+        log_aids(seen, result, outputs.stage("aids.rrd"), report=report,
+                 episode=episode if seen is not episode else None)
+        write_aids_html(episode, result, outputs.stage("aids.html"))
+    verdict = "SUCCESS" if report.success else "FAILURE"
+    print(f"{episode.task}: \"{episode.instruction}\" -> {verdict} (AIDS {result.status}"
+          f"{': ' + result.reason if result.reason else ''})")
+    if np.isfinite(report.translation_error).any():
+        print(f"  median EE error {np.nanmedian(report.translation_error) * 1000:.1f} mm / "
+              f"{np.degrees(np.nanmedian(report.rotation_error)):.1f} deg over {len(report.translation_error)} "
+              f"frames, {report.seconds:.2f} s")
+    else:
+        print(f"  no EE pose recovered to compare with the truth, {report.seconds:.2f} s")
+    for event in result.events:
+        print("  event:", event)
+    for path in outputs.final():
+        print(f"  wrote {path}")
+    return 0 if result.ok else 1
+
+
+def cmd_aids_attribution(args) -> int:
+    from gem4d_lite.world.dataset import SPLIT_SIZE
+
+    check_int("--episodes", args.episodes, 1, SPLIT_SIZE)
+    check_int("--rollout-episodes", args.rollout_episodes, 0, SPLIT_SIZE)
+    check_out_dir(args.out)
+    from gem4d_lite.checkpoints.loaders import depth_function
+    from gem4d_lite.eval.aids_attribution import (attribution_episodes, markdown, rollout_attribution, rollout_markdown,
+                                                  run_attribution)
+
+    start = time.perf_counter()
+    depth_fn = depth_function()
+    result = run_attribution(attribution_episodes(args.split, args.episodes), depth_fn)
+    rollouts = None
+    if args.rollout_episodes:
+        from gem4d_lite.checkpoints.loaders import checkpoint_dir
+
+        rollouts = rollout_attribution(attribution_episodes(args.split, args.rollout_episodes),
+                                       checkpoint_dir() / args.model, depth_fn)
+    seconds = time.perf_counter() - start
+    command = (f"gem4d-lite aids-attribution --split {args.split} --episodes {args.episodes}"
+               + (f" --rollout-episodes {args.rollout_episodes} --model {args.model}" if rollouts else ""))
+    text = markdown(result, args.split, args.episodes, command, seconds)
+    if rollouts:
+        text += rollout_markdown(rollouts, args.rollout_episodes)
+        result["rollouts"] = rollouts
+    with OutputDir(args.out) as outputs:
+        outputs.stage("aids_attribution.md").write_text(text)
+        outputs.stage("aids_attribution.json").write_text(json_text({"split": args.split, "per_task": args.episodes,
+                                                                     "command": command, "seconds": round(seconds, 1),
+                                                                     **result}))
+    print(text)
+    return 0
+
+
+def cmd_aids_eval(args) -> int:
+    from gem4d_lite.world.dataset import SEED_START, SPLIT_SIZE
+
+    check_int("--episodes", args.episodes, 1, SPLIT_SIZE - AIDS_EVAL_SEED_OFFSET)
+    check_int("--fault-episodes", args.fault_episodes, 0, args.episodes)
+    check_out_dir(args.out)
+    from gem4d_lite.aids.evaluate import evaluate, fault_table, fault_table_markdown, task_table_markdown
+    from gem4d_lite.aids.faults import FAULTS
+    from gem4d_lite.world.episode import make_episode
+
+    start = time.perf_counter()
+    config = _aids_config(args)
+    first = SEED_START["test"] + AIDS_EVAL_SEED_OFFSET
+    episodes = [make_episode(t, first + i) for t in TASKS for i in range(args.episodes)]
+    table, reports = evaluate(episodes, config, progress=True, depth_fn=_depth_fn(args))
+    fault_eps = [ep for t in TASKS for ep in [e for e in episodes if e.task == t][: args.fault_episodes]]
+    faults = fault_table(fault_eps, list(FAULTS), config, progress=True, depth_fn=_depth_fn(args))
+    seconds = time.perf_counter() - start
+    text = (f"# AIDS on true world videos\n\nHeld-out test episodes (seeds {first}...), "
+            f"{args.episodes} per task; command: `gem4d-lite aids-eval --episodes {args.episodes} "
+            f"--fault-episodes {args.fault_episodes}` ({seconds:.0f} s).\n\n"
+            + task_table_markdown(table)
+            + f"\n\n## Fault injection ({args.fault_episodes} episodes per task; success, median EE translation error)\n\n"
+            + fault_table_markdown(faults) + "\n")
+    with OutputDir(args.out) as outputs:
+        outputs.stage("aids_table.md").write_text(text)
+        outputs.stage("aids_table.json").write_text(json_text({"true_video": table, "faults": faults,
+                                                               "episodes": [r.to_dict() for r in reports]}))
+    print(text)
+    return 0
+
+
+def _aids_options(p: argparse.ArgumentParser) -> None:
+    """--camera, --depth and the ablations of `aids` and `aids-eval`."""
+    p.add_argument("--camera", choices=("estimated", "true"), default="estimated",
+                   help="camera motion from the video (default) or the episode's true poses")
+    p.add_argument("--depth", choices=("true", "estimator"), default="true",
+                   help="the episode's depth (default) or the shipped evaluation depth estimator's")
+    p.add_argument("--no-gate", action="store_true", help="ablation: no dual-criterion gate")
+    p.add_argument("--no-fallback", action="store_true", help="ablation: no geometry-kinematics fallback")
+
+
+def add_parsers(sub) -> None:
+    """The `aids`, `aids-eval` and `aids-attribution` commands."""
+    p = sub.add_parser("aids", help="extract actions from an episode's video with AIDS and replay them")
+    p.add_argument("--episode", required=True, help="an episode.npz written by `gem4d-lite world`")
+    p.add_argument("--out", default="aids_out")
+    p.add_argument("--fault", default="none", help="inject an artifact first: blur, noise, drop, duplicate, "
+                                                    "collapse, occlusion")
+    p.add_argument("--strength", type=float, default=1.0, help=f"fault severity in [0, {MAX_FAULT_STRENGTH:g}]")
+    add_allow_large(p)
+    _aids_options(p)
+    p.set_defaults(func=cmd_aids)
+
+    p = sub.add_parser("aids-eval", help="AIDS success and pose error on held-out episodes + the fault table")
+    p.add_argument("--episodes", type=int, default=25, help="episodes per task")
+    p.add_argument("--fault-episodes", type=int, default=8, help="episodes per task in the fault table")
+    p.add_argument("--out", default="results")
+    _aids_options(p)
+    p.set_defaults(func=cmd_aids_eval)
+
+    p = sub.add_parser("aids-attribution", help="AIDS success per task when one stage's input is swapped for the "
+                                                "truth (estimated depth and camera otherwise), + EE pose stats")
+    p.add_argument("--split", choices=("val", "test"), default="val")
+    p.add_argument("--episodes", type=int, default=8, help="episodes per task")
+    p.add_argument("--rollout-episodes", type=int, default=0,
+                   help="also the swaps on one world-model rollout of this many episodes per task")
+    p.add_argument("--model", default="world_dynamic_s0", help="the world-model checkpoint of the rollouts")
+    p.add_argument("--out", default="results")
+    p.set_defaults(func=cmd_aids_attribution)

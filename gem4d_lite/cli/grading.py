@@ -1,0 +1,160 @@
+"""`gem4d-lite eval`, `investigate` and `levers`: the tables and the studies of the world models."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gem4d_lite.cli.checks import check_in_dir, check_int, check_out_dir
+
+
+def check_grading(args) -> None:
+    """`eval` / `investigate`: counts >= 1, --checkpoints an existing folder, --cache and --out usable."""
+    for arg in ("episodes", "k", "steps", "reference_clips"):
+        check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
+    check_int("--max-seeds", getattr(args, "max_seeds", None), 1)
+    check_int("--probe-clips", getattr(args, "probe_clips", None), 0)
+    check_in_dir(args.checkpoints, "--checkpoints")
+    check_out_dir(args.cache, "--cache")
+    check_out_dir(args.out)
+
+
+def cmd_eval(args) -> int:
+    check_grading(args)
+    from gem4d_lite.eval.protocol import ProtocolConfig
+    from gem4d_lite.eval.tables import QUICK, run_table
+
+    if args.table == 2:
+        return _eval_table2(args)
+    if args.quick:
+        config = QUICK
+    else:
+        config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps,
+                                reference_clips=args.reference_clips)
+    variants = tuple(v for v in args.variants.split(",") if v) if args.variants else None
+    command = _command_line(args)
+    probe_clips = args.probe_clips if args.probe_clips is not None else (16 if args.quick else 64)
+    result = run_table(args.table, args.cache, args.out, config, variants, checkpoints=args.checkpoints,
+                       progress=not args.no_progress, command=command, max_seeds=_max_seeds(args),
+                       probe_clip_count=probe_clips)
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / f'table{args.table}.md'} and .json in {result['seconds']:.0f} s")
+    return 0
+
+
+def _command_line(args) -> str:
+    """The command as typed, quoted so that it can be pasted back into a shell (for the results files)."""
+    import shlex
+
+    return shlex.join(["gem4d-lite", *args.argv])
+
+
+def cmd_investigate(args) -> int:
+    from gem4d_lite.eval.protocol import ProtocolConfig
+    from gem4d_lite.studies.investigation import STUDIES, investigate
+
+    if args.list:
+        for title, settings in STUDIES.items():
+            print(f"{title}: {settings}")
+        return 0
+    check_grading(args)
+    config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps, reference_clips=args.reference_clips)
+    titles = [t.strip() for t in args.only.split(";")] if args.only else None
+    result = investigate(args.cache, args.out, titles, config, checkpoints=args.checkpoints,
+                         progress=not args.no_progress, command=_command_line(args))
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / 'investigation.md'} and .json in {result['seconds']:.0f} s")
+    return 0
+
+
+def cmd_levers(args) -> int:
+    from gem4d_lite.studies.levers import LEVERS, run_levers
+
+    if args.list:
+        for title, settings in LEVERS.items():
+            print(f"{title}: {settings}")
+        return 0
+    for arg in ("episodes", "budget_steps"):
+        check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
+    check_in_dir(args.checkpoints, "--checkpoints")
+    check_out_dir(args.cache, "--cache")
+    check_out_dir(args.out)
+    titles = [t.strip() for t in args.only.split(";")] if args.only else None
+    result = run_levers(args.cache, args.out, titles, episodes=args.episodes, budget_steps=args.budget_steps,
+                        checkpoints=args.checkpoints, quick=args.quick, progress=not args.no_progress,
+                        command=_command_line(args))
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / 'levers.md'} and .json in {result['seconds']:.0f} s")
+    return 0
+
+
+def _max_seeds(args) -> int | None:
+    """How many training seeds of each variant to grade: --max-seeds, 1 with --quick, else all."""
+    return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
+
+
+def _eval_table2(args) -> int:
+    from gem4d_lite.eval.task_success import TABLE2_VARIANTS, SuccessConfig, run_table2
+
+    if args.quick:
+        config = SuccessConfig(episodes_per_task=2, k=1, steps=10)
+    else:
+        config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps)
+    variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
+    result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
+                        command=_command_line(args), max_seeds=_max_seeds(args))
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / 'table2.md'} and .json in {result['seconds']:.0f} s")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """The `eval`, `investigate` and `levers` commands."""
+    p = sub.add_parser("eval", help="mini Table 1 / Table 3: grade shipped world models on held-out test episodes")
+    p.add_argument("--table", type=int, choices=(1, 2, 3), default=1,
+                   help="1: none, repa, dynamic (+ none at equal compute); 2: task success of AIDS on true videos "
+                        "and rollouts; 3: none, dep, static, dynamic")
+    p.add_argument("--variants", help="comma-separated variants instead of the table's")
+    p.add_argument("--episodes", type=int, default=32, help="held-out test episodes (table 2: split over the tasks)")
+    p.add_argument("--k", type=int, default=4, help="generations per episode and model")
+    p.add_argument("--steps", type=int, default=20, help="sampler steps (Heun)")
+    p.add_argument("--reference-clips", type=int, default=128, help="real test clips FVD-lite compares against")
+    p.add_argument("--checkpoints", help="where the world models and graders are (default: tiny_data/checkpoints)")
+    p.add_argument("--max-seeds", type=int, help="grade only the first N training seeds of each variant")
+    p.add_argument("--probe-clips", type=int, help="validation clips for the m_t probes (default 64, quick 16; 0: none)")
+    p.add_argument("--cache", default="cache", help="where the test episodes are built")
+    p.add_argument("--out", default="results")
+    p.add_argument("--quick", action="store_true", help="8 episodes, k = 1, 10 steps, one seed per variant")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_eval)
+
+    from gem4d_lite.studies.investigation import DEFAULT as STUDY_DEFAULT
+
+    p = sub.add_parser("investigate", help="one-factor studies of the recipe (alpha, m_t block, mask ratio, teacher "
+                                           "layer, data size, time distribution, width), trained and graded on "
+                                           "validation beside the shipped seeds")
+    p.add_argument("--only", help="';'-separated study titles (see --list)")
+    p.add_argument("--list", action="store_true", help="print the studies and exit")
+    p.add_argument("--episodes", type=int, default=STUDY_DEFAULT.episodes, help="graded validation episodes")
+    p.add_argument("--k", type=int, default=STUDY_DEFAULT.k, help="generations per episode and model")
+    p.add_argument("--steps", type=int, default=STUDY_DEFAULT.steps, help="sampler steps (Heun)")
+    p.add_argument("--reference-clips", type=int, default=STUDY_DEFAULT.reference_clips,
+                   help="validation clips (after the graded ones) FVD-lite compares against")
+    p.add_argument("--checkpoints", help="shipped checkpoints (default: tiny_data/checkpoints)")
+    p.add_argument("--cache", default="cache", help="dataset cache; the studies are trained into cache/studies")
+    p.add_argument("--out", default="results")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_investigate)
+
+    p = sub.add_parser("levers", help="world-model levers (guidance, width, finer tokens, loss weighting), one seed "
+                                      "each at equal compute, graded by the motion of the gripper and the block on "
+                                      "validation")
+    p.add_argument("--only", help="';'-separated lever titles (see --list)")
+    p.add_argument("--list", action="store_true", help="print the levers and exit")
+    p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")
+    p.add_argument("--budget-steps", type=int, default=3000, help="compute per lever, in steps of the shipped model")
+    p.add_argument("--checkpoints", help="shipped checkpoints (default: tiny_data/checkpoints)")
+    p.add_argument("--cache", default="cache", help="dataset cache; the levers are trained into cache/levers")
+    p.add_argument("--out", default="results")
+    p.add_argument("--quick", action="store_true", help="a smoke run: a few clips, 3 training steps")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_levers)

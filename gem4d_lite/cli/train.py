@@ -1,0 +1,76 @@
+"""`gem4d-lite train`: train one model, or rebuild every shipped checkpoint."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from gem4d_lite.cli.checks import MAX_SEED, check_float, check_int, check_out_dir
+
+
+def check_train(args) -> None:
+    """`train`: numbers in range, --cache and --out usable."""
+    check_int("--steps", args.steps, 1)
+    check_int("--seed", args.seed, 0, MAX_SEED)
+    check_float("--alpha", args.alpha, 0.0)
+    check_float("--mask-ratio", args.mask_ratio, 0.0, 1.0)
+    check_int("--mid-block", args.mid_block, 0)
+    check_int("--snapshot-every", args.snapshot_every, 0)
+    check_out_dir(args.cache, "--cache")
+    check_out_dir(args.out)
+
+
+def cmd_train(args) -> int:
+    check_train(args)
+    from gem4d_lite.studies import recipes
+
+    common = {"quick": args.quick, "progress": not args.no_progress, "device": args.device}
+    defaults = {"vae": 2000, "teacher": 1500, "depth": 600, "world-model": recipes.WORLD_STEPS,
+                "all": recipes.WORLD_STEPS}
+    steps = args.steps or (recipes.QUICK_STEPS if args.quick and args.model != "all" else defaults[args.model])
+    start = time.perf_counter()
+    if args.model == "all":
+        recipes.rebuild_all(args.cache, args.out, world_steps=steps, only=args.only, **common)
+        return 0
+    recipes.ensure_data(args.cache, quick=args.quick)
+    if args.model == "vae":
+        path = recipes.train_vae(args.cache, args.out, steps=steps, **common)
+    elif args.model == "teacher":
+        path = recipes.train_teacher(args.cache, args.out, args.flavor, steps=steps, **common)
+    elif args.model == "depth":
+        path = recipes.train_depth_estimator(args.cache, args.out, steps=steps, **common)
+    else:
+        snapshots = {} if args.snapshot_every is None else {"snapshot_every": args.snapshot_every}
+        overrides = {k: v for k, v in (("alpha", args.alpha), ("mask_ratio", args.mask_ratio),
+                                        ("mid_block", args.mid_block)) if v is not None}
+        path = recipes.train_world_model(args.cache, args.out, args.variant, args.seed, steps=steps,
+                                         name=args.name, **snapshots, **overrides, **common)
+    print(f"wrote {path} in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """The `train` command."""
+    from gem4d_lite.models.world_model_config import VARIANTS
+
+    p = sub.add_parser("train", help="train a model (or `all`: rebuild every shipped checkpoint)")
+    p.add_argument("model", choices=("vae", "teacher", "depth", "world-model", "all"))
+    p.add_argument("--cache", default="cache", help="dataset cache (built when missing)")
+    p.add_argument("--out", default=str(Path("tiny_data") / "checkpoints"), help="where checkpoints are written")
+    p.add_argument("--steps", type=int, help="optimizer steps (default: the shipped recipe's)")
+    p.add_argument("--flavor", choices=("dynamic", "static"), default="dynamic", help="teacher: which one")
+    p.add_argument("--variant", choices=VARIANTS, default="none", help="world-model: which variant")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--alpha", type=float, help="world-model: weight of L_geo")
+    p.add_argument("--mask-ratio", type=float, help="world-model: fraction of masked geometry tokens")
+    p.add_argument("--mid-block", type=int, help="world-model: the block whose output is m_t")
+    p.add_argument("--snapshot-every", type=int, default=None,
+                   help="world-model: steps between intermediate checkpoints, kept in the cache for learning "
+                        "curves (default: the recipe's 500; 0: none). Every trainer also keeps a resume state "
+                        "there, so a killed run continues where it stopped when started again")
+    p.add_argument("--name", help="world-model: checkpoint name (default world_<variant>_s<seed>)")
+    p.add_argument("--only", nargs="+", help="all: rebuild only these checkpoints")
+    p.add_argument("--quick", action="store_true", help="a few clips and 3 steps per model (a smoke run)")
+    p.add_argument("--device", default="cpu", help="torch device to train on, e.g. cuda")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_train)
