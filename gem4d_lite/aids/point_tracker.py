@@ -35,7 +35,7 @@ partial occlusion). Suggested use, as with CoTracker: `reliable = visible & (con
 Degenerate frames: a constant frame has no texture, so every point is lost there (and
 re-acquired after it); float frames, NaN frames or a wrong shape raise ValueError.
 
-What it cannot do (benchmarks/tracker_quality.py, 32 held-out episodes): table and object points
+What it cannot do (`gem4d-lite bench --tracker`, 32 held-out episodes): table and object points
 (< 2 px of motion per frame) reach delta_avg ~0.8 against the exact tracks, but the arm and the
 gripper move 5 px per frame (median; up to ~25 px) in a 9-frame episode, beyond what LK follows
 reliably: gripper points score ~0.06, arm points ~0.38. LK also refuses flat, textureless

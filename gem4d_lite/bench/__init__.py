@@ -6,6 +6,9 @@
 - :mod:`.aids_speed`: AIDS seconds per clip with the per-stage split;
 - :mod:`.suite`: the demo's wall time, the test suite's and each notebook's, and the table that
   puts them all together (:func:`.suite.run_bench`).
+- :mod:`.world_speed` (``--world``): renderer against a bare cast, make_episode's stage split, a dataset
+  build; :mod:`.tracker_quality` (``--tracker``): the LK tracker against the exact tracks, per part;
+- :mod:`.timing`: the fastest of a few calls (notebook 02's timings).
 
 Timings never become test assertions; ``benchmarks/README.md`` records runs.
 """

@@ -1,21 +1,19 @@
-"""The LK point tracker (CoTracker3 stand-in) against the exact tracks of held-out episodes.
+"""The LK point tracker (CoTracker3 stand-in) against the exact tracks of held-out episodes
+(``gem4d-lite bench --tracker [--episodes 8] [--variants]``).
 
 For each task, on N test-split episodes (seeds SEED_START["test"] + 100 ...), in TAP-Vid "first"
-query mode at 64 x 64 (errors rescaled to 256 x 256 as the reference does), prints side by side:
+query mode at 64 x 64 (errors rescaled to 256 x 256 as the reference does), reports side by side:
 the tracker's delta_avg / occlusion accuracy / average Jaccard, the same for the zero-motion floor
 (every point stays where it was queried, always visible), and the tracker's milliseconds per clip (best of 3 runs).
 A second table splits delta_avg by what the points lie on (table, objects, arm, gripper):
 AIDS tracks gripper keypoints. Values are fractions in [0, 1] (papers print x100).
-
-    python benchmarks/tracker_quality.py [--episodes 8] [--variants]
-
---variants adds rows for a few TrackerConfig alternatives (RGB LK, a larger window).
+``variants`` adds rows for a few TrackerConfig alternatives (RGB LK, a larger window).
 """
 
 from __future__ import annotations
 
-import argparse
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -70,27 +68,23 @@ def evaluate_episode(episode, config: TrackerConfig) -> dict:
             "groups": by_group}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--episodes", type=int, default=8, help="held-out episodes per task")
-    parser.add_argument("--variants", action="store_true", help="also run TrackerConfig alternatives")
-    args = parser.parse_args()
+def tracker_quality_lines(episodes: int = 8, variants: bool = False) -> Iterator[str]:
+    """The two tables, line by line (the tracker runs as the lines are asked for)."""
+    seeds = [SEED_START["test"] + 100 + i for i in range(episodes)]
+    clips = {task: [make_episode(task, s) for s in seeds] for task in TASKS}
+    configs = VARIANTS if variants else {"default": VARIANTS["default"]}
+    track_points(clips[TASKS[0]][0].rgb, np.zeros((1, 3)))  # warm-up (OpenCV's first call)
 
-    seeds = [SEED_START["test"] + 100 + i for i in range(args.episodes)]
-    episodes = {task: [make_episode(task, s) for s in seeds] for task in TASKS}
-    variants = VARIANTS if args.variants else {"default": VARIANTS["default"]}
-    track_points(episodes[TASKS[0]][0].rgb, np.zeros((1, 3)))  # warm-up (OpenCV's first call)
-
-    print(f"TAP-Vid 'first' query mode, {args.episodes} episodes per task, seeds {seeds[0]}..{seeds[-1]}, "
-          "64x64 scored at 256x256; values in [0, 1]")
+    yield (f"TAP-Vid 'first' query mode, {episodes} episodes per task, seeds {seeds[0]}..{seeds[-1]}, "
+           "64x64 scored at 256x256; values in [0, 1]")
     header = (f"{'task':24s} {'tracker':9s} {'delta_avg':>9s} {'OA':>6s} {'AJ':>6s}   "
               f"{'floor d_avg':>11s} {'OA':>6s} {'AJ':>6s}   {'ms/clip':>7s} {'points':>6s}")
     group_rows = []
-    for name, config in variants.items():
-        print("\n" + header)
+    for name, config in configs.items():
+        yield "\n" + header
         all_tracker, all_floor, all_ms, all_points = [], [], [], []
         for task in TASKS:
-            runs = [evaluate_episode(e, config) for e in episodes[task]]
+            runs = [evaluate_episode(e, config) for e in clips[task]]
             tracker = mean_over_videos([r["tracker"] for r in runs])
             floor = mean_over_videos([r["floor"] for r in runs])
             ms = float(np.median([r["ms"] for r in runs]))
@@ -99,17 +93,17 @@ def main() -> None:
             all_floor += [r["floor"] for r in runs]
             all_ms += [r["ms"] for r in runs]
             all_points += [r["points"] for r in runs]
-            print(_row(task, name, tracker, floor, ms, points))
+            yield _row(task, name, tracker, floor, ms, points)
             group_rows.append((task, name, {g: mean_over_videos([r["groups"][g] for r in runs if g in r["groups"]])
                                             for g in GROUPS + tuple(g + "_floor" for g in GROUPS)}))
-        print(_row("all", name, mean_over_videos(all_tracker), mean_over_videos(all_floor),
-                   float(np.median(all_ms)), float(np.mean(all_points))))
+        yield _row("all", name, mean_over_videos(all_tracker), mean_over_videos(all_floor),
+                   float(np.median(all_ms)), float(np.mean(all_points)))
 
-    print(f"\ndelta_avg by what the points lie on: tracker (floor)\n{'task':24s} {'tracker':9s} "
-          + " ".join(f"{g:>15s}" for g in GROUPS))
+    yield (f"\ndelta_avg by what the points lie on: tracker (floor)\n{'task':24s} {'tracker':9s} "
+           + " ".join(f"{g:>15s}" for g in GROUPS))
     for task, name, groups in group_rows:
-        print(f"{task:24s} {name:9s} " + " ".join(
-            f"{groups[g]['delta_avg']:7.3f} ({groups[g + '_floor']['delta_avg']:.3f})" for g in GROUPS))
+        yield f"{task:24s} {name:9s} " + " ".join(
+            f"{groups[g]['delta_avg']:7.3f} ({groups[g + '_floor']['delta_avg']:.3f})" for g in GROUPS)
 
 
 def _row(task: str, name: str, tracker: dict, floor: dict, ms: float, points: float) -> str:
@@ -117,6 +111,3 @@ def _row(task: str, name: str, tracker: dict, floor: dict, ms: float, points: fl
             f"{tracker['average_jaccard']:6.3f}   {floor['delta_avg']:11.3f} {floor['occlusion_accuracy']:6.3f} "
             f"{floor['average_jaccard']:6.3f}   {ms:7.1f} {points:6.0f}")
 
-
-if __name__ == "__main__":
-    main()
