@@ -193,107 +193,154 @@ def train(job: TrainJob, loop: LoopConfig, out: str | Path, resume: bool = True,
     each input the run depends on (see :func:`file_sha256`), recorded in the resume state and
     checked before resuming.
     """
-    depends_on = dict(depends_on or {})
-    out = Path(out)
-    device = torch.device(loop.device)
-    rank, world = _distributed(device)
-    is_main = rank == 0
-    module = job.module.to(device)
-    trainable = [p for p in module.parameters() if p.requires_grad]
-    optimizer = make_optimizer(trainable, loop)
-    ema = [p.detach().clone() for p in module.parameters()] if loop.ema_decay else None
-    generator = torch.Generator().manual_seed(loop.seed + 1000 * rank)
-    start_step, elapsed_before = 0, 0.0
-
-    resume_stem = out / "resume"
-    if resume and resume_stem.with_suffix(".json").exists():
-        start_step, elapsed_before = _restore(resume_stem, job, loop, module, optimizer, ema, generator, rank,
-                                              depends_on)
-
-    model = module
-    if world > 1:
-        model = nn.parallel.DistributedDataParallel(module, find_unused_parameters=True)
-    if is_main:
-        out.mkdir(parents=True, exist_ok=True)
-    logger = _Logger(out, job.kind, resumed_from=start_step) if is_main else None
-
-    def export_module() -> nn.Module:
-        return module if ema is None else _copy_with(module, ema)
-
-    def save_resume(step: int, seconds: float) -> None:
-        tensors, groups = _optimizer_tensors(optimizer)
-        tensors.update({f"model/{k}": v for k, v in module.state_dict().items()})
-        if ema is not None:
-            tensors.update({f"ema/{i}": v for i, v in enumerate(ema)})
-        states = [generator.get_state()]
-        if world > 1:
-            gathered = [None] * world
-            dist.all_gather_object(gathered, states[0])
-            states = gathered
-        if is_main:
-            tensors.update({f"rng/{r}": s for r, s in enumerate(states)})
-            save_checkpoint(resume_stem, tensors, f"{job.kind}_resume", job.config(),
-                            {"step": step, "seconds": seconds, "param_groups": groups, "loop": asdict(loop),
-                             "depends_on": depends_on})
-
+    run = _Run.start(job, loop, Path(out), resume, dict(depends_on or {}))
+    logger = _Logger(run.out, job.kind, resumed_from=run.start_step) if run.is_main else None
     t0 = time.perf_counter()
-    bar = tqdm(range(start_step, loop.steps), initial=start_step, total=loop.steps, desc=f"train {job.kind}",
-               disable=not (loop.progress and is_main), mininterval=2.0)
+    bar = tqdm(range(run.start_step, loop.steps), initial=run.start_step, total=loop.steps, desc=f"train {job.kind}",
+               disable=not (loop.progress and run.is_main), mininterval=2.0)
     sums: dict[str, float] = {}
     count = 0
     last_row: dict = {}
-    module.train()
+    run.module.train()
     for step in bar:
-        for group in optimizer.param_groups:
-            group["lr"] = learning_rate(step, loop)
-        batch = job.batch(generator, loop.batch_size, device)
-        loss, logs = model(batch)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(trainable, loop.grad_clip if loop.grad_clip else float("inf"))
-        optimizer.step()
-        if ema is not None:
-            with torch.no_grad():
-                for shadow, p in zip(ema, module.parameters()):
-                    shadow.lerp_(p.detach(), 1 - loop.ema_decay)
-        for key, value in {"loss": loss.item(), "grad_norm": grad_norm.item(), **logs}.items():
+        for key, value in run.step(step).items():
             sums[key] = sums.get(key, 0.0) + value
         count += 1
         done = step + 1
         if done % loop.log_every == 0 or done == loop.steps:
-            means = {k: v / count for k, v in sums.items()}
-            if world > 1:  # log the mean over ranks, not rank 0's own batches
-                keys = sorted(means)
-                values = torch.tensor([means[k] for k in keys], dtype=torch.float64)
-                dist.all_reduce(values)
-                means = dict(zip(keys, (values / world).tolist()))
-            if is_main:
-                seconds = elapsed_before + time.perf_counter() - t0
+            means = run.mean_over_ranks({k: v / count for k, v in sums.items()})
+            if run.is_main:
+                seconds = run.elapsed_before + time.perf_counter() - t0
                 last_row = {"step": done, "seconds": round(seconds, 3), "lr": learning_rate(step, loop), **means}
                 logger.log(last_row)
                 bar.set_postfix(loss=f"{last_row['loss']:.4f}")
             sums, count = {}, 0
-        if loop.snapshot_every and done % loop.snapshot_every == 0 and done < loop.steps:
-            seconds = elapsed_before + time.perf_counter() - t0
-            if is_main:
-                save_checkpoint(out / "snapshots" / f"step_{done:06d}", job.export(export_module()), job.kind,
-                                job.config(), {"step": done, "seconds": seconds})
-            save_resume(done, seconds)  # a crashed run resumes from its last snapshot
-        elif loop.resume_every and done % loop.resume_every == 0 and done < loop.steps:
-            save_resume(done, elapsed_before + time.perf_counter() - t0)
+        run.keep(done, lambda: run.elapsed_before + time.perf_counter() - t0)
     bar.close()
-    seconds = elapsed_before + time.perf_counter() - t0
-    save_resume(loop.steps, seconds)
-    path = out / f"{name}.safetensors"
-    if is_main:
-        meta = {"steps": loop.steps, "seconds": round(seconds, 2), "world_size": world,
-                "loop": asdict(loop), "torch_threads": torch.get_num_threads(), "last_log": last_row}
-        path = save_checkpoint(out / name, job.export(export_module()), job.kind, job.config(), meta)
-        logger.close()
-    if world > 1:
-        dist.barrier()
-    module.eval()
-    return TrainResult(path, seconds, loop.steps, last_row)
+    return run.finish(name, run.elapsed_before + time.perf_counter() - t0, last_row, logger)
+
+
+@dataclass
+class _Run:
+    """One training run's state: the module (and its DDP wrapper), optimizer, EMA, batch stream and ranks."""
+
+    job: TrainJob
+    loop: LoopConfig
+    out: Path
+    depends_on: dict[str, str]
+    device: torch.device
+    rank: int
+    world: int
+    module: nn.Module
+    model: nn.Module  # the module, or its DistributedDataParallel wrapper
+    trainable: list[nn.Parameter]
+    optimizer: torch.optim.Optimizer
+    ema: list[torch.Tensor] | None
+    generator: torch.Generator
+    start_step: int = 0
+    elapsed_before: float = 0.0
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+    @property
+    def resume_stem(self) -> Path:
+        return self.out / "resume"
+
+    @classmethod
+    def start(cls, job: TrainJob, loop: LoopConfig, out: Path, resume: bool, depends_on: dict[str, str]) -> "_Run":
+        """A fresh run, or the one saved in ``out/resume.*`` (with ``resume``); ranks and DDP set up, ``out`` made."""
+        device = torch.device(loop.device)
+        rank, world = _distributed(device)
+        module = job.module.to(device)
+        trainable = [p for p in module.parameters() if p.requires_grad]
+        optimizer = make_optimizer(trainable, loop)
+        ema = [p.detach().clone() for p in module.parameters()] if loop.ema_decay else None
+        generator = torch.Generator().manual_seed(loop.seed + 1000 * rank)
+        run = cls(job, loop, out, depends_on, device, rank, world, module, module, trainable, optimizer, ema, generator)
+        if resume and run.resume_stem.with_suffix(".json").exists():
+            run.start_step, run.elapsed_before = _restore(run.resume_stem, job, loop, module, optimizer, ema, generator,
+                                                          rank, depends_on)
+        if world > 1:
+            run.model = nn.parallel.DistributedDataParallel(module, find_unused_parameters=True)
+        if run.is_main:
+            out.mkdir(parents=True, exist_ok=True)
+        return run
+
+    def step(self, step: int) -> dict[str, float]:
+        """One optimizer step (learning rate, batch, loss, clipped gradients, EMA); the loss, grad norm and logs."""
+        loop = self.loop
+        for group in self.optimizer.param_groups:
+            group["lr"] = learning_rate(step, loop)
+        batch = self.job.batch(self.generator, loop.batch_size, self.device)
+        loss, logs = self.model(batch)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.trainable, loop.grad_clip if loop.grad_clip else float("inf"))
+        self.optimizer.step()
+        if self.ema is not None:
+            with torch.no_grad():
+                for shadow, p in zip(self.ema, self.module.parameters()):
+                    shadow.lerp_(p.detach(), 1 - loop.ema_decay)
+        return {"loss": loss.item(), "grad_norm": grad_norm.item(), **logs}
+
+    def mean_over_ranks(self, means: dict[str, float]) -> dict[str, float]:
+        """The log means over every rank, not rank 0's own batches only."""
+        if self.world == 1:
+            return means
+        keys = sorted(means)
+        values = torch.tensor([means[k] for k in keys], dtype=torch.float64)
+        dist.all_reduce(values)
+        return dict(zip(keys, (values / self.world).tolist()))
+
+    def export_module(self) -> nn.Module:
+        return self.module if self.ema is None else _copy_with(self.module, self.ema)
+
+    def save_resume(self, step: int, seconds: float) -> None:
+        tensors, groups = _optimizer_tensors(self.optimizer)
+        tensors.update({f"model/{k}": v for k, v in self.module.state_dict().items()})
+        if self.ema is not None:
+            tensors.update({f"ema/{i}": v for i, v in enumerate(self.ema)})
+        states = [self.generator.get_state()]
+        if self.world > 1:
+            gathered = [None] * self.world
+            dist.all_gather_object(gathered, states[0])
+            states = gathered
+        if self.is_main:
+            tensors.update({f"rng/{r}": s for r, s in enumerate(states)})
+            save_checkpoint(self.resume_stem, tensors, f"{self.job.kind}_resume", self.job.config(),
+                            {"step": step, "seconds": seconds, "param_groups": groups, "loop": asdict(self.loop),
+                             "depends_on": self.depends_on})
+
+    def keep(self, done: int, seconds) -> None:
+        """After step ``done``: a snapshot (and a resume state) or a resume state alone, when one is due;
+        ``seconds()`` gives the training time so far."""
+        loop = self.loop
+        if loop.snapshot_every and done % loop.snapshot_every == 0 and done < loop.steps:
+            elapsed = seconds()
+            if self.is_main:
+                save_checkpoint(self.out / "snapshots" / f"step_{done:06d}", self.job.export(self.export_module()),
+                                self.job.kind, self.job.config(), {"step": done, "seconds": elapsed})
+            self.save_resume(done, elapsed)  # a crashed run resumes from its last snapshot
+        elif loop.resume_every and done % loop.resume_every == 0 and done < loop.steps:
+            self.save_resume(done, seconds())
+
+    def finish(self, name: str, seconds: float, last_row: dict, logger: "_Logger | None") -> TrainResult:
+        """The final resume state and checkpoint ``out/<name>``; the module back in eval mode."""
+        loop = self.loop
+        self.save_resume(loop.steps, seconds)
+        path = self.out / f"{name}.safetensors"
+        if self.is_main:
+            meta = {"steps": loop.steps, "seconds": round(seconds, 2), "world_size": self.world,
+                    "loop": asdict(loop), "torch_threads": torch.get_num_threads(), "last_log": last_row}
+            path = save_checkpoint(self.out / name, self.job.export(self.export_module()), self.job.kind,
+                                   self.job.config(), meta)
+            logger.close()
+        if self.world > 1:
+            dist.barrier()
+        self.module.eval()
+        return TrainResult(path, seconds, loop.steps, last_row)
 
 
 def _restore(stem: Path, job: TrainJob, loop: LoopConfig, module: nn.Module, optimizer: torch.optim.Optimizer,
