@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gem4d_lite.cli.checks import check_in_dir, check_int, check_out_dir
+from gem4d_lite.cli.checks import check_in_dir, check_in_file, check_int, check_out_dir
 
 
 def check_grading(args) -> None:
@@ -20,6 +20,8 @@ def check_grading(args) -> None:
 
 def cmd_eval(args) -> int:
     check_grading(args)
+    if args.motion:
+        return _eval_motion(args)
     from gem4d_lite.eval.protocol import ProtocolConfig
     from gem4d_lite.eval.tables import QUICK, run_table
 
@@ -87,6 +89,27 @@ def cmd_levers(args) -> int:
     return 0
 
 
+def _eval_motion(args) -> int:
+    """`eval --motion`: tracking by part and the followed gripper and block (eval.motion_by_part)."""
+    from gem4d_lite.eval.motion_by_part import RESULT_NAME, motion_by_part, motion_models, redo_task_tables
+
+    out = Path(args.out) / f"{RESULT_NAME}.json"
+    if args.tasks_only:
+        check_in_file(out, "--out")
+        print(redo_task_tables(out))
+        return 0
+    check_int("--clips", args.clips, 1)
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir
+
+    checkpoints = Path(args.checkpoints) if args.checkpoints else checkpoint_dir()
+    variants = [v for v in (args.variants or "none,dynamic").split(",") if v]
+    models = motion_models(variants, args.extra, checkpoints)
+    result = motion_by_part(models, args.clips, args.cache, args.out, checkpoints, _command_line(args))
+    print(result["markdown"])
+    print(f"wrote {out} and .md in {result['seconds']:.0f} s")
+    return 0
+
+
 def _max_seeds(args) -> int | None:
     """How many training seeds of each variant to grade: --max-seeds, 1 with --quick, else all."""
     return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
@@ -124,6 +147,14 @@ def add_parsers(sub) -> None:
     p.add_argument("--cache", default="cache", help="where the test episodes are built")
     p.add_argument("--out", default="results")
     p.add_argument("--quick", action="store_true", help="8 episodes, k = 1, 10 steps, one seed per variant")
+    p.add_argument("--motion", action="store_true",
+                   help="instead of a table: tracking split by part and the gripper and block followed by color, on "
+                        "validation clips (results/motion_by_part.json and .md; --variants default none,dynamic)")
+    p.add_argument("--clips", type=int, default=32, help="--motion: validation clips")
+    p.add_argument("--extra", nargs="*", default=[], metavar="NAME=STEM[,STEM...]",
+                   help="--motion: more rows: a checkpoint, or the seeds of one model separated by commas")
+    p.add_argument("--tasks-only", action="store_true",
+                   help="--motion: redo only the per-task tables from the per-clip values in --out")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
 

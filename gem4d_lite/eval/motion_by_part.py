@@ -15,21 +15,17 @@ median over clips of how far along its true path the part got by the last frame:
 1 = arrived). The third table splits the path progress by task (the block only moves when the
 task moves it). The fourth gives, per task that moves a block, the gripper's closest approach to it
 (`eval.part_motion.closest_approach_px`): the block only moves once the gripper gets there.
-`--tasks-only` redraws the last two from the per-clip values in the JSON. Beside the true frames,
+`redo_task_tables` (`--tasks-only`) redraws the last two from the per-clip values in the JSON. Beside the true frames,
 every table grades the VAE's reconstruction of them: what the latent grid keeps of the motion, the
 ceiling of any world model decoded by that VAE.
 
-    python scripts/motion_by_part.py [--clips 32] [--variants none dynamic] [--checkpoints DIR]
-                                     [--extra 'NAME=STEM[,STEM...]' ...]
-                                     [--out results/motion_by_part.json] [--tasks-only]
+    gem4d-lite eval --motion [--clips 32] [--variants none,dynamic] [--checkpoints DIR]
+                             [--extra 'NAME=STEM[,STEM...]' ...] [--out results] [--tasks-only]
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import shlex
-import sys
 import time
 from pathlib import Path
 
@@ -37,7 +33,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
+from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
 from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
 from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
@@ -46,7 +42,7 @@ from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.eval.vae_reconstruction import vae_reconstructions
 from gem4d_lite.world.dataset import build_dataset, open_dataset
 
-ROOT = Path(__file__).resolve().parents[1]
+RESULT_NAME = "motion_by_part"  # results/<this>.json and .md
 
 
 def by_part(frames: np.ndarray | None, clips, parts: list[np.ndarray]) -> np.ndarray:
@@ -57,8 +53,6 @@ def by_part(frames: np.ndarray | None, clips, parts: list[np.ndarray]) -> np.nda
 
 
 FOLLOWED = ("gripper", "object")
-# (part_errors key, column title, format); progress is a median over clips (one lost or confused
-# follower must not set it), the others are means
 FOLLOWED_COLUMNS = (("error_px", "error (px)", "{:.1f}"), ("found", "found", "{:.0%}"),
                     ("progress", "path progress", "{:.2f}"))
 PROGRESS = [key for key, _, _ in FOLLOWED_COLUMNS].index("progress")
@@ -143,7 +137,7 @@ def parse_extra(extra: str) -> tuple[str, list[Path]]:
     name, _, stems = extra.partition("=")
     paths = [Path(stem) for stem in stems.split(",") if stem]
     if not name or not paths or not all(path.with_suffix(".json").exists() for path in paths):
-        raise SystemExit(f"--extra wants NAME=STEM[,STEM...] with every STEM.json present, got {extra!r}")
+        raise ValueError(f"argument --extra: wants NAME=STEM[,STEM...] with every STEM.json present, got {extra!r}")
     return name, paths
 
 
@@ -152,43 +146,26 @@ FOOTNOTE = ("First table: LK delta_avg per part; second: the followed centroids;
             "where the gripper reached it.")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--clips", type=int, default=32)
-    parser.add_argument("--variants", nargs="+", default=["none", "dynamic"])
-    parser.add_argument("--extra", nargs="*", default=[], metavar="NAME=STEM[,STEM...]",
-                        help="more rows: a checkpoint (e.g. a study under cache/studies), or the seeds of one "
-                             "model separated by commas (graded like the shipped seeds, mean ± sd)")
-    parser.add_argument("--checkpoints", default=str(checkpoint_dir()), help="where the shipped seeds are")
-    parser.add_argument("--cache", default=str(ROOT / "cache"))
-    parser.add_argument("--out", default=str(ROOT / "results" / "motion_by_part.json"))
-    parser.add_argument("--tasks-only", action="store_true",
-                        help="redo only the per-task table from the per-clip values in --out")
-    args = parser.parse_args()
-    if args.tasks_only:
-        saved = json.loads(Path(args.out).read_text())
-        if "approach_per_clip" not in saved:
-            raise SystemExit(f"{args.out} predates the closest-approach table: run once without --tasks-only")
-        blocks = saved["markdown"].strip().split("\n\n")  # the tables, then the footnote
-        rest = blocks[-1].split(" validation clips", 1)[1]
-        tables = [task_table(saved["followed_per_clip"], saved["tasks"]),
-                  approach_table(saved["approach_per_clip"], saved["followed_per_clip"], saved["tasks"])]
-        saved["markdown"] = "\n\n".join([*blocks[:2], *("\n".join(t) for t in tables),
-                                         f"{FOOTNOTE} {saved['clips']} validation clips{rest}"]) + "\n"
-        Path(args.out).write_text(json.dumps(saved, indent=1))
-        Path(args.out).with_suffix(".md").write_text(saved["markdown"])
-        print(saved["markdown"])
-        return
-    checkpoints = Path(args.checkpoints)
-    start = time.perf_counter()
-    build_dataset("val", args.clips, args.cache, workers=2, progress=False)  # a no-op when the cache has them
-    dataset = open_dataset(args.cache, "val")
-    episodes = [dataset[i] for i in range(args.clips)]
-    clips = clips_from_episodes(episodes)
-    parts = [track_parts(e.track_owner, clips.track_moving[i]) for i, e in enumerate(episodes)]
-    largest = [np.linalg.norm(clips.tracks[i] - clips.tracks[i, :1], axis=-1).max(0) for i in range(len(clips))]
-    travel = {p: float(np.median(np.concatenate([d[part == p] for d, part in zip(largest, parts)]))) for p in PARTS}
-    vae = load_vae(checkpoints / "vae")
+def redo_task_tables(out: str | Path) -> str:
+    """Redraw the per-task and closest-approach tables from the per-clip values saved in ``out`` (the JSON);
+    rewrites it and the .md beside it; returns the markdown."""
+    out = Path(out)
+    saved = json.loads(out.read_text())
+    if "approach_per_clip" not in saved:
+        raise ValueError(f"{out} predates the closest-approach table: run once without --tasks-only")
+    blocks = saved["markdown"].strip().split("\n\n")  # the tables, then the footnote
+    rest = blocks[-1].split(" validation clips", 1)[1]
+    tables = [task_table(saved["followed_per_clip"], saved["tasks"]),
+              approach_table(saved["approach_per_clip"], saved["followed_per_clip"], saved["tasks"])]
+    saved["markdown"] = "\n\n".join([*blocks[:2], *("\n".join(t) for t in tables),
+                                     f"{FOOTNOTE} {saved['clips']} validation clips{rest}"]) + "\n"
+    out.write_text(json.dumps(saved, indent=1))
+    out.with_suffix(".md").write_text(saved["markdown"])
+    return saved["markdown"]
+
+
+def _references(clips, episodes, parts, vae) -> tuple[dict, dict, dict]:
+    """The rows of the true video (ceiling), its VAE reconstruction (latent ceiling) and zero motion (floor)."""
     # what the latent grid keeps of the motion: every generation is decoded by this VAE
     reconstructed = vae_reconstructions(vae, clips.rgb.reshape(-1, *clips.rgb.shape[2:]))[0].reshape(clips.rgb.shape)
     references = {"true video (ceiling)": clips.rgb, "VAE reconstruction (latent ceiling)": reconstructed,
@@ -196,10 +173,14 @@ def main() -> None:
     rows = {name: by_part(frames, clips, parts) for name, frames in references.items()}
     followed = {name: centroid_errors(frames, episodes) for name, frames in references.items()}
     approach = {name: closest_approaches(frames, episodes) for name, frames in references.items()}
+    return rows, followed, approach
+
+
+def _grade_models(models: dict[str, list], clips, episodes, parts, vae, rows: dict, followed: dict,
+                  approach: dict) -> dict:
+    """One rollout per episode of every model's seeds, graded into rows / followed / approach; the per-seed means."""
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     per_seed = {}
-    models = {f"{v} ({len(shipped_stems(v, checkpoints))} seeds)": shipped_stems(v, checkpoints) for v in args.variants}
-    models.update(parse_extra(extra) for extra in args.extra)
     for name, stems in models.items():
         values, errors, closest = [], [], []
         for stem in tqdm(stems, desc=name):
@@ -213,6 +194,10 @@ def main() -> None:
         rows[name] = np.stack(values)
         followed[name] = np.stack(errors)
         approach[name] = np.stack(closest)
+    return per_seed
+
+
+def _part_lines(rows: dict, parts, travel: dict) -> list[str]:
     lines = ["| row | " + " | ".join(PARTS) + " |", "|---|" + "---|" * len(PARTS),
              "| points (median travel, px) | " + " | ".join(
                  f"{sum((part == p).sum() for part in parts)} ({travel[p]:.1f})" for p in PARTS) + " |"]
@@ -224,9 +209,12 @@ def main() -> None:
             cells = [f"{means[:, j].mean():.3f}" + (f" ± {means[:, j].std(ddof=1):.3f}" if len(means) > 1 else "")
                      for j in range(len(PARTS))]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", "| row | " + " | ".join(f"{part} {title}" for part in FOLLOWED for _, title, _ in FOLLOWED_COLUMNS)
-              + " |", "|---|" + "---|" * len(FOLLOWED_COLUMNS) * len(FOLLOWED)]
-    followed = {k: v if v.ndim == 4 else v[None] for k, v in followed.items()}  # (seeds, clips, parts, columns)
+    return lines
+
+
+def _followed_lines(followed: dict) -> list[str]:
+    lines = ["| row | " + " | ".join(f"{part} {title}" for part in FOLLOWED for _, title, _ in FOLLOWED_COLUMNS)
+             + " |", "|---|" + "---|" * len(FOLLOWED_COLUMNS) * len(FOLLOWED)]
     for name, seeds in followed.items():
         means = summarize_followed(seeds)  # (seeds, parts, columns)
         spread = means.std(axis=0, ddof=1) if len(means) > 1 else None
@@ -236,16 +224,36 @@ def main() -> None:
                 cell = fmt.format(means[:, j, q].mean())
                 cells.append(cell + (f" ± {fmt.format(spread[j, q])}" if spread is not None else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, out: str | Path, checkpoints: Path,
+                   command: str) -> dict:
+    """Grade ``models`` (row name -> checkpoint stems, one per seed) and the references on the first
+    ``clip_count`` validation episodes; writes ``out/motion_by_part.json`` and ``.md``; returns the result
+    (its "markdown" holds the four tables and the footnote, which names ``command``)."""
+    start = time.perf_counter()
+    build_dataset("val", clip_count, cache, workers=2, progress=False)  # a no-op when the cache has them
+    dataset = open_dataset(cache, "val")
+    episodes = [dataset[i] for i in range(clip_count)]
+    clips = clips_from_episodes(episodes)
+    parts = [track_parts(e.track_owner, clips.track_moving[i]) for i, e in enumerate(episodes)]
+    largest = [np.linalg.norm(clips.tracks[i] - clips.tracks[i, :1], axis=-1).max(0) for i in range(len(clips))]
+    travel = {p: float(np.median(np.concatenate([d[part == p] for d, part in zip(largest, parts)]))) for p in PARTS}
+    vae = load_vae(Path(checkpoints) / "vae")
+    rows, followed, approach = _references(clips, episodes, parts, vae)
+    per_seed = _grade_models(models, clips, episodes, parts, vae, rows, followed, approach)
+    followed = {k: v if v.ndim == 4 else v[None] for k, v in followed.items()}  # (seeds, clips, parts, columns)
     approach = {k: v if v.ndim == 2 else v[None] for k, v in approach.items()}  # (seeds, clips)
     tasks = [e.task for e in episodes]
-    lines += ["", *task_table(followed, tasks), "", *approach_table(approach, followed, tasks)]
+    lines = [*_part_lines(rows, parts, travel), "", *_followed_lines(followed), "", *task_table(followed, tasks), "",
+             *approach_table(approach, followed, tasks)]
     seconds = time.perf_counter() - start
-    lines.append(f"\n{FOOTNOTE} {args.clips} validation "
+    lines.append(f"\n{FOOTNOTE} {clip_count} validation "
                  f"clips, one rollout per clip and model (20 Heun steps), mean (± sd over seeds); "
-                 f"`python {shlex.join(['scripts/motion_by_part.py'] + sys.argv[1:])}` ({seconds / 60:.1f} min).")
+                 f"`{command}` ({seconds / 60:.1f} min).")
     text = "\n".join(lines) + "\n"
-    print(text)
-    result = {"clips": args.clips, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
+    result = {"clips": clip_count, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
               "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()},
               "tasks": tasks, "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
               "followed_per_clip": {k: v.tolist() for k, v in followed.items()},
@@ -253,10 +261,16 @@ def main() -> None:
               "approach_per_clip": {k: v.tolist() for k, v in approach.items()},
               "markdown": text,
               "seconds": round(seconds, 1)}
-    Path(args.out).write_text(json.dumps(result, indent=1))
-    Path(args.out).with_suffix(".md").write_text(text)
-    print("wrote", args.out)
+    path = Path(out) / f"{RESULT_NAME}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=1))
+    path.with_suffix(".md").write_text(text)
+    return result
 
 
-if __name__ == "__main__":
-    main()
+def motion_models(variants: list[str], extras: list[str], checkpoints: Path) -> dict[str, list[Path]]:
+    """Row name -> checkpoint stems: every shipped seed of each variant ("<variant> (<n> seeds)"), then each
+    ``--extra`` (``NAME=STEM[,STEM...]``, see :func:`parse_extra`)."""
+    models = {f"{v} ({len(shipped_stems(v, checkpoints))} seeds)": shipped_stems(v, checkpoints) for v in variants}
+    models.update(parse_extra(extra) for extra in extras)
+    return models
