@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from gem4d_lite.cli.checks import MAX_SEED, check_float, check_int, check_out_dir
+from gem4d_lite.cli.checks import MAX_SEED, check_float, check_in_dir, check_int, check_out_dir
 
 
 def check_train(args) -> None:
@@ -49,8 +49,21 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_ship_rebuild(args) -> int:
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir
+    from gem4d_lite.studies.ship_rebuild import NAMES, check_rebuild, ship
+
+    check_in_dir(args.folder, "folder")
+    if args.check:
+        check_rebuild(Path(args.folder))
+        print(f"{args.folder}: all {len(NAMES)} world models, one recipe")
+    else:
+        print(ship(Path(args.folder), checkpoint_dir()))
+    return 0
+
+
 def add_parsers(sub) -> None:
-    """The `train` command."""
+    """The `train` and `ship-rebuild` commands."""
     from gem4d_lite.models.world_model_config import VARIANTS
 
     p = sub.add_parser("train", help="train a model (or `all`: rebuild every shipped checkpoint)")
@@ -74,3 +87,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--device", default="cpu", help="torch device to train on, e.g. cuda")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("ship-rebuild", help="move a finished world-model rebuild into tiny_data/checkpoints: all of "
+                                            "the plan's world models under one recipe, or nothing")
+    p.add_argument("folder", help="the rebuild's folder, e.g. rebuild/<name>")
+    p.add_argument("--check", action="store_true", help="only check that the rebuild is complete")
+    p.set_defaults(func=cmd_ship_rebuild)

@@ -1,9 +1,8 @@
-"""scripts/ship_rebuild.py: a rebuild folder ships only whole and under one recipe."""
+"""studies/ship_rebuild.py (`gem4d-lite ship-rebuild`): a rebuild folder ships only whole and under one recipe."""
 
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import asdict
 from pathlib import Path
 
@@ -14,8 +13,7 @@ from gem4d_lite.checkpoints.io import save_checkpoint
 from gem4d_lite.data.vocabulary import world_vocabulary
 from gem4d_lite.models.world_model_config import WorldModelConfig
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
-from ship_rebuild import NAMES, check_rebuild, ship  # noqa: E402
+from gem4d_lite.studies.ship_rebuild import NAMES, check_rebuild, ship
 
 
 def _write(folder: Path, name: str, **settings) -> None:
@@ -39,8 +37,8 @@ def test_a_complete_rebuild_of_one_recipe_ships_with_its_times(tmp_path, monkeyp
     target = tmp_path / "tiny_data" / "checkpoints"
     target.mkdir(parents=True)
     (target / "training_times.json").write_text(json.dumps({"vae": 420.0, NAMES[0]: 1.0}))
-    monkeypatch.setattr("ship_rebuild.write_manifest", lambda: None)
-    ship(folder, target)
+    monkeypatch.setattr("gem4d_lite.studies.ship_rebuild.write_manifest", lambda: None)
+    assert ship(folder, target).startswith(f"shipped {len(NAMES)} world models")
     for name in NAMES:
         assert (target / f"{name}.safetensors").read_bytes() == (folder / f"{name}.safetensors").read_bytes()
     times = json.loads((target / "training_times.json").read_text())

@@ -7,19 +7,16 @@ session. Once the folder holds every world model of the plan, this copies them i
 manifest. It refuses a folder that lacks one of them or whose models disagree on the recipe (every
 field but the variant), so the shipped tables never mix two recipes.
 
-    python scripts/ship_rebuild.py rebuild/<name> [--check]
+    gem4d-lite ship-rebuild rebuild/<name> [--check]
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
-import sys
 from pathlib import Path
 
 from gem4d_lite.checkpoints.io import read_header
-from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, WORLD_MODEL_PLAN
 from gem4d_lite.tiny_data import SIZE_LIMIT_BYTES, write_manifest
 
@@ -44,7 +41,8 @@ def check_rebuild(folder: Path) -> dict[str, float]:
     return {name: times[name] for name in NAMES}
 
 
-def ship(folder: Path, target: Path) -> None:
+def ship(folder: Path, target: Path) -> str:
+    """Copy the rebuild's world models into ``target`` and merge their wall times; what was shipped, in words."""
     times = check_rebuild(folder)
     for name in NAMES:
         for suffix in (".json", ".safetensors"):
@@ -53,22 +51,5 @@ def ship(folder: Path, target: Path) -> None:
     log.write_text(json.dumps({**json.loads(log.read_text()), **times}, indent=1, sort_keys=True))
     write_manifest()
     size = sum(p.stat().st_size for p in target.parent.rglob("*") if p.is_file())
-    print(f"shipped {len(NAMES)} world models from {folder}; tiny_data is {size / 2**20:.1f} MiB"
-          f" (limit {SIZE_LIMIT_BYTES / 2**20:.0f})")
-
-
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("folder", type=Path)
-    parser.add_argument("--check", action="store_true", help="only check that the rebuild is complete")
-    args = parser.parse_args()
-    if args.check:
-        check_rebuild(args.folder)
-        print(f"{args.folder}: all {len(NAMES)} world models, one recipe")
-    else:
-        ship(args.folder, checkpoint_dir())
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return (f"shipped {len(NAMES)} world models from {folder}; tiny_data is {size / 2**20:.1f} MiB"
+            f" (limit {SIZE_LIMIT_BYTES / 2**20:.0f})")
