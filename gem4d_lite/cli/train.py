@@ -1,11 +1,13 @@
-"""`gem4d-lite train`: train one model, or rebuild every shipped checkpoint."""
+"""`gem4d-lite train`: train one model, or rebuild every shipped checkpoint; `ship-rebuild` moves a finished
+rebuild into tiny_data; `checkpoints` tabulates the shipped ones."""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
-from gem4d_lite.cli.checks import MAX_SEED, check_float, check_in_dir, check_int, check_out_dir
+from gem4d_lite.cli.checks import MAX_SEED, check_float, check_in_dir, check_int, check_out_dir, check_out_file
+from gem4d_lite.cli.output import OutputDir
 
 
 def check_train(args) -> None:
@@ -62,8 +64,24 @@ def cmd_ship_rebuild(args) -> int:
     return 0
 
 
+def cmd_checkpoints(args) -> int:
+    if args.out:
+        check_out_file(args.out, "--out")
+    check_in_dir(args.checkpoints, "--checkpoints")
+    from gem4d_lite.checkpoints.table import checkpoint_table
+
+    text = checkpoint_table(Path(args.checkpoints) if args.checkpoints else None)
+    if args.out:
+        with OutputDir(Path(args.out).parent) as outputs:
+            outputs.stage(Path(args.out).name).write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text, end="")
+    return 0
+
+
 def add_parsers(sub) -> None:
-    """The `train` and `ship-rebuild` commands."""
+    """The `train`, `ship-rebuild` and `checkpoints` commands."""
     from gem4d_lite.models.world_model_config import VARIANTS
 
     p = sub.add_parser("train", help="train a model (or `all`: rebuild every shipped checkpoint)")
@@ -93,3 +111,8 @@ def add_parsers(sub) -> None:
     p.add_argument("folder", help="the rebuild's folder, e.g. rebuild/<name>")
     p.add_argument("--check", action="store_true", help="only check that the rebuild is complete")
     p.set_defaults(func=cmd_ship_rebuild)
+
+    p = sub.add_parser("checkpoints", help="the markdown table of the shipped checkpoints, from their own headers")
+    p.add_argument("--checkpoints", help="another folder of checkpoints (default: tiny_data/checkpoints)")
+    p.add_argument("--out", help="write the table here (e.g. results/checkpoints.md) instead of printing it")
+    p.set_defaults(func=cmd_checkpoints)

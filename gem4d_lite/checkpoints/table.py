@@ -1,6 +1,6 @@
 """Markdown tables of the shipped checkpoints, made from their own JSON headers (no numbers typed by hand).
 
-    python scripts/checkpoint_table.py > results/checkpoints.md
+    gem4d-lite checkpoints [--out results/checkpoints.md]
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ def _size(stem: Path) -> str:
     return f"{stem.with_suffix('.safetensors').stat().st_size / 2**20:.2f} MiB"
 
 
-def main() -> None:
-    root = checkpoint_dir()
+def checkpoint_table(root: Path | None = None) -> str:
+    """The markdown table of the checkpoints in ``root`` (default: the shipped ones), one row per header."""
+    root = root or checkpoint_dir()
     headers = {p.stem: json.loads(p.read_text()) for p in sorted(root.glob("*.json")) if p.stem != "training_times"}
     times = json.loads((root / "training_times.json").read_text()) if (root / "training_times.json").exists() else {}
 
-    print("| checkpoint | size | stored as | steps | wall time | held-out numbers |")
-    print("|---|---|---|---|---|---|")
+    lines = ["| checkpoint | size | stored as | steps | wall time | held-out numbers |", "|---|---|---|---|---|---|"]
     for name, header in headers.items():
         meta = header["meta"]
         if header["kind"] == "vae":
@@ -45,9 +45,6 @@ def main() -> None:
                        f"{v['true_video_tracking']:.3f}); moving points {v['tracking_moving']:.3f} "
                        f"(zero motion {v['zero_motion_tracking_moving']:.3f})")
         seconds = times.get(name, meta.get("seconds"))
-        print(f"| `{name}` | {_size(root / name)} | {meta.get('stored_dtype', '')} | {meta.get('steps', '')} | "
-              f"{seconds / 60:.1f} min | {numbers} |")
-
-
-if __name__ == "__main__":
-    main()
+        lines.append(f"| `{name}` | {_size(root / name)} | {meta.get('stored_dtype', '')} | {meta.get('steps', '')} | "
+                     f"{seconds / 60:.1f} min | {numbers} |")
+    return "\n".join(lines) + "\n"
