@@ -1,4 +1,5 @@
-"""`gem4d-lite aids`, `aids-eval` and `aids-attribution`: AIDS on an episode, on held-out episodes, per stage."""
+"""`gem4d-lite aids`, `aids-eval`, `aids-attribution` and `aids-depth`: AIDS on an episode, on held-out episodes,
+per stage, on estimated depth."""
 
 from __future__ import annotations
 
@@ -7,8 +8,8 @@ import time
 from pathlib import Path
 
 from gem4d_lite.cli.checks import (CLIError, aids_output_bytes, check_float, check_in_file, check_int, check_out_dir,
-                                   check_sizes)
-from gem4d_lite.cli.output import OutputDir, json_text
+                                   check_out_file, check_sizes)
+from gem4d_lite.cli.output import OutputDir, json_text, write_json
 from gem4d_lite.cli.world import add_allow_large
 from gem4d_lite.world.tasks import TASKS
 
@@ -175,6 +176,28 @@ def cmd_aids_eval(args) -> int:
     return 0
 
 
+def cmd_aids_depth(args) -> int:
+    check_int("--per-task", args.per_task, 1)
+    for stem in args.estimators or []:
+        check_in_file(Path(stem).with_suffix(".json"), "--estimators")
+    if args.out:
+        check_out_file(args.out, "--out")
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir
+    from gem4d_lite.eval.aids_depth import BEFORE_ISSUE_23, diagnose, diagnosis_episodes, summary_lines
+    from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS
+
+    episodes = diagnosis_episodes(args.split, args.per_task)
+    results = []
+    for stem in args.estimators or [str(checkpoint_dir() / "depth_estimator")]:
+        result = diagnose(Path(stem), episodes, config=BEFORE_ISSUE_23 if args.no_shapes else CLOSED_LOOP_AIDS)
+        results.append(result)
+        print("\n".join(summary_lines(result, stem)))
+    if args.out:
+        write_json(args.out, results)
+        print("wrote", args.out)
+    return 0
+
+
 def _aids_options(p: argparse.ArgumentParser) -> None:
     """--camera, --depth and the ablations of `aids` and `aids-eval`."""
     p.add_argument("--camera", choices=("estimated", "true"), default="estimated",
@@ -186,7 +209,7 @@ def _aids_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_parsers(sub) -> None:
-    """The `aids`, `aids-eval` and `aids-attribution` commands."""
+    """The `aids`, `aids-eval`, `aids-attribution` and `aids-depth` commands."""
     p = sub.add_parser("aids", help="extract actions from an episode's video with AIDS and replay them")
     p.add_argument("--episode", required=True, help="an episode.npz written by `gem4d-lite world`")
     p.add_argument("--out", default="aids_out")
@@ -213,3 +236,14 @@ def add_parsers(sub) -> None:
     p.add_argument("--model", default="world_dynamic_s0", help="the world-model checkpoint of the rollouts")
     p.add_argument("--out", default="results")
     p.set_defaults(func=cmd_aids_attribution)
+
+    p = sub.add_parser("aids-depth", help="where AIDS fails on estimated instead of true depth: per depth estimator, "
+                                          "successes, depth error and the failures by stage, on validation episodes")
+    p.add_argument("--per-task", type=int, default=6, help="episodes per task")
+    p.add_argument("--estimators", nargs="+", help="depth-estimator checkpoint stems (default: the shipped one)")
+    p.add_argument("--out", help="also write the outcomes as JSON here")
+    p.add_argument("--no-shapes", action="store_true", help="the method before issue 23 (no known-shape fits, "
+                                                            "insertions or start anchoring)")
+    p.add_argument("--split", choices=("val", "test"), default="val",
+                   help="test: mini Table 2's test episodes (run once, at the end; never tune on them)")
+    p.set_defaults(func=cmd_aids_depth)

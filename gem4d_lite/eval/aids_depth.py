@@ -6,24 +6,22 @@ every task, replays the actions, and prints per estimator: the depth error on th
 and the failures grouped by stage and reason. Validation seeds by default, so nothing here is tuned on the
 test episodes of Table 2 (`--split test` grades those, once, at the end).
 
-    python scripts/aids_depth_diagnosis.py [--per-task 6] [--estimators STEM ...] [--out results/aids_depth.json]
-                                           [--no-shapes]
+    gem4d-lite aids-depth [--per-task 6] [--estimators STEM ...] [--out results/aids_depth.json] [--no-shapes]
+                          [--split val|test]
 
 --no-shapes runs the method before issue 23 (no known-shape fits, insertions or start anchoring).
 """
 
 from __future__ import annotations
 
-import argparse
 import collections
-import json
 from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from gem4d_lite.aids.evaluate import run_on_episode
-from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function
+from gem4d_lite.checkpoints.loaders import depth_function
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS
 from gem4d_lite.eval.task_success import SuccessConfig, table2_episodes
 from gem4d_lite.metrics.depth import depth_metrics
@@ -56,33 +54,19 @@ def diagnose(stem: Path, episodes: list, progress: bool = True, config=CLOSED_LO
             "abs_rel": float(np.mean(abs_rel)), "failures_by_stage": dict(failures), "outcomes": outcomes}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--per-task", type=int, default=6)
-    parser.add_argument("--estimators", nargs="+", default=[str(checkpoint_dir() / "depth_estimator")])
-    parser.add_argument("--out", default="", help="also write the outcomes as JSON here")
-    parser.add_argument("--no-shapes", action="store_true", help="the method before issue 23")
-    parser.add_argument("--split", choices=("val", "test"), default="val",
-                        help="test: mini Table 2's test episodes (run once, at the end; never tune on them)")
-    args = parser.parse_args()
-    if args.split == "test":
-        episodes = table2_episodes(SuccessConfig(episodes_per_task=args.per_task))
-    else:
-        episodes = [make_episode(task, SEED_START["val"] + i) for task in TASKS for i in range(args.per_task)]
-    results = []
-    for stem in args.estimators:
-        result = diagnose(Path(stem), episodes, config=BEFORE_ISSUE_23 if args.no_shapes else CLOSED_LOOP_AIDS)
-        results.append(result)
-        print(f"{stem}: {result['successes']}/{result['episodes']} succeed, AbsRel {result['abs_rel']:.4f}, "
-              f"failures by stage {result['failures_by_stage']}")
-        print("    by task: " + ", ".join(f"{t} {r:.0%}" for t, r in result["success_by_task"].items()))
-        reasons = collections.Counter(o["reason"].split(":")[-1].strip() for o in result["outcomes"] if o["reason"])
-        for reason, count in reasons.most_common():
-            print(f"    {count} x {reason}")
-    if args.out:
-        Path(args.out).write_text(json.dumps(results, indent=1))
-        print("wrote", args.out)
+def diagnosis_episodes(split: str, per_task: int) -> list:
+    """The first ``per_task`` validation episodes of every task, or (``split="test"``) mini Table 2's test episodes."""
+    if split == "test":
+        return table2_episodes(SuccessConfig(episodes_per_task=per_task))
+    return [make_episode(task, SEED_START["val"] + i) for task in TASKS for i in range(per_task)]
 
 
-if __name__ == "__main__":
-    main()
+def summary_lines(result: dict, label: str | None = None) -> list[str]:
+    """What one estimator's diagnosis says (under ``label``, default its stem): successes, AbsRel, failures by
+    stage, success by task, the reasons."""
+    lines = [f"{label or result['estimator']}: {result['successes']}/{result['episodes']} succeed, AbsRel "
+             f"{result['abs_rel']:.4f}, failures by stage {result['failures_by_stage']}",
+             "    by task: " + ", ".join(f"{t} {r:.0%}" for t, r in result["success_by_task"].items())]
+    reasons = collections.Counter(o["reason"].split(":")[-1].strip() for o in result["outcomes"] if o["reason"])
+    lines += [f"    {count} x {reason}" for reason, count in reasons.most_common()]
+    return lines
