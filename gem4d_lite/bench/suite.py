@@ -20,8 +20,10 @@ import torch
 from tqdm.auto import tqdm
 
 from gem4d_lite.bench.aids_speed import aids_seconds
+from gem4d_lite.bench.host import cpu_model, simd_level
 from gem4d_lite.bench.rendering import render_fps
-from gem4d_lite.bench.world_model import compile_speed, measure_sizes, measure_world_model, mm_flops_per_second
+from gem4d_lite.bench.world_model import (compile_speed, measure_sizes, measure_world_model, mm_flops_per_second,
+                                          wait_policy_speed)
 from gem4d_lite.paths import REPO_ROOT
 
 DEMO_GOAL_S = 60.0
@@ -72,6 +74,11 @@ def size_rows(**measure) -> list[Row]:
     mm = mm_flops_per_second()
     rows = [Row(f"video DiT training FLOP/s, {s.name} ({s.step_s * 1e3:.0f} ms/step)", s.flops_per_s / 1e9,
                 "GFLOP/s", mm / 1e9, "fp32 torch.mm 512^3, GFLOP/s", ">= 0.5") for s in sizes]
+    rows += [Row(f"bf16 autocast step, {s.name}", s.bf16_step_s * 1e3, "ms", s.step_s * 1e3, "fp32 step, ms",
+                 "(< 1 pays)") for s in sizes if s.bf16_step_s is not None]
+    policy = wait_policy_speed()
+    rows.append(Row("training step, OMP_WAIT_POLICY=PASSIVE (fresh process)", policy["PASSIVE"] * 1e3, "ms",
+                    policy["default"] * 1e3, "default wait policy, ms", "(thread setting)"))
     eager, compiled, first = compile_speed()
     saved = eager - compiled
     pays = f"pays after {first / saved:.0f} steps" if saved > 0 else "never pays"
@@ -151,8 +158,8 @@ def run_bench(skip_tests: bool = False, progress: bool = True) -> list[Row]:
 
 
 def machine_line() -> str:
-    return (f"machine: {os.cpu_count()} cores, torch threads {torch.get_num_threads()}, torch {torch.__version__}, "
-            f"python {sys.version.split()[0]}")
+    return (f"machine: {cpu_model()} ({', '.join(simd_level()) or 'no AVX2'}), {os.cpu_count()} cores, torch threads "
+            f"{torch.get_num_threads()}, torch {torch.__version__}, python {sys.version.split()[0]}")
 
 
 def format_table(rows: list[Row]) -> str:

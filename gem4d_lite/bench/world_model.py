@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import os
+import statistics
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from gem4d_lite.bench.host import has_native_bf16
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.world_model import rollout, rollout_noise
@@ -32,13 +37,15 @@ def random_batch(config: WorldModelConfig, batch: int, geo_dim: int, generator: 
             "mask_scores": torch.rand(batch, tokens, generator=generator)}
 
 
-def step_seconds(objective: JointObjective, batch: dict, steps: int) -> float:
-    """Median wall time (s) of a full optimizer step (forward, backward, the trainer's AdamW) after 2 warm-up steps."""
+def step_seconds(objective: JointObjective, batch: dict, steps: int, bf16: bool = False) -> float:
+    """Median wall time (s) of a full optimizer step (forward, backward, the trainer's AdamW) after 2 warm-up steps;
+    ``bf16``: the forward pass under CPU bfloat16 autocast (fp32 weights and optimizer)."""
     optimizer = make_optimizer(list(objective.parameters()), LoopConfig(lr=1e-4))
     times = []
     for _ in range(steps + 2):
         start = time.perf_counter()
-        loss, _ = objective(batch)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss, _ = objective(batch)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -147,6 +154,7 @@ class SizeSpeed:
     name: str
     step_s: float
     flops_per_step: float
+    bf16_step_s: float | None = None  # the same step under bfloat16 autocast, where the CPU has native bf16
 
     @property
     def flops_per_s(self) -> float:
@@ -166,7 +174,8 @@ def measure_sizes(steps: int = 6, batch: int = 16) -> list[SizeSpeed]:
         torch.manual_seed(0)
         objective = JointObjective(WorldModelConfig(**base, **change))
         data = random_batch(objective.config, batch, TEACHER_DIM, generator)
-        out.append(SizeSpeed(name, step_seconds(objective, data, steps), video_training_flops(objective, data)))
+        bf16 = step_seconds(objective, data, steps, bf16=True) if has_native_bf16() else None
+        out.append(SizeSpeed(name, step_seconds(objective, data, steps), video_training_flops(objective, data), bf16))
     return out
 
 
@@ -185,3 +194,33 @@ def compile_speed(steps: int = 10, batch: int = 16) -> tuple[float, float, float
     loss.backward()
     first = time.perf_counter() - start
     return eager, step_seconds(compiled, data, steps), first
+
+
+_STEP_IN_A_FRESH_PROCESS = """
+import sys, torch
+from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch, step_seconds
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
+from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.train.world_model_job import JointObjective
+torch.manual_seed(0)
+objective = JointObjective(WorldModelConfig(variant="none", vocabulary=world_vocabulary(), instruction_length=MAX_WORDS))
+data = random_batch(objective.config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
+print(step_seconds(objective, data, int(sys.argv[1])))
+"""
+
+
+def wait_policy_speed(steps: int = 6, rounds: int = 2) -> dict[str, float]:
+    """Median step (s) of the shipped `none` model in fresh processes under each OpenMP wait policy
+    (``OMP_WAIT_POLICY`` is read once, when torch starts): the default (threads spin on after a parallel
+    region) against PASSIVE (they sleep). Rounds alternate the order."""
+    policies = {"default": None, "PASSIVE": "PASSIVE"}
+    times: dict[str, list[float]] = {name: [] for name in policies}
+    for i in range(rounds):
+        for name in (list(policies) if i % 2 == 0 else list(policies)[::-1]):
+            env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+            if policies[name]:
+                env["OMP_WAIT_POLICY"] = policies[name]
+            out = subprocess.run([sys.executable, "-c", _STEP_IN_A_FRESH_PROCESS, str(steps)], env=env,
+                                 capture_output=True, text=True, check=True)
+            times[name].append(float(out.stdout.split()[-1]))
+    return {name: statistics.median(t) for name, t in times.items()}

@@ -59,6 +59,7 @@ def test_world_model_rows_name_their_references():
 
 
 def test_the_sizes_the_world_models_may_need_cost_more_flops_than_the_shipped_one():
+    from gem4d_lite.bench.host import has_native_bf16
     from gem4d_lite.bench.world_model import measure_sizes
 
     sizes = {s.name: s for s in measure_sizes(steps=1, batch=2)}
@@ -68,3 +69,14 @@ def test_the_sizes_the_world_models_may_need_cost_more_flops_than_the_shipped_on
     # twice the width: about 4x the matmul FLOPs; 4x the tokens: about 4x (the embedders do not grow)
     assert 3.0 < sizes["2x width"].flops_per_step / shipped < 4.5
     assert sizes["8x8-pixel tokens"].flops_per_step / shipped > 3.5
+    # the bf16 step is measured exactly where the CPU multiplies bf16 natively
+    assert all((s.bf16_step_s is not None) == has_native_bf16() for s in sizes.values())
+    assert all(s.bf16_step_s is None or s.bf16_step_s > 0 for s in sizes.values())
+
+
+def test_the_machine_line_names_the_cpu_and_its_simd_level():
+    from gem4d_lite.bench.host import cpu_model, simd_level
+    from gem4d_lite.bench.suite import machine_line
+
+    line = machine_line()
+    assert cpu_model() in line and all(flag in line for flag in simd_level())

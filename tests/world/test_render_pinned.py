@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gem4d_lite.bench.host import cpu_model, simd_level
 from gem4d_lite.world.episode import Episode, make_episode
 
 FIXTURE = Path(__file__).with_name("render_pinned.npz")
@@ -28,23 +29,14 @@ FRAMES = [0, 4, 8]
 DIGESTED = ("rgb", "depth", "instance", "tracks", "visible", "track_points")
 
 
-SIMD_FLAGS = ("avx2", "fma", "avx512f")  # they pick numpy's and embree's kernels, hence the last bit
-
-
 def host_fingerprint() -> dict:
     """What decides float rounding here: CPU model and SIMD level, architecture, numpy and embreex versions.
 
     The model name alone is not enough: "AMD EPYC" names both AVX2-only and AVX-512 hosts, whose depths
     differ in the last float32 bit.
     """
-    try:
-        lines = Path("/proc/cpuinfo").read_text().splitlines()
-        cpu = next(line.split(":", 1)[1].strip() for line in lines if line.startswith("model name"))
-        flags = set(next(line.split(":", 1)[1].split() for line in lines if line.startswith("flags")))
-    except (OSError, StopIteration):
-        cpu, flags = platform.processor(), set()
-    return {"cpu": cpu, "simd": [f for f in SIMD_FLAGS if f in flags], "machine": platform.machine(),
-            "numpy": np.__version__, "embreex": importlib.metadata.version("embreex")}
+    return {"cpu": cpu_model(), "simd": simd_level(), "machine": platform.machine(), "numpy": np.__version__,
+            "embreex": importlib.metadata.version("embreex")}
 
 
 def digest(array: np.ndarray) -> str:
