@@ -22,6 +22,8 @@ def cmd_eval(args) -> int:
     check_grading(args)
     if args.motion:
         return _eval_motion(args)
+    if args.learning_curves:
+        return _eval_learning_curves(args)
     from gem4d_lite.eval.protocol import ProtocolConfig
     from gem4d_lite.eval.tables import QUICK, run_table
 
@@ -110,6 +112,27 @@ def _eval_motion(args) -> int:
     return 0
 
 
+def _eval_learning_curves(args) -> int:
+    """`eval --learning-curves`: the runs' snapshots graded on validation clips (eval.learning_curve)."""
+    from gem4d_lite.eval.learning_curve import RESULT_NAME, learning_curves, rewrite_table
+
+    if args.tables_only:
+        check_in_file(Path(args.out) / f"{RESULT_NAME}.json", "--out")
+        print(f"wrote {rewrite_table(args.out)}")
+        return 0
+    check_int("--clips", args.clips, 1)
+    check_int("--every", args.every, 1)
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir
+
+    curves = learning_curves(args.runs, args.clips, args.every, args.cache, args.checkpoints or checkpoint_dir(),
+                             args.out, add=args.add)
+    for run, rows in curves.items():
+        print(run, [(r["step"], round(r["psnr"], 2), round(r["tracking"], 3)) for r in rows], flush=True)
+    print(f"wrote {Path(args.out) / RESULT_NAME}.json and .md; draw docs/learning_curves.png with "
+          "python scripts/make_learning_curves_figure.py")
+    return 0
+
+
 def _max_seeds(args) -> int | None:
     """How many training seeds of each variant to grade: --max-seeds, 1 with --quick, else all."""
     return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
@@ -155,6 +178,14 @@ def add_parsers(sub) -> None:
                    help="--motion: more rows: a checkpoint, or the seeds of one model separated by commas")
     p.add_argument("--tasks-only", action="store_true",
                    help="--motion: redo only the per-task tables from the per-clip values in --out")
+    p.add_argument("--learning-curves", action="store_true",
+                   help="instead of a table: the runs' snapshots (cache/runs/<run>/snapshots) graded on --clips "
+                        "validation clips (results/learning_curves.json and .md)")
+    p.add_argument("--runs", nargs="+", default=["world_none_s0", "world_dynamic_s0"], help="--learning-curves: runs")
+    p.add_argument("--every", type=int, default=1000, help="--learning-curves: grade the snapshots at multiples of this")
+    p.add_argument("--add", action="store_true", help="--learning-curves: keep the curves already in --out")
+    p.add_argument("--tables-only", action="store_true",
+                   help="--learning-curves: rewrite only the .md from the curves already in --out")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
 

@@ -1,4 +1,13 @@
-"""Learning curves: validation PSNR and tracking of a run's intermediate snapshots vs the floors."""
+"""Learning curves: validation PSNR and tracking of a run's intermediate snapshots vs the floors.
+
+``gem4d-lite eval --learning-curves [--runs world_none_s0 world_dynamic_s0] [--clips 32] [--every 1000]
+[--checkpoints DIR] [--cache cache] [--out results] [--add] [--tables-only]`` reads
+``cache/runs/<run>/snapshots`` (written by `gem4d-lite train all`) and the final checkpoints (the shipped
+one in --checkpoints, else the run's own), grades each on the first --clips validation clips (held-out
+seeds) and writes results/learning_curves.json and, when both ``none`` and ``dynamic`` runs are there,
+results/learning_curves.md (their per-step paired difference). ``python scripts/make_learning_curves_figure.py``
+draws docs/learning_curves.png from the JSON.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +15,10 @@ import json
 from pathlib import Path
 
 from gem4d_lite.checkpoints.io import read_header
-from gem4d_lite.checkpoints.loaders import load_world_model
-from gem4d_lite.data.clips import Clips
+import numpy as np
+
+from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
+from gem4d_lite.data.clips import Clips, load_clips
 from gem4d_lite.eval.competence import competence, floors
 from gem4d_lite.models.vae import TinyVAE
 
@@ -46,3 +57,59 @@ def write_curve(rows: list[dict], path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(rows, indent=1))
     return path
+
+
+def by_variant(curves: dict[str, list[dict]]) -> dict[str, list[list[dict]]]:
+    """Group runs ``world_<variant>_s<seed>`` by variant (the equal-compute run is its own group)."""
+    groups: dict[str, list[list[dict]]] = {}
+    for run, rows in curves.items():
+        groups.setdefault(run.removeprefix("world_").rsplit("_s", 1)[0], []).append(rows)
+    return groups
+
+
+def difference_table(curves: dict[str, list[dict]], a: str = "none", b: str = "dynamic") -> str:
+    """Markdown: per snapshot step, mean +- sd over seeds of ``a`` and ``b`` and the mean paired
+    (same seed index) difference b - a, with how many seed pairs favor ``b``, per metric."""
+    groups = by_variant(curves)
+    if a not in groups or b not in groups:
+        return ""
+    seeds = min(len(groups[a]), len(groups[b]))
+    steps = [r["step"] for r in groups[a][0]]
+    lines = [f"| step | metric | {a} ({seeds} seeds) | {b} ({seeds} seeds) | {b} - {a} | seeds where {b} is better |",
+             "|---|---|---|---|---|---|"]
+    for i, step in enumerate(steps):
+        for key, fmt in (("psnr", ".2f"), ("tracking", ".3f"), ("tracking_moving", ".3f")):
+            x = np.array([rows[i][key] for rows in groups[a][:seeds]])
+            y = np.array([rows[i][key] for rows in groups[b][:seeds]])
+            lines.append(f"| {step} | {key} | {x.mean():{fmt}} ± {x.std(ddof=1):{fmt}} | {y.mean():{fmt}} ± "
+                         f"{y.std(ddof=1):{fmt}} | {(y - x).mean():+{fmt}} | {int(((y - x) > 0).sum())} of {seeds} |")
+    return "\n".join(lines) + "\n"
+
+
+RESULT_NAME = "learning_curves"  # results/<this>.json and .md
+
+
+def learning_curves(runs: list[str], clip_count: int, every: int, cache: str | Path, checkpoints: str | Path,
+                    out: str | Path, add: bool = False) -> dict[str, list[dict]]:
+    """Grade every run's snapshots and final checkpoint (see the module docstring); writes
+    ``out/learning_curves.json`` (keeping the runs already there with ``add``) and the .md; returns the curves."""
+    path = Path(out) / f"{RESULT_NAME}.json"
+    vae = load_vae()
+    clips = load_clips(cache, "val", progress=False).subset(slice(0, clip_count))
+    curves = json.loads(path.read_text())["curves"] if add and path.exists() else {}
+    for run in runs:
+        shipped = Path(checkpoints) / run
+        final = shipped if shipped.with_suffix(".json").exists() else Path(cache) / "runs" / run / "world_model"
+        curves[run] = learning_curve(Path(cache) / "runs" / run, final, vae, clips, every=every)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"val_clips": clip_count, "curves": curves}, indent=1))
+    path.with_suffix(".md").write_text(difference_table(curves))
+    return curves
+
+
+def rewrite_table(out: str | Path) -> Path:
+    """Rewrite ``out/learning_curves.md`` from the curves saved in the JSON beside it; returns its path."""
+    path = Path(out) / f"{RESULT_NAME}.json"
+    saved = json.loads(path.read_text())
+    path.with_suffix(".md").write_text(difference_table(saved["curves"]))
+    return path.with_suffix(".md")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from gem4d_lite.eval.learning_curve import snapshot_stems
@@ -18,3 +20,23 @@ def test_snapshots_are_picked_by_step_in_step_order(tmp_path):
     assert snapshot_stems(tmp_path / "missing") == []
     with pytest.raises(ValueError, match="positive"):
         snapshot_stems(tmp_path, every=0)
+
+
+def _rows(steps, psnr):
+    return [{"step": s, "psnr": p, "tracking": 0.1 * p, "tracking_moving": 0.01 * p} for s, p in zip(steps, psnr)]
+
+
+def test_runs_group_by_variant_and_the_table_pairs_seeds(tmp_path):
+    from gem4d_lite import cli
+    from gem4d_lite.eval.learning_curve import by_variant, difference_table
+
+    curves = {"world_none_s0": _rows([1000, 2000], [20.0, 21.0]), "world_none_s1": _rows([1000, 2000], [20.5, 21.5]),
+              "world_dynamic_s0": _rows([1000, 2000], [20.2, 22.0]), "world_dynamic_s1": _rows([1000, 2000], [20.1, 21.0])}
+    groups = by_variant(curves)
+    assert set(groups) == {"none", "dynamic"} and len(groups["none"]) == 2
+    table = difference_table(curves)
+    assert "| 2000 | psnr | 21.25 ± 0.35 | 21.50 ± 0.71 | +0.25 | 1 of 2 |" in table
+    assert difference_table({"world_none_s0": curves["world_none_s0"]}) == ""  # no pair, no table
+    (tmp_path / "learning_curves.json").write_text(json.dumps({"val_clips": 2, "curves": curves}))
+    assert cli.main(["eval", "--learning-curves", "--tables-only", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "learning_curves.md").read_text() == table
