@@ -1,12 +1,12 @@
 """`gem4d-lite train`: train one model, or rebuild every shipped checkpoint; `ship-rebuild` moves a finished
-rebuild into tiny_data; `checkpoints` tabulates the shipped ones."""
+rebuild into tiny_data; `checkpoints` tabulates the shipped ones; `regrade-frame-models` regrades two of them."""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
-from gem4d_lite.cli.checks import MAX_SEED, check_float, check_in_dir, check_int, check_out_dir, check_out_file
+from gem4d_lite.cli.checks import MAX_SEED, CLIError, check_float, check_in_dir, check_int, check_out_dir, check_out_file
 from gem4d_lite.cli.output import OutputDir
 
 
@@ -80,8 +80,19 @@ def cmd_checkpoints(args) -> int:
     return 0
 
 
+def cmd_regrade(args) -> int:
+    if not args.note.strip():
+        raise CLIError("argument --note: say why the numbers are regraded")
+    check_in_dir(args.cache, "--cache")
+    from gem4d_lite.studies.regrade import regrade_frame_models
+
+    for name, values in regrade_frame_models(args.cache, args.note).items():
+        print(name, values)
+    return 0
+
+
 def add_parsers(sub) -> None:
-    """The `train`, `ship-rebuild` and `checkpoints` commands."""
+    """The `train`, `ship-rebuild`, `checkpoints` and `regrade-frame-models` commands."""
     from gem4d_lite.models.world_model_config import VARIANTS
 
     p = sub.add_parser("train", help="train a model (or `all`: rebuild every shipped checkpoint)")
@@ -116,3 +127,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--checkpoints", help="another folder of checkpoints (default: tiny_data/checkpoints)")
     p.add_argument("--out", help="write the table here (e.g. results/checkpoints.md) instead of printing it")
     p.set_defaults(func=cmd_checkpoints)
+
+    p = sub.add_parser("regrade-frame-models", help="rewrite the shipped VAE's and depth estimator's held-out numbers "
+                                                    "on the current validation split (they see one frame at a time)")
+    p.add_argument("--note", required=True, help="why, recorded in the headers' meta")
+    p.add_argument("--cache", default="cache", help="dataset cache holding the validation split")
+    p.set_defaults(func=cmd_regrade)

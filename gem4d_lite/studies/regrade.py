@@ -2,12 +2,10 @@
 
 They see one frame at a time, so a change of the camera path (not of the scenes) does not call for retraining;
 this rewrites their held-out numbers in the checkpoint headers and records why in meta["note"].
-Usage: python scripts/regrade_frame_models.py --note "..."
+Usage: gem4d-lite regrade-frame-models --note "..." [--cache cache]
 """
 
 from __future__ import annotations
-
-import argparse
 
 import numpy as np
 import torch
@@ -21,12 +19,10 @@ from gem4d_lite.studies.recipes import episode_count, vae_validation_psnr
 from gem4d_lite.tiny_data import write_manifest
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cache", default="cache")
-    parser.add_argument("--note", required=True)
-    args = parser.parse_args()
-    val = load_clips(args.cache, "val", count=episode_count("val"))
+def regrade_frame_models(cache: str, note: str) -> dict[str, dict]:
+    """Rewrite the VAE's and the depth estimator's held-out numbers (on the validation clips in ``cache``) into
+    their shipped headers, with ``note`` as meta["note"], and the manifest; returns the new numbers by model."""
+    val = load_clips(cache, "val", count=episode_count("val"))
     frames = val.rgb.reshape(-1, *val.rgb.shape[2:])
     truth = val.depth.reshape(-1, *val.depth.shape[2:]).astype(np.float32)
     with torch.no_grad():
@@ -39,12 +35,8 @@ def main() -> None:
     for name, values in updates.items():
         stem = checkpoint_dir() / name
         header = read_header(stem)
-        meta = {**header["meta"], **values, "val_frames": len(frames), "note": args.note}
+        meta = {**header["meta"], **values, "val_frames": len(frames), "note": note}
         save_checkpoint(stem, read_tensors(stem), header["kind"], header["config"], meta,
                         precision=stored_precision(header))
-        print(name, values)
     write_manifest()
-
-
-if __name__ == "__main__":
-    main()
+    return updates
