@@ -137,10 +137,11 @@ def _helps(*subcommands: str) -> dict[str, str]:
 
 
 def test_every_command_the_readme_shows_exists_with_its_options():
-    """Each `gem4d-lite SUB --opt ...` in the README: SUB is a command and each --opt one of its options."""
+    """Each `gem4d-lite SUB --opt ...` in the README: SUB is a command and each --opt one of its options; in a row
+    of the *Commands* table, every --opt the row names belongs to one of the row's commands."""
     text = README.read_text()
     shown = re.findall(r"`gem4d-lite ([a-z][\w-]*)([^`]*)`", text)
-    commands = sorted({sub for sub, _ in shown} | set(re.findall(r"/ `([a-z][\w-]*)`", text)))
+    commands = sorted({sub for sub, _ in shown} | set(re.findall(r"/ `([a-z][\w-]*)", text)))
     helps = _helps("", *commands)
     assert [sub for sub in commands if not re.search(rf"\b{re.escape(sub)}\b", helps[""])] == []
     for sub in commands:
@@ -148,6 +149,10 @@ def test_every_command_the_readme_shows_exists_with_its_options():
     for sub, rest in shown:
         for option in re.findall(r"(--[a-z][\w-]*)", rest):
             assert option in helps[sub], f"gem4d-lite {sub} has no {option}"
+    for row in re.findall(r"^\| `gem4d-lite .*$", _section(text, "Commands"), flags=re.M):
+        subs = re.findall(r"`gem4d-lite ([a-z][\w-]*)", row) + re.findall(r"/ `([a-z][\w-]*)", row)
+        for option in re.findall(r"`[^`]*?(--[a-z][\w-]*)", row) + re.findall(r"`(--[a-z][\w-]*)`", row):
+            assert any(option in helps[sub] for sub in subs), f"{option} is an option of none of {subs}"
     for option in re.findall(r"`(--[a-z][\w-]*)`", _section(text, "What the demo writes")):
         assert option in helps["demo"], option
 
