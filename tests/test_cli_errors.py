@@ -26,6 +26,8 @@ import numpy as np
 import pytest
 
 from gem4d_lite import cli
+from gem4d_lite.viz.aids_meshcat import ROOT as AIDS_ROOT
+from gem4d_lite.viz.meshcat_scene import shared_visualizer
 from gem4d_lite.world.episode import WorldConfig, load_episode, make_episode, save_episode
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -334,6 +336,8 @@ def test_large_outputs_are_written_with_allow_large_after_a_warning(capsys, monk
 
 
 def test_world_writes_exactly_its_files_within_the_size_estimates(tmp_path, capsys):
+    # scene.html holds the process's shared meshcat visualizer: drop what an `aids` run in this process drew there
+    shared_visualizer()[AIDS_ROOT].delete()
     out = tmp_path / "w"
     assert cli.main(["world", "--out", str(out), *TINY]) == 0
     written = _tree(out)
