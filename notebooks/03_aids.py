@@ -61,11 +61,13 @@ from gem4d_lite.aids.ee_pose import ee_pose_error
 from gem4d_lite.aids.evaluate import fault_table, fault_table_markdown, run_on_episode
 from gem4d_lite.aids.faults import FAULTS
 from gem4d_lite.aids.pipeline import replay_actions
+from gem4d_lite.checkpoints.loaders import depth_function
 from gem4d_lite.eval import aids_flips, aids_readout, aids_study
 from gem4d_lite.geometry.se3 import geodesic_distance
 from gem4d_lite.viz import aids_meshcat, aids_plots, aids_rerun, pose_views
 from gem4d_lite.viz.plots import frame_strip
 from gem4d_lite.viz.rerun_embed import show_recording, show_scene
+from gem4d_lite.viz.shape_fit_view import shape_fit_plot
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import make_episode
 from gem4d_lite.world.tasks import TASKS, TaskSpec
@@ -257,6 +259,26 @@ print(f"{len(candidates)} candidates sampled by the pipeline; reference = frame 
 print(f"chosen: candidate {grasp.index}, center {np.round(grasp.pose[:3, 3], 3)} m, width {1000 * grasp.width:.0f} mm, "
       f"quality {grasp.quality:.2f}, cost {grasp.cost:.4f}")
 aids_plots.grasp_plot(result)
+
+# %% [markdown]
+# ### The same grasp on estimated depth (what the closed loop sees)
+#
+# A generated video has no true depth: AIDS sees the evaluation depth estimator's. Lifted from that depth, the
+# block's cloud is noisy and swollen at its edges, and antipodal grasps sampled on it often do not fit between
+# the open jaws (before the shape fits, 8 of 9 validation grasp failures were that). So AIDS fits the block's
+# known cube to the block's *mask* (`aids.shape_fit`: x, y and yaw on the table, by silhouette), samples the
+# grasps on the fitted cube and keeps those centered on it (docs/aids.md). Below, gray: the cloud from true
+# depth; colored by height: the cloud from estimated depth; lime: the fitted cube; red: the chosen grasp's
+# contacts. The fit's mismatch is its silhouette error (about 0.1-0.3 for a good fit at 64x64).
+
+# %%
+estimated = run_on_episode(episode, AIDSConfig(depth_source="estimator"), keep_result=True,
+                           depth_fn=depth_function())
+noisy, exact = estimated.result.grounding.target.points, result.grounding.target.points
+print(f"block cloud height range: {100 * np.ptp(noisy[:, 2]):.1f} cm from estimated depth, "
+      f"{100 * np.ptp(exact[:, 2]):.1f} cm from true depth")
+print(f"replay success on estimated depth: {estimated.success}")
+shape_fit_plot(estimated.result, true_points=exact);
 
 # %% [markdown]
 # ## 7. Waypoints, inverse kinematics, replay
