@@ -131,6 +131,20 @@ def build(selected: list[str] | None = None, force: bool = False) -> dict:
     return index
 
 
+def main(argv: list[str]) -> int:
+    """The command line: ``[--force] [NAME ...]``; an unknown name or option is one line on stderr and exit 2."""
+    if "-h" in argv or "--help" in argv:
+        print(__doc__.split("\n\n")[1])
+        return 0
+    options = [a for a in argv if a.startswith("-")]
+    selected = [a for a in argv if not a.startswith("-")]
+    unknown = [a for a in options if a != "--force"] + [a for a in selected if a not in names()]
+    if unknown:
+        print(f"notebook_html: error: unknown {unknown}; notebooks: {names()}, option: --force", file=sys.stderr)
+        return 2
+    build(selected or None, force="--force" in options)
+    return 0
+
+
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--force"]
-    build(args or None, force="--force" in sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))

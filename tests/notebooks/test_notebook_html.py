@@ -36,3 +36,13 @@ def test_a_changed_source_makes_its_page_stale(tmp_path, monkeypatch):
     source.write_text("# %%\nprint(2)\n")
     assert notebook_html.stale("x", index)
     assert notebook_html.stale("y", index)
+
+
+def test_the_builder_refuses_an_unknown_notebook_or_option_in_one_line(capsys):
+    from gem4d_lite.notebook_html import main
+
+    assert main(["no_such_notebook"]) == 2
+    assert main(["--fast"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("notebook_html: error: unknown") for line in err)
+    assert main(["--help"]) == 0 and "NAME" in capsys.readouterr().out
