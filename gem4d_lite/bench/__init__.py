@@ -10,7 +10,7 @@
   build; :mod:`.tracker_quality` (``--tracker``): the LK tracker against the exact tracks, per part;
 - :mod:`.timing`: the fastest of a few calls (notebook 02's timings).
 
-Timings never become test assertions; ``benchmarks/README.md`` records runs.
+Timings never become test assertions; ``docs/benchmarks.md`` records runs.
 """
 
 from gem4d_lite.bench.suite import as_json, format_table, run_bench

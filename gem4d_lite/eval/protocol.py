@@ -222,6 +222,17 @@ def model_row(name: str, stems: list[Path], vae: TinyVAE, clips: Clips, graders:
                              "train_seconds": seconds})
 
 
+def bootstrap_differences(xa: np.ndarray, xb: np.ndarray, resamples: int, rng: np.random.Generator) -> list[float]:
+    """Resampled mean(xa) - mean(xb) of per-clip values (S, K, N): the N episodes drawn with replacement and
+    shared by both (the pairing), each array's S training seeds drawn independently."""
+    n, diffs = xa.shape[-1], []
+    for _ in range(resamples):
+        episodes = rng.integers(0, n, n)
+        sa, sb = rng.integers(0, xa.shape[0], xa.shape[0]), rng.integers(0, xb.shape[0], xb.shape[0])
+        diffs.append(np.nanmean(xa[sa][:, :, episodes]) - np.nanmean(xb[sb][:, :, episodes]))
+    return diffs
+
+
 def paired_difference(a: Row, b: Row, metric: str, resamples: int = 2000, seed: int = 0) -> dict:
     """Paired comparison of row ``a`` minus row ``b`` on the same test episodes.
 
@@ -244,12 +255,7 @@ def paired_difference(a: Row, b: Row, metric: str, resamples: int = 2000, seed: 
         diffs = [rng.choice(va, va.size).mean() - rng.choice(vb, vb.size).mean() for _ in range(resamples)]
     else:
         xa, xb = a.per_clip[metric], b.per_clip[metric]  # (S, K, N)
-        n = xa.shape[-1]
-        diffs = []
-        for _ in range(resamples):
-            episodes = rng.integers(0, n, n)
-            sa, sb = rng.integers(0, xa.shape[0], xa.shape[0]), rng.integers(0, xb.shape[0], xb.shape[0])
-            diffs.append(np.nanmean(xa[sa][:, :, episodes]) - np.nanmean(xb[sb][:, :, episodes]))
+        diffs = bootstrap_differences(xa, xb, resamples, rng)
         difference = float(np.nanmean(xa) - np.nanmean(xb))
         per_episode = np.nanmean(xa, axis=(0, 1)) - np.nanmean(xb, axis=(0, 1))
         better = float(np.mean(sign * per_episode[np.isfinite(per_episode)] > 0))

@@ -27,7 +27,7 @@ from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function, load_vae, load_world_model
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop
-from gem4d_lite.eval.protocol import noise_seed
+from gem4d_lite.eval.protocol import bootstrap_differences, noise_seed
 from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import Episode, make_episode
@@ -104,8 +104,19 @@ def model_success_row(name: str, stems: list[Path], vae, depth_fn, episodes: lis
     return {"success": np.array(success), "seeds": seeds, "median_ee_error_m": float(np.nanmedian(median_error))}
 
 
+PAIRED = (("dynamic", "none"), ("repa", "none"))  # Table 2's paired comparisons: a - b on the same episodes
+
+
+def paired_success(a: np.ndarray, b: np.ndarray, resamples: int = 2000, seed: int = 0) -> dict:
+    """Success rate of ``a`` minus ``b`` (each (S, K, N) bool over the same N episodes): the difference and its
+    95 % paired-bootstrap interval (episodes shared, training seeds resampled per row)."""
+    xa, xb = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    low, high = np.percentile(bootstrap_differences(xa, xb, resamples, np.random.default_rng(seed)), [2.5, 97.5])
+    return {"difference": float(xa.mean() - xb.mean()), "ci95": [float(low), float(high)]}
+
+
 def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, command: str, seconds: float) -> str:
-    """Success per task and overall: mean +- std over training seeds."""
+    """Success per task and overall: mean +- std over training seeds; then the paired differences."""
     columns = [*TASKS, "all"]
     lines = ["| row | seeds x gens | " + " | ".join(columns) + " |", "|" + "---|" * (len(columns) + 2)]
     for name, row in rows.items():
@@ -116,6 +127,11 @@ def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, com
             cells.append(f"{values.mean():.0%}" + (f" ± {values.std(ddof=1):.0%}" if len(values) > 1 else ""))
         runs = f"{row['success'].shape[0]} x {row['success'].shape[1]}"
         lines.append(f"| {name} | {runs} | " + " | ".join(cells) + " |")
+    for a, b in PAIRED:
+        if a in rows and b in rows:
+            d = paired_success(rows[a]["success"], rows[b]["success"])
+            lines.append(f"| {a} - {b} (paired, 95 % interval) | | | | | | {100 * d['difference']:+.1f} points "
+                         f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}] |")
     lines += ["", f"{config.episodes_per_task} held-out test episodes per task, k = {config.k} rollouts each "
               f"({config.steps} Heun steps); AIDS with the camera estimated from the video; command: `{command}` "
               f"({seconds / 60:.1f} min)."]
@@ -146,7 +162,9 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
               "rows": {name: {"seeds": row["seeds"], "per_seed": _rates(row["success"], tasks),
                               "success": row["success"].tolist(),
                               **({"median_ee_error_m": row["median_ee_error_m"]} if "median_ee_error_m" in row else {})}
-                       for name, row in rows.items()}}
+                       for name, row in rows.items()},
+              "paired": {f"{a} - {b}": paired_success(rows[a]["success"], rows[b]["success"])
+                         for a, b in PAIRED if a in rows and b in rows}}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "table2.json").write_text(json.dumps(result, indent=1))
