@@ -58,11 +58,11 @@ from IPython.display import Markdown, display
 
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.ee_pose import ee_pose_error
-from gem4d_lite.aids.evaluate import fault_table, fault_table_markdown, run_on_episode
 from gem4d_lite.aids.faults import FAULTS
-from gem4d_lite.aids.pipeline import replay_actions
 from gem4d_lite.checkpoints.loaders import depth_function
 from gem4d_lite.eval import aids_flips, aids_readout, aids_study
+from gem4d_lite.eval.aids_evaluate import fault_table, fault_table_markdown, run_on_episode
+from gem4d_lite.eval.replay import replay_actions
 from gem4d_lite.geometry.se3 import geodesic_distance
 from gem4d_lite.viz import aids_meshcat, aids_plots, aids_rerun, pose_views
 from gem4d_lite.viz.plots import frame_strip
@@ -86,11 +86,11 @@ print("quick mode" if QUICK else "full mode", "| files go to", OUT)
 # intrinsics `K`, the calibrated first camera pose, the instruction and the arm's start joints. Camera
 # motion after frame 0 is estimated from tracked table points.
 #
-# `run_on_episode` runs `aids.pipeline.extract_actions`, replays the actions in the simulator from the
-# episode's initial layout and measures the recovered EE poses against the true ones; with
-# `keep_result=True` it keeps the `AIDSResult` with every intermediate result, which the rest of the
-# notebook opens up. The result also carries the config it was extracted with (`result.config`), so the
-# views below draw the thresholds that were actually used.
+# `run_on_episode` (`eval.aids_evaluate`) runs `aids.pipeline.extract_actions`, replays the actions in the
+# simulator (`eval.replay`) from the episode's initial layout and measures the recovered EE poses against the
+# true ones; with `keep_result=True` it keeps the `AIDSResult` with every intermediate result, which the rest
+# of the notebook opens up. The result also carries the config it was extracted with (`result.config`), so
+# the views below draw the thresholds that were actually used.
 
 # %%
 episode = make_episode("pick_up_block", SEED_START["test"] + 501)
@@ -451,7 +451,7 @@ print(f"the true EE moves up to {100 * true_steps.max():.1f} cm per frame here: 
 # %% [markdown]
 # ## 9. A small fault study, computed live
 #
-# Full AIDS against its two ablations (`aids.evaluate.VARIANTS`: the gate off, the fallback off) on a few
+# Full AIDS against its two ablations (`eval.aids_evaluate.VARIANTS`: the gate off, the fallback off) on a few
 # held-out episodes, clean and under a collapse and an occlusion. `fault_table` injects each fault with
 # the episode's seed, so the faulty frame differs between episodes. Each cell: success rate (median EE
 # translation error over every frame, a fake one against the frame it was faked from). Below the table: what full AIDS made of each

@@ -15,7 +15,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from gem4d_lite import cli
-from gem4d_lite.aids.evaluate import run_on_episode
+from gem4d_lite.eval.aids_evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import ClosedLoopRun
 from gem4d_lite.viz.aids_rerun import AIDS_ENTITY_PATHS, TRUE_RGB
 

@@ -4,7 +4,8 @@ LAYERS, bottom first, is the one statement of the order (docs/design.md describe
 subpackage of gem4d_lite or a module at its root. A module may import its own unit, any unit of its
 own layer and any unit of a layer listed before its own; never one listed after it. Units of one
 layer may import each other, but no two units may import each other, directly or around a loop.
-FORBIDDEN adds the arrows that the order would allow and the design does not. Imports sit at the top
+FORBIDDEN adds the arrows that the order would allow and the design does not, FORBIDDEN_MODULES the
+same for single modules of a lower unit (AIDS reads no simulator state). Imports sit at the top
 of the module (not inside a function or a class), so that this test sees every arrow; only the CLI
 imports inside its commands, to keep ``gem4d-lite --help`` fast, and INNER_IMPORTS names the few
 third-party imports that have to wait (with the reason).
@@ -36,6 +37,22 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 FORBIDDEN = {
     ("eval", "train"): "eval grades checkpoints; what trains a model lives in train or studies",
+}
+# aids turns video into actions as a robot would: from world it may take what a robot knows of itself and its
+# tasks (the arm's kinematics in world.arm, world.robot_description, the IK seeds of world.expert, the palette
+# and object sizes of world.assets, the instruction templates of world.tasks), never the simulator's truth.
+# Replaying actions in the simulator and grading AIDS against an episode's truth are evaluation:
+# eval.replay and eval.aids_evaluate. (unit, module) -> the reason.
+FORBIDDEN_MODULES = {
+    ("aids", "gem4d_lite.world.simulator"): "the simulator's state (SimState: object poses, what is held) is what "
+                                            "AIDS must recover from the video; replaying in it is eval.replay",
+    ("aids", "gem4d_lite.world.scene"): "a Layout is the scene's true object poses, the simulator's start state",
+    ("aids", "gem4d_lite.world.episode"): "an Episode carries its frames' truth (EE and object poses, joints, "
+                                          "masks, tracks); running AIDS on one and grading it is eval.aids_evaluate",
+    ("aids", "gem4d_lite.world.dataset"): "episodes on disk, with the same truth as an Episode",
+    ("aids", "gem4d_lite.world.tracks"): "exact point tracks, carried by the simulator's true poses",
+    ("aids", "gem4d_lite.world.camera_motion"): "the true camera path; AIDS estimates it or is given it",
+    ("aids", "gem4d_lite.world.renderer"): "rendering frames from the simulator's state",
 }
 TOP_LEVEL_EXEMPT = {"cli"}
 INNER_IMPORTS = {  # (module, imported name) allowed inside a function, with the reason
@@ -112,6 +129,64 @@ def test_no_forbidden_arrow():
     found = [f"{file}:{line}: {a} imports {b} ({FORBIDDEN[(a, b)]})"
              for a, b, file, line in import_edges() if (a, b) in FORBIDDEN]
     assert not found, "\n".join(found)
+
+
+def is_module(name: str) -> bool:
+    path = PACKAGE.parent.joinpath(*name.split("."))
+    return path.with_suffix(".py").exists() or (path / "__init__.py").exists()
+
+
+def is_package_dir(name: str) -> bool:
+    return name.split(".")[0] == "gem4d_lite" and (PACKAGE.parent.joinpath(*name.split(".")) / "__init__.py").exists()
+
+
+def reexports(package: str) -> dict[str, str]:
+    """{name: module it comes from} of the imports in a package's __init__ (gem4d_lite.world: Episode -> .episode)."""
+    init = PACKAGE.parent.joinpath(*package.split("."), "__init__.py")
+    out = {}
+    for node in ast.parse(init.read_text()).body:
+        if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            out.update({a.asname or a.name: node.module for a in node.names})
+    return out
+
+
+def named_modules(node: ast.Import | ast.ImportFrom, module: str, is_package: bool) -> list[str]:
+    """The gem4d_lite modules an import takes names from, through a package's re-exports:
+    ``from gem4d_lite.world import scene`` -> gem4d_lite.world.scene, ``from gem4d_lite.world import Episode``
+    -> gem4d_lite.world.episode, ``from gem4d_lite.world.arm import ToyArm`` -> gem4d_lite.world.arm."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    targets = imported_modules(node, module, is_package)
+    if len(targets) != 1 or not is_package_dir(targets[0]):  # a module, or gem4d_lite's units already named
+        return targets
+    package, names = targets[0], reexports(targets[0])
+    return [f"{package}.{a.name}" if is_module(f"{package}.{a.name}") else names.get(a.name, package)
+            for a in node.names]
+
+
+def test_no_forbidden_module():
+    found = []
+    for path in modules():
+        module = module_name(path)
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                found += [f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: {target} "
+                          f"({FORBIDDEN_MODULES[(unit_of(module), target)]})"
+                          for target in named_modules(node, module, path.name == "__init__.py")
+                          if (unit_of(module), target) in FORBIDDEN_MODULES]
+    assert not found, "\n".join(found)
+
+
+def test_forbidden_modules_exist():
+    missing = sorted(m for _, m in FORBIDDEN_MODULES if not is_module(m))
+    assert not missing, f"FORBIDDEN_MODULES names modules that do not exist (renamed?): {missing}"
+
+
+def test_named_modules_sees_through_a_package():
+    node = ast.parse("from gem4d_lite.world import Episode, scene\nfrom gem4d_lite.world.simulator import SimState")
+    first, second = node.body
+    assert named_modules(first, "gem4d_lite.aids.x", False) == ["gem4d_lite.world.episode", "gem4d_lite.world.scene"]
+    assert named_modules(second, "gem4d_lite.aids.x", False) == ["gem4d_lite.world.simulator"]
 
 
 def strongly_connected(graph: dict[str, set[str]]) -> list[list[str]]:

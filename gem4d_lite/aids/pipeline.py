@@ -1,7 +1,8 @@
-"""AIDS end to end: frames + depth + instruction -> EE trajectory -> joint actions -> replay.
+"""AIDS end to end: frames + depth + instruction -> EE trajectory -> joint actions.
 
     result = extract_actions(rgb, depth, K, world_T_cam0, instruction, start_joints)
-    success, states = replay_actions(result, layout, task_spec, start_joints, start_gripper)
+
+Replaying the actions in the simulator is evaluation (`gem4d_lite.eval.replay.replay_actions`).
 
 The robot knows its own joints at the start (`start_joints`) and the first camera pose is
 calibrated (`world_T_cam0`); everything after frame 0 is read from the video. A failure at any
@@ -29,9 +30,6 @@ from gem4d_lite.aids.shape_fit import block_cloud
 from gem4d_lite.aids.trajectory import (Waypoints, build_waypoints, closer_of_symmetric, closest_frame, insert_push,
                                         insert_reach, smooth, unwrap_symmetry)
 from gem4d_lite.world.arm import default_arm
-from gem4d_lite.world.scene import Layout
-from gem4d_lite.world.simulator import SimState, Simulator
-from gem4d_lite.world.tasks import TaskSpec, get_task
 
 
 
@@ -348,15 +346,3 @@ def _plan_waypoints(grounding: Grounding, config: AIDSConfig, given: GivenStages
     waypoints.world_T_ee[0] = start_pose  # the robot starts where it is
     result.waypoints = smooth(waypoints, config.trajectory.smoothing_subdivisions)
     return True
-
-
-def replay_actions(result: AIDSResult, layout: Layout, spec: TaskSpec, start_joints: np.ndarray,
-                   start_gripper: float, substeps: int = 8) -> tuple[bool, list[SimState]]:
-    """Execute the extracted actions in the simulator; (task success, states after each step)."""
-    if result.actions_joints is None:
-        raise ValueError(f"no actions to replay (AIDS {result.status} at {result.stage}: {result.reason})")
-    sim = Simulator(layout, default_arm(), substeps=substeps)
-    states = [sim.reset(start_joints, start_gripper)]
-    for joints, opening in zip(result.actions_joints, result.actions_gripper):
-        states.append(sim.step(joints, opening))
-    return get_task(spec.task).success(states[-1], spec), states

@@ -87,7 +87,7 @@ def load_world_model(stem: str | Path) -> tuple[VideoDiT, WorldModelConfig, dict
 def depth_function(stem: str | Path | None = None, batch: int = 64):
     """The evaluation depth estimator as a plain function: uint8 frames (F, H, W, 3) -> meters (F, H, W).
 
-    For AIDS's ``depth_source="estimator"`` (``aids.evaluate.run_on_episode(..., depth_fn=...)``).
+    For AIDS's ``depth_source="estimator"`` (``eval.aids_evaluate.run_on_episode(..., depth_fn=...)``).
     """
     estimator = load_depth_estimator(stem)
 

@@ -72,7 +72,7 @@ def cmd_aids(args) -> int:
     episode = check_aids(args)
     import numpy as np
 
-    from gem4d_lite.aids.evaluate import run_on_episode
+    from gem4d_lite.eval.aids_evaluate import run_on_episode
     from gem4d_lite.eval.aids_readout import faulty_clip
     from gem4d_lite.viz.aids_meshcat import write_aids_html
     from gem4d_lite.viz.aids_rerun import log_aids
@@ -150,7 +150,7 @@ def cmd_aids_eval(args) -> int:
     check_int("--episodes", args.episodes, 1, SPLIT_SIZE - AIDS_EVAL_SEED_OFFSET)
     check_int("--fault-episodes", args.fault_episodes, 0, args.episodes)
     check_out_dir(args.out)
-    from gem4d_lite.aids.evaluate import evaluate, fault_table, fault_table_markdown, task_table_markdown
+    from gem4d_lite.eval.aids_evaluate import evaluate, fault_table, fault_table_markdown, task_table_markdown
     from gem4d_lite.aids.faults import FAULTS
     from gem4d_lite.world.episode import make_episode
 

@@ -29,10 +29,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.evaluate import EpisodeReport, run_on_episode
 from gem4d_lite.aids.pipeline import GivenStages
 from gem4d_lite.aids.trajectory import CLOSED, OPEN
 from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
+from gem4d_lite.eval.aids_evaluate import EpisodeReport, run_on_episode
 from gem4d_lite.eval.closed_loop import closed_loop
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.world import assets

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.checkpoints.loaders import depth_function
+from gem4d_lite.eval.aids_evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS
 from gem4d_lite.eval.task_success import SuccessConfig, table2_episodes
 from gem4d_lite.metrics.depth import depth_metrics

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.evaluate import VARIANTS, EpisodeReport, run_on_episode
+from gem4d_lite.eval.aids_evaluate import VARIANTS, EpisodeReport, run_on_episode
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import Episode, make_episode
 

@@ -11,13 +11,14 @@ import numpy as np
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.faults import FaultyClip, inject_fault
 from gem4d_lite.aids.grasp import GraspCandidates, rank_grasps
-from gem4d_lite.aids.pipeline import AIDSResult, replay_actions
+from gem4d_lite.aids.pipeline import AIDSResult
+from gem4d_lite.eval.replay import replay_actions
 from gem4d_lite.world.episode import Episode
 from gem4d_lite.world.tasks import TaskSpec
 
 
 def faulty_clip(episode: Episode, fault: str = "none", strength: float = 1.0, fault_seed: int = 0) -> FaultyClip:
-    """The corrupted clip exactly as `aids.evaluate.run_on_episode` builds it (occluder on the true EE mask)."""
+    """The corrupted clip exactly as `eval.aids_evaluate.run_on_episode` builds it (occluder on the true EE mask)."""
     ee_masks = episode.instance == episode.instance_names.index("gripper")
     return inject_fault(episode.rgb, episode.depth, fault, strength, np.random.default_rng(fault_seed), ee_masks)
 

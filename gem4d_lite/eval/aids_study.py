@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.evaluate import VARIANTS, run_on_episode
+from gem4d_lite.eval.aids_evaluate import VARIANTS, run_on_episode
 from gem4d_lite.eval.aids_readout import faulty_clip, floor_rejected_frames, pose_sources, temporal_check_frames
 from gem4d_lite.world.episode import Episode
 
@@ -26,7 +26,7 @@ def extract_with(episode: Episode, tau: float = 0.5, delta: float = 0.3, kappa_s
     tau, delta: the gate (re-anchor when s_t < tau, re-ground when ds_t < -delta); kappa_star, eps_t (m),
     eps_R (rad): the fallback's temporal check; kappa_floor: fits below it are rejected whatever the jump;
     fault / strength / fault_seed: `aids.faults.inject_fault` as `run_on_episode` applies it; variant: a
-    key of `aids.evaluate.VARIANTS` applied on top; base: the config whose other fields are kept.
+    key of `eval.aids_evaluate.VARIANTS` applied on top; base: the config whose other fields are kept.
 
     Returns a dict: success, status, stage, reason, median_translation_error_m, median_rotation_error_deg,
     events (strings), gate_events (GateEvent list), reground_frames, reanchor_frames, lost_frames,
@@ -84,7 +84,7 @@ def describe(outcome: dict) -> str:
 
 
 def fault_table_summary(table: dict, baseline: str = "full", clean: str = "none") -> str:
-    """Sentences comparing each variant of an `aids.evaluate.fault_table` with the baseline variant, fault by
+    """Sentences comparing each variant of an `eval.aids_evaluate.fault_table` with the baseline variant, fault by
     fault, and saying how much of a variant's deficit already shows on clean clips (computed from the table,
     so it says what this run measured)."""
     if baseline not in table:

@@ -16,8 +16,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.evaluate import EpisodeReport, run_on_episode
 from gem4d_lite.data.clips import clips_from_episodes
+from gem4d_lite.eval.aids_evaluate import EpisodeReport, run_on_episode
 from gem4d_lite.eval.competence import clip_psnr, generate_clips, tracking_scores
 from gem4d_lite.world.episode import Episode
 

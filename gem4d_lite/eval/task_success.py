@@ -24,8 +24,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function, load_vae, load_world_model
+from gem4d_lite.eval.aids_evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop
 from gem4d_lite.eval.protocol import bootstrap_differences, noise_seed
 from gem4d_lite.eval.tables import shipped_stems

@@ -9,9 +9,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.evaluate import EpisodeReport
 from gem4d_lite.aids.grasp import GraspCandidates
 from gem4d_lite.aids.pipeline import AIDSResult
+from gem4d_lite.eval.aids_evaluate import EpisodeReport
 from gem4d_lite.eval.aids_readout import best_ranked, config_of, faulty_clip, grasp_candidates
 from gem4d_lite.viz.aids_views import (ACCEPTED_COLOR, CANDIDATE_COLOR, CHOSEN_COLOR, EVENT_COLORS, FALLBACK_COLOR,
                                        MAX_CANDIDATES, clip_view, gripper_wireframe)

@@ -13,8 +13,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.evaluate import EpisodeReport
 from gem4d_lite.aids.pipeline import AIDSResult
+from gem4d_lite.eval.aids_evaluate import EpisodeReport
 from gem4d_lite.eval.aids_readout import best_ranked, config_of, grasp_candidates, pose_sources
 from gem4d_lite.eval.aids_readout import replay_states as replay_states_of
 from gem4d_lite.viz.aids_views import (ACCEPTED_COLOR, CANDIDATE_COLOR, CHOSEN_COLOR, EVENT_COLORS, FALLBACK_COLOR,

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.aids.faults import FAULTS, inject_fault
 
 
@@ -68,15 +67,3 @@ def test_every_frame_carries_a_true_pose(episodes_by_task, fault):
     assert inject_fault(ep.rgb, ep.depth, fault, rng=np.random.default_rng(3), ee_masks=masks).world_T_ee is None
     with pytest.raises(ValueError, match="world_T_ee"):
         inject_fault(ep.rgb, ep.depth, fault, world_T_ee=ep.world_T_ee[:2])
-
-
-def test_a_fake_frame_is_scored_against_its_source(episodes_by_task):
-    """run_on_episode measures every frame, the collapsed one against the pose of the frame it was faked from."""
-    ep = episodes_by_task["pick_up_block"]
-    report = run_on_episode(ep, fault="collapse", fault_seed=3, keep_result=True)
-    assert np.isfinite(report.translation_error).all() and np.isfinite(report.rotation_error).all()
-    clip = inject_fault(ep.rgb, ep.depth, "collapse", rng=np.random.default_rng(3),
-                        ee_masks=ep.instance == ep.instance_names.index("gripper"))
-    t = int(np.nonzero(clip.source_frame < 0)[0][0])
-    expected = np.linalg.norm(report.result.trajectory[t][:3, 3] - ep.world_T_ee[t][:3, 3])
-    assert report.translation_error[t] == pytest.approx(expected)

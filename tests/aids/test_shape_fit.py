@@ -5,11 +5,11 @@ import pytest
 from scipy.ndimage import gaussian_filter
 
 from gem4d_lite.aids.config import AIDSConfig, GraspConfig, ShapeConfig
-from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.aids.grasp import best_grasp, sample_antipodal_grasps
 from gem4d_lite.aids.segmentation import color_mask, ee_mask
 from gem4d_lite.aids.shape_fit import block_cloud, fit_shape, ray_on_plane
 from gem4d_lite.aids.shape_segmentation import classify_component
+from gem4d_lite.eval.aids_evaluate import run_on_episode
 from gem4d_lite.geometry.camera import depth_to_points
 from gem4d_lite.world import assets
 from gem4d_lite.world.episode import make_episode

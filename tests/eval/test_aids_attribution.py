@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.evaluate import run_on_episode
 from gem4d_lite.aids.pipeline import GivenStages
 from gem4d_lite.eval.aids_attribution import ROWS, run_attribution, swaps, true_gripper, true_object_stages
+from gem4d_lite.eval.aids_evaluate import run_on_episode
 from gem4d_lite.world.episode import make_episode
 
 

@@ -4,8 +4,8 @@
 import pytest
 
 from gem4d_lite.aids.config import AIDSConfig
-from gem4d_lite.aids.pipeline import replay_actions
 from gem4d_lite.eval.aids_study import extract_with
+from gem4d_lite.eval.replay import replay_actions
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import make_episode
 from gem4d_lite.world.tasks import TaskSpec

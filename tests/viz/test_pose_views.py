@@ -7,7 +7,7 @@ matplotlib.use("Agg")
 from matplotlib.colors import to_rgba  # noqa: E402
 
 from gem4d_lite.aids.config import AIDSConfig  # noqa: E402
-from gem4d_lite.aids.evaluate import run_on_episode  # noqa: E402
+from gem4d_lite.eval.aids_evaluate import run_on_episode  # noqa: E402
 from gem4d_lite.viz import aids_views, pose_views  # noqa: E402
 from gem4d_lite.world.dataset import SEED_START  # noqa: E402
 from gem4d_lite.world.episode import make_episode  # noqa: E402

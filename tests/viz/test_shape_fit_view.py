@@ -10,9 +10,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from gem4d_lite.aids.config import AIDSConfig  # noqa: E402
-from gem4d_lite.aids.evaluate import run_on_episode  # noqa: E402
 from gem4d_lite.aids.pipeline import AIDSResult  # noqa: E402
 from gem4d_lite.checkpoints.loaders import depth_function  # noqa: E402
+from gem4d_lite.eval.aids_evaluate import run_on_episode  # noqa: E402
 from gem4d_lite.viz.shape_fit_view import shape_fit_plot  # noqa: E402
 from gem4d_lite.world.episode import make_episode  # noqa: E402
 

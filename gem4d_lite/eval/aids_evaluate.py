@@ -18,7 +18,8 @@ from tqdm.auto import tqdm
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.aids.ee_pose import ee_pose_error
 from gem4d_lite.aids.faults import inject_fault
-from gem4d_lite.aids.pipeline import AIDSResult, GivenStages, extract_actions, replay_actions
+from gem4d_lite.aids.pipeline import AIDSResult, GivenStages, extract_actions
+from gem4d_lite.eval.replay import replay_actions
 from gem4d_lite.world.episode import Episode
 from gem4d_lite.world.tasks import TaskSpec
 
