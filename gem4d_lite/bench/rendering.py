@@ -4,7 +4,7 @@
 run, a bare embree cast of size * size rays per frame (random directions from the origin into
 the 12-triangle room box: embreex's per-ray loop and nothing else). The two are measured in
 alternating rounds and the medians are returned, so that load from other processes on the
-machine hits both alike; their ratio is the figure of issue 21 item 2 (goal: >= 0.40 at 64x64).
+machine hits both alike; their ratio is the renderer's speed figure (goal: >= 0.40 at 64x64).
 `render_breakdown` splits one (warm) render into its stages (seconds per render); `first_render_seconds`
 times the first render of a fresh renderer, which also builds its textures' lookup grids.
 

@@ -242,7 +242,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--per-task", type=int, default=6, help="episodes per task")
     p.add_argument("--estimators", nargs="+", help="depth-estimator checkpoint stems (default: the shipped one)")
     p.add_argument("--out", help="also write the outcomes as JSON here")
-    p.add_argument("--no-shapes", action="store_true", help="the method before issue 23 (no known-shape fits, "
+    p.add_argument("--no-shapes", action="store_true", help="the method without the known-shape fits (no known-shape fits, "
                                                             "insertions or start anchoring)")
     p.add_argument("--split", choices=("val", "test"), default="val",
                    help="test: mini Table 2's test episodes (run once, at the end; never tune on them)")

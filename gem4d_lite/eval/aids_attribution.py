@@ -128,7 +128,7 @@ def run_attribution(episodes: list[Episode], depth_fn, progress: bool = True) ->
     return {"rows": rows, "ee_pose": ee, "outcomes": outcomes}
 
 
-ROLLOUT_ROWS = (ROWS[0], "method before issue 23", *ROWS[2:6], "all true but depth")
+ROLLOUT_ROWS = (ROWS[0], "without the shape fits", *ROWS[2:6], "all true but depth")
 
 
 def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int = 0, steps: int = 20,
@@ -136,7 +136,7 @@ def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int
     """The swaps on world-model rollouts of the episodes: AIDS on the generated frames and their estimated depth.
 
     The truth handed in is the episode's (the video the instruction should have produced): a rollout
-    has no true depth, so the depth row is left out, and "method before issue 23" runs the previous
+    has no true depth, so the depth row is left out, and "without the shape fits" runs the previous
     AIDS (no shape fits, insertions or start anchoring) on the same rollout. stem: a world-model checkpoint.
     """
     video, model_config, _ = load_world_model(stem)
@@ -150,7 +150,7 @@ def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int
         depth = lambda frames, d=run.depth: d  # noqa: E731
         rows = swaps(episode)
         row = {"task": episode.task, "seed": int(episode.seed), ROWS[0]: bool(run.report.success),
-               "method before issue 23": bool(run_on_episode(dreamed, before, depth_fn=depth).success)}
+               "without the shape fits": bool(run_on_episode(dreamed, before, depth_fn=depth).success)}
         for name in ROWS[2:6]:
             row[name] = bool(run_on_episode(dreamed, rows[name].config, depth_fn=depth, given=rows[name].given).success)
         all_but_depth = rows[ROWS[6]]

@@ -9,7 +9,7 @@ test episodes of Table 2 (`--split test` grades those, once, at the end).
     gem4d-lite aids-depth [--per-task 6] [--estimators STEM ...] [--out results/aids_depth.json] [--no-shapes]
                           [--split val|test]
 
---no-shapes runs the method before issue 23 (no known-shape fits, insertions or start anchoring).
+--no-shapes runs the method without the known-shape fits (no known-shape fits, insertions or start anchoring).
 """
 
 from __future__ import annotations

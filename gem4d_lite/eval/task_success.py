@@ -3,7 +3,7 @@
 For held-out test episodes of every task, AIDS extracts actions and the simulator replays them from
 the episode's true start state. Rows:
 
-- **true video, true depth**: the ceiling of the extraction itself (AIDS as issue 5 measured it);
+- **true video, true depth**: the ceiling of the extraction itself;
 - **true video, estimated depth**: the same frames with the evaluation depth estimator's depth, the
   depth every rollout row must use (a generated video has no true depth);
 - one row per world model: ``k`` rollouts per episode from the shared noise of

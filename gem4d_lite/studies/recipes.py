@@ -289,7 +289,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
 
 WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("none", 2), ("dynamic", 2),
                     ("repa", 0), ("dep", 0), ("static", 0))
-EQUAL_COMPUTE_NAME = "world_none_eqc_s0"  # `none` trained for the wall-clock time of `dynamic` (issue 4)
+EQUAL_COMPUTE_NAME = "world_none_eqc_s0"  # `none` trained for the wall-clock time of `dynamic`
 
 
 def equal_compute_steps(out: str | Path, steps: int) -> int:

@@ -24,7 +24,7 @@ of (N, 3) rows is several times slower) and (N, 3) x (N,) products go one color 
 the same values, copied or computed element by element with the same operations.
 
 Every value is computed with the same float operations, element for element, as the per-part
-renderer this replaced (issue 21 item 2), so depth, ids, RGB and tracks are bit-identical on
+renderer this replaced, so depth, ids, RGB and tracks are bit-identical on
 one host (tests/world/test_render_pinned.py, tests/world/test_renderer_paths.py). What a 64x64
 render of 9 frames still costs (`python -m gem4d_lite.bench.rendering`, warm: the textures' grids
 built): about a fifth in embree, a quarter in the texture weights (mostly the table's grid

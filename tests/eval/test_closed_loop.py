@@ -81,5 +81,5 @@ def test_table2_counts_successes_per_task_with_the_true_video_rows(tmp_path):
         assert set(row["per_seed"]) == {*TASKS, "all"}
         assert all(0.0 <= rate <= 1.0 for rates in row["per_seed"].values() for rate in rates)
     ceiling = rows["true video, true depth"]["per_seed"]["all"][0]
-    assert ceiling >= 0.75  # AIDS on true frames with true depth (issue 5: 100 % on 100 test episodes)
+    assert ceiling >= 0.75  # AIDS on true frames with true depth (aids-eval: 100 % on 100 test episodes)
     assert "| none | 1 x 2 |" in (tmp_path / "table2.md").read_text()

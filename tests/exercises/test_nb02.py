@@ -1,6 +1,5 @@
 """Notebook 02's checks pass the model answers and reject wrong ones, on the tiny synthetic world of test_dual_flow_panel."""
 
-import numpy as np
 import pytest
 import torch
 
@@ -16,19 +15,8 @@ SMALL = {"hidden": 32, "depth": 3, "batch_size": 2}
 
 
 @pytest.fixture(scope="module")
-def clips() -> Clips:
-    rng = np.random.default_rng(0)
-    return Clips(
-        rgb=rng.integers(0, 256, (N, FRAMES, SIZE, SIZE, 3), dtype=np.uint8),
-        depth=rng.uniform(0.5, 2.0, (N, FRAMES, SIZE, SIZE)).astype(np.float16),
-        moving=rng.random((N, FRAMES, SIZE, SIZE)) < 0.1,
-        moved_objects=np.zeros((N, FRAMES, SIZE, SIZE), bool),
-        cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (N, FRAMES, 1, 1)),
-        K=np.array([[40.0, 0, 16], [0, 40.0, 16], [0, 0, 1]], dtype=np.float32),
-        tracks=np.zeros((N, FRAMES, 4, 2), np.float32), visible=np.ones((N, FRAMES, 4), bool),
-        track_moving=np.zeros((N, 4), bool),
-        instructions=np.array(["pick up the red block", "reach the yellow target"] * (N // 2)),
-        tasks=np.array(["t"] * N), seeds=np.arange(N))
+def clips(random_clips) -> Clips:
+    return random_clips(N, FRAMES, SIZE)
 
 
 @pytest.fixture(scope="module")

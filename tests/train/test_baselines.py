@@ -1,4 +1,4 @@
-"""The paper's baselines in miniature (issue 25): Geometry-Forcing-lite (``gf``) and TesserAct-lite
+"""The paper's baselines in miniature: Geometry-Forcing-lite (``gf``) and TesserAct-lite
 (``tesseract``). Their losses fall, GF normalizes over channels, ``gf`` samples without its heads,
 ``tesseract``'s depth channels come out in meters and its checkpoints round-trip; older configs load."""
 

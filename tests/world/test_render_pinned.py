@@ -1,7 +1,7 @@
 """Pinned rendering: depth, instance ids, RGB and tracks of two episodes stay what they were.
 
 The fixture `render_pinned.npz` (written by ``python tests/world/test_render_pinned.py --write``
-before the renderer was optimized, issue 21 item 2) holds, per episode, SHA-256 digests of the
+before the renderer was optimized) holds, per episode, SHA-256 digests of the
 full arrays plus frames 0, 4 and 8 in full (depth every second row and column). On the host
 that wrote it (same CPU model and SIMD level, numpy and embreex versions) everything must match bit for bit;
 on another host within the tolerances of tests/test_tiny_data.py: a rare off-by-one RGB
