@@ -31,7 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("train",),  # the training jobs and the trainer
     ("eval",),  # the protocol, the tables, motion by part, learning curves, AIDS evaluation
     ("viz",),  # drawing and logging
-    ("studies", "bench", "exercises", "solutions", "notebook_html"),  # orchestration: recipes, studies, speed,
+    ("studies", "bench", "exercises", "solutions", "notebook_html", "docs_sync"),  # orchestration: recipes, studies, speed,
     #                                                                    the notebooks' checks and pages
     ("cli",),  # the command line
 )

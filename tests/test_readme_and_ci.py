@@ -216,10 +216,9 @@ def test_cli_world_then_aids_writes_every_output(tmp_path):
 
 
 def _sync():
-    sys.path.insert(0, str(ROOT / "scripts"))
-    import sync_readme
+    from gem4d_lite import docs_sync
 
-    return sync_readme
+    return docs_sync
 
 
 def test_the_result_tables_are_the_result_files():
@@ -230,7 +229,7 @@ def test_the_result_tables_are_the_result_files():
             "results/motion_by_part.md"} <= names
     for target in sync.TARGETS:
         text = (ROOT / target).read_text()
-        assert sync.synced(text, ROOT) == text, f"{target} differs from results/: run python scripts/sync_readme.py"
+        assert sync.synced(text, ROOT) == text, f"{target} differs from results/: run python -m gem4d_lite.docs_sync"
 
 
 def test_sync_replaces_only_what_is_between_markers(tmp_path):

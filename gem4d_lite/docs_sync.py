@@ -4,7 +4,7 @@ Every embedded table sits between ``<!-- results/NAME.md -->`` and ``<!-- /resul
 name a subfolder, e.g. ``results/h160/investigation.md``); this replaces what is between each pair of markers
 by the current file, its headings demoted by two levels. README.md is synced the same way if it holds markers.
 
-    python scripts/sync_readme.py [--check]   # --check: exit 1 if a target is out of date, write nothing
+    python -m gem4d_lite.docs_sync [--check]   # --check: exit 1 if a target is out of date, write nothing
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import re
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from gem4d_lite.paths import REPO_ROOT as ROOT
+
 TARGETS = ("docs/results.md", "README.md")
 MARKER = re.compile(r"<!-- (results/[\w./-]+\.md) -->\n(.*?)<!-- /\1 -->", re.S)
 
@@ -48,7 +49,7 @@ def main() -> None:
         if markers and not args.check:
             print(f"{name}: synced {len(markers)} tables: {', '.join(markers)}")
     if args.check:
-        print(f"out of date: {', '.join(stale)} (run python scripts/sync_readme.py)" if stale else "up to date")
+        print(f"out of date: {', '.join(stale)} (run python -m gem4d_lite.docs_sync)" if stale else "up to date")
         sys.exit(1 if stale else 0)
 
 
