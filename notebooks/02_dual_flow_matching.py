@@ -462,8 +462,8 @@ for name, frames in videos.items():
 
 # %% [markdown]
 # The same measurement on 128 validation clips and every shipped seed is in `results/motion_by_part.md`
-# (`python scripts/motion_by_part.py`), with the LK tracking split by part beside it, the path progress by task, and
-# the plain-loss models shipped before as a baseline. The gripper gets 0.8 of its way; the block gets 0.54 of its way
+# (`gem4d-lite eval --motion`), with the LK tracking split by part beside it, the path progress by task, and
+# models trained with the plain flow loss (`object_weight` 0) as a baseline. The gripper gets 0.8 of its way; the block gets 0.54 of its way
 # over all clips: 0.83 in the bin drops, 0.23-0.35 in the slides, 0.27-0.30 in the lifts.
 #
 # The block moves because of the loss. It covers about 4 of the 256 latent cells of a frame, so in the plain mean of

@@ -72,7 +72,7 @@ for table in (1, 3):
 # %% [markdown]
 # In these tables the paper's direction shows only in part: at equal steps the geometry variants gain a little PSNR
 # over `none` (the best is `static`, not `dynamic`), and at equal compute `none` wins (docs/results.md reads them row by
-# row). With the plain flow loss shipped before, it did not show at all, so `gem4d-lite investigate` changed one
+# row). With the plain flow loss (`object_weight` 0) it did not show at all, so `gem4d-lite investigate` changed one
 # setting of that recipe at a time (alpha, the m_t block, the data size, and for `none` the training-time
 # distribution), trained one seed of each and graded them on **validation** episodes beside every shipped seed of the
 # time: the test episodes choose nothing. Compare each study's paired difference with the seed spread of the shipped
