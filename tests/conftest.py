@@ -1,4 +1,4 @@
-"""Shared fixtures: small episodes, generated once per test session."""
+"""Shared fixtures, made once per test session: small episodes, random clips, the AIDS results of a held-out pick."""
 
 from __future__ import annotations
 
@@ -12,8 +12,12 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     # starts, gets one thread: two workers of two OpenMP threads each on two cores ran the notebooks 3-9x slower.
     os.environ["OMP_NUM_THREADS"] = "1"
 
+from gem4d_lite.aids.config import AIDSConfig  # noqa: E402
+from gem4d_lite.eval.aids_study import extract_with  # noqa: E402
+from gem4d_lite.eval.replay import replay_actions  # noqa: E402
+from gem4d_lite.world.dataset import SEED_START  # noqa: E402
 from gem4d_lite.world.episode import WorldConfig, make_episode  # noqa: E402
-from gem4d_lite.world.tasks import TASKS  # noqa: E402
+from gem4d_lite.world.tasks import TASKS, TaskSpec  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -54,3 +58,41 @@ def random_clips():
             tasks=np.array(["t"] * n), seeds=np.arange(n))
 
     return make
+
+
+# The AIDS results that tests of eval/aids_study, eval/aids_readout and the viz draw: a held-out pick, extracted
+# once per session at the default thresholds (`clean`) and with a tight jump threshold that makes fallback frames
+# (`tight`), and the replay of `clean`'s actions.
+
+
+@pytest.fixture(scope="session")
+def episode():
+    """A held-out pick (it has grasp candidates), as in notebook 03."""
+    return make_episode("pick_up_block", SEED_START["test"] + 501)
+
+
+@pytest.fixture(scope="session")
+def clean(episode):
+    return extract_with(episode)
+
+
+@pytest.fixture(scope="session")
+def tight(episode):
+    """eps_t = 2 cm: the EE moves ~5 cm per frame, so correct low-kappa poses are rejected: fallback frames exist.
+
+    kappa* and the floor are moved off their defaults (without changing any decision: every clean kappa lies
+    between them) so that the views must take the drawn thresholds from `result.config`."""
+    out = extract_with(episode, eps_t=0.02, kappa_star=0.95, kappa_floor=0.45)
+    assert out["fallback_frames"], "expected the 2 cm jump threshold to reject some poses"
+    assert out["result"].config is out["config"]
+    assert (out["config"].pose.kappa_star, out["config"].pose.kappa_floor) != (AIDSConfig().pose.kappa_star,
+                                                                              AIDSConfig().pose.kappa_floor)
+    return out
+
+
+@pytest.fixture(scope="session")
+def replay_states(episode, clean):
+    spec = TaskSpec(episode.task, episode.instruction, episode.task_objects)
+    _, states = replay_actions(clean["result"], episode.layout(), spec, episode.joints[0], episode.gripper[0],
+                               substeps=episode.config["substeps"])
+    return states

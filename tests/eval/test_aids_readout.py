@@ -6,20 +6,6 @@ import pytest
 
 from gem4d_lite.aids.pipeline import extract_actions
 from gem4d_lite.eval.aids_readout import floor_rejected_frames, grasp_candidates, temporal_check_frames
-from gem4d_lite.eval.aids_study import extract_with
-from gem4d_lite.world.dataset import SEED_START
-from gem4d_lite.world.episode import make_episode
-
-
-@pytest.fixture(scope="module")
-def episode():
-    """A held-out pick, as in notebook 03."""
-    return make_episode("pick_up_block", SEED_START["test"] + 501)
-
-
-@pytest.fixture(scope="module")
-def clean(episode):
-    return extract_with(episode)
 
 
 def test_temporal_check_frames_follows_kappa_star_and_the_floor(clean, episode):
