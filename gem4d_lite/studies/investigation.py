@@ -28,7 +28,8 @@ from gem4d_lite.eval.protocol import (Graders, ProtocolConfig, Row, model_row, p
                                       video_features)
 from gem4d_lite.eval.tables import COLUMNS, difference_cell, runs_cell, shipped_stems, summary_cell
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.studies.recipes import QUICK_STEPS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS, episode_count, train_world_model
+from gem4d_lite.studies.recipes import (QUICK_STEPS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS, episode_count,
+                                        link_checkpoints, train_world_model)
 from gem4d_lite.world.dataset import build_dataset
 
 STUDIES: dict[str, dict] = {
@@ -84,11 +85,7 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
     from ``checkpoints``)."""
     out = Path(cache) / "studies"
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("vae", "teacher_dynamic", "teacher_static"):  # what the recipe reads beside its output
-        for suffix in (".json", ".safetensors"):
-            link = out / f"{name}{suffix}"
-            if not link.exists():
-                link.symlink_to((checkpoints / f"{name}{suffix}").resolve())
+    link_checkpoints(checkpoints, out, ("vae", "teacher_dynamic", "teacher_static"))
     stems = {}
     for title in titles:
         settings = dict(STUDIES[title])

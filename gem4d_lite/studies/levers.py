@@ -42,7 +42,7 @@ from gem4d_lite.eval.part_motion import followed_centroids, path_progress
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.models.world_model import Guidance
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.studies.recipes import QUICK_STEPS, ensure_data, train_world_model
+from gem4d_lite.studies.recipes import QUICK_STEPS, ensure_data, link_checkpoints, train_world_model
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
 from gem4d_lite.train.world_model_job import JointObjective
 from gem4d_lite.world.dataset import build_dataset, open_dataset
@@ -120,11 +120,7 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
     ensure_data(cache, quick=quick)
     out = Path(cache) / "levers"
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("vae",):  # what the recipe reads beside its output
-        for suffix in (".json", ".safetensors"):
-            link = out / f"{name}{suffix}"
-            if not link.exists():
-                link.symlink_to((checkpoints / f"{name}{suffix}").resolve())
+    link_checkpoints(checkpoints, out, ("vae",))
     stems = {}
     for title in titles:
         steps = QUICK_STEPS if quick else max(1, round(budget_steps * costs["shipped"] / costs[title]))

@@ -237,6 +237,16 @@ WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in th
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
 
+def link_checkpoints(checkpoints: Path, out: Path, names: tuple[str, ...]) -> None:
+    """Symlink the checkpoints ``names`` (stems under ``checkpoints``) into ``out``, where a recipe reads them
+    beside its own output (a study trains against the shipped VAE and teachers); existing links are kept."""
+    for name in names:
+        for suffix in (".json", ".safetensors"):
+            link = out / f"{name}{suffix}"
+            if not link.exists():
+                link.symlink_to((checkpoints / f"{name}{suffix}").resolve())
+
+
 def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0,
                       steps: int = WORLD_STEPS,
                       batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = WORLD_SNAPSHOT_EVERY,
