@@ -23,7 +23,9 @@ from gem4d_lite.world.tasks import TASKS
 
 # one sample episode per task, from the test split (never used for training)
 SAMPLE_EPISODES = [(task, SEED_START["test"] + i) for i, task in enumerate(TASKS)]
-SIZE_LIMIT_BYTES = 40 * 2**20
+# 40 MB for the kit, up to 64 MB for the world models it needs: 13 int8 world models (the set and the
+# paper's two baselines) are 40 MB of the 44 MB
+SIZE_LIMIT_BYTES = 64 * 10**6
 
 
 def sample_path(task: str, root: Path | None = None) -> Path:
@@ -45,7 +47,7 @@ def write_manifest(root: Path | None = None) -> Path:
     entries = manifest_entries(root)
     total = sum(e["bytes"] for e in entries)
     if total > SIZE_LIMIT_BYTES:
-        raise RuntimeError(f"tiny_data holds {total / 2**20:.1f} MiB, over the {SIZE_LIMIT_BYTES / 2**20:.0f} MiB limit")
+        raise RuntimeError(f"tiny_data holds {total / 1e6:.1f} MB, over the {SIZE_LIMIT_BYTES / 1e6:.0f} MB limit")
     path = root / "MANIFEST.json"
     path.write_text(json.dumps({"total_bytes": total, "files": entries}, indent=1) + "\n")
     return path

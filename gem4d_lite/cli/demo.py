@@ -139,7 +139,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--task", choices=TASKS, default="reach_target")
     p.add_argument("--seed", type=int, default=0,
                    help=f"which held-out episode of the task, in [0, {SPLIT_SIZE - DEMO_SEED_OFFSET - 1}]")
-    p.add_argument("--variant", default="dynamic", help="world model: none, dep, static, dynamic, repa")
+    p.add_argument("--variant", default="dynamic", help="world model: none, dep, static, dynamic, repa, gf, tesseract")
     p.add_argument("--model-seed", type=int, default=0, help="training seed of the world model")
     p.add_argument("--noise-seed", type=int, default=0, help="seed of the rollout noise")
     p.add_argument("--out", default="demo_out")

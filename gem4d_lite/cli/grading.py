@@ -147,7 +147,7 @@ def _eval_table2(args) -> int:
         config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps)
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
     result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
-                        command=_command_line(args), max_seeds=_max_seeds(args))
+                        command=_command_line(args), max_seeds=_max_seeds(args), keep=args.add)
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'table2.md'} and .json in {result['seconds']:.0f} s")
     return 0
@@ -157,7 +157,7 @@ def add_parsers(sub) -> None:
     """The `eval`, `investigate` and `levers` commands."""
     p = sub.add_parser("eval", help="mini Table 1 / Table 3: grade shipped world models on held-out test episodes")
     p.add_argument("--table", type=int, choices=(1, 2, 3), default=1,
-                   help="1: none, repa, dynamic (+ none at equal compute); 2: task success of AIDS on true videos "
+                   help="1: none, repa, dynamic, gf, tesseract (+ none at equal compute); 2: task success of AIDS on true videos "
                         "and rollouts; 3: none, dep, static, dynamic")
     p.add_argument("--variants", help="comma-separated variants instead of the table's")
     p.add_argument("--episodes", type=int, default=32, help="held-out test episodes (table 2: split over the tasks)")
@@ -183,7 +183,9 @@ def add_parsers(sub) -> None:
                         "validation clips (results/learning_curves.json and .md)")
     p.add_argument("--runs", nargs="+", default=["world_none_s0", "world_dynamic_s0"], help="--learning-curves: runs")
     p.add_argument("--every", type=int, default=1000, help="--learning-curves: grade the snapshots at multiples of this")
-    p.add_argument("--add", action="store_true", help="--learning-curves: keep the curves already in --out")
+    p.add_argument("--add", action="store_true",
+                   help="--learning-curves: keep the curves already in --out; --table 2: keep the rows of "
+                        "--out/table2.json made with the same settings, episodes and checkpoints")
     p.add_argument("--tables-only", action="store_true",
                    help="--learning-curves: rewrite only the .md from the curves already in --out")
     p.add_argument("--no-progress", action="store_true")

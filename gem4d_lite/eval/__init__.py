@@ -15,7 +15,7 @@ the recipes (the studies that do are in :mod:`gem4d_lite.studies`).
 
 from gem4d_lite.eval.aids_evaluate import EpisodeReport, run_on_episode
 from gem4d_lite.eval.closed_loop import ClosedLoopRun
-from gem4d_lite.eval.competence import Competence, competence_4d, floors, generate_clips
+from gem4d_lite.eval.competence import Competence, competence_4d, floors, generate_clips, generate_clips_4d
 from gem4d_lite.eval.learning_curve import snapshot_stems, write_curve
 from gem4d_lite.eval.protocol import ProtocolConfig, Row
 from gem4d_lite.eval.replay import replay_actions
@@ -30,6 +30,7 @@ __all__ = [
     "competence_4d",
     "floors",
     "generate_clips",
+    "generate_clips_4d",
     "snapshot_stems",
     "write_curve",
     "ProtocolConfig",

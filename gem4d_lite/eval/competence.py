@@ -36,19 +36,34 @@ def generate_clips(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clip
     """Rollouts of every clip: uint8 (N, F, H, W, 3) with the TRUE I_0 as frame 0.
 
     Clip i starts from the noise of seed ``noise_seeds[i]`` (default ``noise_seed + i``); ``guidance``:
-    classifier-free guidance on the instruction (default: none).
+    classifier-free guidance on the instruction (default: none). A video DiT with depth channels
+    (``tesseract``) is given each clip's true first-frame depth, as it is given I_0.
     """
+    return generate_clips_4d(video, vae, tokenizer, clips, noise_seed, steps, method, batch, noise_seeds, guidance)[0]
+
+
+def generate_clips_4d(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
+                      steps: int = 20, method: str = "heun", batch: int = 32, noise_seeds: list[int] | None = None,
+                      guidance: Guidance | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`generate_clips` and, for a video DiT with depth channels, its own depth: float32
+    (N, F, H, W) meters with the TRUE first-frame depth as frame 0 (None for the other models)."""
     seeds = list(noise_seeds) if noise_seeds is not None else [noise_seed + i for i in range(len(clips))]
     if len(seeds) != len(clips):
         raise ValueError(f"{len(seeds)} noise seeds for {len(clips)} clips")
-    out = []
+    frames_out, depth_out = [], []
     for start in range(0, len(clips), batch):
         part = clips.subset(slice(start, start + batch))
         noise = rollout_noise(seeds[start : start + len(part)], video)
-        frames = rollout(video, vae, to_model_images(part.rgb[:, 0]), tokenizer.encode(list(part.instructions)),
-                         noise, steps, method, guidance=guidance)
-        out.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))
-    return np.concatenate(out)
+        first, ids = to_model_images(part.rgb[:, 0]), tokenizer.encode(list(part.instructions))
+        if video.depth_channels:
+            first_depth = part.depth[:, 0].astype(np.float32)
+            frames, depth = rollout_4d(video, vae, first, torch.from_numpy(first_depth), ids, noise, steps, method,
+                                       guidance)
+            depth_out.append(np.concatenate([first_depth[:, None], depth.numpy()], axis=1))
+        else:
+            frames = rollout(video, vae, first, ids, noise, steps, method, guidance=guidance)
+        frames_out.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))
+    return np.concatenate(frames_out), (np.concatenate(depth_out) if depth_out else None)
 
 
 def clip_psnr(frames: np.ndarray, truth: np.ndarray) -> float:
@@ -177,22 +192,14 @@ def competence(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: C
 @torch.no_grad()
 def competence_4d(video, vae, tokenizer, clips, noise_seed: int = 0, steps: int = 20, batch: int = 32) -> dict:
     """:func:`competence`'s summary for a video DiT with depth channels (``tesseract``), which is given
-    each clip's TRUE first-frame depth, plus the AbsRel / delta_1 of its generated depth (frames 1..F, meters) against the true depth (``depth_abs_rel``, ``depth_delta_1``).
+    each clip's TRUE first-frame depth, plus the AbsRel / delta_1 of its generated depth (frames 1..F, meters)
+    against the true depth (``depth_abs_rel``, ``depth_delta_1``).
     The same noise per clip as competence (seed ``noise_seed + i``; its latent channels equal theirs)."""
-    generated, depths = [], []
-    for start in range(0, len(clips), batch):
-        part = clips.subset(slice(start, start + batch))
-        noise = rollout_noise([noise_seed + start + i for i in range(len(part))], video)
-        first_depth = torch.from_numpy(part.depth[:, 0].astype(np.float32))
-        frames, depth = rollout_4d(video, vae, to_model_images(part.rgb[:, 0]), first_depth,
-                                   tokenizer.encode(list(part.instructions)), noise, steps)
-        generated.append(np.concatenate([part.rgb[:, :1], to_uint8_images(frames)], axis=1))
-        depths.append(depth.numpy())
-    generated, depths = np.concatenate(generated), np.concatenate(depths)
+    generated, depths = generate_clips_4d(video, vae, tokenizer, clips, noise_seed, steps, batch=batch)
     scores = np.array([tracking_scores(g, clips.tracks[i], clips.visible[i], clips.track_moving[i], g.shape[1:3])
                        for i, g in enumerate(generated)])
     graded = Competence(psnr=np.array([clip_psnr(g, c) for g, c in zip(generated, clips.rgb)]),
                         tracking=scores[:, 0], tracking_moving=scores[:, 1], **floors(clips))
-    depth_scores = [depth_metrics(d, t[1:].astype(np.float32)) for d, t in zip(depths, clips.depth)]
+    depth_scores = [depth_metrics(d[1:], t[1:].astype(np.float32)) for d, t in zip(depths, clips.depth)]
     return {**graded.summary(), "depth_abs_rel": float(np.mean([s["abs_rel"] for s in depth_scores])),
             "depth_delta_1": float(np.mean([s["delta_1"] for s in depth_scores]))}

@@ -69,10 +69,13 @@ def linear_probe(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, t
 def mid_features(video, vae, tokenizer, clips, t: float = 0.5, seed: int = 0) -> np.ndarray:
     """m_t tokens of held-out clips at flow time ``t``: (N, F-1, tokens per frame, hidden).
 
-    The clean future latents are noised to time t with per-clip seeded noise, as in training.
+    The clean future latents are noised to time t with per-clip seeded noise, as in training (a video
+    DiT with depth channels, ``tesseract``, also gets every frame's depth latent, as in training).
     """
     video.eval()
     latents = encode_clips(vae, clips.rgb)
+    if video.depth_channels:
+        latents = torch.cat([latents, video.depth_latent(torch.from_numpy(clips.depth.astype(np.float32)))], dim=2)
     noise = rollout_noise([seed + i for i in range(len(clips))], video)
     times = torch.full((len(clips),), float(t))
     x_t = interpolate(video.to_flow_space(latents[:, 1:], latents[:, 0]), noise, times)

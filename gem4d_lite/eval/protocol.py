@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 from gem4d_lite.checkpoints.loaders import load_world_model
 from gem4d_lite.data.clips import Clips
 from gem4d_lite.data.images import to_model_images
-from gem4d_lite.eval.competence import clip_psnr, generate_clips, tracking_scores
+from gem4d_lite.eval.competence import clip_psnr, generate_clips_4d, tracking_scores
 from gem4d_lite.geometry.camera import depth_to_points
 from gem4d_lite.metrics.depth import depth_metrics
 from gem4d_lite.metrics.points import chamfer_l1
@@ -116,11 +116,14 @@ def clip_chamfer(depth: np.ndarray, true_depth: np.ndarray, K: np.ndarray) -> fl
     return float(np.mean(values))
 
 
-def grade_clips(frames: np.ndarray, clips: Clips, graders: Graders, tracking_only: bool = False) -> dict:
+def grade_clips(frames: np.ndarray, clips: Clips, graders: Graders, tracking_only: bool = False,
+                depth: np.ndarray | None = None) -> dict:
     """Every per-clip grade of rollouts ``frames`` (N, F, H, W, 3) uint8 (frame 0 = I_0) of ``clips``.
 
     Returns {metric: (N,) float64} for CLIP_METRICS (NaN where not graded) and "features" (N, D).
     ``tracking_only`` grades the tracking metrics only (frames may then be None: zero motion).
+    ``depth``: (N, F, H, W) meters that the model generated itself (``tesseract``), graded in place of
+    the evaluation estimator's depth of the frames.
     """
     n = len(clips)
     out = {name: np.full(n, np.nan) for name in CLIP_METRICS}
@@ -130,7 +133,7 @@ def grade_clips(frames: np.ndarray, clips: Clips, graders: Graders, tracking_onl
             clips.rgb.shape[2:4])
     if tracking_only:
         return out
-    depth = estimate_depth(graders.depth_estimator, frames[:, 1:])
+    depth = estimate_depth(graders.depth_estimator, frames[:, 1:]) if depth is None else depth[:, 1:]
     true_depth = clips.depth[:, 1:].astype(np.float32)
     for i in range(n):
         out["psnr"][i] = clip_psnr(frames[i], clips.rgb[i])
@@ -198,28 +201,45 @@ def reference_rows(clips: Clips, graders: Graders, reference: np.ndarray) -> lis
                              {"kind": "floor"})]
 
 
+OWN_DEPTH_SUFFIX = " (its own depth)"  # the extra row of a model that generates depth (``tesseract``)
+
+
 def model_row(name: str, stems: list[Path], vae: TinyVAE, clips: Clips, graders: Graders, reference: np.ndarray,
               config: ProtocolConfig, progress: bool = True) -> Row:
     """Grade k rollouts per episode of every checkpoint in ``stems`` (one per training seed; ``vae``:
     the autoencoder they were trained on)."""
-    grades, seeds, steps, seconds = [], [], [], []
+    return model_rows(name, stems, vae, clips, graders, reference, config, progress)[0]
+
+
+def model_rows(name: str, stems: list[Path], vae: TinyVAE, clips: Clips, graders: Graders, reference: np.ndarray,
+               config: ProtocolConfig, progress: bool = True) -> list[Row]:
+    """:func:`model_row`, and for world models that generate depth (``tesseract``) a second row of the
+    same rollouts whose depth columns grade that depth instead of the estimator's (``name`` +
+    OWN_DEPTH_SUFFIX). Such a model is given each test clip's true first-frame depth."""
+    grades, own_depth, seeds, steps, seconds = [], [], [], [], []
     bar = tqdm(total=len(stems) * config.k, desc=f"grading {name}", disable=not progress)
     for stem in stems:
         video, model_config, meta = load_world_model(stem)
         seeds.append(int(meta.get("loop", {}).get("seed", len(seeds))))
         steps.append(meta.get("steps"))
         seconds.append(meta.get("seconds"))
-        per_seed = []
+        per_seed, per_seed_own = [], []
         for g in range(config.k):
-            frames = generate_clips(video, vae, model_config.tokenizer(), clips, steps=config.steps,
-                                    method=config.method, noise_seeds=noise_seeds(clips, g, config))
+            frames, depth = generate_clips_4d(video, vae, model_config.tokenizer(), clips, steps=config.steps,
+                                              method=config.method, noise_seeds=noise_seeds(clips, g, config))
             per_seed.append(grade_clips(frames, clips, graders))
+            if depth is not None:
+                per_seed_own.append(grade_clips(frames, clips, graders, depth=depth))
             bar.update()
         grades.append(per_seed)
+        own_depth.append(per_seed_own)
     bar.close()
-    return _row_from_grades(name, grades, reference, seeds,
-                            {"kind": "model", "stems": [Path(s).name for s in stems], "train_steps": steps,
-                             "train_seconds": seconds})
+    info = {"kind": "model", "stems": [Path(s).name for s in stems], "train_steps": steps, "train_seconds": seconds}
+    rows = [_row_from_grades(name, grades, reference, seeds, info)]
+    if own_depth and all(own_depth):
+        rows.append(_row_from_grades(name + OWN_DEPTH_SUFFIX, own_depth, reference, seeds,
+                                     {**info, "depth_source": "generated"}))
+    return rows
 
 
 def bootstrap_differences(xa: np.ndarray, xb: np.ndarray, resamples: int, rng: np.random.Generator) -> list[float]:

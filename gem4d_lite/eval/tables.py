@@ -1,11 +1,13 @@
 """Mini Table 1 and mini Table 3: run the protocol over shipped world models, write Markdown + JSON.
 
-``gem4d-lite eval --table 1`` grades ``none, repa, dynamic`` (plus ``none`` trained for the
-wall-clock time of ``dynamic``, when shipped); ``--table 3`` grades the ablation ``none, dep,
-static, dynamic``. Every training seed shipped for a variant (``world_<variant>_s<seed>``) is
+``gem4d-lite eval --table 1`` grades ``none, repa, dynamic`` and the paper's baselines ``gf`` and
+``tesseract`` (plus ``none`` trained for the wall-clock time of ``dynamic``, when shipped);
+``--table 3`` grades the ablation ``none, dep, static, dynamic``. ``tesseract`` is given each test
+clip's true first-frame depth (as TesserAct is given I_0's depth) and has a second row whose depth
+columns grade the depth it generates itself (``protocol.model_rows``). Every training seed shipped for a variant (``world_<variant>_s<seed>``) is
 used; the table shows mean +- standard deviation over (seed, generation) runs, and below it the
-paired comparison of every variant against ``none`` (bootstrap 95 % interval over test
-episodes and seeds).
+paired comparison of every variant against ``none``, and of the baselines against ``dynamic``
+(bootstrap 95 % interval over test episodes and seeds).
 """
 
 from __future__ import annotations
@@ -20,11 +22,13 @@ from gem4d_lite.checkpoints.loaders import (checkpoint_dir, load_depth_estimator
                                             load_world_model)
 from gem4d_lite.data.clips import Clips, load_clips
 from gem4d_lite.eval.probes import mid_features, probe_report
-from gem4d_lite.eval.protocol import (CLIP_METRICS, HIGHER_IS_BETTER, Graders, ProtocolConfig, Row, model_row,
+from gem4d_lite.eval.protocol import (CLIP_METRICS, HIGHER_IS_BETTER, OWN_DEPTH_SUFFIX, Graders, ProtocolConfig, Row,
+                                      model_row, model_rows,
                                       paired_difference, reference_rows, video_features)
 from gem4d_lite.world.dataset import build_dataset
 
-TABLE_VARIANTS = {1: ("none", "repa", "dynamic"), 3: ("none", "dep", "static", "dynamic")}
+TABLE_VARIANTS = {1: ("none", "repa", "dynamic", "gf", "tesseract"), 3: ("none", "dep", "static", "dynamic")}
+BASELINES = ("gf", "tesseract", "tesseract" + OWN_DEPTH_SUFFIX)  # also compared with `dynamic`, as in the paper
 EQUAL_COMPUTE_STEM = "world_none_eqc_s0"
 EQUAL_COMPUTE_ROW = "none (equal compute)"
 COLUMNS = (("psnr", "PSNR", "{:.2f}"), ("ssim", "SSIM", "{:.3f}"), ("fvd_lite", "FVD-lite", "{:.2f}"),
@@ -128,13 +132,17 @@ def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command
         flags = ", ".join(floor_flags(row, floors)) if row.info.get("kind") == "model" else ""
         lines.append(f"| {row.name} | {runs_cell(row)} | " + " | ".join(summary_cell(row, m, f) for m, _, f in COLUMNS)
                      + f" | {flags or ('no' if row.info.get('kind') == 'model' else '')} |")
-    lines += ["", "Paired differences (row minus `none`, same test episodes and noise; 95 % bootstrap interval "
+    lines += ["", "Paired differences (the first row minus the second, same test episodes and noise; 95 % bootstrap interval "
               "over episodes and training seeds; `*` = the interval excludes 0):", "",
               "| comparison | " + " | ".join(title for _, title, _ in COLUMNS) + " | episodes better (delta_avg) |",
               "|" + "---|" * (len(COLUMNS) + 2)]
     for name, by_metric in comparisons.items():
         cells = [difference_cell(by_metric[metric], metric, fmt) for metric, _, fmt in COLUMNS]
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {by_metric['tracking']['fraction_of_episodes_better']:.0%} |")
+    if any(r.name.endswith(OWN_DEPTH_SUFFIX) for r in rows):
+        lines += ["", "`tesseract` is given each test clip's true first-frame depth, which no other row sees. Its row "
+                  f"\"{OWN_DEPTH_SUFFIX.strip()}\" grades the depth it generates in the depth columns (AbsRel, delta_1, "
+                  "delta_2, Chamfer); its other columns repeat the row above (the same rollouts)."]
     if probes:
         lines += probe_markdown(probes)
     lines += ["", f"{config.episodes} held-out test episodes (all tasks), k = {config.k} generations each, "
@@ -171,7 +179,8 @@ def run_table(table: int, cache: str | Path, out: str | Path, config: ProtocolCo
     rows = reference_rows(clips, graders, reference)
     by_name: dict[str, Row] = {}
     for variant in variants:
-        by_name[variant] = model_row(variant, stems[variant], vae, clips, graders, reference, config, progress)
+        for row in model_rows(variant, stems[variant], vae, clips, graders, reference, config, progress):
+            by_name[row.name] = row
     eqc = checkpoints / f"{EQUAL_COMPUTE_STEM}.safetensors"
     if table == 1 and "none" in variants and "dynamic" in variants and eqc.exists():
         by_name[EQUAL_COMPUTE_ROW] = model_row(EQUAL_COMPUTE_ROW, [eqc.with_suffix("")], vae, clips, graders, reference,
@@ -183,6 +192,10 @@ def run_table(table: int, cache: str | Path, out: str | Path, config: ProtocolCo
             if name != "none":
                 comparisons[f"{name} - none"] = {m: paired_difference(row, by_name["none"], m, config.bootstrap)
                                                  for m, _, _ in COLUMNS}
+        for name in BASELINES:
+            if name in by_name and "dynamic" in by_name:
+                comparisons[f"{name} - dynamic"] = {m: paired_difference(by_name[name], by_name["dynamic"], m,
+                                                                         config.bootstrap) for m, _, _ in COLUMNS}
         if EQUAL_COMPUTE_ROW in by_name and "dynamic" in by_name:
             comparisons[f"dynamic - {EQUAL_COMPUTE_ROW}"] = {
                 m: paired_difference(by_name["dynamic"], by_name[EQUAL_COMPUTE_ROW], m, config.bootstrap)

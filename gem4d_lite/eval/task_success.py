@@ -7,7 +7,12 @@ the episode's true start state. Rows:
 - **true video, estimated depth**: the same frames with the evaluation depth estimator's depth, the
   depth every rollout row must use (a generated video has no true depth);
 - one row per world model: ``k`` rollouts per episode from the shared noise of
-  :func:`gem4d_lite.eval.protocol.noise_seeds`, every shipped training seed, depth estimated.
+  :func:`gem4d_lite.eval.protocol.noise_seeds`, every shipped training seed, depth estimated;
+- for ``tesseract``, which generates depth and is given the true first-frame depth, a second row
+  on the same rollouts with AIDS reading the depth it generated (``tesseract (its own depth)``).
+
+A run can keep the rows of an earlier ``table2.json`` (``keep=True``) when they were made with the
+same configuration and episodes; only the variants that have no row there are rolled out.
 
 Success is reported per task and overall, as the mean and standard deviation over training seeds of
 the per-seed success rate (each rate over episodes x generations).
@@ -24,16 +29,17 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from gem4d_lite.aids.config import AIDSConfig
+from gem4d_lite.checkpoints.io import read_header
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function, load_vae, load_world_model
 from gem4d_lite.eval.aids_evaluate import run_on_episode
-from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop
-from gem4d_lite.eval.protocol import bootstrap_differences, noise_seed
+from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop_runs
+from gem4d_lite.eval.protocol import OWN_DEPTH_SUFFIX, bootstrap_differences, noise_seed
 from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import Episode, make_episode
 from gem4d_lite.world.tasks import TASKS
 
-TABLE2_VARIANTS = ("none", "repa", "dynamic")
+TABLE2_VARIANTS = ("none", "repa", "dynamic", "gf", "tesseract")
 TABLE2_SEED_OFFSET = 3000  # test-split seeds of Table 2's episodes (the other tables use the first few hundred)
 
 
@@ -80,31 +86,43 @@ def true_video_row(episodes: list[Episode], aids_config: AIDSConfig, depth_fn=No
     return {"success": success, "seeds": [0]}
 
 
-def model_success_row(name: str, stems: list[Path], vae, depth_fn, episodes: list[Episode], config: SuccessConfig,
-                      progress: bool = True) -> dict:
-    """AIDS on k rollouts per episode of every checkpoint in ``stems``; success (S, K, N)."""
-    success, seeds, median_error = [], [], []
+def model_success_rows(name: str, stems: list[Path], vae, depth_fn, episodes: list[Episode], config: SuccessConfig,
+                       progress: bool = True) -> dict[str, dict]:
+    """AIDS on k rollouts per episode of every checkpoint in ``stems``: {row name: {"success": (S, K, N), ...}}.
+
+    One row (estimated depth); for a model that generates depth a second one, ``name`` +
+    OWN_DEPTH_SUFFIX, in which AIDS reads that depth on the same rollouts."""
+    success, seeds, median_error = {}, [], {}
     bar = tqdm(total=len(stems) * config.k * len(episodes), desc=f"closed loop {name}", disable=not progress)
     for stem in stems:
         video, model_config, meta = load_world_model(stem)
         seeds.append(int(meta.get("loop", {}).get("seed", len(seeds))))
         tokenizer = model_config.tokenizer()
-        per_seed = []
+        sources = ("estimator", "generated") if video.depth_channels else ("estimator",)
+        per_seed = {source: [] for source in sources}
         for g in range(config.k):
-            per_generation = []
+            per_generation = {source: [] for source in sources}
             for episode in episodes:
-                run = closed_loop(episode, video, vae, tokenizer, depth_fn, rollout_seed(episode, g, config),
-                                  config.steps, CLOSED_LOOP_AIDS)
-                per_generation.append(run.report.success)
-                median_error.append(run.summary()["median_ee_translation_error_m"])
+                runs = closed_loop_runs(episode, video, vae, tokenizer, depth_fn, rollout_seed(episode, g, config),
+                                        config.steps, CLOSED_LOOP_AIDS, sources)
+                for source, run in runs.items():
+                    per_generation[source].append(run.report.success)
+                    median_error.setdefault(source, []).append(run.summary()["median_ee_translation_error_m"])
                 bar.update()
-            per_seed.append(per_generation)
-        success.append(per_seed)
+            for source in sources:
+                per_seed[source].append(per_generation[source])
+        for source in sources:
+            success.setdefault(source, []).append(per_seed[source])
     bar.close()
-    return {"success": np.array(success), "seeds": seeds, "median_ee_error_m": float(np.nanmedian(median_error))}
+    names = {"estimator": name, "generated": name + OWN_DEPTH_SUFFIX}
+    return {names[source]: {"success": np.array(rows), "seeds": seeds,
+                            "median_ee_error_m": float(np.nanmedian(median_error[source]))}
+            for source, rows in success.items()}
 
 
-PAIRED = (("dynamic", "none"), ("repa", "none"))  # Table 2's paired comparisons: a - b on the same episodes
+PAIRED = (("dynamic", "none"), ("repa", "none"), ("gf", "none"), ("tesseract", "none"),
+          ("tesseract" + OWN_DEPTH_SUFFIX, "none"), ("gf", "dynamic"), ("tesseract", "dynamic"),
+          ("tesseract" + OWN_DEPTH_SUFFIX, "dynamic"))  # Table 2's paired comparisons: a - b on the same episodes
 
 
 def paired_success(a: np.ndarray, b: np.ndarray, resamples: int = 2000, seed: int = 0) -> dict:
@@ -134,15 +152,43 @@ def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, com
                          f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}] |")
     lines += ["", f"{config.episodes_per_task} held-out test episodes per task, k = {config.k} rollouts each "
               f"({config.steps} Heun steps); AIDS with the camera estimated from the video; command: `{command}` "
-              f"({seconds / 60:.1f} min)."]
+              f"({seconds / 60:.1f} min, with the run that made any kept rows)."]
+    if "tesseract" + OWN_DEPTH_SUFFIX in rows:
+        lines += ["", "`tesseract` is given each episode's true first-frame depth, which no other row sees. In its row AIDS "
+                  "reads the estimator's depth of its frames, as for every model; in the row "
+                  f"\"tesseract{OWN_DEPTH_SUFFIX}\" it reads the depth the model generated (frame 0: the given true depth)."]
     return "\n".join(lines) + "\n"
+
+
+def weights_hashes(stems: list[Path]) -> list[str]:
+    """The recorded sha256 of each checkpoint's weights (what a kept row must have been made with)."""
+    return [read_header(stem)["weights_sha256"] for stem in stems]
+
+
+def kept_rows(path: Path, config: SuccessConfig, episodes: list[Episode], hashes: dict[str, list[str]]) -> dict:
+    """The rows of an earlier table2.json that still hold: same configuration and episodes, and for each
+    row the same checkpoints (``hashes``: row name -> weights hashes now; a row without them is redone)."""
+    if not path.is_file():
+        return {}
+    earlier = json.loads(path.read_text())
+    if earlier.get("config") != vars(config) or earlier.get("episodes") != [{"task": e.task, "seed": int(e.seed)}
+                                                                            for e in episodes]:
+        return {}
+    return {name: {"success": np.array(row["success"], dtype=bool), "seeds": row["seeds"],
+                   "checkpoints": row["checkpoints"],
+                   **({"median_ee_error_m": row["median_ee_error_m"]} if "median_ee_error_m" in row else {})}
+            for name, row in earlier["rows"].items() if name in hashes and row.get("checkpoints") == hashes[name]}
 
 
 def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variants: tuple[str, ...] = TABLE2_VARIANTS,
                checkpoints: str | Path | None = None, progress: bool = True, command: str = "",
-               max_seeds: int | None = None) -> dict:
-    """Write table2.md / table2.json under ``out``; returns the result (with "markdown")."""
+               max_seeds: int | None = None, keep: bool = False) -> dict:
+    """Write table2.md / table2.json under ``out``; returns the result (with "markdown").
+
+    ``keep``: reuse the rows of ``out/table2.json`` that :func:`kept_rows` accepts; the time reported
+    is then this run's plus that of the run which made the kept rows."""
     start = time.perf_counter()
+    out = Path(out)
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
     stems = {v: shipped_stems(v, checkpoints)[:max_seeds] for v in variants}
     missing = [v for v, s in stems.items() if not s]
@@ -150,22 +196,33 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
         raise FileNotFoundError(f"no shipped checkpoints for {missing} in {checkpoints}")
     episodes = table2_episodes(config)
     tasks = [e.task for e in episodes]
+    estimator = weights_hashes([checkpoints / "depth_estimator"])
+    hashes = {"true video, true depth": [], "true video, estimated depth": estimator}
+    for variant, paths in stems.items():
+        hashes[variant] = hashes[variant + OWN_DEPTH_SUFFIX] = weights_hashes(paths) + estimator
+    kept = kept_rows(out / "table2.json", config, episodes, hashes) if keep else {}
+    earlier_seconds = json.loads((out / "table2.json").read_text())["seconds"] if kept else 0.0
     depth_fn = depth_function(checkpoints / "depth_estimator")
     vae = load_vae(checkpoints / "vae")
-    rows = {"true video, true depth": true_video_row(episodes, AIDSConfig(), progress=progress),
-            "true video, estimated depth": true_video_row(episodes, CLOSED_LOOP_AIDS, depth_fn, progress)}
+    rows = {}
+    for name, aids_config, fn in (("true video, true depth", AIDSConfig(), None),
+                                  ("true video, estimated depth", CLOSED_LOOP_AIDS, depth_fn)):
+        rows[name] = kept.get(name) or true_video_row(episodes, aids_config, fn, progress)
     for variant in variants:
-        rows[variant] = model_success_row(variant, stems[variant], vae, depth_fn, episodes, config, progress)
-    seconds = time.perf_counter() - start
+        if variant in kept:
+            rows.update({n: r for n, r in kept.items() if n in (variant, variant + OWN_DEPTH_SUFFIX)})
+        else:
+            rows.update(model_success_rows(variant, stems[variant], vae, depth_fn, episodes, config, progress))
+    seconds = time.perf_counter() - start + earlier_seconds
     result = {"table": 2, "config": vars(config), "command": command, "seconds": round(seconds, 1),
+              "kept_rows": sorted(kept),
               "episodes": [{"task": e.task, "seed": int(e.seed)} for e in episodes],
               "rows": {name: {"seeds": row["seeds"], "per_seed": _rates(row["success"], tasks),
-                              "success": row["success"].tolist(),
+                              "success": row["success"].tolist(), "checkpoints": hashes[name],
                               **({"median_ee_error_m": row["median_ee_error_m"]} if "median_ee_error_m" in row else {})}
                        for name, row in rows.items()},
               "paired": {f"{a} - {b}": paired_success(rows[a]["success"], rows[b]["success"])
                          for a, b in PAIRED if a in rows and b in rows}}
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "table2.json").write_text(json.dumps(result, indent=1))
     text = markdown(rows, tasks, config, command, seconds)

@@ -14,6 +14,7 @@ from gem4d_lite.data.tokenizer import WordTokenizer
 from gem4d_lite.models.video_dit import VideoDiT
 
 VARIANTS = ("none", "dep", "static", "dynamic", "repa", "gf", "tesseract")
+VARIANT_FIELDS = ("gf_scale_weight", "depth_subcells")  # set for gf / tesseract only (None elsewhere)
 TEACHER_OF = {"static": "static", "dynamic": "dynamic", "repa": "dynamic", "gf": "dynamic"}
 TESSERACT_SUBCELLS = 2  # 2 x 2 log depths per latent cell: D = 4 channels, as many as the VAE latent's
 GF_SCALE_WEIGHT = 1.0  # weight of GF's scale term beside its angular term (the release's default)
@@ -92,11 +93,15 @@ class WorldModelConfig:
             raise ValueError(f"{name} applies to variant {variant!r} only, got {getattr(self, name)!r} "
                              f"for {self.variant!r}")
 
+    def recipe(self) -> dict:
+        """What every variant of one shipped set shares: the config less the variant and its own fields."""
+        return {k: v for k, v in asdict(self).items() if k not in ("variant", *VARIANT_FIELDS)}
+
     def as_dict(self) -> dict:
         """The config as its checkpoint records it: every field, less the variant-specific ones left
         None (so the other variants' records are byte for byte those written before these fields)."""
         return {k: v for k, v in asdict(self).items()
-                if not (k in ("gf_scale_weight", "depth_subcells") and v is None)}
+                if not (k in VARIANT_FIELDS and v is None)}
 
     @property
     def uses_geometry_targets(self) -> bool:

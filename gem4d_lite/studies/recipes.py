@@ -298,7 +298,8 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
 
 
 WORLD_MODEL_PLAN = (("none", 0), ("dynamic", 0), ("none", 1), ("dynamic", 1), ("none", 2), ("dynamic", 2),
-                    ("repa", 0), ("dep", 0), ("static", 0))
+                    ("repa", 0), ("dep", 0), ("static", 0),
+                    ("gf", 0), ("tesseract", 0))  # the paper's baselines, retrained with the set
 EQUAL_COMPUTE_NAME = "world_none_eqc_s0"  # `none` trained for the wall-clock time of `dynamic`
 
 

@@ -1,11 +1,11 @@
-"""Move a finished world-model rebuild into tiny_data: all ten at once, or nothing.
+"""Move a finished world-model rebuild into tiny_data: every world model of the plan at once, or nothing.
 
 A rebuild of the world models under a changed recipe (``rebuild_all(..., world_settings=...)``) is
 trained into its own folder and committed there model by model, because it takes longer than one
 session. Once the folder holds every world model of the plan, this copies them into
 ``tiny_data/checkpoints``, merges their wall times into ``training_times.json`` and rewrites the
 manifest. It refuses a folder that lacks one of them or whose models disagree on the recipe (every
-field but the variant), so the shipped tables never mix two recipes.
+field but the variant and its own fields, ``WorldModelConfig.recipe``), so the shipped tables never mix two recipes.
 
     gem4d-lite ship-rebuild rebuild/<name> [--check]
 """
@@ -17,6 +17,7 @@ import shutil
 from pathlib import Path
 
 from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, WORLD_MODEL_PLAN
 from gem4d_lite.tiny_data import SIZE_LIMIT_BYTES, write_manifest
 
@@ -30,9 +31,8 @@ def check_rebuild(folder: Path) -> dict[str, float]:
         raise FileNotFoundError(f"{folder}: missing {missing}; the rebuild is not finished")
     recipes = {}
     for name in NAMES:
-        config = dict(read_header(folder / name, "world_model")["config"])
-        config.pop("variant")
-        recipes[name] = json.dumps(config, sort_keys=True)
+        config = WorldModelConfig(**read_header(folder / name, "world_model")["config"])
+        recipes[name] = json.dumps(config.recipe(), sort_keys=True)
     if len(set(recipes.values())) > 1:
         first = NAMES[0]
         other = next(name for name in NAMES if recipes[name] != recipes[first])
@@ -51,5 +51,5 @@ def ship(folder: Path, target: Path) -> str:
     log.write_text(json.dumps({**json.loads(log.read_text()), **times}, indent=1, sort_keys=True))
     write_manifest()
     size = sum(p.stat().st_size for p in target.parent.rglob("*") if p.is_file())
-    return (f"shipped {len(NAMES)} world models from {folder}; tiny_data is {size / 2**20:.1f} MiB"
-            f" (limit {SIZE_LIMIT_BYTES / 2**20:.0f})")
+    return (f"shipped {len(NAMES)} world models from {folder}; tiny_data is {size / 1e6:.1f} MB"
+            f" (limit {SIZE_LIMIT_BYTES / 1e6:.0f})")

@@ -83,3 +83,9 @@ def test_table2_counts_successes_per_task_with_the_true_video_rows(tmp_path):
     ceiling = rows["true video, true depth"]["per_seed"]["all"][0]
     assert ceiling >= 0.75  # AIDS on true frames with true depth (aids-eval: 100 % on 100 test episodes)
     assert "| none | 1 x 2 |" in (tmp_path / "table2.md").read_text()
+    again = run_table2(tmp_path, SuccessConfig(episodes_per_task=1, k=2, steps=2), variants=("none",),
+                       progress=False, max_seeds=1, keep=True)  # every row holds: nothing is rolled out again
+    assert again["kept_rows"] == sorted(rows) and again["rows"] == rows and again["seconds"] >= result["seconds"]
+    other = run_table2(tmp_path, SuccessConfig(episodes_per_task=1, k=1, steps=2), variants=("none",),
+                       progress=False, max_seeds=1, keep=True)  # another k: the rows do not hold
+    assert other["kept_rows"] == [] and np.array(other["rows"]["none"]["success"]).shape == (1, 1, len(TASKS))
