@@ -21,6 +21,7 @@ import sys
 import time
 from datetime import datetime
 from pathlib import Path
+from queue import Empty
 
 import jupytext
 import nbconvert
@@ -33,6 +34,38 @@ DOCS = ROOT / "docs" / "notebooks"
 INDEX = DOCS / "index.json"
 MAX_BYTES = 2_000_000
 CELL_TIMEOUT_S = 300
+POLL_SLICE_S = 1.0
+
+
+def sliced_get_msg(get_msg, slice_s: float = POLL_SLICE_S):
+    """A channel's ``get_msg(timeout)`` that waits in slices of at most ``slice_s`` seconds.
+
+    Under load, a cell that follows an ipywidgets ``interactive`` (an Output widget) now and then
+    waited exactly its whole cell timeout before the kernel's reply came (120 s of notebook 01's
+    132 s in the test suite; nbclient issue 312 reports the same stall). The reply is read as
+    soon as a slice ends, so a missed wake-up costs at most one slice; the overall timeout is kept.
+    """
+    async def get(timeout: float | None = None):
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            wait = slice_s if deadline is None else max(0.0, min(slice_s, deadline - time.monotonic()))
+            try:
+                return await get_msg(timeout=wait)
+            except Empty:
+                if deadline is not None and time.monotonic() >= deadline:
+                    raise
+
+    return get
+
+
+class SlicedPollClient(NotebookClient):
+    """nbclient's NotebookClient whose shell and IOPub channels wait in slices (:func:`sliced_get_msg`)."""
+
+    async def async_start_new_kernel_client(self):
+        kc = await super().async_start_new_kernel_client()
+        for channel in (kc.shell_channel, kc.iopub_channel):
+            channel.get_msg = sliced_get_msg(channel.get_msg)
+        return kc
 
 
 def shrink_images(nb) -> int:
@@ -93,7 +126,7 @@ def render(name: str) -> tuple[str, float, list]:
     os.environ.update(env)
     try:
         start = time.perf_counter()
-        NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
+        SlicedPollClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
                        resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
         seconds = time.perf_counter() - start
     finally:

@@ -3,7 +3,8 @@
 The kernel is "python3": jupyter_client replaces the spec's bare `python` with the interpreter
 that runs the tests, so the notebooks see this environment's gem4d_lite (checked below).
 
-A run cannot hang: each cell has CELL_TIMEOUT_S, the whole notebook NOTEBOOK_LIMIT_S (an alarm in
+The client waits on the kernel in one-second slices (``notebook_html.SlicedPollClient``: a cell after
+an ipywidgets ``interactive`` now and then waited its whole cell timeout). A run cannot hang: each cell has CELL_TIMEOUT_S, the whole notebook NOTEBOOK_LIMIT_S (an alarm in
 this process), and GEM4D_LITE_HEADLESS=1 tells the notebooks that no front end will show widgets
 (the rerun viewer is not embedded; see gem4d_lite.viz.rerun_embed). The executed notebook must
 stay under EXECUTED_LIMIT_BYTES. The exercises' stubs are blank here, so each check cell prints
@@ -18,7 +19,8 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
+
+from gem4d_lite.notebook_html import SlicedPollClient
 
 NOTEBOOK_DIR = Path(__file__).resolve().parents[2] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
@@ -44,7 +46,7 @@ def time_limit(seconds: int, what: str):
 def execute(nb: nbformat.NotebookNode, limit_s: int = NOTEBOOK_LIMIT_S) -> nbformat.NotebookNode:
     os.environ["GEM4D_LITE_QUICK"] = "1"  # the kernel inherits the environment
     os.environ["GEM4D_LITE_HEADLESS"] = "1"
-    client = NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3", iopub_timeout=10,
+    client = SlicedPollClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3", iopub_timeout=10,
                             resources={"metadata": {"path": str(NOTEBOOK_DIR)}})
     with time_limit(limit_s, "the notebook"):
         return client.execute()
@@ -89,3 +91,33 @@ def test_notebook_is_committed_without_outputs(path):
     dirty = [i for i, c in enumerate(nb.cells)
              if c.cell_type == "code" and (c.outputs or c.execution_count is not None)]
     assert not dirty, f"{path.name}: cells {dirty} have outputs or execution counts; clear them before committing"
+
+
+def test_the_client_waits_in_slices_and_keeps_the_overall_timeout():
+    import asyncio
+    import time
+    from queue import Empty
+
+    from gem4d_lite.notebook_html import sliced_get_msg
+
+    waits = []
+
+    def fake(answer_after: int):
+        async def get_msg(timeout=None):
+            waits.append(timeout)
+            await asyncio.sleep(timeout)
+            if len(waits) > answer_after:
+                return "reply"
+            raise Empty
+
+        return get_msg
+
+    assert asyncio.run(sliced_get_msg(fake(2), slice_s=0.01)(timeout=5.0)) == "reply"
+    assert len(waits) == 3 and max(waits) <= 0.01  # a reply is read at the end of the slice it came in
+    waits.clear()
+    start = time.monotonic()
+    with pytest.raises(Empty):
+        asyncio.run(sliced_get_msg(fake(10**6), slice_s=0.01)(timeout=0.05))
+    assert 0.05 <= time.monotonic() - start < 1.0 and len(waits) >= 5
+    waits.clear()
+    assert asyncio.run(sliced_get_msg(fake(3), slice_s=0.01)(timeout=None)) == "reply"  # no timeout: wait on
