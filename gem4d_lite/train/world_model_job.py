@@ -63,8 +63,8 @@ class JointObjective(nn.Module):
         self.projector: nn.Module | None = None
         self.scale_head: nn.Module | None = None
         if config.uses_geometry_dit:
-            self.geometry = GeometryDiT(geo_dim, config.hidden, config.geo_hidden, config.geo_depth, config.heads,
-                                        num_tokens=self.video.num_tokens)
+            self.geometry = GeometryDiT(geo_dim=geo_dim, hidden_in=config.hidden, hidden=config.geo_hidden,
+                                        depth=config.geo_depth, heads=config.heads, num_tokens=self.video.num_tokens)
         elif config.variant in ("repa", "gf"):
             self.projector = nn.Sequential(nn.Linear(config.hidden, 2 * config.hidden), nn.SiLU(),
                                            nn.Linear(2 * config.hidden, 2 * config.hidden), nn.SiLU(),
