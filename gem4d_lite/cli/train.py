@@ -34,7 +34,7 @@ def cmd_train(args) -> int:
     if args.model == "all":
         recipes.rebuild_all(args.cache, args.out, world_steps=steps, only=args.only, **common)
         return 0
-    recipes.ensure_data(args.cache, quick=args.quick)
+    recipes.ensure_data(args.cache, quick=args.quick, progress=not args.no_progress)
     if args.model == "vae":
         path = recipes.train_vae(args.cache, args.out, steps=steps, **common)
     elif args.model == "teacher":

@@ -117,7 +117,7 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
                  costs: dict[str, float], quick: bool = False, progress: bool = True) -> dict[str, Path]:
     """Train (or resume, or reuse) each lever for ``budget_steps`` shipped steps' worth of compute;
     returns title -> checkpoint stem under ``cache/levers``."""
-    ensure_data(cache, quick=quick)
+    ensure_data(cache, quick=quick, progress=progress)
     out = Path(cache) / "levers"
     out.mkdir(parents=True, exist_ok=True)
     link_checkpoints(checkpoints, out, ("vae",))

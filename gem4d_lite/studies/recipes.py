@@ -61,11 +61,12 @@ def _is_main_process() -> bool:
     return not torch.distributed.is_initialized() or torch.distributed.get_rank() == 0
 
 
-def ensure_data(cache: str | Path, quick: bool = False, workers: int = 2) -> None:
+def ensure_data(cache: str | Path, quick: bool = False, workers: int = 2, progress: bool = True) -> None:
     """Build (or reuse) the train / val splits and their static twins."""
     for split in ("train", "val"):
         for static in (False, True):
-            build_dataset(split, episode_count(split, static, quick), cache, workers=workers, static=static)
+            build_dataset(split, episode_count(split, static, quick), cache, workers=workers, static=static,
+                          progress=progress)
 
 
 @torch.no_grad()
@@ -361,7 +362,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
     unknown = sorted(set(only or []) - set(names))
     if unknown:
         raise ValueError(f"unknown checkpoint names {unknown}; known: {names}")
-    ensure_data(cache, quick=quick)
+    ensure_data(cache, quick=quick, progress=progress)
     times: dict[str, float] = {}
     for name, job in jobs:
         if only and name not in only:
