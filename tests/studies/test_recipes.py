@@ -73,18 +73,23 @@ def test_eval_writes_table1_with_every_seed_and_the_paired_comparisons(rebuilt, 
     assert code == 0
     result = json.loads((tmp_path / "table1.json").read_text())
     rows = {r["name"]: r for r in result["rows"]}
-    assert list(rows) == ["ground-truth video", "copy I_0", "zero motion", "none", "repa", "dynamic",
-                          "none (equal compute)"]
+    assert list(rows) == ["ground-truth video", "copy I_0", "zero motion", "none", "repa", "dynamic", "gf", "tesseract",
+                          "tesseract (its own depth)", "none (equal compute)"]
     assert rows["none"]["seeds"] == [0, 1, 2] and len(rows["none"]["per_run"]["psnr"]) == 3  # per-seed values
     assert all(len(per_seed) == 2 for per_seed in rows["dynamic"]["per_run"]["tracking"])  # k generations
     assert len(rows["dynamic"]["per_clip"]["tracking"][0][0]) == 2  # per test episode
+    baselines = ("gf", "tesseract", "tesseract (its own depth)")
     assert set(result["comparisons"]) == {"repa - none", "dynamic - none", "none (equal compute) - none",
-                                          "dynamic - none (equal compute)"}
+                                          "dynamic - none (equal compute)", *(f"{b} - none" for b in baselines),
+                                          *(f"{b} - dynamic" for b in baselines)}
+    own = rows["tesseract (its own depth)"]["per_clip"]
+    assert own["psnr"] == rows["tesseract"]["per_clip"]["psnr"]  # the same rollouts, its own depth graded
+    assert own["depth_abs_rel"] != rows["tesseract"]["per_clip"]["depth_abs_rel"]
     assert min(result["test_seeds"]) >= 2_000_000 and not set(result["test_seeds"]) & set(result["reference_seeds"])
     text = (tmp_path / "table1.md").read_text()
     assert "FVD-lite" in text and "| dynamic |" in text and "gem4d-lite eval --table 1" in text
     assert "Paired differences" in capsys.readouterr().out
-    assert set(result["probes"]) == {"none", "repa", "dynamic", "none (equal compute)"}
+    assert set(result["probes"]) == {"none", "repa", "dynamic", "gf", "tesseract", "none (equal compute)"}
     assert len(result["probes"]["none"]) == 3 and "inverse_depth" in result["probes"]["none"][0]
     with pytest.raises(FileNotFoundError, match="no shipped checkpoints"):
         run_table(3, rebuilt.parent / "cache", tmp_path, ProtocolConfig(episodes=2, k=1, reference_clips=2),
