@@ -79,15 +79,19 @@ class BlobTexture:
 
 def tint(base_rgb: np.ndarray, weight: np.ndarray) -> np.ndarray:
     """(N, 3) base colors (3,) or (N, 3) lightened (weight > 0) or darkened (weight < 0) by weights (N,), in [0, 1]:
-    base + (1 - base) * w where w > 0, else base * (1 + w). One color channel at a time (numpy's (N, 3) x (N, 1)
-    broadcasting is many times slower than three (N,) passes; every element gets the same operations)."""
+    base + (1 - base) * w where w > 0, else base * (1 + w)."""
     base = np.broadcast_to(np.asarray(base_rgb, dtype=np.float64), (len(weight), 3))
-    out = np.empty((len(weight), 3))
-    lighten = weight > 0
-    darken = 1.0 + weight
-    for c in range(3):
-        b = base[:, c]
-        out[:, c] = np.where(lighten, b + (1.0 - b) * weight, b * darken)
+    return np.ascontiguousarray(tint_rows(np.ascontiguousarray(base.T), weight).T)
+
+
+def tint_rows(base: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """`tint` by color channel: base colors (3, N) float64 and weights (N,) -> tinted colors (3, N) in [0, 1]. The
+    same operations on every element as `tint`; each channel is one contiguous row (no strided (N, 3) access)."""
+    darker = base * (1.0 + weight)
+    lighter = 1.0 - base
+    lighter *= weight
+    lighter += base  # base + (1 - base) * w
+    out = np.where(weight > 0, lighter, darker)
     return np.clip(out, 0.0, 1.0, out=out)
 
 

@@ -63,3 +63,36 @@ def test_a_scene_without_moving_parts_or_room_renders():
     no_room = EpisodeRenderer(parts[1:], {"table": np.repeat(np.eye(4)[None], F, 0)}, renderer.K, SIZE, SIZE)
     with pytest.raises(RuntimeError, match="left the scene"):
         no_room.render(cams)
+
+
+def test_dot3_sums_as_einsum_does():
+    """The renderer writes einsum's 3-term dot products out by coordinate; its bits rely on the same order."""
+    from gem4d_lite.world.renderer import _dot3
+
+    rng = np.random.default_rng(3)
+    a, b, R = rng.normal(size=(50_000, 3)), rng.normal(size=(50_000, 3)), rng.normal(size=(50_000, 3, 3))
+    assert _dot3(*a.T, *b.T).tobytes() == np.einsum("ni,ni->n", a, b).tobytes()
+    rows = np.stack([_dot3(*R[:, i].T, *b.T) for i in range(3)], -1)
+    assert rows.tobytes() == np.einsum("nij,nj->ni", R, b).tobytes()
+
+
+def test_tint_rows_is_tint_by_channel():
+    rng = np.random.default_rng(4)
+    base, weight = rng.uniform(0, 1, (1000, 3)), rng.uniform(-1, 1, 1000)
+    weight[:10] = 0.0
+    expected = np.clip(np.where(weight[:, None] > 0, base + (1.0 - base) * weight[:, None],
+                                base * (1.0 + weight[:, None])), 0.0, 1.0)
+    assert textures.tint_rows(np.ascontiguousarray(base.T), weight).T.tobytes() == expected.tobytes()
+    assert textures.tint(base, weight).tobytes() == expected.tobytes()
+
+
+def test_cast_reports_misses_as_inf_and_no_part():
+    renderer, cams = _scene()
+    parts = [p for p in renderer.parts if p.name == "table"]
+    table_only = EpisodeRenderer(parts, {"table": np.repeat(np.eye(4)[None], F, 0)}, renderer.K, SIZE, SIZE)
+    dirs = np.tile(table_only._pixel_directions(), (F, 1))
+    hits = table_only.cast(np.repeat(np.arange(F), SIZE * SIZE), dirs, cams)
+    hit = hits.part >= 0
+    assert hit.any() and (~hit).any()
+    assert np.all(np.isinf(hits.depth[~hit])) and np.all(np.isfinite(hits.depth[hit]))
+    assert np.all(hits.face[~hit] == -1)
