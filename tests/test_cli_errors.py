@@ -109,10 +109,12 @@ CASES: list[tuple[str, list[str], str]] = [
      E + "argument --out: {file} exists and is not a directory"),
     ("demo: --variant that was not shipped", ["demo", "--variant", "huge", "--out", "{new}"],
      E + "argument --variant/--model-seed: no shipped world model world_huge_s0 (shipped: dep seeds 0; dynamic "
-         "seeds 0, 1, 2; none seeds 0, 1, 2; none_eqc seeds 0; repa seeds 0; static seeds 0)"),
+         "seeds 0, 1, 2; gf seeds 0; none seeds 0, 1, 2; none_eqc seeds 0; repa seeds 0; static seeds 0; "
+         "tesseract seeds 0)"),
     ("demo: --model-seed that was not shipped", ["demo", "--model-seed", "7", "--out", "{new}"],
      E + "argument --variant/--model-seed: no shipped world model world_dynamic_s7 (shipped: dep seeds 0; dynamic "
-         "seeds 0, 1, 2; none seeds 0, 1, 2; none_eqc seeds 0; repa seeds 0; static seeds 0)"),
+         "seeds 0, 1, 2; gf seeds 0; none seeds 0, 1, 2; none_eqc seeds 0; repa seeds 0; static seeds 0; "
+         "tesseract seeds 0)"),
     ("demo: negative --noise-seed", ["demo", "--noise-seed", "-1", "--out", "{new}"],
      E + "argument --noise-seed: must be an integer in [0, 4294967295], got -1"),
     ("eval: --k 0", ["eval", "--k", "0", "--cache", "{new}", "--out", "{new}"],
