@@ -133,16 +133,24 @@ def grade_clips(frames: np.ndarray, clips: Clips, graders: Graders, tracking_onl
             clips.rgb.shape[2:4])
     if tracking_only:
         return out
-    depth = estimate_depth(graders.depth_estimator, frames[:, 1:]) if depth is None else depth[:, 1:]
-    true_depth = clips.depth[:, 1:].astype(np.float32)
     for i in range(n):
         out["psnr"][i] = clip_psnr(frames[i], clips.rgb[i])
         out["ssim"][i] = np.mean([ssim(g, t, data_range=255.0) for g, t in zip(frames[i, 1:], clips.rgb[i, 1:])])
+    out["features"] = video_features(graders.video_encoder, frames)
+    estimated = estimate_depth(graders.depth_estimator, frames[:, 1:]) if depth is None else depth[:, 1:]
+    return {**out, **depth_grades(estimated, clips)}
+
+
+def depth_grades(depth: np.ndarray, clips: Clips) -> dict[str, np.ndarray]:
+    """The depth columns of :func:`grade_clips` for depth (N, F-1, H, W) meters of the future frames 1..F-1."""
+    true_depth = clips.depth[:, 1:].astype(np.float32)
+    out = {name: np.full(len(clips), np.nan) for name in ("depth_abs_rel", "depth_delta_1", "depth_delta_2",
+                                                           "chamfer_l1")}
+    for i in range(len(clips)):
         d = depth_metrics(depth[i], true_depth[i])
         out["depth_abs_rel"][i], out["depth_delta_1"][i], out["depth_delta_2"][i] = (
             d["abs_rel"], d["delta_1"], d["delta_2"])
         out["chamfer_l1"][i] = clip_chamfer(depth[i], true_depth[i], clips.K)
-    out["features"] = video_features(graders.video_encoder, frames)
     return out
 
 
@@ -227,9 +235,10 @@ def model_rows(name: str, stems: list[Path], vae: TinyVAE, clips: Clips, graders
         for g in range(config.k):
             frames, depth = generate_clips_4d(video, vae, model_config.tokenizer(), clips, steps=config.steps,
                                               method=config.method, noise_seeds=noise_seeds(clips, g, config))
-            per_seed.append(grade_clips(frames, clips, graders))
-            if depth is not None:
-                per_seed_own.append(grade_clips(frames, clips, graders, depth=depth))
+            graded = grade_clips(frames, clips, graders)
+            per_seed.append(graded)
+            if depth is not None:  # the same rollouts: only the depth columns are graded again
+                per_seed_own.append({**graded, **depth_grades(depth[:, 1:], clips)})
             bar.update()
         grades.append(per_seed)
         own_depth.append(per_seed_own)
