@@ -53,7 +53,12 @@ LEVERS: dict[str, dict] = {
     "width 224": {"hidden": 224},
     "8x8-pixel tokens": {"patch": 2},
     "weight on every moving part": {"weight_parts": "moving"},
+    "block weight 5": {"object_weight": 5.0},
+    "3x the compute, EMA 0.999": {"compute": 3.0, "ema_decay": 0.999},
 }
+LOOP_FIELDS = ("compute", "ema_decay")  # a lever's training-loop settings: its budget (x budget_steps) and EMA decay
+SAMPLER_TITLE = "shipped none s0, Heun steps"  # a sampling-only lever: the shipped model at other sampler step counts
+SAMPLER_STEPS = (10, 40)  # beside the protocol's 20
 GUIDANCE: dict[str, Guidance] = {
     "w 1": Guidance(1.0), "w 1.5": Guidance(1.5), "w 2": Guidance(2.0), "w 3": Guidance(3.0),
     "w 2 on t in [0.2, 0.8]": Guidance(2.0, 0.2, 0.8),
@@ -123,11 +128,14 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
     link_checkpoints(checkpoints, out, ("vae",))
     stems = {}
     for title in titles:
-        steps = QUICK_STEPS if quick else max(1, round(budget_steps * costs["shipped"] / costs[title]))
+        change = {k: v for k, v in LEVERS[title].items() if k not in LOOP_FIELDS}
+        loop = {"ema_decay": LEVERS[title].get("ema_decay", 0.998)}
+        compute = budget_steps * LEVERS[title].get("compute", 1.0)
+        steps = QUICK_STEPS if quick else max(1, round(compute * costs["shipped"] / costs[title]))
         name = lever_name(title)
         if not (out / f"{name}.safetensors").exists():
             train_world_model(cache, out, "none", seed=0, steps=steps, name=name, quick=quick, progress=progress,
-                              val_clips=4 if quick else 32, instruction_dropout=INSTRUCTION_DROPOUT, **LEVERS[title])
+                              val_clips=4 if quick else 32, instruction_dropout=INSTRUCTION_DROPOUT, **loop, **change)
         stems[title] = out / name
     return stems
 
@@ -198,42 +206,46 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     """Measure the step costs, train the missing levers, grade them beside the shipped `none` seed 0 on the
     first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
     start = time.perf_counter()
-    titles = list(titles or LEVERS)
-    unknown = sorted(set(titles) - set(LEVERS))
+    titles = list(titles or [*LEVERS, SAMPLER_TITLE])
+    unknown = sorted(set(titles) - set(LEVERS) - {SAMPLER_TITLE})
     if unknown:
-        raise ValueError(f"unknown levers {unknown}; known: {list(LEVERS)}")
+        raise ValueError(f"unknown levers {unknown}; known: {[*LEVERS, SAMPLER_TITLE]}")
+    trained = [t for t in titles if t in LEVERS]
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
     earlier = _earlier_result(Path(out), episodes, budget_steps, quick)
     costs_path = Path(cache) / "levers" / "step_costs.json"
+    earlier_costs = shipped_cost_for_shipped_architecture(earlier["step_costs_s"], trained) if earlier else {}
     if costs_path.exists():  # measured once, on a quiet machine, before the first lever trained
         costs = json.loads(costs_path.read_text())
-    elif earlier and set(titles) <= set(earlier["step_costs_s"]):  # the costs the earlier levers were sized by
-        costs = earlier["step_costs_s"]
+    elif set(trained) <= set(earlier_costs):  # the costs the earlier levers were sized by
+        costs = earlier_costs
     else:
-        costs = step_costs(titles, rounds=1, steps=1) if quick else step_costs(titles)
+        costs = step_costs(trained, rounds=1, steps=1) if quick else step_costs(trained)
         costs_path.parent.mkdir(parents=True, exist_ok=True)
         costs_path.write_text(json.dumps(costs, indent=1))
-    stems = train_levers(cache, checkpoints, titles, budget_steps, costs, quick, progress)
+    stems = train_levers(cache, checkpoints, trained, budget_steps, costs, quick, progress)
     build_dataset("val", episodes, cache, workers=2, progress=progress)
     dataset = open_dataset(cache, "val")
     val = [dataset[i] for i in range(episodes)]
     clips = clips_from_episodes(val)
     vae = load_vae(checkpoints / "vae")
-    seeds = [noise_seed(e.seed, 0) for e in val]
     ceiling = grade_motion(_reconstructed(vae, clips), val)
     rows = {"VAE reconstruction (latent ceiling)": ceiling, "zero motion (floor)": grade_motion(None, val)}
-    models = {"shipped none s0 (no dropout)": (checkpoints / "world_none_s0", {"w 1": GUIDANCE["w 1"]})}
+    heun = 4 if quick else 20
+    shipped = checkpoints / "world_none_s0"
+    models = {"shipped none s0 (no dropout)": (shipped, {"w 1": (GUIDANCE["w 1"], heun)})}
     for title, stem in stems.items():
         sweep = GUIDANCE if title == "recipe + dropout" else {k: GUIDANCE[k] for k in GUIDANCE_OF_OTHER_LEVERS}
-        models[title] = (stem, sweep)
+        models[title] = (stem, {name: (guidance, heun) for name, guidance in sweep.items()})
+    if SAMPLER_TITLE in titles:
+        models[SAMPLER_TITLE] = (shipped, {f"{n} steps, w 1": (GUIDANCE["w 1"], 2 if quick else n)
+                                           for n in SAMPLER_STEPS})
     steps_of = {}
     for title, (stem, settings) in models.items():
         video, config, meta = load_world_model(stem)
         steps_of[title] = meta.get("steps")
-        for setting, guidance in tqdm(settings.items(), desc=title, disable=not progress):
-            frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds,
-                                    steps=4 if quick else 20, guidance=guidance)
-            rows[f"{title}, {setting}"] = grade_motion(frames, val)
+        rows.update({f"{title}, {name}": grades for name, grades in
+                     grade_settings(video, vae, config, clips, val, settings, title, progress).items()})
     summaries = {name: summarize(grades, ceiling) for name, grades in rows.items()}
     commands = [{"command": command, "minutes": round((time.perf_counter() - start) / 60, 1)}]
     if earlier and earlier["validation_seeds"] == [int(e.seed) for e in val]:
@@ -249,6 +261,27 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     (out / "levers.json").write_text(json.dumps(_finite(result), indent=1, allow_nan=False))
     (out / "levers.md").write_text(result["markdown"])
     return result
+
+
+def shipped_cost_for_shipped_architecture(costs: dict[str, float], titles: list[str]) -> dict[str, float]:
+    """``costs`` with the shipped step's cost added for each of ``titles`` that changes no architecture field
+    (its step is the shipped step: a loss or loop change), so that adding such a lever measures nothing."""
+    same = {t: costs["shipped"] for t in titles if t not in costs and not set(LEVERS[t]) & set(ARCHITECTURE_FIELDS)}
+    return {**costs, **same}
+
+
+def grade_settings(video, vae, config: WorldModelConfig, clips: Clips, episodes: list,
+                   settings: dict[str, tuple[Guidance, int]], title: str = "", progress: bool = True
+                   ) -> dict[str, MotionGrades]:
+    """One rollout per clip (the protocol's noise for generation 0) at each setting name -> (guidance,
+    Heun steps), graded by :func:`grade_motion`."""
+    seeds = [noise_seed(e.seed, 0) for e in episodes]
+    out = {}
+    for name, (guidance, steps) in tqdm(settings.items(), desc=title, disable=not progress):
+        frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds, steps=steps,
+                                guidance=guidance)
+        out[name] = grade_motion(frames, episodes)
+    return out
 
 
 def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool) -> dict | None:
@@ -268,7 +301,7 @@ def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool) ->
 def keep_earlier_levers(earlier: dict, titles: list[str], summaries: dict, steps_of: dict) -> list[dict]:
     """Add to ``summaries`` and ``steps_of`` (in place) the rows of the levers that ``earlier`` graded and this
     run does not rerun; returns the earlier commands when any row was kept, else []."""
-    kept = [t for t in earlier["steps"] if t in LEVERS and t not in titles]
+    kept = [t for t in earlier["steps"] if t in (*LEVERS, SAMPLER_TITLE) and t not in titles]
     summaries.update({name: grades for name, grades in earlier["summaries"].items()
                       if any(name.startswith(f"{t}, ") for t in kept)})
     steps_of.update({t: earlier["steps"][t] for t in kept})
@@ -311,11 +344,16 @@ def levers_markdown(result: dict) -> str:
     costs = result["step_costs_s"]
     cost_text = ", ".join(f"{t} {1e3 * s:.0f} ms ({result['steps'][t]} steps)" for t, s in costs.items()
                           if t in result["steps"] and t in LEVERS)
+    more = [f"{t} at {LEVERS[t]['compute']:g} times that" for t in result["steps"]
+            if t in LEVERS and LEVERS[t].get("compute", 1.0) != 1.0]
+    if SAMPLER_TITLE in result["steps"]:
+        more.append(f"{SAMPLER_TITLE}: the shipped model sampled with {' and '.join(map(str, SAMPLER_STEPS))} Heun "
+                    "steps instead of 20")
     lines += ["", f"{result['episodes']} validation episodes, one rollout each (20 Heun steps, the protocol's noise "
               f"for generation 0). Lever runs: the shipped `none` recipe with one change and the instruction "
               f"dropped in {result['instruction_dropout']:.0%} of the training clips, at the compute of "
               f"{result['budget_steps']} shipped steps ({1e3 * costs['shipped']:.0f} CPU ms each on one thread): "
-              f"{cost_text}. "
+              f"{cost_text}" + "".join(f"; {m}" for m in more) + ". "
               + "Commands: " + "; ".join(f"`{c['command']}` ({c['minutes']:.1f} min)" for c in result["commands"])
               + "."]
     return "\n".join(lines) + "\n"

@@ -253,11 +253,13 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                       batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = WORLD_SNAPSHOT_EVERY,
                       quick: bool = False,
                       progress: bool = True, val_clips: int = 32, name: str | None = None, device: str = "cpu",
-                      train_episodes: int | None = None, teacher_layer: int | None = None, **overrides) -> Path:
+                      train_episodes: int | None = None, teacher_layer: int | None = None, ema_decay: float = 0.998,
+                      **overrides) -> Path:
     """Train one world-model variant; grade it on validation clips beside the floors (meta["val"]).
 
     ``train_episodes``: use only the first N training episodes (default: the recipe's 1536);
     ``teacher_layer``: g_0 from this teacher block instead of the last (recorded in meta);
+    ``ema_decay``: decay of the weights' EMA, which is what ships;
     ``overrides``: fields of WorldModelConfig (alpha, mid_block, mask_ratio, ...).
     """
     name = name or f"world_{variant}_s{seed}"
@@ -271,7 +273,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     targets = geometry_targets_for(variant, clips, out, teacher_layer)
     torch.manual_seed(seed)
     job = WorldModelJob(clips, vae, config, targets)
-    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=100, ema_decay=0.998, seed=seed,
+    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=100, ema_decay=ema_decay, seed=seed,
                       device=device,
                       snapshot_every=snapshot_every, progress=progress)
     depends_on = {"data": clips.fingerprint(), "vae": read_header(Path(out) / "vae")["weights_sha256"]}

@@ -91,3 +91,43 @@ def test_a_second_run_keeps_the_rows_of_levers_it_does_not_rerun():
     assert summaries["shipped none s0 (no dropout), w 1"] == {"all": {"x": 9}}  # regraded every run
     assert steps_of["recipe + dropout"] == 3000 and commands == earlier["commands"]
     assert keep_earlier_levers(earlier, ["recipe + dropout", "width 224"], {}, {}) == []
+
+
+def test_a_loss_or_loop_lever_costs_the_shipped_step_and_an_architecture_lever_is_measured():
+    from gem4d_lite.studies.levers import shipped_cost_for_shipped_architecture
+
+    costs = shipped_cost_for_shipped_architecture({"shipped": 0.5, "width 224": 0.8},
+                                                  ["block weight 5", "3x the compute, EMA 0.999", "8x8-pixel tokens"])
+    assert costs["block weight 5"] == costs["3x the compute, EMA 0.999"] == 0.5 and costs["width 224"] == 0.8
+    assert "8x8-pixel tokens" not in costs  # its step is another model's: it must be measured
+
+
+def test_train_levers_sizes_each_run_by_its_compute_and_passes_its_loop_settings(monkeypatch, tmp_path):
+    from gem4d_lite.studies import levers
+
+    runs = {}
+    monkeypatch.setattr(levers, "ensure_data", lambda *a, **k: None)
+    monkeypatch.setattr(levers, "link_checkpoints", lambda *a, **k: None)
+    monkeypatch.setattr(levers, "train_world_model", lambda cache, out, variant, **kw: runs.setdefault(kw["name"], kw))
+    titles = ["width 224", "block weight 5", "3x the compute, EMA 0.999"]
+    costs = {"shipped": 0.5, "width 224": 1.0, "block weight 5": 0.5, "3x the compute, EMA 0.999": 0.5}
+    levers.train_levers(tmp_path, tmp_path, titles, 3000, costs, progress=False)
+    longer = runs[lever_name("3x the compute, EMA 0.999")]
+    assert longer["steps"] == 9000 and longer["ema_decay"] == 0.999 and "compute" not in longer
+    assert runs[lever_name("width 224")]["steps"] == 1500 and runs[lever_name("width 224")]["hidden"] == 224
+    weight = runs[lever_name("block weight 5")]
+    assert weight["object_weight"] == 5.0 and weight["ema_decay"] == 0.998 and weight["steps"] == 3000
+
+
+def test_the_markdown_names_a_longer_lever_and_the_sampler_rows(episodes):
+    from gem4d_lite.studies.levers import SAMPLER_TITLE
+
+    truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
+    result = {"summaries": {"true video": summarize(truth, truth)},
+              "step_costs_s": {"shipped": 0.5, "3x the compute, EMA 0.999": 0.5},
+              "steps": {"3x the compute, EMA 0.999": 9000, SAMPLER_TITLE: 3000},
+              "episodes": len(episodes), "instruction_dropout": 0.1, "budget_steps": 3000,
+              "commands": [{"command": "gem4d-lite levers", "minutes": 1.0}]}
+    text = levers_markdown(result)
+    assert "3x the compute, EMA 0.999 500 ms (9000 steps); 3x the compute, EMA 0.999 at 3 times that" in text
+    assert "sampled with 10 and 40 Heun steps instead of 20" in text
