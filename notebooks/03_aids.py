@@ -458,7 +458,7 @@ print(f"the true EE moves up to {100 * true_steps.max():.1f} cm per frame here: 
 # collapsed clip's fake frame (the same runs again, with their results kept).
 
 # %%
-num_study = 4 if QUICK else 12
+num_study = 2 if QUICK else 12
 study_episodes = [make_episode(TASKS[i % len(TASKS)], SEED_START["test"] + 600 + i) for i in range(num_study)]
 study = fault_table(study_episodes, ["none", "collapse", "occlusion"], config)
 display(Markdown(fault_table_markdown(study)))

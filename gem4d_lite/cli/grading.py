@@ -71,11 +71,12 @@ def cmd_investigate(args) -> int:
 
 
 def cmd_levers(args) -> int:
-    from gem4d_lite.studies.levers import LEVERS, run_levers
+    from gem4d_lite.studies.levers import LEVERS, SAMPLER_STEPS, SAMPLER_TITLE, run_levers
 
     if args.list:
         for title, settings in LEVERS.items():
             print(f"{title}: {settings}")
+        print(f"{SAMPLER_TITLE}: the shipped model sampled with {SAMPLER_STEPS} Heun steps (no training)")
         return 0
     for arg in ("episodes", "budget_steps"):
         check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
@@ -209,8 +210,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_investigate)
 
-    p = sub.add_parser("levers", help="world-model levers (guidance, width, finer tokens, loss weighting), one seed "
-                                      "each at equal compute, graded by the motion of the gripper and the block on "
+    p = sub.add_parser("levers", help="world-model levers (guidance, width, finer tokens, loss weighting, longer "
+                                      "training, sampler steps), one seed each at equal compute, graded by the motion of the gripper and the block on "
                                       "validation")
     p.add_argument("--only", help="';'-separated lever titles (see --list)")
     p.add_argument("--list", action="store_true", help="print the levers and exit")

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import statistics
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,10 +37,10 @@ from gem4d_lite.data.clips import Clips, clips_from_episodes
 from gem4d_lite.data.images import to_model_images, to_uint8_images
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.eval.competence import generate_clips
-from gem4d_lite.eval.part_motion import followed_centroids, path_progress
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.models.world_model import Guidance
 from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.studies.lever_grades import MotionGrades, grade_motion, paired_progress, summarize
 from gem4d_lite.studies.recipes import QUICK_STEPS, ensure_data, link_checkpoints, train_world_model
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
 from gem4d_lite.train.world_model_job import JointObjective
@@ -59,12 +58,13 @@ LEVERS: dict[str, dict] = {
 LOOP_FIELDS = ("compute", "ema_decay")  # a lever's training-loop settings: its budget (x budget_steps) and EMA decay
 SAMPLER_TITLE = "shipped none s0, Heun steps"  # a sampling-only lever: the shipped model at other sampler step counts
 SAMPLER_STEPS = (10, 40)  # beside the protocol's 20
+REFERENCE_ROW = "shipped none s0 (no dropout), w 1"  # what every row is paired with, clip by clip
+CEILING_ROW, FLOOR_ROW = "VAE reconstruction (latent ceiling)", "zero motion (floor)"
 GUIDANCE: dict[str, Guidance] = {
     "w 1": Guidance(1.0), "w 1.5": Guidance(1.5), "w 2": Guidance(2.0), "w 3": Guidance(3.0),
     "w 2 on t in [0.2, 0.8]": Guidance(2.0, 0.2, 0.8),
 }
 GUIDANCE_OF_OTHER_LEVERS = ("w 1", "w 2")  # the full sweep runs on the recipe's lever; the others at off and 2
-PARTS = ("gripper", "object")
 ARCHITECTURE_FIELDS = ("hidden", "depth", "heads", "patch")  # the settings that change the cost of a step
 
 
@@ -140,57 +140,6 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
     return stems
 
 
-@dataclass
-class MotionGrades:
-    """Per clip: progress and final-frame error (px) of the gripper and the object, the object lost in the
-    last frame, and the task. NaN where a clip has no such part (the object of a reach)."""
-
-    progress: np.ndarray  # (N, 2) gripper, object
-    final_error_px: np.ndarray  # (N, 2)
-    lost: np.ndarray  # (N, 2) bool
-    tasks: np.ndarray  # (N,) str
-
-
-def grade_motion(frames: np.ndarray | None, episodes: list) -> MotionGrades:
-    """Follow the gripper and the moved block in ``frames`` (N, F, H, W, 3) (None: zero motion)."""
-    n = len(episodes)
-    progress, error, lost = np.full((n, 2), np.nan), np.full((n, 2), np.nan), np.zeros((n, 2), bool)
-    for i, episode in enumerate(episodes):
-        for name, (truth, followed) in followed_centroids(None if frames is None else frames[i], episode).items():
-            j = PARTS.index(name)
-            progress[i, j] = path_progress(followed, truth)
-            lost[i, j] = bool(np.isnan(followed[-1]).any())
-            if not lost[i, j] and not np.isnan(truth[-1]).any():
-                error[i, j] = float(np.linalg.norm(followed[-1] - truth[-1]))
-    return MotionGrades(progress, error, lost, np.array([e.task for e in episodes]))
-
-
-def _median(values: np.ndarray) -> float:
-    values = values[np.isfinite(values)]
-    return float(np.median(values)) if len(values) else float("nan")
-
-
-def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str, float]]:
-    """Per task and over all clips: median progress (and its share of the ceiling's), median final error,
-    the share of clips with the object lost and with the gripper going the wrong way."""
-    out = {}
-    for task in ["all", *sorted(set(grades.tasks))]:
-        rows = np.ones(len(grades.tasks), bool) if task == "all" else grades.tasks == task
-        row = {}
-        for j, part in enumerate(PARTS):
-            has = np.isfinite(ceiling.progress[rows, j])
-            if not has.any():
-                continue
-            progress = _median(grades.progress[rows, j])
-            row[f"{part}_progress"] = progress
-            row[f"{part}_of_ceiling"] = progress / _median(ceiling.progress[rows, j])
-            row[f"{part}_final_error_px"] = _median(grades.final_error_px[rows, j])
-            row[f"{part}_lost"] = float(grades.lost[rows, j][has].mean())
-        row["gripper_wrong_way"] = float(np.nanmean(grades.progress[rows, 0] < 0))
-        out[task] = row
-    return out
-
-
 def _reconstructed(vae, clips: Clips) -> np.ndarray:
     """The VAE's reconstruction of every frame: what the latent grid keeps of the motion."""
     frames = clips.rgb.reshape(-1, *clips.rgb.shape[2:])
@@ -230,7 +179,7 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     clips = clips_from_episodes(val)
     vae = load_vae(checkpoints / "vae")
     ceiling = grade_motion(_reconstructed(vae, clips), val)
-    rows = {"VAE reconstruction (latent ceiling)": ceiling, "zero motion (floor)": grade_motion(None, val)}
+    rows = {CEILING_ROW: ceiling, FLOOR_ROW: grade_motion(None, val)}
     heun = 4 if quick else 20
     shipped = checkpoints / "world_none_s0"
     models = {"shipped none s0 (no dropout)": (shipped, {"w 1": (GUIDANCE["w 1"], heun)})}
@@ -247,14 +196,17 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
         rows.update({f"{title}, {name}": grades for name, grades in
                      grade_settings(video, vae, config, clips, val, settings, title, progress).items()})
     summaries = {name: summarize(grades, ceiling) for name, grades in rows.items()}
+    per_clip = {name: grades.progress.tolist() for name, grades in rows.items()}
     commands = [{"command": command, "minutes": round((time.perf_counter() - start) / 60, 1)}]
     if earlier and earlier["validation_seeds"] == [int(e.seed) for e in val]:
-        commands = keep_earlier_levers(earlier, titles, summaries, steps_of) + commands
+        commands = keep_earlier_levers(earlier, titles, summaries, steps_of, per_clip) + commands
+    paired = {name: paired_progress(progress, per_clip[REFERENCE_ROW]) for name, progress in per_clip.items()
+              if name not in (CEILING_ROW, FLOOR_ROW, REFERENCE_ROW)}
     seconds = time.perf_counter() - start
     result = {"command": command, "commands": commands, "seconds": round(seconds, 1), "episodes": episodes,
               "budget_steps": budget_steps, "step_costs_s": costs, "steps": steps_of,
               "instruction_dropout": INSTRUCTION_DROPOUT, "validation_seeds": [int(e.seed) for e in val],
-              "summaries": summaries}
+              "summaries": summaries, "per_clip_progress": per_clip, "paired_with_shipped": paired}
     result["markdown"] = levers_markdown(result)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -298,12 +250,16 @@ def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool) ->
     return earlier
 
 
-def keep_earlier_levers(earlier: dict, titles: list[str], summaries: dict, steps_of: dict) -> list[dict]:
-    """Add to ``summaries`` and ``steps_of`` (in place) the rows of the levers that ``earlier`` graded and this
-    run does not rerun; returns the earlier commands when any row was kept, else []."""
+def keep_earlier_levers(earlier: dict, titles: list[str], summaries: dict, steps_of: dict,
+                        per_clip: dict | None = None) -> list[dict]:
+    """Add to ``summaries``, ``steps_of`` and ``per_clip`` (in place) the rows of the levers that ``earlier``
+    graded and this run does not rerun; returns the earlier commands when any row was kept, else []."""
     kept = [t for t in earlier["steps"] if t in (*LEVERS, SAMPLER_TITLE) and t not in titles]
-    summaries.update({name: grades for name, grades in earlier["summaries"].items()
-                      if any(name.startswith(f"{t}, ") for t in kept)})
+    names = [name for name in earlier["summaries"] if any(name.startswith(f"{t}, ") for t in kept)]
+    summaries.update({name: earlier["summaries"][name] for name in names})
+    if per_clip is not None:  # rows graded before per-clip progress was recorded have none (and no paired row)
+        per_clip.update({name: earlier["per_clip_progress"][name] for name in names
+                         if name in earlier.get("per_clip_progress", {})})
     steps_of.update({t: earlier["steps"][t] for t in kept})
     return earlier["commands"] if kept else []
 
@@ -341,6 +297,7 @@ def levers_markdown(result: dict) -> str:
         cells = [f"{_cell(by_task[t].get('gripper_of_ceiling'), '{:.2f}')} / "
                  f"{_cell(by_task[t].get('object_of_ceiling'), '{:.2f}')}" for t in tasks]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += paired_markdown(result.get("paired_with_shipped", {}))
     costs = result["step_costs_s"]
     cost_text = ", ".join(f"{t} {1e3 * s:.0f} ms ({result['steps'][t]} steps)" for t, s in costs.items()
                           if t in result["steps"] and t in LEVERS)
@@ -357,3 +314,15 @@ def levers_markdown(result: dict) -> str:
               + "Commands: " + "; ".join(f"`{c['command']}` ({c['minutes']:.1f} min)" for c in result["commands"])
               + "."]
     return "\n".join(lines) + "\n"
+
+
+def paired_markdown(paired: dict) -> list[str]:
+    """Lines of the table of each row's paired difference from the shipped model (none when nothing is paired)."""
+    if not paired:
+        return []
+    def cell(d: dict) -> str:
+        return f"{d['difference']:+.2f} [{d['ci95'][0]:+.2f}, {d['ci95'][1]:+.2f}]"
+    lines = ["", f"Paired with `{REFERENCE_ROW}`, clip by clip: the mean difference of path progress (a share of the "
+             "path; 95 % bootstrap interval over the validation clips):", "",
+             "| row | gripper | block |", "|---|---|---|"]
+    return lines + [f"| {name} | {cell(d['gripper'])} | {cell(d['object'])} |" for name, d in paired.items()]

@@ -46,6 +46,13 @@ STATIC_VAL_EPISODES = 32
 # ``quick=True`` (a smoke run of every recipe, used by the tests): a handful of clips, 3 steps each.
 QUICK_EPISODES = {"train": 8, "val": 4, "train_static": 4, "val_static": 2}
 QUICK_STEPS = 3
+QUICK_BATCH = 2  # clips (frames for the VAE) per step of a smoke run: it checks the plumbing, not the learning
+QUICK_SAMPLER_STEPS = 2  # Heun steps of a smoke run's validation rollouts
+
+
+def batch_for(batch_size: int, quick: bool) -> int:
+    """The recipe's batch size, or the smoke run's."""
+    return QUICK_BATCH if quick else batch_size
 
 
 def episode_count(split: str, static: bool = False, quick: bool = False) -> int:
@@ -88,7 +95,8 @@ def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size:
     train_clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     val_clips = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     job = VAEJob(train_clips.rgb.reshape(-1, *train_clips.rgb.shape[2:]), VAEConfig())
-    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=100, seed=seed, progress=progress,
+    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick),
+                      lr=1e-3, warmup_steps=100, seed=seed, progress=progress,
                       device=device)
     result = train(job, loop, Path(cache) / "runs" / "vae", name="vae",
                    depends_on={"data": train_clips.fingerprint()})
@@ -138,7 +146,8 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
     count = episode_count("train", static, quick)
     clips = load_clips(cache, "train", static=static, count=count, progress=progress)
     job = TeacherJob(clips, TeacherConfig(flavor=flavor))
-    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=5e-4, warmup_steps=100, weight_decay=0.01, seed=seed,
+    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick),
+                      lr=5e-4, warmup_steps=100, weight_decay=0.01, seed=seed,
                       progress=progress, device=device)
     result = train(job, loop, Path(cache) / "runs" / f"teacher_{flavor}", name="teacher",
                    depends_on={"data": clips.fingerprint()})
@@ -168,7 +177,8 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = DEPTH
     torch.manual_seed(seed)
     clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     job = DepthEstimatorJob(clips, gradient_weight=gradient_weight)
-    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
+    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick),
+                      lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
                       device=device)
     result = train(job, loop, Path(cache) / "runs" / name, name="depth_estimator",
                    depends_on={"data": clips.fingerprint()})
@@ -194,7 +204,8 @@ def train_video_encoder(cache: str | Path, out: str | Path, steps: int = 800, ba
     torch.manual_seed(seed)
     clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     job = VideoEncoderJob(clips)
-    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
+    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick),
+                      lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
                       device=device, weight_decay=0.01)
     result = train(job, loop, Path(cache) / "runs" / "video_encoder", name="video_encoder",
                    depends_on={"data": clips.fingerprint()})
@@ -273,7 +284,8 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     targets = geometry_targets_for(variant, clips, out, teacher_layer)
     torch.manual_seed(seed)
     job = WorldModelJob(clips, vae, config, targets)
-    loop = LoopConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=100, ema_decay=ema_decay, seed=seed,
+    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick),
+                      lr=lr, warmup_steps=100, ema_decay=ema_decay, seed=seed,
                       device=device,
                       snapshot_every=snapshot_every, progress=progress)
     depends_on = {"data": clips.fingerprint(), "vae": read_header(Path(out) / "vae")["weights_sha256"]}
@@ -289,10 +301,11 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                            precision=WORLD_PRECISION)
     video, config, _ = load_world_model(path.with_suffix(""))  # grade what ships (the stored weights)
     val = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress).subset(slice(0, val_clips))
+    heun = QUICK_SAMPLER_STEPS if quick else 20
     if video.depth_channels:  # tesseract is conditioned on the first frame's depth: its own grading
-        summary = competence_4d(video, vae, config.tokenizer(), val)
+        summary = competence_4d(video, vae, config.tokenizer(), val, steps=heun)
     else:
-        summary = competence(video, vae, config.tokenizer(), val).summary()
+        summary = competence(video, vae, config.tokenizer(), val, steps=heun).summary()
     meta = {**header["meta"], "val": summary, "val_clips": len(val)}
     if teacher_layer is not None:
         meta["teacher_layer"] = teacher_layer

@@ -69,7 +69,7 @@ def test_demo_writes_the_recording_the_scene_and_the_report(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_table2_counts_successes_per_task_with_the_true_video_rows(tmp_path):
-    from gem4d_lite.eval.task_success import SuccessConfig, run_table2
+    from gem4d_lite.eval.task_success import SuccessConfig, kept_rows, run_table2, table2_episodes
     from gem4d_lite.world.tasks import TASKS
 
     result = run_table2(tmp_path, SuccessConfig(episodes_per_task=1, k=2, steps=2), variants=("none",),
@@ -86,6 +86,12 @@ def test_table2_counts_successes_per_task_with_the_true_video_rows(tmp_path):
     again = run_table2(tmp_path, SuccessConfig(episodes_per_task=1, k=2, steps=2), variants=("none",),
                        progress=False, max_seeds=1, keep=True)  # every row holds: nothing is rolled out again
     assert again["kept_rows"] == sorted(rows) and again["rows"] == rows and again["seconds"] >= result["seconds"]
-    other = run_table2(tmp_path, SuccessConfig(episodes_per_task=1, k=1, steps=2), variants=("none",),
-                       progress=False, max_seeds=1, keep=True)  # another k: the rows do not hold
-    assert other["kept_rows"] == [] and np.array(other["rows"]["none"]["success"]).shape == (1, 1, len(TASKS))
+    episodes = table2_episodes(SuccessConfig(episodes_per_task=1))
+    hashes = {name: row["checkpoints"] for name, row in rows.items()}
+    assert sorted(kept_rows(tmp_path / "table2.json", SuccessConfig(episodes_per_task=1, k=2, steps=2), episodes,
+                            hashes)) == sorted(rows)
+    other_k = SuccessConfig(episodes_per_task=1, k=1, steps=2)
+    assert kept_rows(tmp_path / "table2.json", other_k, episodes, hashes) == {}  # another k: no row holds
+    retrained = {**hashes, "none": ["another model"]}  # a changed checkpoint: its row alone is redone
+    assert sorted(kept_rows(tmp_path / "table2.json", SuccessConfig(episodes_per_task=1, k=2, steps=2), episodes,
+                            retrained)) == sorted(set(rows) - {"none"})

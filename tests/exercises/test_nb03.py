@@ -40,3 +40,12 @@ def test_floor(episode):
     assert accepted_off != accepted_on, "these fault seeds must let the floor matter, or the wrong rule below passes"
     with pytest.raises(AssertionError):
         checks.check_floor(no_floor, episode, fakes, pose_cfg)
+
+
+def test_each_setting_runs_the_pipeline_once_per_clip(episode):
+    first = checks.outcome_of(episode, delta=1.0)
+    assert checks.outcome_of(episode, delta=1.0) is first  # remembered: a re-run check cell runs no AIDS
+    fresh = checks.extract_with(episode, delta=1.0)
+    assert first["config"].gate.delta == 1.0
+    for key in ("success", "status", "reanchor_frames", "reground_frames", "checked_frames", "fallback_frames"):
+        assert first[key] == fresh[key], key  # the outcome of a fresh run

@@ -73,15 +73,16 @@ def test_notebook_runs_without_errors(path):
     assert not errors, f"{path.name}: {errors[0]['ename']}: {errors[0]['evalue']}"
     size = len(nbformat.writes(nb).encode())
     assert size < EXECUTED_LIMIT_BYTES, f"{path.name}: the executed notebook is {size / 1e6:.1f} MB"
-    checks = [o for c in nb.cells if c.cell_type == "code" and "attempt(" in c.source for o in c.outputs
-              if o.output_type == "stream"]
-    assert all("not solved yet" in o["text"] for o in checks), f"{path.name}: a blank stub should read 'not solved yet'"
+    verdicts = [o["text"] for c in nb.cells if c.cell_type == "code" and "attempt(" in c.source for o in c.outputs
+                if o.output_type == "stream" and o["name"] == "stdout"]  # attempt() prints its verdict to stdout
+    others = [text for text in verdicts if "not solved yet" not in text]
+    assert verdicts and not others, f"{path.name}: a blank stub should read 'not solved yet', got {others}"
 
 
 def test_a_notebook_past_its_limit_is_stopped():
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("import time\ntime.sleep(60)")])
     with pytest.raises(TimeoutError):
-        execute(nb, limit_s=15)
+        execute(nb, limit_s=8)
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])

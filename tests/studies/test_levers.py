@@ -5,15 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gem4d_lite.studies.levers import (
-    GUIDANCE,
-    LEVERS,
-    grade_motion,
-    keep_earlier_levers,
-    lever_name,
-    levers_markdown,
-    summarize,
-)
+from gem4d_lite.studies.lever_grades import grade_motion, paired_progress, summarize
+from gem4d_lite.studies.levers import GUIDANCE, LEVERS, keep_earlier_levers, lever_name, levers_markdown
 
 
 @pytest.fixture(scope="module")
@@ -131,3 +124,45 @@ def test_the_markdown_names_a_longer_lever_and_the_sampler_rows(episodes):
     text = levers_markdown(result)
     assert "3x the compute, EMA 0.999 500 ms (9000 steps); 3x the compute, EMA 0.999 at 3 times that" in text
     assert "sampled with 10 and 40 Heun steps instead of 20" in text
+
+
+def test_levers_list_names_every_lever_and_the_sampler_sweep(capsys):
+    from gem4d_lite import cli
+    from gem4d_lite.studies.levers import SAMPLER_TITLE
+
+    assert cli.main(["levers", "--list"]) == 0
+    out = capsys.readouterr().out
+    assert all(f"{title}: " in out for title in LEVERS) and f"{SAMPLER_TITLE}: " in out and "(10, 40)" in out
+
+
+def test_paired_progress_sees_a_shift_of_every_clip_and_nothing_against_itself():
+    rng = np.random.default_rng(0)
+    base = rng.normal(0.6, 0.3, (64, 2))
+    base[::4, 1] = np.nan  # reach clips: no block
+    shifted = base + [0.1, -0.05]
+    same = paired_progress(base, base)
+    assert same["gripper"]["difference"] == 0.0 and same["gripper"]["ci95"] == [0.0, 0.0]
+    moved = paired_progress(shifted, base)
+    assert moved["gripper"]["difference"] == pytest.approx(0.1) and moved["gripper"]["ci95"][0] > 0
+    assert moved["object"]["difference"] == pytest.approx(-0.05) and moved["object"]["ci95"][1] < 0
+    assert moved["object"]["clips"] == 48
+    noisy = paired_progress(base + rng.normal(0.0, 0.3, (64, 2)), base)  # no shift, only noise: 0 stays inside
+    assert noisy["gripper"]["ci95"][0] < 0 < noisy["gripper"]["ci95"][1]
+    with pytest.raises(ValueError, match="same clips"):
+        paired_progress(base[:10], base)
+
+
+def test_kept_rows_bring_their_per_clip_progress_and_the_table_prints_the_pairs():
+    earlier = {"steps": {"block weight 5": 3000}, "commands": [],
+               "summaries": {"block weight 5, w 1": {"all": {}}},
+               "per_clip_progress": {"block weight 5, w 1": [[0.5, None], [0.7, 0.2]]}}
+    per_clip = {}
+    keep_earlier_levers(earlier, ["width 224"], {}, {}, per_clip)
+    assert per_clip == {"block weight 5, w 1": [[0.5, None], [0.7, 0.2]]}
+    pairs = {"block weight 5, w 1": paired_progress(np.array([[0.5, np.nan], [0.7, 0.2]]), np.array([[0.4, 0.1],
+                                                                                                    [0.5, 0.1]]))}
+    from gem4d_lite.studies.levers import paired_markdown
+
+    text = "\n".join(paired_markdown(pairs))
+    assert "| block weight 5, w 1 | +0.15 [+0.10, +0.20] | +0.10 [+0.10, +0.10] |" in text
+    assert paired_markdown({}) == []

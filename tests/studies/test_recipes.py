@@ -190,8 +190,30 @@ def test_world_settings_reach_every_rebuilt_world_model(rebuilt, tmp_path):
     for name in ("vae", "teacher_dynamic", "teacher_static"):  # what the world models read beside them
         for suffix in (".json", ".safetensors"):
             (out / f"{name}{suffix}").symlink_to(rebuilt / f"{name}{suffix}")
-    rebuild_all(tmp_path / "cache", out, quick=True, progress=False, only=["world_none_s0", "world_dynamic_s0"],
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for split in ("train", "val", "train_static", "val_static"):  # the rebuild's episodes; its runs stay apart
+        (cache / split).symlink_to(rebuilt.parent / "cache" / split)
+    rebuild_all(cache, out, quick=True, progress=False, only=["world_none_s0", "world_dynamic_s0"],
                 world_settings={"object_weight": 0.0})
     for name in ("world_none_s0", "world_dynamic_s0"):
         assert read_header(out / name)["config"]["object_weight"] == 0.0
     assert read_header(rebuilt / "world_none_s0")["config"]["object_weight"] == 20.0  # the shipped recipe
+
+
+@pytest.mark.slow
+def test_levers_train_a_lever_and_grade_it_paired_with_the_shipped_model(rebuilt, tmp_path, capsys):
+    from gem4d_lite.studies.levers import REFERENCE_ROW, SAMPLER_TITLE, lever_name
+
+    cache = rebuilt.parent / "cache"
+    code = cli.main(["levers", "--quick", "--only", f"block weight 5;{SAMPLER_TITLE}", "--checkpoints", str(rebuilt),
+                     "--cache", str(cache), "--out", str(tmp_path), "--episodes", "2", "--no-progress"])
+    assert code == 0
+    assert read_header(cache / "levers" / lever_name("block weight 5"))["config"]["object_weight"] == 5.0
+    result = json.loads((tmp_path / "levers.json").read_text())
+    assert {REFERENCE_ROW, "block weight 5, w 1", "block weight 5, w 2", f"{SAMPLER_TITLE}, 10 steps, w 1",
+            f"{SAMPLER_TITLE}, 40 steps, w 1"} <= set(result["summaries"])
+    assert all(len(progress) == 2 for progress in result["per_clip_progress"].values())  # per validation clip
+    assert set(result["paired_with_shipped"]) == set(result["summaries"]) - {
+        REFERENCE_ROW, "VAE reconstruction (latent ceiling)", "zero motion (floor)"}
+    assert "| block weight 5, w 2 | " in (tmp_path / "levers.md").read_text()

@@ -1,0 +1,82 @@
+"""How a lever's rollouts are graded: the gripper and the moved block followed through the frames
+(:mod:`gem4d_lite.eval.part_motion`), per clip, summarized per task as a share of the latent ceiling, and
+compared with another row clip by clip (a paired bootstrap over the validation clips)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gem4d_lite.eval.part_motion import followed_centroids, path_progress
+from gem4d_lite.eval.protocol import bootstrap_differences
+
+PARTS = ("gripper", "object")
+
+
+@dataclass
+class MotionGrades:
+    """Per clip: progress and final-frame error (px) of the gripper and the object, the object lost in the
+    last frame, and the task. NaN where a clip has no such part (the object of a reach)."""
+
+    progress: np.ndarray  # (N, 2) gripper, object
+    final_error_px: np.ndarray  # (N, 2)
+    lost: np.ndarray  # (N, 2) bool
+    tasks: np.ndarray  # (N,) str
+
+
+def grade_motion(frames: np.ndarray | None, episodes: list) -> MotionGrades:
+    """Follow the gripper and the moved block in ``frames`` (N, F, H, W, 3) (None: zero motion)."""
+    n = len(episodes)
+    progress, error, lost = np.full((n, 2), np.nan), np.full((n, 2), np.nan), np.zeros((n, 2), bool)
+    for i, episode in enumerate(episodes):
+        for name, (truth, followed) in followed_centroids(None if frames is None else frames[i], episode).items():
+            j = PARTS.index(name)
+            progress[i, j] = path_progress(followed, truth)
+            lost[i, j] = bool(np.isnan(followed[-1]).any())
+            if not lost[i, j] and not np.isnan(truth[-1]).any():
+                error[i, j] = float(np.linalg.norm(followed[-1] - truth[-1]))
+    return MotionGrades(progress, error, lost, np.array([e.task for e in episodes]))
+
+
+def _median(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
+    return float(np.median(values)) if len(values) else float("nan")
+
+
+def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str, float]]:
+    """Per task and over all clips: median progress (and its share of the ceiling's), median final error,
+    the share of clips with the object lost and with the gripper going the wrong way."""
+    out = {}
+    for task in ["all", *sorted(set(grades.tasks))]:
+        rows = np.ones(len(grades.tasks), bool) if task == "all" else grades.tasks == task
+        row = {}
+        for j, part in enumerate(PARTS):
+            has = np.isfinite(ceiling.progress[rows, j])
+            if not has.any():
+                continue
+            progress = _median(grades.progress[rows, j])
+            row[f"{part}_progress"] = progress
+            row[f"{part}_of_ceiling"] = progress / _median(ceiling.progress[rows, j])
+            row[f"{part}_final_error_px"] = _median(grades.final_error_px[rows, j])
+            row[f"{part}_lost"] = float(grades.lost[rows, j][has].mean())
+        row["gripper_wrong_way"] = float(np.nanmean(grades.progress[rows, 0] < 0))
+        out[task] = row
+    return out
+
+
+def paired_progress(a: list[list[float]], b: list[list[float]], resamples: int = 2000, seed: int = 0) -> dict:
+    """Row ``a`` minus row ``b``, per part: the mean over clips of the per-clip path progress difference, and its
+    95 % paired-bootstrap interval (the clips drawn with replacement, shared by both rows). ``a``, ``b``: (N, 2)
+    per-clip progress of the same N validation clips (gripper, object; NaN where a clip has no such part)."""
+    xa, xb = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if xa.shape != xb.shape:
+        raise ValueError(f"the rows must grade the same clips, got {xa.shape} and {xb.shape}")
+    out = {}
+    for j, part in enumerate(PARTS):
+        both = np.isfinite(xa[:, j]) & np.isfinite(xb[:, j])
+        va, vb = xa[both, j][None, None], xb[both, j][None, None]  # (1 seed, 1 rollout, clips)
+        diffs = bootstrap_differences(va, vb, resamples, np.random.default_rng(seed))
+        low, high = (float(v) for v in np.percentile(diffs, [2.5, 97.5]))
+        out[part] = {"difference": float(va.mean() - vb.mean()), "ci95": [low, high], "clips": int(both.sum())}
+    return out
