@@ -6,31 +6,30 @@ z-depth. Every embree scene is built once per renderer (never per frame or per r
 * the static parts (one pose for the whole episode) except the enclosure are merged into one
   world-frame scene, cast once for all rays of all frames;
 * every moving part (arm links, a carried or pushed block) keeps its own scene in its local
-  frame (cached on the part, so the arm's links are built once per process). The camera rays
-  are moved into that frame instead of moving the mesh, all moving parts' rays in one batch,
-  and a part only receives the rays inside its projected bounding box (1-pixel margin): for
-  `render`'s pixel grid one rectangle per frame, cut out by index arithmetic, not a mask over every ray;
+  frame (cached on the part). The camera rays are moved into that frame instead of moving the
+  mesh, all moving parts' rays in one batch, and a part only receives the rays inside the polygon
+  that bounds its projected bounding box along 8 directions (1-pixel margin): one run of ray
+  indices per pixel row, cut out by index arithmetic (`raycast.rays_in_polygons`);
 * the enclosure (the room: a box that holds every other part at every frame, and every
   camera) is cast last and only for the rays that hit nothing else: a ray that starts inside a
   box leaves it behind everything the box holds, so no ray's nearest hit changes.
 
-Per-ray vectors are stored by coordinate, (3, N) arrays ("structure of arrays"): a coordinate
-is one contiguous row, so a dot product or a coordinate's update is a few whole-row numpy
-passes instead of strided (N, 3) column access; embree gets (N, 3) float32 copies. A hit is
-its depth and its face's index into all parts' faces concatenated (`Hits.face`), which is also
-the row block of the per-(face, frame) tables built once per renderer: the world normal and its
-dot with the light. Shading is one vectorized pass over all pixels of all frames; only the
-blob-texture weights (the nearest blob of each hit point: `BlobTexture.weight`, a grid lookup
-that returns cKDTree's answer bit for bit, see textures.BlobTexture) and the hit points in part
-frames are per part. Albedo (base color x blob texture, `textures.tint_rows`) times
-(ambient + diffuse * max(0, n . l)).
+Per-ray vectors are stored by coordinate, (3, N) arrays: a coordinate is one contiguous row, so
+an update is a few whole-row numpy passes; embree gets (N, 3) float32 copies, written column by
+column. A hit is its depth and its face's index into all parts' faces concatenated (`Hits.face`),
+which indexes the per-(face, frame, side) tables built once per renderer: the world normal and
+ambient + diffuse * max(0, n . l) for either side of the face. Shading is vectorized over all
+pixels of all frames: the pixels are sorted by part once, the hit points moved into their parts'
+frames in one pass, and each texture asked once about one contiguous slice (`BlobTexture.weight`:
+the nearest blob, cKDTree's answer bit for bit). Albedo (base color x blob texture,
+`textures.tint_rows`) times the light.
 
 Every value is computed with the same float operations, element for element, as the per-part
 renderer this replaced, so depth, ids, RGB and tracks are bit-identical on one host
 (tests/world/test_render_pinned.py, tests/world/test_renderer_paths.py). In particular a 3-term
 dot product is written out in the order numpy's einsum sums it ((p0 + p2) + p1, `_dot3`) or
-np.einsum("nji,nj->ni") does (left to right), whichever the replaced code used. What a 64x64
-render of 9 frames costs: `python -m gem4d_lite.bench.rendering` (embree, texture lookups, numpy).
+left to right, whichever the replaced code used. Cost of a 64x64 render of 9 frames:
+`python -m gem4d_lite.bench.rendering`.
 """
 
 from __future__ import annotations
@@ -40,8 +39,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from gem4d_lite.geometry.camera import pixel_grid, project, transform_points
-from gem4d_lite.world.raycast import Hits, StaticScene, build_scene, is_box
+from gem4d_lite.geometry.camera import pixel_grid, transform_points
+from gem4d_lite.world.raycast import (BOUND_DIRECTIONS, Hits, StaticScene, build_scene, inside_box, is_box,
+                                     projected_bounds, rays_in_polygons)
 from gem4d_lite.world.textures import BlobTexture, tint_rows
 
 LIGHT_DIRECTION = np.array([-0.35, -0.55, 1.0]) / np.linalg.norm([-0.35, -0.55, 1.0])
@@ -119,17 +119,21 @@ class EpisodeRenderer:
         self._colors = np.array([p.color for p in parts], dtype=np.float64)  # (P, 3)
         self._colors_in_unit_range = bool(np.all((self._colors >= 0.0) & (self._colors <= 1.0)))
         self._instance_ids = np.array([p.instance_id for p in parts], dtype=np.int16)  # (P,)
-        identity = np.broadcast_to(np.eye(4), (self.num_frames, 4, 4))
-        self._pose_kind = ["identity" if np.array_equal(self._stacked_poses[i], identity)
-                           else "static" if i in self.static_parts else "moving" for i in range(len(parts))]
-        self._normal_table, self._n_dot_l_table = self._normal_tables()
+        self._normal_table, self._light_table = self._normal_tables()
         R_t = np.concatenate([self._stacked_poses[..., :3, :3].reshape(len(parts), -1, 9),
                               self._stacked_poses[..., :3, 3]], axis=2)  # (P, F, 12)
-        self._part_R_t = np.ascontiguousarray(R_t.transpose(0, 2, 1))  # (P, 12, F): world_R_part by row, then t
+        self._R_t_table = np.ascontiguousarray(R_t.reshape(-1, 12).T)  # (12, P*F), column part * F + frame
+        eye = np.eye(4)
+        unmoved = [i for i in range(len(parts)) if np.all(self._stacked_poses[i] == eye)]  # world frame = part frame
+        self._identity_count = len(unmoved)
+        self._part_order = unmoved + [i for i in range(len(parts)) if i not in unmoved]  # shading's part order
+        self._part_rank = np.argsort(self._part_order).astype(np.uint8 if len(parts) < 256 else np.int64)
 
     def _build_scenes(self) -> None:
         """The embree scenes, once: the enclosure's, the other static parts' merged, the moving parts' own."""
         self._enclosure = self._find_enclosure()
+        if self._enclosure is not None:
+            self._enclosure_T_world = np.linalg.inv(self._stacked_poses[self._enclosure, 0])
         inner = [i for i in self.static_parts if i != self._enclosure]
         self._inner_scene = StaticScene(self.parts, inner, self.poses) if inner else None
         self._enclosure_scene = (StaticScene(self.parts, [self._enclosure], self.poses)
@@ -155,22 +159,15 @@ class EpisodeRenderer:
         """The static box part that holds every other part at every frame ENCLOSURE_MARGIN inside it, if any."""
         world_corners = transform_points(self._stacked_poses, np.array(self._corners)[:, None])  # (P, F, 8, 3)
         for e in self.static_parts:
-            if not is_box(self.parts[e].mesh):
-                continue
-            others = np.delete(world_corners, e, axis=0)
-            if self._inside_enclosure(e, transform_points(np.linalg.inv(self._stacked_poses[e, 0]), others)):
+            others = transform_points(np.linalg.inv(self._stacked_poses[e, 0]), np.delete(world_corners, e, axis=0))
+            if is_box(self.parts[e].mesh) and inside_box(others, *self._bounds[e], ENCLOSURE_MARGIN):
                 return e
         return None
 
-    def _inside_enclosure(self, e: int, points_e: np.ndarray) -> bool:
-        """Whether points (..., 3) given in the enclosure's frame lie ENCLOSURE_MARGIN inside its box."""
-        lo, hi = self._bounds[e]
-        return bool(np.all(points_e > lo + ENCLOSURE_MARGIN) and np.all(points_e < hi - ENCLOSURE_MARGIN))
-
     def _cameras_inside_enclosure(self, world_T_cam: np.ndarray) -> bool:
         """Whether every camera center of world_T_cam (F, 4, 4) lies ENCLOSURE_MARGIN inside the enclosure."""
-        e = self._enclosure
-        return self._inside_enclosure(e, transform_points(np.linalg.inv(self._stacked_poses[e, 0]), world_T_cam[:, :3, 3]))
+        centers = transform_points(self._enclosure_T_world, world_T_cam[:, :3, 3])
+        return inside_box(centers, *self._bounds[self._enclosure], ENCLOSURE_MARGIN)
 
     # ------------------------------------------------------------------ casting
     def cast(self, frame_index: np.ndarray, dirs_cam: np.ndarray, world_T_cam: np.ndarray) -> Hits:
@@ -224,54 +221,38 @@ class EpisodeRenderer:
         """Move the rays sel[m] (rows[m]: their (part, frame) rows) into moving part m's frame (all parts in one
         batch), cast them into the part's own scene and merge the hits, part after part. centers: (F, 3) cameras,
         dirs_world: (3, N)."""
-        counts = [len(s) for s in sel]
+        bounds = np.cumsum([0] + [len(s) for s in sel])  # part m's rays: bounds[m]:bounds[m + 1] of the batch
         rays, row = np.concatenate(sel), np.concatenate(rows)
         M, F = len(sel), len(centers)
-        R, t = self._moving_R_world.reshape(M * F, 3, 3), self._moving_T_world[..., :3, 3].reshape(M * F, 3)
-        camera_local = np.einsum("nij,nj->ni", R, np.tile(centers, (M, 1))) + t  # (M*F, 3): each part, frame
-        o_local = np.take(camera_local.astype(np.float32), row, axis=0)  # every ray of a frame starts there
+        r, t = self._moving_R_rows, self._moving_T_world[..., :3, 3].reshape(M * F, 3)
+        c = np.tile(centers.T, M)  # (3, M*F): the camera center of each (part, frame)
+        camera_local = np.empty((M * F, 3), np.float32)  # each (part, frame)'s camera center in the part's frame
+        for i in range(3):  # part_R_world @ c + t, as np.einsum("nij,nj->ni") sums it
+            camera_local[:, i] = _dot3(r[3 * i], r[3 * i + 1], r[3 * i + 2], c[0], c[1], c[2]) + t[:, i]
+        o_local = np.take(camera_local, row, axis=0)  # every ray of a frame starts there
         r = np.take(self._moving_R_rows, row, axis=1)  # (9, n): each ray's part_R_world
         d = np.take(dirs_world, rays, axis=1)  # (3, n)
         d_local = np.empty((len(rays), 3), np.float32)
         for i in range(3):  # part_R_world @ d, as np.einsum("nij,nj->ni") sums it
             d_local[:, i] = _dot3(r[3 * i], r[3 * i + 1], r[3 * i + 2], d[0], d[1], d[2])
-        start = 0
         for m, i in enumerate(self.moving_parts):
-            end = start + counts[m]
+            start, end = bounds[m], bounds[m + 1]
             if end > start:
                 out = self.parts[i].embree_scene().run(o_local[start:end], d_local[start:end], output=1)
                 hits.merge(sel[m], out["tfar"], out["primID"], self._face_base[i])
-            start = end
 
     def _pixel_bounds(self, cam_T_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Projected bounding boxes of the moving parts with a 1-pixel margin: lo, hi (M, F, 2) pixels, -inf / +inf
-        where a corner lies behind the camera (then every ray is tested)."""
-        cam_T_part = cam_T_world[None] @ self._moving_poses  # (M, F, 4, 4)
-        pc = transform_points(cam_T_part, self._moving_corners[:, None])  # (M, F, 8, 3)
-        behind = np.any(pc[..., 2] <= 1e-3, axis=2)  # (M, F)
-        uv, _ = project(np.where(behind[..., None, None], 1.0, pc), self.K)
-        lo, hi = uv.min(2) - 1.0, uv.max(2) + 1.0
-        lo[behind], hi[behind] = -np.inf, np.inf
-        return lo, hi
+        """`raycast.projected_bounds` of the moving parts' bounding boxes: lo, hi (M, F, D) pixels."""
+        return projected_bounds(cam_T_world[None] @ self._moving_poses, self._moving_corners[:, None], self.K)
 
     def _pixel_rays_near_parts(self, cam_T_world: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """For each moving part m, render's rays (frame-major, row-major pixels) inside its projected bounding box,
-        one rectangle per frame: (n_m,) ray indices, and their (part, frame) rows m * F + frame (n_m,)."""
-        F, W, H = self.num_frames, self.width, self.height
-        lo, hi = self._pixel_bounds(cam_T_world)
-        u0 = np.clip(np.ceil(lo[..., 0]), 0, W).astype(np.int64)  # (M, F)
-        u1 = np.clip(np.floor(hi[..., 0]) + 1, 0, W).astype(np.int64)
-        v0 = np.clip(np.ceil(lo[..., 1]), 0, H).astype(np.int64)
-        v1 = np.clip(np.floor(hi[..., 1]) + 1, 0, H).astype(np.int64)
-        width = np.maximum(u1 - u0, 0)
-        count = (width * np.maximum(v1 - v0, 0)).ravel()  # (M*F,) rays per rectangle, part-major then frame
-        first = np.arange(F) * (H * W) + v0 * W + u0  # (M, F) ray index of each rectangle's top-left pixel
-        start = np.cumsum(count) - count
-        rect = np.repeat(np.arange(count.size), count)  # the rectangle of each selected ray, in order: its row
-        k = np.arange(rect.size) - start[rect]  # row-major position inside its rectangle
-        w = width.ravel()[rect]
-        rays = first.ravel()[rect] + (k // w) * W + k % w
-        cut = np.cumsum(count.reshape(len(self.moving_parts), F).sum(1))[:-1]
+        """For each moving part m, render's rays (frame-major, row-major pixels) inside the polygon of its projected
+        bounding box's bounds (`raycast.rays_in_polygons`: a run of ray indices per pixel row, no mask over every
+        ray): (n_m,) ray indices, and their (part, frame) rows m * F + frame (n_m,)."""
+        M, F = len(self.moving_parts), self.num_frames
+        lo, hi = (b.reshape(-1, len(BOUND_DIRECTIONS)) for b in self._pixel_bounds(cam_T_world))  # part-major, frame
+        rays, rect = rays_in_polygons(lo, hi, np.tile(np.arange(F), M), self.width, self.height)
+        cut = np.searchsorted(rect, np.arange(1, M) * F)  # rect is ascending: part m's rays are rows m F ... m F + F-1
         return np.split(rays, cut), np.split(rect, cut)
 
     # ------------------------------------------------------------------ rendering
@@ -292,9 +273,13 @@ class EpisodeRenderer:
             dirs[i] += R[:, i, 2, None]
             dirs[i] += R[:, i, 1, None] * y
         dirs = dirs.reshape(3, F * pixels)
+        # embree's (N, 3) float32 copies, column by column (~4x faster than numpy's copy of a whole transpose)
         dirs32 = np.empty((F * pixels, 3), np.float32)
-        dirs32.T[...] = dirs
-        origins32 = np.repeat(centers.astype(np.float32), pixels, axis=0)
+        origins32 = np.empty((F * pixels, 3), np.float32)  # each frame's camera center, for all its pixels
+        centers32 = centers.astype(np.float32)
+        for c in range(3):
+            dirs32[:, c] = dirs[c]
+            origins32[:, c].reshape(F, pixels)[...] = centers32[:, c, None]
         hits = self._cast(self._frame_of_pixel, dirs, origins32, world_T_cam,
                           *self._pixel_rays_near_parts(np.linalg.inv(world_T_cam)), dirs32=dirs32)
         if np.any(hits.face < 0):
@@ -308,81 +293,108 @@ class EpisodeRenderer:
         albedo *= 255
         albedo += 0.5
         rgb = np.empty((F * pixels, 3), np.uint8)
-        rgb.T[...] = albedo  # truncation toward zero, as astype(np.uint8)
-        return RenderedFrames(
-            rgb=rgb.reshape(F, H, W, 3),
-            depth=hits.depth.astype(np.float32).reshape(F, H, W),
-            instance=self._instance_ids[hits.part].reshape(F, H, W),
-        )
+        for c in range(3):  # column by column, as dirs32 above; truncation toward zero, as astype(np.uint8)
+            rgb[:, c] = albedo[c]
+        return RenderedFrames(rgb=rgb.reshape(F, H, W, 3), depth=hits.depth.astype(np.float32).reshape(F, H, W),
+                              instance=self._instance_ids[hits.part].reshape(F, H, W))
 
     # ------------------------------------------------------------------ shading
     def _shade(self, hits: Hits, frame_index: np.ndarray, points: np.ndarray, dirs: np.ndarray) -> np.ndarray:
         """Linear RGB (3, N), [0, 1] before clipping, of the hits at world points (3, N) along dirs (3, N):
         albedo * (ambient + diffuse * max(0, n . l)), n turned toward the camera."""
-        groups = self._pixels_by_part(hits.part)
-        row = hits.face * self.num_frames
-        row += frame_index  # (N,) into the normal tables
+        order, bounds = self._pixels_by_part(hits.part)
+        row = hits.face * (2 * self.num_frames)
+        row += 2 * frame_index  # (N,) face * 2F + 2 frame: into the (face, frame, side) tables
         normal = np.take(self._normal_table, row, axis=1)  # (3, N) world
         facing = _dot3(normal[0], normal[1], normal[2], dirs[0], dirs[1], dirs[2]) > 0
-        light = np.take(self._n_dot_l_table, row)
-        np.negative(light, out=light, where=facing)  # n . l with the normal flipped toward the camera
-        for sel in groups.values():
-            if len(sel) == 1:  # numpy's (1, 3) @ (3,) rounds differently from its (n, 3) @ (3,): keep those bits
-                n = normal[:, sel].T
-                light[sel] = np.where(facing[sel, None], -n, n) @ LIGHT_DIRECTION
-        np.maximum(light, 0.0, out=light)
-        light *= DIFFUSE
-        light += AMBIENT
+        row += facing  # + 1 where the camera sees the back of the normal: there n . l is taken with -n
+        light = np.take(self._light_table, row)  # (N,) ambient + diffuse * max(0, n . l)
+        for k in np.flatnonzero(np.diff(bounds) == 1):  # numpy's (1, 3) @ (3,) rounds differently from the
+            sel = order[bounds[k]:bounds[k] + 1]           # (n, 3) @ (3,) that built the table: keep those bits
+            n = normal[:, sel].T
+            n_dot_l = np.maximum(np.where(facing[sel, None], -n, n) @ LIGHT_DIRECTION, 0.0)
+            light[sel] = n_dot_l * DIFFUSE + AMBIENT
         albedo = np.take(self._colors.T, hits.part, axis=1)  # (3, N): the untextured parts' albedo
-        weight = np.zeros(len(hits.part))  # blob-texture weights; tint(color, 0) is the color itself
-        blob_rows, other = [], []
-        for i, sel in groups.items():
-            texture = self.parts[i].texture
-            if isinstance(texture, BlobTexture):  # tinted below, all blob-textured parts at once
-                weight[sel] = texture.weight(self._local_points(i, sel, frame_index, points).T)
-                blob_rows.append(sel)
-            elif texture is not None:
-                other.append((i, sel))
-        if blob_rows:
+        weight, other = self._texture_lookups(order, bounds, hits.part, frame_index, points)
+        if weight is not None:
             if self._colors_in_unit_range:  # tint(base, 0) = clip(base * 1.0) = base: tint every pixel at once
                 albedo = tint_rows(albedo, weight)
             else:
-                rows = np.concatenate(blob_rows)
+                rows = np.concatenate([order[bounds[k]:bounds[k + 1]] for k, i in enumerate(self._part_order)
+                                       if isinstance(self.parts[i].texture, BlobTexture)])
                 albedo[:, rows] = tint_rows(np.take(albedo, rows, axis=1), weight[rows])
-        for i, sel in other:
-            local = np.ascontiguousarray(self._local_points(i, sel, frame_index, points).T)
-            albedo[:, sel] = self.parts[i].texture.albedo(local, self.parts[i].color).T
+        for sel, rgb in other:
+            albedo[:, sel] = rgb.T
         albedo *= light
         return albedo
 
-    def _local_points(self, i: int, sel: np.ndarray, frame_index: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """World points (3, N) sel (n,) in part i's frame (3, n) meters: R^T (p - t), summed left to right."""
-        p = np.take(points, sel, axis=1)
-        if self._pose_kind[i] == "identity":
-            return p
-        rt = self._part_R_t[i]  # (12, F): world_R_part entries 3 j + c, then t
-        rt = rt[:, :1] if self._pose_kind[i] == "static" else np.take(rt, frame_index[sel], axis=1)  # (12, 1 or n)
+    def _texture_lookups(self, order: np.ndarray, bounds: np.ndarray, part: np.ndarray, frame_index: np.ndarray,
+                         points: np.ndarray) -> tuple[np.ndarray | None, list[tuple[np.ndarray, np.ndarray]]]:
+        """The textures' answers for the hits at world points (3, N): blob-texture weights (N,) (0 where a part has
+        no blob texture; None if no pixel has one), and (pixels (n,), albedo (n, 3)) of each other texture.
+        order, bounds: `_pixels_by_part`; part, frame_index: (N,) of each pixel.
+
+        All points are put in part order and moved into their parts' frames in one pass (`_local_points`); each
+        texture is then asked about one contiguous slice of them, once."""
+        local = self._local_points(order, bounds, part, frame_index, points)  # (3, N) part frames, part order
+        weight = np.zeros(len(order))  # part order; tint(color, 0) is the color itself
+        blob, other = False, []
+        for i, s, e in zip(self._part_order, bounds[:-1], bounds[1:]):
+            texture = self.parts[i].texture
+            if e == s or texture is None:
+                continue
+            if isinstance(texture, BlobTexture):
+                weight[s:e] = texture.weight(local[:, s:e].T)
+                blob = True
+            else:
+                other.append((order[s:e], texture.albedo(np.ascontiguousarray(local[:, s:e].T), self.parts[i].color)))
+        if not blob:
+            return None, other
+        out = np.empty_like(weight)
+        out[order] = weight  # back to pixel order
+        return out, other
+
+    def _local_points(self, order: np.ndarray, bounds: np.ndarray, part: np.ndarray, frame_index: np.ndarray,
+                      points: np.ndarray) -> np.ndarray:
+        """World points (3, N), taken in part order (order, bounds: `_pixels_by_part`), each in its part's frame
+        (3, N) meters: R^T (p - t), summed left to right. The parts posed by the identity come first in that order
+        and keep their points; all the others' pixels are one slice, moved in one pass with each pixel's
+        (part, frame) column of the pose table (part, frame: (N,) of each pixel)."""
+        local = np.take(points, order, axis=1)
+        s = bounds[self._identity_count]
+        if s == len(order):
+            return local
+        tail = order[s:]
+        column = np.take(part, tail).astype(np.intp)
+        column *= self.num_frames
+        column += np.take(frame_index, tail)
+        rt = np.take(self._R_t_table, column, axis=1)  # (12, n): world_R_part entries 3 j + c, then t
+        p = local[:, s:]
         p -= rt[9:]
-        local = np.empty_like(p)
+        moved = np.empty_like(p)
         for c in range(3):
-            np.multiply(rt[c], p[0], out=local[c])
-            local[c] += rt[3 + c] * p[1]
-            local[c] += rt[6 + c] * p[2]
+            np.multiply(rt[c], p[0], out=moved[c])
+            moved[c] += rt[3 + c] * p[1]
+            moved[c] += rt[6 + c] * p[2]
+        local[:, s:] = moved
         return local
 
-    def _pixels_by_part(self, part: np.ndarray) -> dict[int, np.ndarray]:
-        """Ascending pixel indices of each part that was hit: part index -> (n,)."""
-        order = np.argsort(part.astype(np.uint8) if len(self.parts) < 256 else part, kind="stable")
-        counts = np.bincount(part, minlength=len(self.parts))
-        bounds = np.concatenate([[0], np.cumsum(counts)])
-        return {i: order[bounds[i]:bounds[i + 1]] for i in range(len(self.parts)) if counts[i]}
+    def _pixels_by_part(self, part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel indices (N,) sorted by part, in the order `_part_order` (ascending within a part), and the bounds
+        (P + 1,) of each part's run in them: part _part_order[k] is order[bounds[k]:bounds[k + 1]]."""
+        key = np.take(self._part_rank, part)  # (N,) each pixel's part's place in _part_order
+        order = np.argsort(key, kind="stable")  # uint8 keys: a radix sort
+        return order, np.searchsorted(np.take(key, order), np.arange(len(self.parts) + 1))
 
     def _normal_tables(self) -> tuple[np.ndarray, np.ndarray]:
-        """World normal (3, T_all * F) and its dot with the light (T_all * F,) of every face of every part at every
-        frame, column / row face * F + frame (face: Hits.face, into all parts' faces)."""
+        """World normal (3, T_all * 2F) of every face of every part at every frame, and ambient + diffuse *
+        max(0, n . l) with that normal (T_all * 2F,) and with its opposite (the next entry): column face * 2F +
+        2 frame (+ 1: the opposite; the normal's columns are doubled to match) (face: Hits.face)."""
         F = self.num_frames
         part_of_face = self._face_part[:-1]
         normals = np.concatenate([p.mesh.face_normals for p in self.parts])  # (T_all, 3) part frames
         pose = self._stacked_poses[np.repeat(part_of_face, F), np.tile(np.arange(F), len(part_of_face))]
         normal = np.einsum("nij,nj->ni", pose[:, :3, :3], np.repeat(normals, F, axis=0))
-        return np.ascontiguousarray(normal.T), normal @ LIGHT_DIRECTION
+        n_dot_l = normal @ LIGHT_DIRECTION
+        light = np.maximum(np.stack([n_dot_l, -n_dot_l], axis=1), 0.0) * DIFFUSE + AMBIENT  # (T_all * F, 2)
+        return np.ascontiguousarray(np.repeat(normal, 2, axis=0).T), light.ravel()

@@ -68,9 +68,17 @@ class BlobTexture:
         return self._grid.nearest(points_local)
 
     def weight(self, points_local: np.ndarray) -> np.ndarray:
-        """(N,) amplitude * exp(-d^2 / 2 r^2) of each point's nearest blob: what `tint` applies to the base color."""
+        """(N,) amplitude * exp(-d^2 / 2 r^2) of each point's nearest blob: what `tint` applies to the base color.
+
+        One array, updated in place, with the operations (and bits) of
+        np.exp(-0.5 * (dist / radius) ** 2) * amplitudes[idx] (numpy's x ** 2 is x * x)."""
         dist, idx = self.nearest(points_local)
-        return np.exp(-0.5 * (dist / self.radius) ** 2) * self.amplitudes[idx]
+        w = dist / self.radius
+        np.multiply(w, w, out=w)
+        w *= -0.5
+        np.exp(w, out=w)
+        w *= np.take(self.amplitudes, idx)
+        return w
 
     def albedo(self, points_local: np.ndarray, base_rgb: np.ndarray) -> np.ndarray:
         """(N, 3) albedo in [0, 1] of surface points (N, 3) in object coordinates."""
@@ -104,20 +112,16 @@ def _nearest_among(tree: cKDTree, points: np.ndarray) -> tuple[np.ndarray, np.nd
 
     Squared distances in the tree's order ((dx*dx + dy*dy) + dz*dz, then sqrt); points whose two best centers are
     within TIE are answered by the tree itself."""
-    centers = tree.data
-    d2 = centers[:, 0:1] - points[:, 0]  # (K, N)
-    d2 *= d2
-    dy = centers[:, 1:2] - points[:, 1]
-    dy *= dy
-    dz = centers[:, 2:3] - points[:, 2]
-    dz *= dz
-    d2 += dy
-    d2 += dz
-    idx = d2.argmin(0)
-    best = d2[idx, np.arange(len(points))]
+    d = tree.data.T[:, :, None] - np.asarray(points).T[:, None, :]  # (3, K, N): all coordinates in one pass
+    np.multiply(d, d, out=d)
+    d2 = np.add(d[0], d[1], out=d[0])
+    d2 += d[2]  # (K, N)
+    best = d2.min(0)  # a reduction over rows: whole-row passes, unlike argmin(0)
+    far = d2 > best + best * TIE  # (K, N): False at each point's best center and at any within TIE of it
+    idx = far.argmin(0)  # the best center, where it is the only one not far (elsewhere the tree answers)
     dist = np.sqrt(best)
-    tie = np.nonzero(np.count_nonzero(d2 <= best + best * TIE, axis=0) > 1)[0]
-    if len(tie):
+    if np.count_nonzero(far) < far.size - far.shape[1]:  # some point has two centers not far (or is NaN)
+        tie = np.nonzero(far.shape[0] - np.count_nonzero(far, axis=0) > 1)[0]
         dist[tie], idx[tie] = tree.query(points[tie], k=1)
     return dist, idx
 
@@ -135,7 +139,10 @@ class _BlobGrid:
     are found with the KD-tree (the candidates lie within U + half the box diagonal of the box
     center, and its k nearest neighbors are asked for with k growing until that ball is covered)
     and compared with a relative slack of 1e-9, so rounding can only add candidates, never drop
-    one. Lists are stored by length bucket (1, 2, 4, 8, 16 wide, padded with a far-away dummy
+    one. A list of two or more then loses every center that another one of the list beats everywhere
+    in the box by more than `margin` (a half-space test, `_undominated`): such a center is nearest
+    to no point of the cell, which halves the candidates of a typical cell near a boundary between two
+    blobs' regions. Lists are stored by length bucket (1, 2, 4, 8, 16 wide, padded with a far-away dummy
     center) so that a query does as few distance computations as its cells need.
 
     A point then costs: its cell, a gather of its cell's candidates' coordinates, their squared
@@ -179,7 +186,11 @@ class _BlobGrid:
         self.shape_f = shape
         self.n_cells = int(self.shape.prod())
         # a hair around every cell: float rounding in the point -> cell mapping stays inside it
-        self.eps = 1e-6 * h + 1e-13 * float(np.abs(np.concatenate([self.origin, self.origin + span])).max())
+        scale = float(np.abs(np.concatenate([self.origin, self.origin + span])).max())
+        self.eps = 1e-6 * h + 1e-13 * scale
+        # squared meters by which a center must beat another everywhere in a cell to drop it from the cell's list:
+        # far above the rounding of any squared distance in the grid (~1e-16 scale^2)
+        self.margin = 1e-9 * scale * scale
         # slot of each cell (and, last, of every point outside the grid): list row * 8 + bucket; -1 not built yet
         self.slot = np.full(self.n_cells + 1, -1, dtype=np.int32)
         self.slot[self.n_cells] = self._FALLBACK
@@ -238,6 +249,11 @@ class _BlobGrid:
         ids = np.full((max(self.MAX_CANDIDATES, len(near)), len(cells)), self.n, dtype=np.intp)
         j, col = np.nonzero(keep)
         ids[(np.cumsum(keep, axis=0) - 1)[j, col], col] = near[j, col]  # each cell's candidates, first rows
+        for b, width in enumerate(self.WIDTHS[1:], 1):  # lists of two or more: drop the dominated candidates
+            sel = np.nonzero(bucket == b)[0]
+            if len(sel):
+                ids[:width, sel], count[sel] = self._undominated(ids[:width, sel], lo[:, sel], hi[:, sel])
+        bucket = np.searchsorted(self.WIDTHS, count)
         for b, width in enumerate(self.WIDTHS):
             sel = np.nonzero(bucket == b)[0]
             if not len(sel):
@@ -248,14 +264,30 @@ class _BlobGrid:
             self.coords[b] = np.concatenate([self.coords[b], self.padded[lists].transpose(2, 0, 1)], axis=2)
             self.slot[cells[sel]] = (np.arange(start, start + len(sel)) * 8 + b).astype(np.int32)
 
+    def _undominated(self, lists: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Drop from candidate lists (w, C) (center indices, n: the dummy) of cells with boxes lo, hi (3, C) every
+        center a that another one b beats by more than `margin` everywhere in the box: the minimum over the box of
+        |p - a|^2 - |p - b|^2 = 2 p . (b - a) + |a|^2 - |b|^2 (linear in p, so taken at the box's corners, axis by
+        axis). Returns the lists with the rest moved to their first rows (w, C) and the rest's counts (C,)."""
+        c = self.padded[lists].transpose(2, 0, 1)  # (3, w, C)
+        v = c[:, None] - c[:, :, None]  # (3, a, b, C): b - a
+        low = np.minimum(lo[:, None, None] * v, hi[:, None, None] * v).sum(0)  # (a, b, C): min of p . (b - a)
+        sq = (c * c).sum(0)  # (w, C)
+        beaten = 2 * low + (sq[:, None] - sq[None]) > self.margin  # (a, b, C)
+        keep = ~beaten.any(1) & (lists < self.n)  # (a, C)
+        out = np.full_like(lists, self.n)
+        j, col = np.nonzero(keep)
+        out[(np.cumsum(keep, axis=0) - 1)[j, col], col] = lists[j, col]
+        return out, np.count_nonzero(keep, axis=0)
+
     # ------------------------------------------------------------------ queries
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """cKDTree.query(points, k=1) of points (N, 3): distance (N,) float64, index (N,) intp."""
         p = np.asarray(points, dtype=np.float64)
         if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0:
             return self.tree.query(p, k=1)
-        x, y, z = (np.ascontiguousarray(p[:, a]) for a in range(3))
-        flat = self._cells(x, y, z)
+        xyz = p.T  # (3, N): a coordinate is one row (contiguous when the caller's points are stored by coordinate)
+        flat = self._cells(xyz)
         slot = self.slot[flat]
         missing = slot < 0
         if missing.any():
@@ -265,60 +297,53 @@ class _BlobGrid:
             slot = self.slot[flat]
         bucket = slot & 7
         row = slot >> 3
-        dist = np.empty(len(p))
+        best = np.empty(len(p))  # squared distance to the nearest center
         idx = np.empty(len(p), dtype=np.intp)
         to_tree = [np.nonzero(bucket == self._FALLBACK)[0]]
+        best[to_tree[0]] = 0.0  # answered by the tree below
         for b, width in enumerate(self.WIDTHS):
             sel = np.nonzero(bucket == b)[0]
-            if not len(sel):
-                continue
-            r = row[sel]
-            xyz = np.take(self.coords[b], r, axis=2)  # (3, width, n): the candidates' x, y, z
-            d2 = xyz[0] - x[sel]
-            d2 *= d2
-            dy = xyz[1] - y[sel]
-            dy *= dy
-            dz = xyz[2] - z[sel]
-            dz *= dz
-            d2 += dy
-            d2 += dz  # (dx*dx + dy*dy) + dz*dz: cKDTree's order of operations
-            best = d2[0]
-            if width == 1:
-                idx[sel] = self.lists[b][0, r]
-            else:
-                best = best.copy()
-                second = np.full(len(sel), np.inf)
-                k = np.zeros(len(sel), dtype=np.intp)
-                for j in range(1, width):
-                    closer = d2[j] < best
-                    np.minimum(second, np.maximum(best, d2[j]), out=second)
-                    np.minimum(best, d2[j], out=best)
-                    k[closer] = j
-                idx[sel] = self.lists[b][k, r]
-                tie = second <= best + best * self.TIE
-                if tie.any():
-                    to_tree.append(sel[tie])
-            dist[sel] = np.sqrt(best)
+            if len(sel):
+                best[sel], idx[sel], tie = self._nearest_in_bucket(b, row[sel], np.take(xyz, sel, axis=1))
+                to_tree.append(sel[tie])
+        dist = np.sqrt(best, out=best)
         to_tree = np.concatenate(to_tree)
         if len(to_tree):
             dist[to_tree], idx[to_tree] = self.tree.query(p[to_tree], k=1)
         return dist, idx
 
-    def _cells(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Flat cell index (N,) intp of points with coordinates x, y, z (N,); n_cells for a point outside the grid."""
-        f = []
-        for c, o in zip((x, y, z), self.origin):
-            g = c - o
-            g *= self.inv_h
-            f.append(np.floor(g, out=g))
-        fx, fy, fz = f
+    def _nearest_in_bucket(self, b: int, rows: np.ndarray, xyz: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Of points xyz (3, n) whose cells' lists are rows (n,) of bucket b: the squared distance (n,) to the nearest
+        candidate, its center index (n,) and the points (m,) whose two best candidates are within TIE."""
+        d = np.take(self.coords[b], rows, axis=2)  # (3, width, n): the candidates' x, y, z
+        d -= xyz[:, None]
+        np.multiply(d, d, out=d)
+        d2 = np.add(d[0], d[1], out=d[0])
+        d2 += d[2]  # (width, n): (dx*dx + dy*dy) + dz*dz, cKDTree's order of operations
+        lists = self.lists[b]
+        if len(d2) == 1:
+            return d2[0], np.take(lists[0], rows), np.zeros(0, dtype=np.intp)
+        best = d2.min(0)
+        far = d2 > best + best * self.TIE  # False at the best candidate and at any within TIE of it
+        k = far.argmin(0)  # the best candidate, where it is the only one not far
+        k *= lists.shape[1]
+        k += rows
+        tie = np.nonzero(len(d2) - np.count_nonzero(far, axis=0) > 1)[0]
+        return best, np.take(lists, k), tie
+
+    def _cells(self, xyz: np.ndarray) -> np.ndarray:
+        """Flat cell index (N,) intp of points xyz (3, N); n_cells for a point outside the grid."""
+        g = xyz - self.origin[:, None]
+        g *= self.inv_h
+        f = np.floor(g, out=g)  # (3, N) cell coordinates
         nx, ny, nz = self.shape_f
-        flat = fx * ny
-        flat += fy
+        flat = f[0] * ny
+        flat += f[1]
         flat *= nz
-        flat += fz
-        if not (min(fx.min(), fy.min(), fz.min()) >= 0 and fx.max() < nx and fy.max() < ny and fz.max() < nz):
-            inside = (fx >= 0) & (fx < nx) & (fy >= 0) & (fy < ny) & (fz >= 0) & (fz < nz)  # False for NaN
+        flat += f[2]
+        if not (f.min() >= 0 and np.all(f.max(axis=1) < self.shape_f)):
+            inside = np.all(f >= 0, axis=0) & np.all(f < self.shape_f[:, None], axis=0)  # False for NaN
             flat = np.where(inside, flat, self.n_cells)
         return flat.astype(np.intp)
 
