@@ -363,7 +363,7 @@ aids_plots.fault_gallery(episode, [f for f in FAULTS if f != "none"])
 # | kappa floor to 0.9, eps_t to 0.1 m or lower, or eps_R to 0.1 rad | every pose is rejected (the floor lies above every fit; the EE moves up to 10.6 cm per frame, so correct poses jump too far), and the fake frame, with no accepted neighbor to interpolate from, takes its collapsed mask's centroid, 18 cm off (on the clean clip the floor at 0.9 still succeeds) |
 # | strength to 0.25 or 0.5 | a milder collapse: its fit ($\kappa$ 0.65) passes the floor and the jump test |
 # | delta to 0.8 or higher | no re-grounding: the re-anchored tracker loses the EE on frames 3 and 5 |
-# | artifact to occlusion | the occluded fits ($\kappa$ 0.6-0.7) pass the floor 4-5 cm off |
+# | artifact to occlusion | a borderline case, not among the tested flips: the occluded fits ($\kappa$ 0.6-0.7) pass the floor, 3.7 cm off on one CPU (the push still succeeds) and farther on others (it fails): the rendered frames differ in their last float bits between CPUs |
 # | kappa floor to 0 with fault seed 4, 6, 7 or 11 | the same as seed 1: the floor was what caught the fake |
 #
 # **kappa\* never flips it, by design.** $\kappa$ never reaches 0.88 (a perfect fit scores about 0.87,

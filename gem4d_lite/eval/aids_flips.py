@@ -19,8 +19,12 @@ lost frame's pose 2-18 cm off (every frame is scored, the fake against the frame
   interpolate from, takes its collapsed mask's centroid (on the clean clip the floor at 0.9 succeeds);
 - strength 0.25-0.5: a milder collapse whose fit (kappa 0.65) passes the floor and the jump test;
 - delta 0.8 or more (a drop test that almost never fires): the re-anchored tracker loses the EE on frames 3 and 5;
-- the "no gate" and "no fallback" variants; an occlusion (fault seed 1: frames 4-5) instead of the
-  collapse, whose fits (kappa 0.6-0.7) pass the floor 4-5 cm off.
+- the "no gate" and "no fallback" variants.
+
+An occlusion (fault seed 1: frames 4-5) instead of the collapse is a borderline case, left out of
+`WIDGET_FLIPS`: its fits (kappa 0.6-0.7) pass the floor 3.7 cm off on one host (an AMD EPYC with AVX2
+only), where the push still succeeds, and farther on the hosts where the flips were found, where it fails
+(the rendered frames differ in their last float bits between CPUs).
 
 Collapse fault seeds 1, 4, 6, 7 and 11 (of 0-11) flip with the floor at 0. kappa* never flips this clip:
 kappa stays below 0.88 (a perfect fit scores ~0.87, which is why the default kappa* = 0.9 sits above
@@ -71,8 +75,7 @@ WIDGET_FLIPS = (  # each one change makes WIDGET_BASE fail
     {"strength": 0.25},  # a milder collapse: its fit (kappa 0.65 at 0.5) passes the floor and the jump test
     {"strength": 0.5},
     {"delta": 0.8},  # the drop test off: the re-anchored tracker loses the EE on frames 3 and 5
-    {"fault": "occlusion"},  # the occluder on frames 4-5 instead of the collapse: fits 4-5 cm off pass
-)
+)  # not {"fault": "occlusion"}: its fits land 3.7 cm off on one CPU (the push succeeds) and farther on others
 FLOOR_SEEDS = (1, 4, 6, 7, 11)  # collapse fault seeds (of 0-11) that succeed at the default floor and fail at 0
 KAPPA_STAR_CLIP = ("pick_up_block", "test", 503)
 KAPPA_STAR_BASE = {"fault": "collapse", "fault_seed": 0, "kappa_floor": 0.0}  # succeeds: the jump test catches it
