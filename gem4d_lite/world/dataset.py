@@ -82,9 +82,18 @@ def build_dataset(split: str, count: int, cache_dir: str | Path, config: WorldCo
     todo = [(task, seed, config.to_dict(), str(path), static) for (task, seed), path in zip(ids, files) if not path.exists()]
     bar = tqdm(total=len(todo), desc=f"building {split}", disable=not progress or not todo)
     if workers > 1 and len(todo) > 1:
-        with get_context("fork").Pool(workers) as pool:
+        pool = get_context("fork").Pool(workers)
+        try:
             for _ in pool.imap_unordered(_build_one, todo, chunksize=4):
                 bar.update()
+            # workers leave on their own once the queue is drained: Pool.__exit__'s terminate() can SIGTERM a
+            # worker that holds the queue's lock, and the other one then waits for that lock forever
+            pool.close()
+        except BaseException:
+            pool.terminate()
+            raise
+        finally:
+            pool.join()
     else:
         for job in todo:
             _build_one(job)
