@@ -211,8 +211,8 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_investigate)
 
     p = sub.add_parser("levers", help="world-model levers (guidance, width, finer tokens, loss weighting, longer "
-                                      "training, sampler steps), one seed each at equal compute, graded by the motion of the gripper and the block on "
-                                      "validation")
+                                      "training, sampler steps), one seed each at equal compute, graded by the "
+                                      "motion of the gripper and the block on validation")
     p.add_argument("--only", help="';'-separated lever titles (see --list)")
     p.add_argument("--list", action="store_true", help="print the levers and exit")
     p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")

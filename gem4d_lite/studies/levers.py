@@ -41,7 +41,8 @@ from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.models.world_model import Guidance
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.lever_grades import MotionGrades, grade_motion, paired_progress, summarize
-from gem4d_lite.studies.recipes import QUICK_STEPS, ensure_data, link_checkpoints, train_world_model
+from gem4d_lite.studies.recipes import (QUICK_SAMPLER_STEPS, QUICK_STEPS, WORLD_EMA_DECAY, ensure_data,
+                                       link_checkpoints, train_world_model)
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
 from gem4d_lite.train.world_model_job import JointObjective
 from gem4d_lite.world.dataset import build_dataset, open_dataset
@@ -58,7 +59,8 @@ LEVERS: dict[str, dict] = {
 LOOP_FIELDS = ("compute", "ema_decay")  # a lever's training-loop settings: its budget (x budget_steps) and EMA decay
 SAMPLER_TITLE = "shipped none s0, Heun steps"  # a sampling-only lever: the shipped model at other sampler step counts
 SAMPLER_STEPS = (10, 40)  # beside the protocol's 20
-REFERENCE_ROW = "shipped none s0 (no dropout), w 1"  # what every row is paired with, clip by clip
+SHIPPED_TITLE = "shipped none s0 (no dropout)"  # the shipped model, graded at w 1 in every run
+REFERENCE_ROW = f"{SHIPPED_TITLE}, w 1"  # what every row is paired with, clip by clip
 CEILING_ROW, FLOOR_ROW = "VAE reconstruction (latent ceiling)", "zero motion (floor)"
 GUIDANCE: dict[str, Guidance] = {
     "w 1": Guidance(1.0), "w 1.5": Guidance(1.5), "w 2": Guidance(2.0), "w 3": Guidance(3.0),
@@ -129,7 +131,7 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
     stems = {}
     for title in titles:
         change = {k: v for k, v in LEVERS[title].items() if k not in LOOP_FIELDS}
-        loop = {"ema_decay": LEVERS[title].get("ema_decay", 0.998)}
+        loop = {"ema_decay": LEVERS[title].get("ema_decay", WORLD_EMA_DECAY)}
         compute = budget_steps * LEVERS[title].get("compute", 1.0)
         steps = QUICK_STEPS if quick else max(1, round(compute * costs["shipped"] / costs[title]))
         name = lever_name(title)
@@ -182,12 +184,12 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     rows = {CEILING_ROW: ceiling, FLOOR_ROW: grade_motion(None, val)}
     heun = 4 if quick else 20
     shipped = checkpoints / "world_none_s0"
-    models = {"shipped none s0 (no dropout)": (shipped, {"w 1": (GUIDANCE["w 1"], heun)})}
+    models = {SHIPPED_TITLE: (shipped, {"w 1": (GUIDANCE["w 1"], heun)})}
     for title, stem in stems.items():
         sweep = GUIDANCE if title == "recipe + dropout" else {k: GUIDANCE[k] for k in GUIDANCE_OF_OTHER_LEVERS}
         models[title] = (stem, {name: (guidance, heun) for name, guidance in sweep.items()})
     if SAMPLER_TITLE in titles:
-        models[SAMPLER_TITLE] = (shipped, {f"{n} steps, w 1": (GUIDANCE["w 1"], 2 if quick else n)
+        models[SAMPLER_TITLE] = (shipped, {f"{n} steps, w 1": (GUIDANCE["w 1"], QUICK_SAMPLER_STEPS if quick else n)
                                            for n in SAMPLER_STEPS})
     steps_of = {}
     for title, (stem, settings) in models.items():

@@ -244,6 +244,7 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
     return teacher_tokens(teacher, clips.rgb)
 
 
+WORLD_EMA_DECAY = 0.998  # decay of the EMA of a world model's weights (the EMA is what ships)
 WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16); 6000 (~30 min) once that rebuild ships
 WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in the cache): learning curves, resume
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
@@ -264,7 +265,8 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                       batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = WORLD_SNAPSHOT_EVERY,
                       quick: bool = False,
                       progress: bool = True, val_clips: int = 32, name: str | None = None, device: str = "cpu",
-                      train_episodes: int | None = None, teacher_layer: int | None = None, ema_decay: float = 0.998,
+                      train_episodes: int | None = None, teacher_layer: int | None = None,
+                      ema_decay: float = WORLD_EMA_DECAY,
                       **overrides) -> Path:
     """Train one world-model variant; grade it on validation clips beside the floors (meta["val"]).
 
