@@ -76,8 +76,7 @@ def load_world_model(stem: str | Path) -> tuple[VideoDiT, WorldModelConfig, dict
     holder: dict = {}
 
     def make(c: dict) -> VideoDiT:
-        # checkpoints written before `object_weight` existed were trained on the plain mean of L_vid
-        holder["config"] = WorldModelConfig(**{"object_weight": 0.0, **c})
+        holder["config"] = WorldModelConfig.from_record(c)
         return holder["config"].build_video()
 
     video, header = _build(stem, "world_model", make)

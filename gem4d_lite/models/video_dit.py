@@ -9,7 +9,12 @@ t = 1 noise) of a noised latent clip of ``num_frames`` FUTURE frames, given
 - an instruction as token ids (B, L), L = ``instruction_length`` (padded with id 0): learned
   word embeddings, CONCATENATED in order and mapped by a small MLP to the hidden size (a mean
   would confuse "the red block to the blue target" with "the blue block to the red target"),
-  added to the timestep embedding; the sum is the adaLN condition of every block.
+  added to the timestep embedding; the sum is the adaLN condition of every block. With
+  ``instruction_tokens`` the words ALSO enter the attention: each word embedding, mapped to the
+  hidden size and given a learned position, is one more token in front of the video tokens, so
+  every video token can attend to "red" and "block" themselves (CogVideoX's joint attention over
+  text and video tokens; Wan2.2 cross-attends to its text tokens). The word tokens are dropped
+  before m_t and the final layer, so the geometry branch and the output see video tokens only.
 
 Residual parameterization (``residual=True``): the flow runs over the CHANGE of each future
 latent from I_0's, ``x = (z_f - z_0) / residual_scale`` (``residual_scale`` (C,) a buffer set
@@ -69,6 +74,7 @@ class VideoDiT(nn.Module):
         word_dim: width of a word embedding.
         residual: generate latent changes from I_0 instead of latents (see the module docstring).
         depth_subcells: s; > 0 adds D = s * s depth channels per latent cell (module docstring).
+        instruction_tokens: the words also enter the attention as L tokens (module docstring).
     """
 
     def __init__(
@@ -86,6 +92,7 @@ class VideoDiT(nn.Module):
         word_dim: int = 32,
         residual: bool = False,
         depth_subcells: int = 0,
+        instruction_tokens: bool = False,
     ) -> None:
         super().__init__()
         height, width = (latent_size, latent_size) if isinstance(latent_size, int) else latent_size
@@ -123,11 +130,17 @@ class VideoDiT(nn.Module):
         self.register_buffer(
             "pos_embed", sincos_space_time_embedding(*self.grid, hidden)[None], persistent=False
         )  # (1, N, hidden), frozen
+        if instruction_tokens:  # absent otherwise: the state dict is exactly that of a model without them
+            self.word_tokens = nn.Linear(word_dim, hidden)
+            self.word_positions = nn.Parameter(torch.zeros(1, instruction_length, hidden))  # (1, L, hidden)
+        self.instruction_tokens = instruction_tokens
         self.blocks = nn.ModuleList(DiTBlock(hidden, heads) for _ in range(depth))
         self.final_layer = FinalLayer(hidden, patch * patch * self.channels)
 
         init_dit_weights(self)
         nn.init.normal_(self.instruction_embedder.weight, std=0.02)  # as DiT's label table
+        if instruction_tokens:
+            nn.init.normal_(self.word_positions, std=0.02)
 
     def to_flow_space(self, future_latents: torch.Tensor, first_latent: torch.Tensor) -> torch.Tensor:
         """Latents (B, F, C, H, W) of the future frames -> the flow's data x (same shape)."""
@@ -214,12 +227,17 @@ class VideoDiT(nn.Module):
         frames = torch.cat([x_t, first_latent.unsqueeze(1).expand_as(x_t)], dim=2)  # (B,F,2C,H,W)
         x = self.x_embedder(patchify(frames, self.patch)) + self.pos_embed  # (B, N, hidden)
         c = self.condition(t, instruction_ids)
+        first_video_token = 0
+        if self.instruction_tokens:
+            first_video_token = self.instruction_length
+            word_tokens = self.word_tokens(self.instruction_embedder(instruction_ids)) + self.word_positions
+            x = torch.cat([word_tokens, x], dim=1)  # (B, L + N, hidden)
         m_t = None
         for index, block in enumerate(self.blocks, start=1):
             x = block(x, c)
             if index == self.mid_block:
-                m_t = x
-        tokens = self.final_layer(x, c)  # (B, N, p*p*C)
+                m_t = x[:, first_video_token:]
+        tokens = self.final_layer(x[:, first_video_token:], c)  # (B, N, p*p*C)
         velocity = unpatchify(tokens, self.num_frames, self.channels, self.height, self.width, self.patch)
         return (velocity, m_t) if return_mid else velocity
 

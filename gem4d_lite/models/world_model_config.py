@@ -15,6 +15,7 @@ from gem4d_lite.models.video_dit import VideoDiT
 
 VARIANTS = ("none", "dep", "static", "dynamic", "repa", "gf", "tesseract")
 VARIANT_FIELDS = ("gf_scale_weight", "depth_subcells")  # set for gf / tesseract only (None elsewhere)
+OFF_BY_DEFAULT = ("instruction_tokens",)  # added after the shipped set: a record leaves them out while off
 TEACHER_OF = {"static": "static", "dynamic": "dynamic", "repa": "dynamic", "gf": "dynamic"}
 TESSERACT_SUBCELLS = 2  # 2 x 2 log depths per latent cell: D = 4 channels, as many as the VAE latent's
 GF_SCALE_WEIGHT = 1.0  # weight of GF's scale term beside its angular term (the release's default)
@@ -38,9 +39,12 @@ class WorldModelConfig:
     weight_parts: which pixels ``object_weight`` weights, ``"objects"`` (the moved objects) or
     ``"moving"`` (everything that moves: the arm and the gripper too);
     gf_scale_weight: ``gf`` only, the weight of its scale term in L_geo (None = :data:`GF_SCALE_WEIGHT`);
-    depth_subcells: ``tesseract`` only, s x s log depths per latent cell (None = :data:`TESSERACT_SUBCELLS`).
-    The last two stay None for the other variants, so their configs (and checkpoints written before
-    these fields existed) mean exactly what they meant before; see :meth:`as_dict`.
+    depth_subcells: ``tesseract`` only, s x s log depths per latent cell (None = :data:`TESSERACT_SUBCELLS`);
+    instruction_tokens: the instruction's words also enter the video DiT's attention as tokens
+    (CogVideoX's joint attention over text and video), beside the adaLN embedding (:class:`VideoDiT`).
+    gf_scale_weight and depth_subcells stay None for the other variants and instruction_tokens stays off unless
+    asked for, so configs (and checkpoints written before these fields existed) mean exactly what they meant
+    before; see :meth:`as_dict`.
     """
 
     variant: str = "none"
@@ -67,6 +71,7 @@ class WorldModelConfig:
     weight_parts: str = "objects"
     gf_scale_weight: float | None = None
     depth_subcells: int | None = None
+    instruction_tokens: bool = False
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -97,11 +102,19 @@ class WorldModelConfig:
         """What every variant of one shipped set shares: the config less the variant and its own fields."""
         return {k: v for k, v in asdict(self).items() if k not in ("variant", *VARIANT_FIELDS)}
 
+    @classmethod
+    def from_record(cls, record: dict) -> "WorldModelConfig":
+        """The config a checkpoint's record (:meth:`as_dict`) means. Records written before ``object_weight``
+        existed were trained on the plain mean of L_vid (0); the fields :meth:`as_dict` leaves out take their
+        defaults."""
+        return cls(**{"object_weight": 0.0, **record})
+
     def as_dict(self) -> dict:
         """The config as its checkpoint records it: every field, less the variant-specific ones left
-        None (so the other variants' records are byte for byte those written before these fields)."""
+        None and the ``OFF_BY_DEFAULT`` ones left off (so the other records are byte for byte those written
+        before these fields)."""
         return {k: v for k, v in asdict(self).items()
-                if not (k in VARIANT_FIELDS and v is None)}
+                if not (k in VARIANT_FIELDS and v is None) and not (k in OFF_BY_DEFAULT and not v)}
 
     @property
     def uses_geometry_targets(self) -> bool:
@@ -117,7 +130,7 @@ class WorldModelConfig:
                         num_frames=self.num_frames, patch=self.patch, hidden=self.hidden, depth=self.depth,
                         heads=self.heads, vocab_size=len(self.vocabulary) + 1, mid_block=self.mid_block,
                         instruction_length=self.instruction_length, residual=self.residual,
-                        depth_subcells=self.depth_subcells or 0)
+                        depth_subcells=self.depth_subcells or 0, instruction_tokens=self.instruction_tokens)
 
     def tokenizer(self) -> WordTokenizer:
         return WordTokenizer(list(self.vocabulary), self.instruction_length)

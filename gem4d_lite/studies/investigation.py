@@ -70,7 +70,7 @@ def check_study_recipe(stem: Path, variant: str, settings: dict, steps: int) -> 
     fields = {k: v for k, v in settings.items() if k != "teacher_layer"}
     expected = asdict(WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
                                        **fields))
-    recorded = {**header["config"], "steps": header["meta"].get("steps")}
+    recorded = {**asdict(WorldModelConfig.from_record(header["config"])), "steps": header["meta"].get("steps")}
     for field, value in {**expected, "steps": steps}.items():
         if recorded.get(field) != value:
             raise ValueError(f"{stem}.json: field '{field}' is {recorded.get(field)!r}, the study's recipe "

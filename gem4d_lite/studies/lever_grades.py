@@ -10,6 +10,7 @@ import numpy as np
 
 from gem4d_lite.eval.part_motion import followed_centroids, path_progress
 from gem4d_lite.eval.protocol import bootstrap_differences
+from gem4d_lite.eval.target_choice import NONE, choice_of
 
 PARTS = ("gripper", "object")
 
@@ -17,18 +18,22 @@ PARTS = ("gripper", "object")
 @dataclass
 class MotionGrades:
     """Per clip: progress and final-frame error (px) of the gripper and the object, the object lost in the
-    last frame, and the task. NaN where a clip has no such part (the object of a reach)."""
+    last frame, which object the gripper went for (`eval.target_choice.CHOICES`), and the task. NaN where a
+    clip has no such part (the object of a reach)."""
 
     progress: np.ndarray  # (N, 2) gripper, object
     final_error_px: np.ndarray  # (N, 2)
     lost: np.ndarray  # (N, 2) bool
+    choice: np.ndarray  # (N,) str: "instructed", "other object" or "none"
     tasks: np.ndarray  # (N,) str
 
 
 def grade_motion(frames: np.ndarray | None, episodes: list) -> MotionGrades:
-    """Follow the gripper and the moved block in ``frames`` (N, F, H, W, 3) (None: zero motion)."""
+    """Follow the gripper and the moved block in ``frames`` (N, F, H, W, 3) (None: zero motion, which reaches
+    no object)."""
     n = len(episodes)
     progress, error, lost = np.full((n, 2), np.nan), np.full((n, 2), np.nan), np.zeros((n, 2), bool)
+    choice = np.array([NONE if frames is None else choice_of(frames[i], e) for i, e in enumerate(episodes)])
     for i, episode in enumerate(episodes):
         for name, (truth, followed) in followed_centroids(None if frames is None else frames[i], episode).items():
             j = PARTS.index(name)
@@ -36,7 +41,7 @@ def grade_motion(frames: np.ndarray | None, episodes: list) -> MotionGrades:
             lost[i, j] = bool(np.isnan(followed[-1]).any())
             if not lost[i, j] and not np.isnan(truth[-1]).any():
                 error[i, j] = float(np.linalg.norm(followed[-1] - truth[-1]))
-    return MotionGrades(progress, error, lost, np.array([e.task for e in episodes]))
+    return MotionGrades(progress, error, lost, choice, np.array([e.task for e in episodes]))
 
 
 def _median(values: np.ndarray) -> float:
@@ -46,7 +51,8 @@ def _median(values: np.ndarray) -> float:
 
 def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str, float]]:
     """Per task and over all clips: median progress (and its share of the ceiling's), median final error,
-    the share of clips with the object lost and with the gripper going the wrong way."""
+    the share of clips with the object lost, with the gripper going the wrong way, going for another object
+    of the instructed one's kind and reaching none (`eval.target_choice`)."""
     out = {}
     for task in ["all", *sorted(set(grades.tasks))]:
         rows = np.ones(len(grades.tasks), bool) if task == "all" else grades.tasks == task
@@ -61,6 +67,8 @@ def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str
             row[f"{part}_final_error_px"] = _median(grades.final_error_px[rows, j])
             row[f"{part}_lost"] = float(grades.lost[rows, j][has].mean())
         row["gripper_wrong_way"] = float(np.nanmean(grades.progress[rows, 0] < 0))
+        row["other_object"] = float(np.mean(grades.choice[rows] == "other object"))
+        row["reached_none"] = float(np.mean(grades.choice[rows] == NONE))
         out[task] = row
     return out
 

@@ -55,6 +55,9 @@ LEVERS: dict[str, dict] = {
     "weight on every moving part": {"weight_parts": "moving"},
     "block weight 5": {"object_weight": 5.0},
     "3x the compute, EMA 0.999": {"compute": 3.0, "ema_decay": 0.999},
+    "block weight 5, 3x the compute, EMA 0.999": {"object_weight": 5.0, "compute": 3.0, "ema_decay": 0.999},
+    "instruction tokens in attention": {"instruction_tokens": True},
+    "instruction tokens, 3x the compute, EMA 0.999": {"instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
 }
 LOOP_FIELDS = ("compute", "ema_decay")  # a lever's training-loop settings: its budget (x budget_steps) and EMA decay
 SAMPLER_TITLE = "shipped none s0, Heun steps"  # a sampling-only lever: the shipped model at other sampler step counts
@@ -67,7 +70,7 @@ GUIDANCE: dict[str, Guidance] = {
     "w 2 on t in [0.2, 0.8]": Guidance(2.0, 0.2, 0.8),
 }
 GUIDANCE_OF_OTHER_LEVERS = ("w 1", "w 2")  # the full sweep runs on the recipe's lever; the others at off and 2
-ARCHITECTURE_FIELDS = ("hidden", "depth", "heads", "patch")  # the settings that change the cost of a step
+ARCHITECTURE_FIELDS = ("hidden", "depth", "heads", "patch", "instruction_tokens")  # what sets a step's cost
 
 
 def lever_name(title: str) -> str:
@@ -98,12 +101,14 @@ def cpu_step_seconds(objective, batch: dict, steps: int) -> float:
     return statistics.median(times[1:])
 
 
+def architecture(change: dict) -> tuple:
+    """What sets a step's cost: the model's size (``ARCHITECTURE_FIELDS``), not its loss or loop."""
+    return tuple(sorted((k, v) for k, v in change.items() if k in ARCHITECTURE_FIELDS))
+
+
 def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, float]:
     """CPU seconds per training step (batch 16, one thread) of each lever's model, median over ``rounds``
     interleaved rounds, with the shipped recipe as ``"shipped"``: the costs that set equal compute."""
-    def architecture(change: dict) -> tuple:  # what sets a step's cost: the model's size, not its loss
-        return tuple(sorted((k, v) for k, v in change.items() if k in ARCHITECTURE_FIELDS))
-
     changes = {"shipped": {}, **{t: LEVERS[t] for t in titles}}
     distinct = {architecture(c): c for c in changes.values()}
     objectives, batches = {}, {}
@@ -165,13 +170,11 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
     earlier = _earlier_result(Path(out), episodes, budget_steps, quick)
     costs_path = Path(cache) / "levers" / "step_costs.json"
-    earlier_costs = shipped_cost_for_shipped_architecture(earlier["step_costs_s"], trained) if earlier else {}
-    if costs_path.exists():  # measured once, on a quiet machine, before the first lever trained
-        costs = json.loads(costs_path.read_text())
-    elif set(trained) <= set(earlier_costs):  # the costs the earlier levers were sized by
-        costs = earlier_costs
-    else:
-        costs = step_costs(trained, rounds=1, steps=1) if quick else step_costs(trained)
+    # the costs the earlier levers were sized by: measured once, on a quiet machine, before the first one trained
+    known = json.loads(costs_path.read_text()) if costs_path.exists() else earlier["step_costs_s"] if earlier else {}
+    costs = known_architecture_costs(known, trained) if known else {}
+    if not set(trained) <= set(costs):
+        costs = missing_step_costs(trained, costs, quick)
         costs_path.parent.mkdir(parents=True, exist_ok=True)
         costs_path.write_text(json.dumps(costs, indent=1))
     stems = train_levers(cache, checkpoints, trained, budget_steps, costs, quick, progress)
@@ -217,11 +220,25 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     return result
 
 
-def shipped_cost_for_shipped_architecture(costs: dict[str, float], titles: list[str]) -> dict[str, float]:
-    """``costs`` with the shipped step's cost added for each of ``titles`` that changes no architecture field
-    (its step is the shipped step: a loss or loop change), so that adding such a lever measures nothing."""
-    same = {t: costs["shipped"] for t in titles if t not in costs and not set(LEVERS[t]) & set(ARCHITECTURE_FIELDS)}
-    return {**costs, **same}
+def missing_step_costs(titles: list[str], earlier_costs: dict[str, float], quick: bool = False) -> dict[str, float]:
+    """``earlier_costs`` (what the earlier levers were sized by) and the step costs of those of ``titles`` it
+    lacks: each measured beside the shipped step in one run and kept as its ratio to it, times the earlier
+    shipped cost, so that the old and new levers share one unit. Without earlier costs, the measured ones."""
+    missing = [t for t in titles if t not in earlier_costs]
+    measured = step_costs(missing, rounds=1, steps=1) if quick else step_costs(missing)
+    if "shipped" not in earlier_costs:
+        return measured
+    scale = earlier_costs["shipped"] / measured["shipped"]
+    return {**earlier_costs, **{t: measured[t] * scale for t in missing}}
+
+
+def known_architecture_costs(costs: dict[str, float], titles: list[str]) -> dict[str, float]:
+    """``costs`` with a cost added for each of ``titles`` whose architecture a costed row shares (a loss or
+    loop lever costs the shipped step), so that adding such a lever measures nothing."""
+    by_architecture = {architecture(LEVERS.get(t, {})): cost for t, cost in costs.items()
+                       if t in LEVERS or t == "shipped"}
+    return {**costs, **{t: by_architecture[architecture(LEVERS[t])] for t in titles
+                        if t not in costs and architecture(LEVERS[t]) in by_architecture}}
 
 
 def grade_settings(video, vae, config: WorldModelConfig, clips: Clips, episodes: list,
@@ -283,7 +300,8 @@ COLUMNS = (("gripper_progress", "gripper progress", "{:.2f}"), ("gripper_of_ceil
            ("gripper_final_error_px", "gripper final error (px)", "{:.1f}"),
            ("object_progress", "block progress", "{:.2f}"), ("object_of_ceiling", "of ceiling", "{:.2f}"),
            ("object_final_error_px", "block final error (px)", "{:.1f}"), ("object_lost", "block lost", "{:.0%}"),
-           ("gripper_wrong_way", "gripper wrong way", "{:.0%}"))
+           ("gripper_wrong_way", "gripper wrong way", "{:.0%}"),
+           ("other_object", "went for another of its kind", "{:.0%}"), ("reached_none", "reached none", "{:.0%}"))
 
 
 def levers_markdown(result: dict) -> str:
@@ -299,6 +317,7 @@ def levers_markdown(result: dict) -> str:
         cells = [f"{_cell(by_task[t].get('gripper_of_ceiling'), '{:.2f}')} / "
                  f"{_cell(by_task[t].get('object_of_ceiling'), '{:.2f}')}" for t in tasks]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += choice_markdown(summaries, tasks)
     lines += paired_markdown(result.get("paired_with_shipped", {}))
     costs = result["step_costs_s"]
     cost_text = ", ".join(f"{t} {1e3 * s:.0f} ms ({result['steps'][t]} steps)" for t, s in costs.items()
@@ -316,6 +335,22 @@ def levers_markdown(result: dict) -> str:
               + "Commands: " + "; ".join(f"`{c['command']}` ({c['minutes']:.1f} min)" for c in result["commands"])
               + "."]
     return "\n".join(lines) + "\n"
+
+
+def choice_markdown(summaries: dict, tasks: list[str]) -> list[str]:
+    """Lines of the per-task table of where the gripper went (rows graded before it was recorded are left out)."""
+    rows = {name: by_task for name, by_task in summaries.items() if "other_object" in by_task["all"]}
+    if not rows:
+        return []
+    lines = ["", "Where the gripper went in the true approach frame or the one before (`eval.target_choice`), per "
+             "task: the share of clips in which it went for another block (another target, for a reach) than the "
+             "instructed one / came within 8 px of none:", "",
+             "| row | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
+    for name, by_task in rows.items():
+        cells = [" / ".join(_cell(by_task[t].get(k), "{:.0%}") for k in ("other_object", "reached_none"))
+                 for t in tasks]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def paired_markdown(paired: dict) -> list[str]:

@@ -63,3 +63,35 @@ def test_overfits_a_fixed_tiny_batch():
         opt.step()
         losses.append(loss.item())
     assert losses[-1] < 0.5 * losses[0], (losses[0], losses[-1])
+
+
+def _randomized(model: VideoDiT) -> VideoDiT:
+    """The model with its zero-initialized weights drawn at random (so that every path carries signal)."""
+    with torch.no_grad():
+        for p in model.parameters():
+            if not p.any():
+                p.normal_(0, 0.05)
+    return model
+
+
+def test_instruction_tokens_reach_the_video_tokens_through_attention():
+    """With the instruction MLP cut off (no word reaches adaLN), the words still change the output when they
+    are tokens in the attention, and do not when they are not; m_t and the output keep the video tokens only."""
+    x_t, t, first, ids = _inputs()
+    for as_tokens in (False, True):
+        torch.manual_seed(0)
+        model = _randomized(VideoDiT(4, 8, 3, hidden=32, depth=2, heads=4, mid_block=1, instruction_tokens=as_tokens))
+        with torch.no_grad():
+            model.instruction_mlp[-1].weight.zero_()
+            model.instruction_mlp[-1].bias.zero_()
+        base, m_t = model(x_t, t, first, ids, return_mid=True)
+        assert m_t.shape == (2, model.num_tokens, 32)
+        assert torch.allclose(base, model(x_t, t, first, (ids + 1) % 64)) != as_tokens
+
+
+def test_a_model_without_instruction_tokens_has_none_of_their_weights():
+    off = VideoDiT(4, 8, 3, hidden=32, depth=2, heads=4)
+    on = VideoDiT(4, 8, 3, hidden=32, depth=2, heads=4, instruction_tokens=True)
+    extra = set(on.state_dict()) - set(off.state_dict())
+    assert extra == {"word_tokens.weight", "word_tokens.bias", "word_positions"}
+    assert set(off.state_dict()) <= set(on.state_dict())

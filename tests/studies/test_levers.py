@@ -68,7 +68,18 @@ def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
     costs = step_costs(list(LEVERS), rounds=2, steps=1)
     assert costs["recipe + dropout"] == costs["weight on every moving part"] == costs["shipped"] == 160 / 16
     assert costs["width 224"] == 224 / 16 and costs["8x8-pixel tokens"] == 160 / 4
-    assert len(calls) == 2 * 3  # three architectures, two rounds
+    assert len(calls) == 2 * 4  # four architectures (instruction tokens are one), two rounds
+
+
+def test_a_new_architecture_is_measured_beside_the_shipped_step_and_kept_in_the_earlier_unit(monkeypatch):
+    from gem4d_lite.studies import levers
+
+    measured = {"shipped": 0.25, "instruction tokens in attention": 0.30}  # this host: 1.2x the shipped step
+    monkeypatch.setattr(levers, "step_costs", lambda titles, **_: {t: measured[t] for t in ["shipped", *titles]})
+    costs = levers.missing_step_costs(["block weight 5", "instruction tokens in attention"],
+                                      {"shipped": 0.5, "block weight 5": 0.5})
+    assert costs == {"shipped": 0.5, "block weight 5": 0.5, "instruction tokens in attention": pytest.approx(0.6)}
+    assert levers.missing_step_costs(["instruction tokens in attention"], {}) == measured
 
 
 def test_a_second_run_keeps_the_rows_of_levers_it_does_not_rerun():
@@ -86,12 +97,14 @@ def test_a_second_run_keeps_the_rows_of_levers_it_does_not_rerun():
     assert keep_earlier_levers(earlier, ["recipe + dropout", "width 224"], {}, {}) == []
 
 
-def test_a_loss_or_loop_lever_costs_the_shipped_step_and_an_architecture_lever_is_measured():
-    from gem4d_lite.studies.levers import shipped_cost_for_shipped_architecture
+def test_a_lever_costs_the_step_of_a_costed_architecture_and_a_new_architecture_is_measured():
+    from gem4d_lite.studies.levers import known_architecture_costs
 
-    costs = shipped_cost_for_shipped_architecture({"shipped": 0.5, "width 224": 0.8},
-                                                  ["block weight 5", "3x the compute, EMA 0.999", "8x8-pixel tokens"])
+    costs = known_architecture_costs({"shipped": 0.5, "width 224": 0.8, "instruction tokens in attention": 0.6},
+                                     ["block weight 5", "3x the compute, EMA 0.999", "8x8-pixel tokens",
+                                      "instruction tokens, 3x the compute, EMA 0.999"])
     assert costs["block weight 5"] == costs["3x the compute, EMA 0.999"] == 0.5 and costs["width 224"] == 0.8
+    assert costs["instruction tokens, 3x the compute, EMA 0.999"] == 0.6  # the 1x lever's model
     assert "8x8-pixel tokens" not in costs  # its step is another model's: it must be measured
 
 
