@@ -58,8 +58,9 @@ LEVERS: dict[str, dict] = {
     "block weight 5, 3x the compute, EMA 0.999": {"object_weight": 5.0, "compute": 3.0, "ema_decay": 0.999},
     "instruction tokens in attention": {"instruction_tokens": True},
     "instruction tokens, 3x the compute, EMA 0.999": {"instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
+    "instruction tokens in attention, seed 1": {"instruction_tokens": True, "seed": 1},  # is the gain the seed's?
 }
-LOOP_FIELDS = ("compute", "ema_decay")  # a lever's training-loop settings: its budget (x budget_steps) and EMA decay
+LOOP_FIELDS = ("compute", "ema_decay", "seed")  # a lever's training-loop settings: budget (x budget_steps), EMA, seed
 SAMPLER_TITLE = "shipped none s0, Heun steps"  # a sampling-only lever: the shipped model at other sampler step counts
 SAMPLER_STEPS = (10, 40)  # beside the protocol's 20
 SHIPPED_TITLE = "shipped none s0 (no dropout)"  # the shipped model, graded at w 1 in every run
@@ -141,8 +142,9 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
         steps = QUICK_STEPS if quick else max(1, round(compute * costs["shipped"] / costs[title]))
         name = lever_name(title)
         if not (out / f"{name}.safetensors").exists():
-            train_world_model(cache, out, "none", seed=0, steps=steps, name=name, quick=quick, progress=progress,
-                              val_clips=4 if quick else 32, instruction_dropout=INSTRUCTION_DROPOUT, **loop, **change)
+            train_world_model(cache, out, "none", seed=LEVERS[title].get("seed", 0), steps=steps, name=name,
+                              quick=quick, progress=progress, val_clips=4 if quick else 32,
+                              instruction_dropout=INSTRUCTION_DROPOUT, **loop, **change)
         stems[title] = out / name
     return stems
 

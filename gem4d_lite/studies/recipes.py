@@ -252,10 +252,13 @@ WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB e
 
 def link_checkpoints(checkpoints: Path, out: Path, names: tuple[str, ...]) -> None:
     """Symlink the checkpoints ``names`` (stems under ``checkpoints``) into ``out``, where a recipe reads them
-    beside its own output (a study trains against the shipped VAE and teachers); existing links are kept."""
+    beside its own output (a study trains against the shipped VAE and teachers); existing links are kept, and
+    links left dangling (their checkout moved or was removed) are made again."""
     for name in names:
         for suffix in (".json", ".safetensors"):
             link = out / f"{name}{suffix}"
+            if link.is_symlink() and not link.exists():
+                link.unlink()
             if not link.exists():
                 link.symlink_to((checkpoints / f"{name}{suffix}").resolve())
 
