@@ -24,8 +24,8 @@ from gem4d_lite.world.episode import Episode
 
 APPROACH_FRAMES = 2  # the true approach frame and the one before it
 APPROACH_PX = 8.0  # the gripper's centroid within this of an object's: it went there (~5 px on true grasps)
-NONE = "none"  # reached no object
-CHOICES = ("instructed", "other object", NONE)  # how `choice_of` sorts a rollout
+INSTRUCTED, OTHER, NONE = "instructed", "other object", "none"  # how `choice_of` sorts a rollout
+CHOICES = (INSTRUCTED, OTHER, NONE)
 
 
 def instructed_object(episode: Episode) -> str:
@@ -70,4 +70,4 @@ def went_for(frames: np.ndarray, episode: Episode, approach_px: float = APPROACH
 def choice_of(frames: np.ndarray, episode: Episode) -> str:
     """One of ``CHOICES``: did the gripper in ``frames`` (F, H, W, 3) go for the instructed object?"""
     target = went_for(frames, episode)
-    return target if target == NONE else "instructed" if target == instructed_object(episode) else "other object"
+    return target if target == NONE else INSTRUCTED if target == instructed_object(episode) else OTHER

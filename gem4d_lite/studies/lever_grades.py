@@ -10,7 +10,7 @@ import numpy as np
 
 from gem4d_lite.eval.part_motion import followed_centroids, path_progress
 from gem4d_lite.eval.protocol import bootstrap_differences
-from gem4d_lite.eval.target_choice import NONE, choice_of
+from gem4d_lite.eval.target_choice import NONE, OTHER, choice_of
 
 PARTS = ("gripper", "object")
 
@@ -67,7 +67,7 @@ def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str
             row[f"{part}_final_error_px"] = _median(grades.final_error_px[rows, j])
             row[f"{part}_lost"] = float(grades.lost[rows, j][has].mean())
         row["gripper_wrong_way"] = float(np.nanmean(grades.progress[rows, 0] < 0))
-        row["other_object"] = float(np.mean(grades.choice[rows] == "other object"))
+        row["other_object"] = float(np.mean(grades.choice[rows] == OTHER))
         row["reached_none"] = float(np.mean(grades.choice[rows] == NONE))
         out[task] = row
     return out

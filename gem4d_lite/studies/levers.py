@@ -174,7 +174,7 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     costs_path = Path(cache) / "levers" / "step_costs.json"
     # the costs the earlier levers were sized by: measured once, on a quiet machine, before the first one trained
     known = json.loads(costs_path.read_text()) if costs_path.exists() else earlier["step_costs_s"] if earlier else {}
-    costs = known_architecture_costs(known, trained) if known else {}
+    costs = known_architecture_costs(known, trained)
     if not set(trained) <= set(costs):
         costs = missing_step_costs(trained, costs, quick)
         costs_path.parent.mkdir(parents=True, exist_ok=True)
