@@ -86,7 +86,7 @@ def cmd_levers(args) -> int:
     titles = [t.strip() for t in args.only.split(";")] if args.only else None
     result = run_levers(args.cache, args.out, titles, episodes=args.episodes, budget_steps=args.budget_steps,
                         checkpoints=args.checkpoints, quick=args.quick, progress=not args.no_progress,
-                        command=_command_line(args))
+                        command=_command_line(args), device=args.device)
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'levers.md'} and .json in {result['seconds']:.0f} s")
     return 0
@@ -221,5 +221,6 @@ def add_parsers(sub) -> None:
     p.add_argument("--cache", default="cache", help="dataset cache; the levers are trained into cache/levers")
     p.add_argument("--out", default="results")
     p.add_argument("--quick", action="store_true", help="a smoke run: a few clips, 3 training steps")
+    p.add_argument("--device", default="cpu", help="torch device to train the levers on, e.g. cuda (grading: CPU)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_levers)

@@ -59,6 +59,11 @@ LEVERS: dict[str, dict] = {
     "instruction tokens in attention": {"instruction_tokens": True},
     "instruction tokens, 3x the compute, EMA 0.999": {"instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
     "instruction tokens in attention, seed 1": {"instruction_tokens": True, "seed": 1},  # is the gain the seed's?
+    "instruction tokens in attention, seed 2": {"instruction_tokens": True, "seed": 2},
+    # as many steps as the instruction tokens' 1x run: what the finer grid adds when it is paid for
+    "8x8-pixel tokens + instruction tokens, 5x the compute": {"patch": 2, "instruction_tokens": True, "compute": 5.0},
+    "instruction tokens, 3x the compute, EMA 0.999, seed 1": {"instruction_tokens": True, "compute": 3.0,
+                                                              "ema_decay": 0.999, "seed": 1},
 }
 LOOP_FIELDS = ("compute", "ema_decay", "seed")  # a lever's training-loop settings: budget (x budget_steps), EMA, seed
 SAMPLER_TITLE = "shipped none s0, Heun steps"  # a sampling-only lever: the shipped model at other sampler step counts
@@ -127,9 +132,11 @@ def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, 
 
 
 def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget_steps: int,
-                 costs: dict[str, float], quick: bool = False, progress: bool = True) -> dict[str, Path]:
-    """Train (or resume, or reuse) each lever for ``budget_steps`` shipped steps' worth of compute;
-    returns title -> checkpoint stem under ``cache/levers``."""
+                 costs: dict[str, float], quick: bool = False, progress: bool = True,
+                 device: str = "cpu") -> dict[str, Path]:
+    """Train (or resume, or reuse) each lever for ``budget_steps`` shipped steps' worth of compute (the costs are
+    CPU seconds, so a run on another ``device`` takes the same steps); returns title -> checkpoint stem under
+    ``cache/levers``."""
     ensure_data(cache, quick=quick, progress=progress)
     out = Path(cache) / "levers"
     out.mkdir(parents=True, exist_ok=True)
@@ -143,7 +150,7 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
         name = lever_name(title)
         if not (out / f"{name}.safetensors").exists():
             train_world_model(cache, out, "none", seed=LEVERS[title].get("seed", 0), steps=steps, name=name,
-                              quick=quick, progress=progress, val_clips=4 if quick else 32,
+                              quick=quick, progress=progress, val_clips=4 if quick else 32, device=device,
                               instruction_dropout=INSTRUCTION_DROPOUT, **loop, **change)
         stems[title] = out / name
     return stems
@@ -160,9 +167,9 @@ def _reconstructed(vae, clips: Clips) -> np.ndarray:
 
 def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = None, episodes: int = 64,
                budget_steps: int = 3000, checkpoints: str | Path | None = None, quick: bool = False,
-               progress: bool = True, command: str = "") -> dict:
-    """Measure the step costs, train the missing levers, grade them beside the shipped `none` seed 0 on the
-    first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
+               progress: bool = True, command: str = "", device: str = "cpu") -> dict:
+    """Measure the step costs, train the missing levers (on ``device``), grade them on the CPU beside the shipped
+    `none` seed 0 on the first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
     start = time.perf_counter()
     titles = list(titles or [*LEVERS, SAMPLER_TITLE])
     unknown = sorted(set(titles) - set(LEVERS) - {SAMPLER_TITLE})
@@ -179,7 +186,7 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
         costs = missing_step_costs(trained, costs, quick)
         costs_path.parent.mkdir(parents=True, exist_ok=True)
         costs_path.write_text(json.dumps(costs, indent=1))
-    stems = train_levers(cache, checkpoints, trained, budget_steps, costs, quick, progress)
+    stems = train_levers(cache, checkpoints, trained, budget_steps, costs, quick, progress, device)
     build_dataset("val", episodes, cache, workers=2, progress=progress)
     dataset = open_dataset(cache, "val")
     val = [dataset[i] for i in range(episodes)]

@@ -68,7 +68,7 @@ def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
     costs = step_costs(list(LEVERS), rounds=2, steps=1)
     assert costs["recipe + dropout"] == costs["weight on every moving part"] == costs["shipped"] == 160 / 16
     assert costs["width 224"] == 224 / 16 and costs["8x8-pixel tokens"] == 160 / 4
-    assert len(calls) == 2 * 4  # four architectures (instruction tokens are one), two rounds
+    assert len(calls) == 2 * 5  # five architectures (the instruction tokens' runs share one), two rounds
 
 
 def test_a_new_architecture_is_measured_beside_the_shipped_step_and_kept_in_the_earlier_unit(monkeypatch):
@@ -117,7 +117,8 @@ def test_train_levers_sizes_each_run_by_its_compute_and_passes_its_loop_settings
     monkeypatch.setattr(levers, "train_world_model", lambda cache, out, variant, **kw: runs.setdefault(kw["name"], kw))
     titles = ["width 224", "block weight 5", "3x the compute, EMA 0.999"]
     costs = {"shipped": 0.5, "width 224": 1.0, "block weight 5": 0.5, "3x the compute, EMA 0.999": 0.5}
-    levers.train_levers(tmp_path, tmp_path, titles, 3000, costs, progress=False)
+    levers.train_levers(tmp_path, tmp_path, titles, 3000, costs, progress=False, device="cuda")
+    assert {kw["device"] for kw in runs.values()} == {"cuda"}  # the steps stay those the CPU costs set
     longer = runs[lever_name("3x the compute, EMA 0.999")]
     assert longer["steps"] == 9000 and longer["ema_decay"] == 0.999 and "compute" not in longer
     assert runs[lever_name("width 224")]["steps"] == 1500 and runs[lever_name("width 224")]["hidden"] == 224
