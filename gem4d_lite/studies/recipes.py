@@ -389,7 +389,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
             continue
         start = time.perf_counter()
         job()
-        times[name] = round(time.perf_counter() - start, 1)
+        times[name] = round(time.perf_counter() - start, 3)  # ms: a quick job can take under 0.05 s
         print(f"{name}: {times[name]:.0f} s", flush=True)
     log = Path(out) / "training_times.json"
     previous = json.loads(log.read_text()) if log.exists() else {}
