@@ -24,10 +24,14 @@ def test_timestep_embedder_shape_and_distinct_times():
 
 
 def test_modulate_broadcasts_over_tokens():
-    x = torch.randn(2, 5, 8)
-    shift, scale = torch.randn(2, 8), torch.randn(2, 8)
-    expected = x * (1 + scale[:, None]) + shift[:, None]
-    assert torch.allclose(modulate(x, shift, scale), expected)
+    gen = torch.Generator().manual_seed(0)
+    x = torch.randn(2, 5, 8, generator=gen)
+    shift, scale = torch.randn(2, 8, generator=gen), torch.randn(2, 8, generator=gen)
+    product = x * (1 + scale[:, None])
+    # addcmul may round once (a fused multiply-add, e.g. on AVX-512) where this rounds twice: they differ by an ulp
+    # of the product, which is far more than the default tolerance of a sum that cancels to near 0
+    tolerance = 4 * torch.finfo(torch.float32).eps * product.abs().max().item()
+    torch.testing.assert_close(modulate(x, shift, scale), product + shift[:, None], rtol=0, atol=tolerance)
 
 
 def test_fresh_block_is_identity_and_final_layer_is_zero():
