@@ -64,6 +64,8 @@ LEVERS: dict[str, dict] = {
     "8x8-pixel tokens + instruction tokens, 5x the compute": {"patch": 2, "instruction_tokens": True, "compute": 5.0},
     "instruction tokens, 3x the compute, EMA 0.999, seed 1": {"instruction_tokens": True, "compute": 3.0,
                                                               "ema_decay": 0.999, "seed": 1},
+    "instruction tokens, 3x the compute, EMA 0.999, seed 2": {"instruction_tokens": True, "compute": 3.0,
+                                                              "ema_decay": 0.999, "seed": 2},
 }
 LOOP_FIELDS = ("compute", "ema_decay", "seed")  # a lever's training-loop settings: budget (x budget_steps), EMA, seed
 SAMPLER_TITLE = "shipped none s0, Heun steps"  # a sampling-only lever: the shipped model at other sampler step counts
