@@ -132,6 +132,16 @@ CASES: list[tuple[str, list[str], str]] = [
      E + "argument --alpha: must be a finite number, got nan"),
     ("train: --out under a file", ["train", "vae", "--cache", "{new}", "--out", "{file}/ckpt"],
      E + "argument --out: cannot create {file}/ckpt: {file} is not a directory"),
+    ("rebuild: an unknown recipe name", ["rebuild", "no-such-recipe", "--cache", "{new}", "--folder", "{new}"],
+     E + "argument name: unknown rebuild 'no-such-recipe'; known: instruction-tokens-3x"),
+    ("rebuild: --only names no world model of the plan", ["rebuild", "instruction-tokens-3x", "--only", "vae",
+                                                          "--cache", "{new}", "--folder", "{new}"],
+     E + "argument --only: not world models of the plan: vae; the plan's: world_none_s0, world_dynamic_s0, "
+         "world_none_s1, world_dynamic_s1, world_none_s2, world_dynamic_s2, world_repa_s0, world_dep_s0, "
+         "world_static_s0, world_gf_s0, world_tesseract_s0, world_none_eqc_s0"),
+    ("rebuild: --folder under a file", ["rebuild", "instruction-tokens-3x", "--cache", "{new}", "--folder",
+                                        "{file}/r"],
+     E + "argument --folder: cannot create {file}/r: {file} is not a directory"),
     ("bench: --out is a folder", ["bench", "--out", "{dir}"],
      E + "argument --out: {dir} is a directory, expected a file name"),
 ]

@@ -1,5 +1,6 @@
-"""`gem4d-lite train`: train one model, or rebuild every shipped checkpoint; `ship-rebuild` moves a finished
-rebuild into tiny_data; `checkpoints` tabulates the shipped ones; `regrade-frame-models` regrades two of them."""
+"""`gem4d-lite train`: train one model, or rebuild every shipped checkpoint; `rebuild` retrains the world models
+under a named recipe change and `ship-rebuild` moves a finished rebuild into tiny_data; `checkpoints` tabulates
+the shipped ones; `regrade-frame-models` regrades two of them."""
 
 from __future__ import annotations
 
@@ -51,6 +52,26 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_rebuild(args) -> int:
+    from gem4d_lite.studies.rebuilds import REBUILDS, rebuild_folder, train_rebuild
+    from gem4d_lite.studies.ship_rebuild import NAMES
+
+    if args.name not in REBUILDS:
+        raise CLIError(f"argument name: unknown rebuild {args.name!r}; known: {', '.join(sorted(REBUILDS))}")
+    unknown = sorted(set(args.only or []) - set(NAMES))
+    if unknown:
+        raise CLIError(f"argument --only: not world models of the plan: {', '.join(unknown)}; "
+                       f"the plan's: {', '.join(NAMES)}")
+    folder = Path(args.folder) if args.folder else rebuild_folder(args.name)
+    check_out_dir(args.cache, "--cache")
+    check_out_dir(folder, "--folder")
+    times = train_rebuild(args.cache, args.name, only=args.only, folder=folder, device=args.device,
+                          progress=not args.no_progress, quick=args.quick)
+    print(f"{folder}: trained {', '.join(times)}; commit each model as it lands, then "
+          f"`gem4d-lite ship-rebuild {folder}` once all {len(NAMES)} are there")
+    return 0
+
+
 def cmd_ship_rebuild(args) -> int:
     from gem4d_lite.checkpoints.loaders import checkpoint_dir
     from gem4d_lite.studies.ship_rebuild import NAMES, check_rebuild, ship
@@ -92,7 +113,7 @@ def cmd_regrade(args) -> int:
 
 
 def add_parsers(sub) -> None:
-    """The `train`, `ship-rebuild`, `checkpoints` and `regrade-frame-models` commands."""
+    """The `train`, `rebuild`, `ship-rebuild`, `checkpoints` and `regrade-frame-models` commands."""
     from gem4d_lite.models.world_model_config import VARIANTS
 
     p = sub.add_parser("train", help="train a model (or `all`: rebuild every shipped checkpoint)")
@@ -116,6 +137,17 @@ def add_parsers(sub) -> None:
     p.add_argument("--device", default="cpu", help="torch device to train on, e.g. cuda")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("rebuild", help="retrain the plan's world models under a named recipe change, into their own "
+                                       "folder (a few at a time: every run resumes where it stopped)")
+    p.add_argument("name", help="the recipe change, e.g. instruction-tokens-3x (studies/rebuilds.py)")
+    p.add_argument("--only", nargs="+", help="train only these world models, e.g. world_none_s0 world_dynamic_s0")
+    p.add_argument("--folder", help="where the models are written (default: rebuild/<name>)")
+    p.add_argument("--cache", default="cache", help="dataset cache (built when missing)")
+    p.add_argument("--quick", action="store_true", help="a few clips and 3 steps per model (a smoke run)")
+    p.add_argument("--device", default="cpu", help="torch device to train on, e.g. cuda")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_rebuild)
 
     p = sub.add_parser("ship-rebuild", help="move a finished world-model rebuild into tiny_data/checkpoints: all of "
                                             "the plan's world models under one recipe, or nothing")

@@ -2,6 +2,8 @@
 
 - :mod:`.recipes`: one function per shipped model and :func:`~gem4d_lite.studies.recipes.rebuild_all`
   (``gem4d-lite train``);
+- :mod:`.rebuilds` and :mod:`.ship_rebuild`: the world models retrained under a named recipe change, a few
+  at a time into rebuild/<name>, and shipped whole (``gem4d-lite rebuild``, ``ship-rebuild``);
 - :mod:`.investigation`: one-factor studies of the recipe, graded on validation (``gem4d-lite investigate``);
 - :mod:`.levers`: which lever makes the world models finish the instructed motion (``gem4d-lite levers``);
 - :mod:`.loss_lab_sweep`: the loss lab's cached sweep (``python -m gem4d_lite.studies.loss_lab_sweep``).

@@ -349,8 +349,8 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
 
     ``quick`` runs every recipe on a handful of clips for 3 steps (a smoke run). ``only`` restricts the
     run to the named checkpoints (e.g. ``["vae", "world_none_s0"]``); the others must exist.
-    ``world_settings``: WorldModelConfig fields for every world model (a recipe change being rebuilt,
-    e.g. ``{"object_weight": 0.0}`` for the plain flow-matching mean).
+    ``world_settings``: train_world_model keywords for every world model (WorldModelConfig fields and
+    ``ema_decay``; a recipe change being rebuilt, see studies/rebuilds.py).
     """
     def steps(full: int) -> int:
         return QUICK_STEPS if quick else full

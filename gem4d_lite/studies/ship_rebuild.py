@@ -1,6 +1,6 @@
 """Move a finished world-model rebuild into tiny_data: every world model of the plan at once, or nothing.
 
-A rebuild of the world models under a changed recipe (``rebuild_all(..., world_settings=...)``) is
+A rebuild of the world models under a changed recipe (``gem4d-lite rebuild``, ``studies/rebuilds.py``) is
 trained into its own folder and committed there model by model, because it takes longer than one
 session. Once the folder holds every world model of the plan, this copies them into
 ``tiny_data/checkpoints``, merges their wall times into ``training_times.json`` and rewrites the

@@ -182,23 +182,26 @@ def test_a_cached_study_from_another_recipe_is_refused_by_name(rebuilt):
 
 
 @pytest.mark.slow
-def test_world_settings_reach_every_rebuilt_world_model(rebuilt, tmp_path):
-    from gem4d_lite.studies.recipes import rebuild_all
+def test_a_named_rebuild_trains_its_recipe_into_its_own_folder(rebuilt, tmp_path, monkeypatch):
+    from gem4d_lite.studies.rebuilds import REBUILDS, Rebuild, train_rebuild
 
-    out = tmp_path / "ckpt"
-    out.mkdir()
-    for name in ("vae", "teacher_dynamic", "teacher_static"):  # what the world models read beside them
-        for suffix in (".json", ".safetensors"):
-            (out / f"{name}{suffix}").symlink_to(rebuilt / f"{name}{suffix}")
+    monkeypatch.setitem(REBUILDS, "plain-mean", Rebuild(steps=5, settings={"object_weight": 0.0, "ema_decay": 0.9}))
     cache = tmp_path / "cache"
     cache.mkdir()
     for split in ("train", "val", "train_static", "val_static"):  # the rebuild's episodes; its runs stay apart
         (cache / split).symlink_to(rebuilt.parent / "cache" / split)
-    rebuild_all(cache, out, quick=True, progress=False, only=["world_none_s0", "world_dynamic_s0"],
-                world_settings={"object_weight": 0.0})
-    for name in ("world_none_s0", "world_dynamic_s0"):
-        assert read_header(out / name)["config"]["object_weight"] == 0.0
+    folder = tmp_path / "rebuild" / "plain-mean"
+    times = train_rebuild(cache, "plain-mean", only=["world_none_s0", "world_dynamic_s0"], folder=folder,
+                          checkpoints=rebuilt, quick=True, progress=False)
+    assert set(times) == {"world_none_s0", "world_dynamic_s0"}
+    assert set(json.loads((folder / "training_times.json").read_text())) == set(times)
+    for name in times:
+        header = read_header(folder / name)
+        assert header["config"]["object_weight"] == 0.0 and header["meta"]["loop"]["ema_decay"] == 0.9
+    assert (folder / "teacher_dynamic.safetensors").resolve() == (rebuilt / "teacher_dynamic.safetensors").resolve()
     assert read_header(rebuilt / "world_none_s0")["config"]["object_weight"] == 20.0  # the shipped recipe
+    with pytest.raises(ValueError, match="not a world model of the plan"):
+        train_rebuild(cache, "plain-mean", only=["vae"], folder=folder, checkpoints=rebuilt, quick=True)
 
 
 @pytest.mark.slow
