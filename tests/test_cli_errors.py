@@ -142,6 +142,10 @@ CASES: list[tuple[str, list[str], str]] = [
     ("rebuild: --folder under a file", ["rebuild", "instruction-tokens-3x", "--cache", "{new}", "--folder",
                                         "{file}/r"],
      E + "argument --folder: cannot create {file}/r: {file} is not a directory"),
+    ("eval: --guidance nan", ["eval", "--guidance", "nan", "--cache", "{new}", "--out", "{new}"],
+     E + "argument --guidance: must be a finite number, got nan"),
+    ("demo: --guidance below 0", ["demo", "--guidance", "-1", "--out", "{new}"],
+     E + "argument --guidance: must lie in >= 0.0, got -1.0"),
     ("bench: --out is a folder", ["bench", "--out", "{dir}"],
      E + "argument --out: {dir} is a directory, expected a file name"),
 ]

@@ -7,7 +7,7 @@ import math
 import time
 from pathlib import Path
 
-from gem4d_lite.cli.checks import CLIError, check_int, check_out_dir
+from gem4d_lite.cli.checks import CLIError, check_float, check_int, check_out_dir
 from gem4d_lite.cli.output import OutputDir, json_text
 from gem4d_lite.world.tasks import TASKS
 
@@ -40,6 +40,7 @@ def check_demo(args) -> None:
                        f"{first_seed}..{first_seed + last}), got {args.seed}")
     check_int("--model-seed", args.model_seed, 0)
     check_int("--noise-seed", args.noise_seed, 0, 2**32 - 1)
+    check_float("--guidance", args.guidance, 0.0)
     models = shipped_world_models()
     if args.model_seed not in models.get(args.variant, []):
         shipped = "; ".join(f"{v} seeds {', '.join(map(str, s))}" for v, s in models.items())
@@ -59,6 +60,7 @@ def cmd_demo(args) -> int:
 
     from gem4d_lite.checkpoints.loaders import depth_function, load_vae, load_world_model, world_model_stem
     from gem4d_lite.eval.closed_loop import closed_loop
+    from gem4d_lite.models.world_model import SHIPPED_GUIDANCE, sampling_guidance
     from gem4d_lite.viz.aids_meshcat import write_aids_html
     from gem4d_lite.viz.aids_rerun import log_aids
     from gem4d_lite.world.dataset import SEED_START
@@ -74,7 +76,8 @@ def cmd_demo(args) -> int:
     vae, depth_fn = load_vae(), depth_function()
     bar.update()
     bar.set_postfix_str("rollout, AIDS, replay")
-    run = closed_loop(episode, video, vae, config.tokenizer(), depth_fn, noise_seed=args.noise_seed)
+    guidance = sampling_guidance(config, SHIPPED_GUIDANCE if args.guidance is None else args.guidance)
+    run = closed_loop(episode, video, vae, config.tokenizer(), depth_fn, noise_seed=args.noise_seed, guidance=guidance)
     bar.update()
     bar.set_postfix_str("recordings")
     result = run.report.result
@@ -142,6 +145,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--variant", default="dynamic", help="world model: none, dep, static, dynamic, repa, gf, tesseract")
     p.add_argument("--model-seed", type=int, default=0, help="training seed of the world model")
     p.add_argument("--noise-seed", type=int, default=0, help="seed of the rollout noise")
+    p.add_argument("--guidance", type=float, help="classifier-free guidance scale w of the rollout (1: off; default: "
+                                                  "the shipped models' scale)")
     p.add_argument("--out", default="demo_out")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_demo)

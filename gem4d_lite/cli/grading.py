@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
-from gem4d_lite.cli.checks import check_in_dir, check_in_file, check_int, check_out_dir
+from gem4d_lite.cli.checks import check_float, check_in_dir, check_in_file, check_int, check_out_dir
 
 
 def check_grading(args) -> None:
@@ -13,6 +14,7 @@ def check_grading(args) -> None:
         check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
     check_int("--max-seeds", getattr(args, "max_seeds", None), 1)
     check_int("--probe-clips", getattr(args, "probe_clips", None), 0)
+    check_float("--guidance", getattr(args, "guidance", None), 0.0)
     check_in_dir(args.checkpoints, "--checkpoints")
     check_out_dir(args.cache, "--cache")
     check_out_dir(args.out)
@@ -30,10 +32,10 @@ def cmd_eval(args) -> int:
     if args.table == 2:
         return _eval_table2(args)
     if args.quick:
-        config = QUICK
+        config = replace(QUICK, **_guidance(args))
     else:
         config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps,
-                                reference_clips=args.reference_clips)
+                                reference_clips=args.reference_clips, **_guidance(args))
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else None
     command = _command_line(args)
     probe_clips = args.probe_clips if args.probe_clips is not None else (16 if args.quick else 64)
@@ -107,7 +109,8 @@ def _eval_motion(args) -> int:
     checkpoints = Path(args.checkpoints) if args.checkpoints else checkpoint_dir()
     variants = [v for v in (args.variants or "none,dynamic").split(",") if v]
     models = motion_models(variants, args.extra, checkpoints)
-    result = motion_by_part(models, args.clips, args.cache, args.out, checkpoints, _command_line(args))
+    result = motion_by_part(models, args.clips, args.cache, args.out, checkpoints, _command_line(args),
+                            **_guidance(args))
     print(result["markdown"])
     print(f"wrote {out} and .md in {result['seconds']:.0f} s")
     return 0
@@ -134,6 +137,11 @@ def _eval_learning_curves(args) -> int:
     return 0
 
 
+def _guidance(args) -> dict:
+    """{"guidance": --guidance} when given; {} leaves the shipped models' scale (SHIPPED_GUIDANCE)."""
+    return {} if args.guidance is None else {"guidance": args.guidance}
+
+
 def _max_seeds(args) -> int | None:
     """How many training seeds of each variant to grade: --max-seeds, 1 with --quick, else all."""
     return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
@@ -143,9 +151,10 @@ def _eval_table2(args) -> int:
     from gem4d_lite.eval.task_success import TABLE2_VARIANTS, SuccessConfig, run_table2
 
     if args.quick:
-        config = SuccessConfig(episodes_per_task=2, k=1, steps=10)
+        config = SuccessConfig(episodes_per_task=2, k=1, steps=10, **_guidance(args))
     else:
-        config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps)
+        config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps,
+                               **_guidance(args))
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
     result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
                         command=_command_line(args), max_seeds=_max_seeds(args), keep=args.add)
@@ -164,6 +173,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--episodes", type=int, default=32, help="held-out test episodes (table 2: split over the tasks)")
     p.add_argument("--k", type=int, default=4, help="generations per episode and model")
     p.add_argument("--steps", type=int, default=20, help="sampler steps (Heun)")
+    p.add_argument("--guidance", type=float,
+                   help="classifier-free guidance scale w of every rollout (1: off; other values need world models "
+                        "trained with instruction dropout; default: the shipped models' scale; --motion too)")
     p.add_argument("--reference-clips", type=int, default=128, help="real test clips FVD-lite compares against")
     p.add_argument("--checkpoints", help="where the world models and graders are (default: tiny_data/checkpoints)")
     p.add_argument("--max-seeds", type=int, help="grade only the first N training seeds of each variant")

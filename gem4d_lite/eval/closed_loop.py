@@ -25,6 +25,7 @@ from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.aids_evaluate import EpisodeReport, run_on_episode
 from gem4d_lite.eval.competence import clip_psnr, generate_clips_4d, tracking_scores
+from gem4d_lite.models.world_model import Guidance
 from gem4d_lite.world.episode import Episode
 
 CLOSED_LOOP_AIDS = AIDSConfig(depth_source="estimator")  # camera estimated from the video, depth estimated
@@ -59,20 +60,23 @@ def _nan_median(x: np.ndarray) -> float:
 
 
 def closed_loop(episode: Episode, video, vae, tokenizer, depth_fn, noise_seed: int = 0, steps: int = 20,
-                aids_config: AIDSConfig = CLOSED_LOOP_AIDS, depth_source: str = "estimator") -> ClosedLoopRun:
+                aids_config: AIDSConfig = CLOSED_LOOP_AIDS, depth_source: str = "estimator",
+                guidance: Guidance | None = None) -> ClosedLoopRun:
     """Generate, extract, replay one held-out episode (see the module docstring).
 
     video, vae, tokenizer: a world model (``checkpoints.loaders.load_world_model`` + ``load_vae``);
     depth_fn: uint8 (F, H, W, 3) -> meters (F, H, W), e.g. ``checkpoints.loaders.depth_function()``;
-    depth_source: "estimator" (depth_fn on the generated frames) or "generated" (a model with depth channels).
+    depth_source: "estimator" (depth_fn on the generated frames) or "generated" (a model with depth channels);
+    guidance: classifier-free guidance of the rollout (``models.world_model.sampling_guidance``; None: off).
     """
     return closed_loop_runs(episode, video, vae, tokenizer, depth_fn, noise_seed, steps, aids_config,
-                            (depth_source,))[depth_source]
+                            (depth_source,), guidance)[depth_source]
 
 
 def closed_loop_runs(episode: Episode, video, vae, tokenizer, depth_fn, noise_seed: int = 0, steps: int = 20,
                      aids_config: AIDSConfig = CLOSED_LOOP_AIDS,
-                     depth_sources: tuple[str, ...] = ("estimator",)) -> dict[str, ClosedLoopRun]:
+                     depth_sources: tuple[str, ...] = ("estimator",),
+                     guidance: Guidance | None = None) -> dict[str, ClosedLoopRun]:
     """:func:`closed_loop` on ONE rollout for each depth source in ``depth_sources`` -> {source: run}."""
     if aids_config.depth_source != "estimator":
         raise ValueError("a generated video has no true depth: use an AIDSConfig with depth_source='estimator'")
@@ -83,7 +87,8 @@ def closed_loop_runs(episode: Episode, video, vae, tokenizer, depth_fn, noise_se
         raise ValueError("depth_source='generated' needs a world model that generates depth (the tesseract variant)")
     clips = clips_from_episodes([episode])
     start = time.perf_counter()
-    frames, own_depth = generate_clips_4d(video, vae, tokenizer, clips, steps=steps, noise_seeds=[noise_seed])
+    frames, own_depth = generate_clips_4d(video, vae, tokenizer, clips, steps=steps, noise_seeds=[noise_seed],
+                                          guidance=guidance)
     generated = frames[0]
     rollout_seconds = time.perf_counter() - start
     tracking, tracking_moving = tracking_scores(generated, clips.tracks[0], clips.visible[0], clips.track_moving[0],

@@ -37,9 +37,10 @@ from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
 from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
 from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
-from gem4d_lite.eval.protocol import noise_seed
+from gem4d_lite.eval.protocol import guidance_words, noise_seed, require_guidable
 from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.eval.vae_reconstruction import vae_reconstructions
+from gem4d_lite.models.world_model import SHIPPED_GUIDANCE, check_guidance_scale, sampling_guidance
 from gem4d_lite.world.dataset import build_dataset, open_dataset
 
 RESULT_NAME = "motion_by_part"  # results/<this>.json and .md
@@ -177,8 +178,9 @@ def _references(clips, episodes, parts, vae) -> tuple[dict, dict, dict]:
 
 
 def _grade_models(models: dict[str, list], clips, episodes, parts, vae, rows: dict, followed: dict,
-                  approach: dict) -> dict:
-    """One rollout per episode of every model's seeds, graded into rows / followed / approach; the per-seed means."""
+                  approach: dict, guidance: float = 1.0) -> dict:
+    """One rollout per episode of every model's seeds (classifier-free guidance scale ``guidance``), graded into
+    rows / followed / approach; the per-seed means."""
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     per_seed = {}
     for name, stems in models.items():
@@ -186,7 +188,8 @@ def _grade_models(models: dict[str, list], clips, episodes, parts, vae, rows: di
         for stem in tqdm(stems, desc=name):
             video, config, _ = load_world_model(stem)
             with torch.no_grad():
-                frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds)
+                frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds,
+                                        guidance=sampling_guidance(config, guidance))
             values.append(by_part(frames, clips, parts))
             errors.append(centroid_errors(frames, episodes))
             closest.append(closest_approaches(frames, episodes))
@@ -228,10 +231,12 @@ def _followed_lines(followed: dict) -> list[str]:
 
 
 def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, out: str | Path, checkpoints: Path,
-                   command: str) -> dict:
-    """Grade ``models`` (row name -> checkpoint stems, one per seed) and the references on the first
-    ``clip_count`` validation episodes; writes ``out/motion_by_part.json`` and ``.md``; returns the result
+                   command: str, guidance: float = SHIPPED_GUIDANCE) -> dict:
+    """Grade ``models`` (row name -> checkpoint stems, one per seed; rollouts with classifier-free guidance scale
+    ``guidance``) and the references on the first ``clip_count`` validation episodes; writes ``out/motion_by_part.json`` and ``.md``; returns the result
     (its "markdown" holds the four tables and the footnote, which names ``command``)."""
+    check_guidance_scale(guidance)
+    require_guidable([s for stems in models.values() for s in stems], guidance)
     start = time.perf_counter()
     build_dataset("val", clip_count, cache, workers=2, progress=False)  # a no-op when the cache has them
     dataset = open_dataset(cache, "val")
@@ -242,7 +247,7 @@ def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, 
     travel = {p: float(np.median(np.concatenate([d[part == p] for d, part in zip(largest, parts)]))) for p in PARTS}
     vae = load_vae(Path(checkpoints) / "vae")
     rows, followed, approach = _references(clips, episodes, parts, vae)
-    per_seed = _grade_models(models, clips, episodes, parts, vae, rows, followed, approach)
+    per_seed = _grade_models(models, clips, episodes, parts, vae, rows, followed, approach, guidance)
     followed = {k: v if v.ndim == 4 else v[None] for k, v in followed.items()}  # (seeds, clips, parts, columns)
     approach = {k: v if v.ndim == 2 else v[None] for k, v in approach.items()}  # (seeds, clips)
     tasks = [e.task for e in episodes]
@@ -250,10 +255,10 @@ def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, 
              *approach_table(approach, followed, tasks)]
     seconds = time.perf_counter() - start
     lines.append(f"\n{FOOTNOTE} {clip_count} validation "
-                 f"clips, one rollout per clip and model (20 Heun steps), mean (± sd over seeds); "
+                 f"clips, one rollout per clip and model (20 Heun steps{guidance_words(guidance)}), mean (± sd over seeds); "
                  f"`{command}` ({seconds / 60:.1f} min).")
     text = "\n".join(lines) + "\n"
-    result = {"clips": clip_count, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
+    result = {"clips": clip_count, "guidance": guidance, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
               "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()},
               "tasks": tasks, "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
               "followed_per_clip": {k: v.tolist() for k, v in followed.items()},

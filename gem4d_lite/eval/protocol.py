@@ -30,6 +30,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from gem4d_lite.checkpoints.io import read_header
 from gem4d_lite.checkpoints.loaders import load_world_model
 from gem4d_lite.data.clips import Clips
 from gem4d_lite.data.images import to_model_images
@@ -40,6 +41,7 @@ from gem4d_lite.metrics.points import chamfer_l1
 from gem4d_lite.metrics.video import frechet_distance, ssim
 from gem4d_lite.models.depth_estimator import DepthEstimator
 from gem4d_lite.models.vae import TinyVAE
+from gem4d_lite.models.world_model import SHIPPED_GUIDANCE, check_guidance_scale, sampling_guidance
 from gem4d_lite.models.video_encoder import VideoEncoder
 
 CLIP_METRICS = ("psnr", "ssim", "depth_abs_rel", "depth_delta_1", "depth_delta_2", "chamfer_l1", "tracking",
@@ -53,7 +55,9 @@ POINT_STRIDE = 2  # Chamfer uses every second pixel in each direction (1024 poin
 class ProtocolConfig:
     """episodes: graded test episodes; k: generations per episode and model; steps/method: the
     ODE sampler; reference_clips: real test clips (seeds after the graded ones) that FVD-lite
-    compares against; bootstrap: resamples of the paired comparison; seed: offsets the noise."""
+    compares against; bootstrap: resamples of the paired comparison; seed: offsets the noise;
+    guidance: classifier-free guidance scale w of every rollout (1: off; other values need models
+    trained with instruction dropout; default: the shipped models' SHIPPED_GUIDANCE)."""
 
     episodes: int = 32
     k: int = 4
@@ -62,8 +66,10 @@ class ProtocolConfig:
     reference_clips: int = 128
     bootstrap: int = 2000
     seed: int = 0
+    guidance: float = SHIPPED_GUIDANCE
 
     def __post_init__(self):
+        check_guidance_scale(self.guidance)
         for name in ("episodes", "k", "steps", "reference_clips", "bootstrap"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -77,6 +83,22 @@ class Graders:
 
     depth_estimator: DepthEstimator
     video_encoder: VideoEncoder
+
+
+def require_guidable(stems: list[Path], scale: float) -> None:
+    """ValueError, before any grading, when rollouts at guidance ``scale`` (not 1) would use a world model of
+    ``stems`` trained without instruction dropout (``models.world_model.sampling_guidance``)."""
+    if scale == 1.0:
+        return
+    unguided = [Path(s).name for s in stems if not read_header(s)["config"].get("instruction_dropout", 0.0) > 0]
+    if unguided:
+        raise ValueError(f"guidance w = {scale:g} needs world models trained with instruction dropout; "
+                         f"{', '.join(unguided)} {'was' if len(unguided) == 1 else 'were'} trained without")
+
+
+def guidance_words(scale: float) -> str:
+    """How a table's footnote names the rollouts' guidance: '' when off (w = 1)."""
+    return "" if scale == 1.0 else f", classifier-free guidance w = {scale:g}"
 
 
 def noise_seed(episode_seed: int, generation: int, offset: int = 0) -> int:
@@ -234,7 +256,8 @@ def model_rows(name: str, stems: list[Path], vae: TinyVAE, clips: Clips, graders
         per_seed, per_seed_own = [], []
         for g in range(config.k):
             frames, depth = generate_clips_4d(video, vae, model_config.tokenizer(), clips, steps=config.steps,
-                                              method=config.method, noise_seeds=noise_seeds(clips, g, config))
+                                              method=config.method, noise_seeds=noise_seeds(clips, g, config),
+                                              guidance=sampling_guidance(model_config, config.guidance))
             graded = grade_clips(frames, clips, graders)
             per_seed.append(graded)
             if depth is not None:  # the same rollouts: only the depth columns are graded again

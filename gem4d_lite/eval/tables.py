@@ -23,8 +23,8 @@ from gem4d_lite.checkpoints.loaders import (checkpoint_dir, load_depth_estimator
 from gem4d_lite.data.clips import Clips, load_clips
 from gem4d_lite.eval.probes import mid_features, probe_report
 from gem4d_lite.eval.protocol import (CLIP_METRICS, HIGHER_IS_BETTER, OWN_DEPTH_SUFFIX, Graders, ProtocolConfig, Row,
-                                      model_row, model_rows,
-                                      paired_difference, reference_rows, video_features)
+                                      guidance_words, model_row, model_rows, paired_difference, reference_rows,
+                                      require_guidable, video_features)
 from gem4d_lite.world.dataset import build_dataset
 
 TABLE_VARIANTS = {1: ("none", "repa", "dynamic", "gf", "tesseract"), 3: ("none", "dep", "static", "dynamic")}
@@ -146,7 +146,7 @@ def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command
     if probes:
         lines += probe_markdown(probes)
     lines += ["", f"{config.episodes} held-out test episodes (all tasks), k = {config.k} generations each, "
-              f"{config.method} sampler with {config.steps} steps, FVD-lite on the shipped video encoder's features "
+              f"{config.method} sampler with {config.steps} steps{guidance_words(config.guidance)}, FVD-lite on the shipped video encoder's features "
               f"against {config.reference_clips} real test clips of other seeds (N = {config.episodes} clips per set). "
               f"Command: `{command}` ({seconds / 60:.1f} min)."]
     return "\n".join(lines) + "\n"
@@ -170,6 +170,7 @@ def run_table(table: int, cache: str | Path, out: str | Path, config: ProtocolCo
     if missing:
         raise FileNotFoundError(f"no shipped checkpoints for {missing} in {checkpoints}; "
                                 "train them with `gem4d-lite train world-model --variant ...`")
+    require_guidable([s for v in variants for s in stems[v]], config.guidance)
     clips = load_test_clips(cache, config.episodes, progress=progress)
     reference_set = load_test_clips(cache, config.reference_clips, offset=config.episodes, progress=progress)
     graders = Graders(load_depth_estimator(checkpoints / "depth_estimator"),

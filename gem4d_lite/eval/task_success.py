@@ -33,8 +33,10 @@ from gem4d_lite.checkpoints.io import read_header
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function, load_vae, load_world_model
 from gem4d_lite.eval.aids_evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop_runs
-from gem4d_lite.eval.protocol import OWN_DEPTH_SUFFIX, bootstrap_differences, noise_seed
+from gem4d_lite.eval.protocol import (OWN_DEPTH_SUFFIX, bootstrap_differences, guidance_words, noise_seed,
+                                      require_guidable)
 from gem4d_lite.eval.tables import shipped_stems
+from gem4d_lite.models.world_model import SHIPPED_GUIDANCE, check_guidance_scale, sampling_guidance
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import Episode, make_episode
 from gem4d_lite.world.tasks import TASKS
@@ -46,14 +48,17 @@ TABLE2_SEED_OFFSET = 3000  # test-split seeds of Table 2's episodes (the other t
 @dataclass(frozen=True)
 class SuccessConfig:
     """episodes_per_task: held-out episodes of each task; k: rollouts per episode and model;
-    steps: sampler steps; seed: offsets the rollout noise (as ProtocolConfig.seed)."""
+    steps: sampler steps; seed: offsets the rollout noise (as ProtocolConfig.seed); guidance: classifier-free
+    guidance scale w of every rollout (as ProtocolConfig.guidance)."""
 
     episodes_per_task: int = 8
     k: int = 4
     steps: int = 20
     seed: int = 0
+    guidance: float = SHIPPED_GUIDANCE
 
     def __post_init__(self):
+        check_guidance_scale(self.guidance)
         for name in ("episodes_per_task", "k", "steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -98,13 +103,14 @@ def model_success_rows(name: str, stems: list[Path], vae, depth_fn, episodes: li
         video, model_config, meta = load_world_model(stem)
         seeds.append(int(meta.get("loop", {}).get("seed", len(seeds))))
         tokenizer = model_config.tokenizer()
+        guidance = sampling_guidance(model_config, config.guidance)
         sources = ("estimator", "generated") if video.depth_channels else ("estimator",)
         per_seed = {source: [] for source in sources}
         for g in range(config.k):
             per_generation = {source: [] for source in sources}
             for episode in episodes:
                 runs = closed_loop_runs(episode, video, vae, tokenizer, depth_fn, rollout_seed(episode, g, config),
-                                        config.steps, CLOSED_LOOP_AIDS, sources)
+                                        config.steps, CLOSED_LOOP_AIDS, sources, guidance)
                 for source, run in runs.items():
                     per_generation[source].append(run.report.success)
                     median_error.setdefault(source, []).append(run.summary()["median_ee_translation_error_m"])
@@ -151,7 +157,7 @@ def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, com
             lines.append(f"| {a} - {b} (paired, 95 % interval) | | | | | | {100 * d['difference']:+.1f} points "
                          f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}] |")
     lines += ["", f"{config.episodes_per_task} held-out test episodes per task, k = {config.k} rollouts each "
-              f"({config.steps} Heun steps); AIDS with the camera estimated from the video; command: `{command}` "
+              f"({config.steps} Heun steps{guidance_words(config.guidance)}); AIDS with the camera estimated from the video; command: `{command}` "
               f"({seconds / 60:.1f} min, with the run that made any kept rows)."]
     if "tesseract" + OWN_DEPTH_SUFFIX in rows:
         lines += ["", "`tesseract` is given each episode's true first-frame depth, which no other row sees. In its row AIDS "
@@ -194,6 +200,7 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
     missing = [v for v, s in stems.items() if not s]
     if missing:
         raise FileNotFoundError(f"no shipped checkpoints for {missing} in {checkpoints}")
+    require_guidable([s for paths in stems.values() for s in paths], config.guidance)
     episodes = table2_episodes(config)
     tasks = [e.task for e in episodes]
     estimator = weights_hashes([checkpoints / "depth_estimator"])

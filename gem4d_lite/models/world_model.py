@@ -18,6 +18,7 @@ generated depth in meters at the image resolution (what it offers AIDS in place 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -42,6 +43,26 @@ class Guidance:
 
     def active(self, t: float) -> bool:
         return self.scale != 1.0 and self.t_low <= t <= self.t_high
+
+
+SHIPPED_GUIDANCE = 1.0  # the scale w at which the shipped world models are sampled and graded (chosen on validation)
+
+
+def check_guidance_scale(scale: float) -> None:
+    """ValueError unless ``scale`` is a guidance scale w: a finite number >= 0 (1: off)."""
+    if not (math.isfinite(scale) and scale >= 0):
+        raise ValueError(f"guidance must be a finite number >= 0 (1: off), got {scale}")
+
+
+def sampling_guidance(config, scale: float) -> Guidance | None:
+    """The guidance of scale ``scale`` (None at 1: off) for a world model of ``config`` (a WorldModelConfig);
+    ValueError for a model trained without instruction dropout, which never saw the null instruction."""
+    if scale == 1.0:
+        return None
+    if not config.instruction_dropout > 0:
+        raise ValueError(f"guidance w = {scale} needs a world model trained with instruction dropout (the null "
+                         "instruction it extrapolates from); this one was trained without")
+    return Guidance(scale)
 
 
 def guided_velocity(video: VideoDiT, first_latent: torch.Tensor, instruction_ids: torch.Tensor,

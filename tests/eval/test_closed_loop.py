@@ -46,6 +46,21 @@ def test_aids_sees_the_rollout_and_estimated_depth_while_the_truth_grades_it(epi
     assert np.array_equal(again.generated, run.generated)  # same noise seed, same rollout
 
 
+def test_a_guided_closed_loop_rolls_out_with_that_guidance(episodes_by_task, world_model):
+    from gem4d_lite.data.clips import clips_from_episodes
+    from gem4d_lite.eval.competence import generate_clips_4d
+    from gem4d_lite.models.world_model import Guidance
+
+    episode = episodes_by_task["reach_target"]
+    video, vae, tokenizer = world_model
+    guided = closed_loop(episode, video, vae, tokenizer, depth_function(), noise_seed=3, steps=4,
+                         guidance=Guidance(2.0))
+    plain = closed_loop(episode, video, vae, tokenizer, depth_function(), noise_seed=3, steps=4)
+    expected, _ = generate_clips_4d(video, vae, tokenizer, clips_from_episodes([episode]), steps=4, noise_seeds=[3],
+                                    guidance=Guidance(2.0))
+    assert np.array_equal(guided.generated, expected[0]) and not np.array_equal(guided.generated, plain.generated)
+
+
 def test_closed_loop_refuses_true_depth(episodes_by_task, world_model):
     video, vae, tokenizer = world_model
     with pytest.raises(ValueError, match="no true depth"):

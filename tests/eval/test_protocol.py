@@ -45,6 +45,26 @@ def test_bad_protocol_settings_are_refused():
         ProtocolConfig(k=0)
     with pytest.raises(ValueError, match="at least 2"):
         ProtocolConfig(episodes=1)
+    with pytest.raises(ValueError, match="guidance must be a finite number"):
+        ProtocolConfig(guidance=float("nan"))
+
+
+def test_guided_grading_is_refused_before_any_work_for_models_trained_without_dropout(tmp_path):
+    from dataclasses import asdict
+
+    from gem4d_lite.checkpoints.io import save_checkpoint
+    from gem4d_lite.data.vocabulary import world_vocabulary
+    from gem4d_lite.eval.protocol import guidance_words, require_guidable
+    from gem4d_lite.models.world_model_config import WorldModelConfig
+
+    for name, dropout in (("plain", 0.0), ("dropped", 0.1)):
+        config = WorldModelConfig(variant="none", vocabulary=world_vocabulary(), instruction_dropout=dropout)
+        save_checkpoint(tmp_path / name, {"w": torch.zeros(1)}, "world_model", asdict(config), {})
+    require_guidable([tmp_path / "plain"], 1.0)  # unguided: any model
+    require_guidable([tmp_path / "dropped"], 2.0)
+    with pytest.raises(ValueError, match="w = 2 needs .* instruction dropout; plain was trained without"):
+        require_guidable([tmp_path / "dropped", tmp_path / "plain"], 2.0)
+    assert guidance_words(1.0) == "" and guidance_words(2.0) == ", classifier-free guidance w = 2"
 
 
 def test_ground_truth_grades_are_each_graders_ceiling(clips, graders):

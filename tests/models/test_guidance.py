@@ -11,7 +11,8 @@ from gem4d_lite.data.tokenizer import PAD_ID
 from gem4d_lite.data.vocabulary import world_vocabulary
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.video_dit import VideoDiT
-from gem4d_lite.models.world_model import Guidance, guided_velocity, rollout, rollout_noise
+from gem4d_lite.models.world_model import (Guidance, check_guidance_scale, guided_velocity, rollout, rollout_noise,
+                                          sampling_guidance)
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.train.world_model_job import WorldModelJob
 
@@ -108,3 +109,16 @@ def test_instruction_dropout_pads_about_that_share_and_leaves_the_rest_of_the_ba
 def test_instruction_dropout_must_lie_in_zero_one():
     with pytest.raises(ValueError, match="instruction_dropout"):
         WorldModelConfig(instruction_dropout=1.0)
+
+
+def test_sampling_guidance_is_off_at_one_and_needs_a_model_trained_with_dropout():
+    vocabulary = world_vocabulary()
+    plain = WorldModelConfig(variant="none", vocabulary=vocabulary)
+    dropped = WorldModelConfig(variant="none", vocabulary=vocabulary, instruction_dropout=0.1)
+    assert sampling_guidance(plain, 1.0) is None and sampling_guidance(dropped, 1.0) is None
+    assert sampling_guidance(dropped, 2.0) == Guidance(2.0)
+    with pytest.raises(ValueError, match="trained with instruction dropout"):
+        sampling_guidance(plain, 2.0)
+    for bad in (float("nan"), float("inf"), -0.5):
+        with pytest.raises(ValueError, match="finite number >= 0"):
+            check_guidance_scale(bad)
