@@ -112,6 +112,13 @@ def cmd_regrade(args) -> int:
     return 0
 
 
+def _add_training_options(p) -> None:
+    """--quick, --device and --no-progress, shared by `train` and `rebuild`."""
+    p.add_argument("--quick", action="store_true", help="a few clips and 3 steps per model (a smoke run)")
+    p.add_argument("--device", default="cpu", help="torch device to train on, e.g. cuda")
+    p.add_argument("--no-progress", action="store_true")
+
+
 def add_parsers(sub) -> None:
     """The `train`, `rebuild`, `ship-rebuild`, `checkpoints` and `regrade-frame-models` commands."""
     from gem4d_lite.models.world_model_config import VARIANTS
@@ -133,9 +140,7 @@ def add_parsers(sub) -> None:
                         "there, so a killed run continues where it stopped when started again")
     p.add_argument("--name", help="world-model: checkpoint name (default world_<variant>_s<seed>)")
     p.add_argument("--only", nargs="+", help="all: rebuild only these checkpoints")
-    p.add_argument("--quick", action="store_true", help="a few clips and 3 steps per model (a smoke run)")
-    p.add_argument("--device", default="cpu", help="torch device to train on, e.g. cuda")
-    p.add_argument("--no-progress", action="store_true")
+    _add_training_options(p)
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("rebuild", help="retrain the plan's world models under a named recipe change, into their own "
@@ -144,9 +149,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--only", nargs="+", help="train only these world models, e.g. world_none_s0 world_dynamic_s0")
     p.add_argument("--folder", help="where the models are written (default: rebuild/<name>)")
     p.add_argument("--cache", default="cache", help="dataset cache (built when missing)")
-    p.add_argument("--quick", action="store_true", help="a few clips and 3 steps per model (a smoke run)")
-    p.add_argument("--device", default="cpu", help="torch device to train on, e.g. cuda")
-    p.add_argument("--no-progress", action="store_true")
+    _add_training_options(p)
     p.set_defaults(func=cmd_rebuild)
 
     p = sub.add_parser("ship-rebuild", help="move a finished world-model rebuild into tiny_data/checkpoints: all of "
