@@ -28,7 +28,7 @@ def _fake_models(monkeypatch, make_generated):
     monkeypatch.setattr(loaders, "load_vae", lambda: None)
     monkeypatch.setattr(loaders, "depth_function", lambda: None)
 
-    def closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed=0):
+    def closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed=0, guidance=None):
         generated = make_generated(episode.rgb)
         seen = replace(episode, rgb=generated)
         report = run_on_episode(seen, keep_result=True)  # true depth: the fake has no estimator
