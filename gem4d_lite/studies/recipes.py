@@ -384,6 +384,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
         raise ValueError(f"unknown checkpoint names {unknown}; known: {names}")
     ensure_data(cache, quick=quick, progress=progress)
     times: dict[str, float] = {}
+    log = Path(out) / "training_times.json"
     for name, job in jobs:
         if only and name not in only:
             continue
@@ -391,10 +392,8 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
         job()
         times[name] = round(time.perf_counter() - start, 3)  # ms: a quick job can take under 0.05 s
         print(f"{name}: {times[name]:.0f} s", flush=True)
-    log = Path(out) / "training_times.json"
-    previous = json.loads(log.read_text()) if log.exists() else {}
-    log.write_text(json.dumps({**previous, **times}, indent=1, sort_keys=True))
-
+        previous = json.loads(log.read_text()) if log.exists() else {}  # after each job: a killed run keeps them
+        log.write_text(json.dumps({**previous, name: times[name]}, indent=1, sort_keys=True))
     if Path(out).resolve() == checkpoint_dir().resolve():
         write_manifest()
     return times

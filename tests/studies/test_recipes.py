@@ -4,6 +4,7 @@ sizes: 8 training clips, 3 steps per model), and what it writes."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -202,6 +203,18 @@ def test_a_named_rebuild_trains_its_recipe_into_its_own_folder(rebuilt, tmp_path
     assert read_header(rebuilt / "world_none_s0")["config"]["object_weight"] == 20.0  # the shipped recipe
     with pytest.raises(ValueError, match="not a world model of the plan"):
         train_rebuild(cache, "plain-mean", only=["vae"], folder=folder, checkpoints=rebuilt, quick=True)
+
+
+    def stop_at_dynamic(cache, out, variant, seed, **kwargs):  # a run killed while it trains its second model
+        if variant == "dynamic":
+            raise KeyboardInterrupt
+        return Path(out) / f"world_{variant}_s{seed}"
+
+    monkeypatch.setattr("gem4d_lite.studies.recipes.train_world_model", stop_at_dynamic)
+    with pytest.raises(KeyboardInterrupt):
+        train_rebuild(cache, "plain-mean", only=["world_none_s1", "world_dynamic_s1"], folder=folder,
+                      checkpoints=rebuilt, quick=True, progress=False)
+    assert "world_none_s1" in json.loads((folder / "training_times.json").read_text())  # kept at once
 
 
 @pytest.mark.slow
