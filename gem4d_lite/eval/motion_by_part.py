@@ -233,8 +233,9 @@ def _followed_lines(followed: dict) -> list[str]:
 def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, out: str | Path, checkpoints: Path,
                    command: str, guidance: float = SHIPPED_GUIDANCE) -> dict:
     """Grade ``models`` (row name -> checkpoint stems, one per seed; rollouts with classifier-free guidance scale
-    ``guidance``) and the references on the first ``clip_count`` validation episodes; writes ``out/motion_by_part.json`` and ``.md``; returns the result
-    (its "markdown" holds the four tables and the footnote, which names ``command``)."""
+    ``guidance``) and the references on the first ``clip_count`` validation episodes; writes
+    ``out/motion_by_part.json`` and ``.md``; returns the result (its "markdown" holds the four tables and the
+    footnote, which names ``command``)."""
     check_guidance_scale(guidance)
     require_guidable([s for stems in models.values() for s in stems], guidance)
     start = time.perf_counter()
@@ -255,10 +256,12 @@ def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, 
              *approach_table(approach, followed, tasks)]
     seconds = time.perf_counter() - start
     lines.append(f"\n{FOOTNOTE} {clip_count} validation "
-                 f"clips, one rollout per clip and model (20 Heun steps{guidance_words(guidance)}), mean (± sd over seeds); "
+                 f"clips, one rollout per clip and model (20 Heun steps{guidance_words(guidance)}), "
+                 f"mean (± sd over seeds); "
                  f"`{command}` ({seconds / 60:.1f} min).")
     text = "\n".join(lines) + "\n"
-    result = {"clips": clip_count, "guidance": guidance, "parts": list(PARTS), "travel_px": travel, "per_seed": per_seed,
+    result = {"clips": clip_count, "guidance": guidance, "parts": list(PARTS), "travel_px": travel,
+              "per_seed": per_seed,
               "rows": {k: np.nanmean(v, axis=-2).tolist() for k, v in rows.items()},
               "tasks": tasks, "followed_columns": [key for key, _, _ in FOLLOWED_COLUMNS],
               "followed_per_clip": {k: v.tolist() for k, v in followed.items()},

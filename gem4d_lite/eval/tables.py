@@ -146,7 +146,8 @@ def markdown(rows: list[Row], comparisons: dict, config: ProtocolConfig, command
     if probes:
         lines += probe_markdown(probes)
     lines += ["", f"{config.episodes} held-out test episodes (all tasks), k = {config.k} generations each, "
-              f"{config.method} sampler with {config.steps} steps{guidance_words(config.guidance)}, FVD-lite on the shipped video encoder's features "
+              f"{config.method} sampler with {config.steps} steps{guidance_words(config.guidance)}, "
+              "FVD-lite on the shipped video encoder's features "
               f"against {config.reference_clips} real test clips of other seeds (N = {config.episodes} clips per set). "
               f"Command: `{command}` ({seconds / 60:.1f} min)."]
     return "\n".join(lines) + "\n"

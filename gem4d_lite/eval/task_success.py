@@ -157,7 +157,8 @@ def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, com
             lines.append(f"| {a} - {b} (paired, 95 % interval) | | | | | | {100 * d['difference']:+.1f} points "
                          f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}] |")
     lines += ["", f"{config.episodes_per_task} held-out test episodes per task, k = {config.k} rollouts each "
-              f"({config.steps} Heun steps{guidance_words(config.guidance)}); AIDS with the camera estimated from the video; command: `{command}` "
+              f"({config.steps} Heun steps{guidance_words(config.guidance)}); AIDS with the camera estimated from the "
+              f"video; command: `{command}` "
               f"({seconds / 60:.1f} min, with the run that made any kept rows)."]
     if "tesseract" + OWN_DEPTH_SUFFIX in rows:
         lines += ["", "`tesseract` is given each episode's true first-frame depth, which no other row sees. In its row AIDS "
