@@ -5,17 +5,31 @@ the shipped models, against the shipped VAE, teachers and depth estimator (linke
 takes longer than a session, so it is trained a few models at a time and each finished model is committed
 as it lands; ``gem4d-lite ship-rebuild`` ships the folder once it is whole.
 
+Its models are trained in several sessions, possibly on different hosts, so the wall times of its runs do not
+compare. The equal-compute `none` therefore gets its steps from the CPU cost of a `dynamic` step over a `none`
+step under the recipe, measured side by side in one run (``equal_compute_ratio``) and kept in the folder's
+``step_costs.json``, so that a resumed run keeps its step count.
+
     gem4d-lite rebuild instruction-tokens-3x --only world_none_s0 world_dynamic_s0
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+import statistics
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+import torch
+
+from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
-from gem4d_lite.studies.recipes import link_checkpoints, rebuild_all
+from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
+from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.studies.levers import cpu_step_seconds
+from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, link_checkpoints, rebuild_all
 from gem4d_lite.studies.ship_rebuild import NAMES
+from gem4d_lite.train.world_model_job import JointObjective
 
 SHARED = ("vae", "teacher_dynamic", "teacher_static", "depth_estimator", "video_encoder")  # read, not retrained
 
@@ -39,6 +53,35 @@ REBUILDS: dict[str, Rebuild] = {
 }
 
 
+def equal_compute_ratio(recipe: Rebuild, rounds: int = 3, steps: int = 3) -> dict[str, float]:
+    """CPU seconds of a `none` and a `dynamic` training step under ``recipe`` (batch 16, one thread, median of
+    ``rounds`` interleaved rounds of ``steps`` steps) and their ratio, dynamic / none."""
+    config_fields = {f.name for f in fields(WorldModelConfig)}
+    settings = {k: v for k, v in recipe.settings.items() if k in config_fields}
+    objectives, batches, times = {}, {}, {}
+    for variant in ("none", "dynamic"):
+        torch.manual_seed(0)
+        config = WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
+                                  **settings)
+        objectives[variant] = JointObjective(config, geo_dim=TEACHER_DIM if config.uses_geometry_dit else 0)
+        batches[variant] = random_batch(config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
+        times[variant] = []
+    for _ in range(rounds):
+        for variant in objectives:
+            times[variant].append(cpu_step_seconds(objectives[variant], batches[variant], steps))
+    costs = {variant: statistics.median(t) for variant, t in times.items()}
+    return {**costs, "ratio": costs["dynamic"] / costs["none"]}
+
+
+def equal_compute_steps(recipe: Rebuild, folder: Path) -> int:
+    """Steps of the rebuild's equal-compute `none`: recipe.steps x the measured cost ratio, measured once and
+    kept in ``folder/step_costs.json`` (a resumed run must keep its step count)."""
+    path = folder / "step_costs.json"
+    if not path.exists():
+        path.write_text(json.dumps(equal_compute_ratio(recipe), indent=1))
+    return max(recipe.steps, round(recipe.steps * json.loads(path.read_text())["ratio"]))
+
+
 def rebuild_folder(name: str) -> Path:
     """Where the rebuild ``name`` is trained and committed: rebuild/<name> (relative to the working directory)."""
     return Path("rebuild") / name
@@ -59,5 +102,7 @@ def train_rebuild(cache: str | Path, name: str, only: list[str] | None = None, f
     out = Path(folder) if folder is not None else rebuild_folder(name)
     out.mkdir(parents=True, exist_ok=True)
     link_checkpoints(checkpoints or checkpoint_dir(), out, SHARED)
+    names = list(only or NAMES)
+    equal_compute = equal_compute_steps(recipe, out) if EQUAL_COMPUTE_NAME in names and not quick else None
     return rebuild_all(cache, out, world_steps=recipe.steps, quick=quick, progress=progress, device=device,
-                       only=list(only or NAMES), world_settings=recipe.settings)
+                       only=names, world_settings=recipe.settings, equal_compute=equal_compute)

@@ -344,13 +344,14 @@ def equal_compute_steps(out: str | Path, steps: int) -> int:
 
 def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STEPS, quick: bool = False,
                 progress: bool = True, only: list[str] | None = None, device: str = "cpu",
-                world_settings: dict | None = None) -> dict[str, float]:
+                world_settings: dict | None = None, equal_compute: int | None = None) -> dict[str, float]:
     """Rebuild every shipped checkpoint in dependency order; prints and returns the wall time of each.
 
     ``quick`` runs every recipe on a handful of clips for 3 steps (a smoke run). ``only`` restricts the
     run to the named checkpoints (e.g. ``["vae", "world_none_s0"]``); the others must exist.
     ``world_settings``: train_world_model keywords for every world model (WorldModelConfig fields and
-    ``ema_decay``; a recipe change being rebuilt, see studies/rebuilds.py).
+    ``ema_decay``; a recipe change being rebuilt, see studies/rebuilds.py); ``equal_compute``: the steps of the
+    equal-compute `none` (default: from the wall times of the none / dynamic pairs in ``out``).
     """
     def steps(full: int) -> int:
         return QUICK_STEPS if quick else full
@@ -375,7 +376,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
                          progress=progress, **(world_settings or {}))))
     # last, so that the cost ratio is the median over every none / dynamic seed pair
     jobs.append((EQUAL_COMPUTE_NAME, lambda: train_world_model(
-        cache, out, "none", 0, steps=equal_compute_steps(out, steps(world_steps)), quick=quick,
+        cache, out, "none", 0, steps=equal_compute or equal_compute_steps(out, steps(world_steps)), quick=quick,
         snapshot_every=0 if quick else WORLD_SNAPSHOT_EVERY, device=device, progress=progress,
         name=EQUAL_COMPUTE_NAME, **(world_settings or {}))))
     names = [name for name, _ in jobs]
