@@ -114,23 +114,29 @@ def architecture(change: dict) -> tuple:
     return tuple(sorted((k, v) for k, v in change.items() if k in ARCHITECTURE_FIELDS))
 
 
+def interleaved_step_costs(configs: dict, rounds: int = 3, steps: int = 3) -> dict:
+    """CPU seconds per training step (batch 16, one thread) of each WorldModelConfig in ``configs`` (key -> config),
+    median over ``rounds`` interleaved rounds, so that a host's changing load hits every model alike."""
+    objectives, batches = {}, {}
+    for key, config in configs.items():
+        torch.manual_seed(0)
+        objectives[key] = JointObjective(config, geo_dim=TEACHER_DIM if config.uses_geometry_dit else 0)
+        batches[key] = random_batch(config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
+    times: dict = {key: [] for key in configs}
+    for _ in range(rounds):
+        for key in configs:
+            times[key].append(cpu_step_seconds(objectives[key], batches[key], steps))
+    return {key: statistics.median(t) for key, t in times.items()}
+
+
 def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, float]:
     """CPU seconds per training step (batch 16, one thread) of each lever's model, median over ``rounds``
     interleaved rounds, with the shipped recipe as ``"shipped"``: the costs that set equal compute."""
     changes = {"shipped": {}, **{t: LEVERS[t] for t in titles}}
-    distinct = {architecture(c): c for c in changes.values()}
-    objectives, batches = {}, {}
-    for key, change in distinct.items():
-        torch.manual_seed(0)
-        config = WorldModelConfig(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
-                                  **{k: v for k, v in change.items() if k in ARCHITECTURE_FIELDS})
-        objectives[key] = JointObjective(config)
-        batches[key] = random_batch(config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
-    times: dict[tuple, list[float]] = {key: [] for key in distinct}
-    for _ in range(rounds):
-        for key in distinct:
-            times[key].append(cpu_step_seconds(objectives[key], batches[key], steps))
-    return {t: statistics.median(times[architecture(c)]) for t, c in changes.items()}
+    distinct = {architecture(c): WorldModelConfig(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
+                                                  **dict(architecture(c))) for c in changes.values()}
+    costs = interleaved_step_costs(distinct, rounds, steps)
+    return {t: costs[architecture(c)] for t, c in changes.items()}
 
 
 def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget_steps: int,

@@ -16,20 +16,15 @@ step under the recipe, measured side by side in one run (``equal_compute_ratio``
 from __future__ import annotations
 
 import json
-import statistics
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-import torch
-
-from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.studies.levers import cpu_step_seconds
+from gem4d_lite.studies.levers import interleaved_step_costs
 from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, link_checkpoints, rebuild_all
 from gem4d_lite.studies.ship_rebuild import NAMES
-from gem4d_lite.train.world_model_job import JointObjective
 
 SHARED = ("vae", "teacher_dynamic", "teacher_static", "depth_estimator", "video_encoder")  # read, not retrained
 
@@ -41,35 +36,24 @@ class Rebuild:
 
     steps: int
     settings: dict = field(default_factory=dict)
-    evidence: str = ""  # where the levers that chose it are measured
 
 
 REBUILDS: dict[str, Rebuild] = {
-    # the levers' "instruction tokens, 3x the compute, EMA 0.999": 3 x 3000 shipped steps at the tokens'
-    # 1.13x step cost; its seeds 1 and 2 are the same train_world_model calls as world_none_s1 and _s2
+    # the levers' "instruction tokens, 3x the compute, EMA 0.999" (results/levers.md): 3 x 3000 shipped steps at
+    # the tokens' 1.13x step cost; its seeds 1 and 2 are the same train_world_model calls as world_none_s1 and _s2
     "instruction-tokens-3x": Rebuild(
-        steps=7954, settings={"instruction_tokens": True, "instruction_dropout": 0.1, "ema_decay": 0.999},
-        evidence="results/levers.md"),
+        steps=7954, settings={"instruction_tokens": True, "instruction_dropout": 0.1, "ema_decay": 0.999}),
 }
 
 
 def equal_compute_ratio(recipe: Rebuild, rounds: int = 3, steps: int = 3) -> dict[str, float]:
     """CPU seconds of a `none` and a `dynamic` training step under ``recipe`` (batch 16, one thread, median of
-    ``rounds`` interleaved rounds of ``steps`` steps) and their ratio, dynamic / none."""
+    ``rounds`` interleaved rounds of ``steps`` steps: ``levers.interleaved_step_costs``) and their ratio."""
     config_fields = {f.name for f in fields(WorldModelConfig)}
     settings = {k: v for k, v in recipe.settings.items() if k in config_fields}
-    objectives, batches, times = {}, {}, {}
-    for variant in ("none", "dynamic"):
-        torch.manual_seed(0)
-        config = WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
-                                  **settings)
-        objectives[variant] = JointObjective(config, geo_dim=TEACHER_DIM if config.uses_geometry_dit else 0)
-        batches[variant] = random_batch(config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
-        times[variant] = []
-    for _ in range(rounds):
-        for variant in objectives:
-            times[variant].append(cpu_step_seconds(objectives[variant], batches[variant], steps))
-    costs = {variant: statistics.median(t) for variant, t in times.items()}
+    configs = {variant: WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
+                                         **settings) for variant in ("none", "dynamic")}
+    costs = interleaved_step_costs(configs, rounds, steps)
     return {**costs, "ratio": costs["dynamic"] / costs["none"]}
 
 
