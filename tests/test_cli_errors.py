@@ -146,6 +146,8 @@ CASES: list[tuple[str, list[str], str]] = [
      E + "argument --guidance: must be a finite number, got nan"),
     ("demo: --guidance below 0", ["demo", "--guidance", "-1", "--out", "{new}"],
      E + "argument --guidance: must lie in >= 0.0, got -1.0"),
+    ("results-status: --results is not a folder", ["results-status", "--results", "{new}"],
+     E + "argument --results: {new} is not a directory"),
     ("bench: --out is a folder", ["bench", "--out", "{dir}"],
      E + "argument --out: {dir} is a directory, expected a file name"),
 ]

@@ -4,7 +4,9 @@
   each other; every failure is a :class:`CheckpointError` naming the file);
 - :mod:`.quantization`: float16 and per-row int8 storage (``quantize_rows`` / ``dequantize_rows``);
 - :mod:`.loaders`: ``load_vae``, ``load_teacher``, ``load_depth_estimator``, ``load_video_encoder``,
-  ``load_world_model``: ready-to-use modules in eval mode, built from the configs in :mod:`gem4d_lite.models`.
+  ``load_world_model``: ready-to-use modules in eval mode, built from the configs in :mod:`gem4d_lite.models`;
+- :mod:`.provenance`: the record of the checkpoints a result was graded on (``stamp``) and whether they have been
+  replaced since (``result_status``).
 
 Loading for inference imports ``models`` and ``data``, never ``train``.
 """

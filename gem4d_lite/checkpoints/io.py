@@ -56,6 +56,15 @@ class CheckpointError(ValueError):
     """A checkpoint file is missing, corrupt or does not match what the caller expects."""
 
 
+_READ_LOG: dict[Path, str] = {}  # every checkpoint this process has read: resolved stem -> weights sha256
+
+
+def read_log() -> dict[Path, str]:
+    """The checkpoints read so far by this process (resolved stem -> the weights' sha256), a copy
+    (:mod:`gem4d_lite.checkpoints.provenance` turns it into a result's ``graded_on``)."""
+    return dict(_READ_LOG)
+
+
 def checkpoint_paths(stem: str | Path) -> tuple[Path, Path]:
     """(weights path, config path) of a checkpoint stem (``a/b/vae`` -> ``a/b/vae.safetensors``, ``a/b/vae.json``)."""
     stem = Path(stem)
@@ -174,6 +183,7 @@ def read_stored(stem: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, An
     if metadata.get("config_sha256") != config_sha256(header["kind"], header["config"]):
         raise CheckpointError(f"{config_path}: field 'config' (or 'kind') is not the one "
                               f"{weights_path.name} was saved with")
+    _READ_LOG[weights_path.resolve().with_suffix("")] = header["weights_sha256"]
     return stored, header
 
 

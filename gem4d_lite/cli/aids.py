@@ -9,7 +9,8 @@ from pathlib import Path
 
 from gem4d_lite.cli.checks import (CLIError, aids_output_bytes, check_float, check_in_file, check_int, check_out_dir,
                                    check_out_file, check_sizes)
-from gem4d_lite.cli.output import OutputDir, json_text, write_json
+from gem4d_lite.checkpoints.provenance import stamp
+from gem4d_lite.cli.output import OutputDir, command_line, json_text, write_json
 from gem4d_lite.cli.world import add_allow_large
 from gem4d_lite.world.tasks import TASKS
 
@@ -137,9 +138,9 @@ def cmd_aids_attribution(args) -> int:
         result["rollouts"] = rollouts
     with OutputDir(args.out) as outputs:
         outputs.stage("aids_attribution.md").write_text(text)
-        outputs.stage("aids_attribution.json").write_text(json_text({"split": args.split, "per_task": args.episodes,
-                                                                     "command": command, "seconds": round(seconds, 1),
-                                                                     **result}))
+        outputs.stage("aids_attribution.json").write_text(json_text(stamp({
+            "split": args.split, "per_task": args.episodes, "command": command, "seconds": round(seconds, 1),
+            **result})))
     print(text)
     return 0
 
@@ -162,16 +163,16 @@ def cmd_aids_eval(args) -> int:
     fault_eps = [ep for t in TASKS for ep in [e for e in episodes if e.task == t][: args.fault_episodes]]
     faults = fault_table(fault_eps, list(FAULTS), config, progress=True, depth_fn=_depth_fn(args))
     seconds = time.perf_counter() - start
+    command = command_line(args)
     text = (f"# AIDS on true world videos\n\nHeld-out test episodes (seeds {first}...), "
-            f"{args.episodes} per task; command: `gem4d-lite aids-eval --episodes {args.episodes} "
-            f"--fault-episodes {args.fault_episodes}` ({seconds:.0f} s).\n\n"
+            f"{args.episodes} per task; command: `{command}` ({seconds:.0f} s).\n\n"
             + task_table_markdown(table)
             + f"\n\n## Fault injection ({args.fault_episodes} episodes per task; success, median EE translation error)\n\n"
             + fault_table_markdown(faults) + "\n")
     with OutputDir(args.out) as outputs:
         outputs.stage("aids_table.md").write_text(text)
-        outputs.stage("aids_table.json").write_text(json_text({"true_video": table, "faults": faults,
-                                                               "episodes": [r.to_dict() for r in reports]}))
+        outputs.stage("aids_table.json").write_text(json_text(stamp({
+            "command": command, "true_video": table, "faults": faults, "episodes": [r.to_dict() for r in reports]})))
     print(text)
     return 0
 

@@ -1,4 +1,5 @@
-"""`gem4d-lite eval`, `investigate` and `levers`: the tables and the studies of the world models."""
+"""`gem4d-lite eval`, `investigate` and `levers`: the tables and the studies of the world models; `results-status`:
+which of the results files are graded on checkpoints replaced since."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from gem4d_lite.cli.checks import check_float, check_in_dir, check_in_file, check_int, check_out_dir
+from gem4d_lite.cli.output import command_line
 
 
 def check_grading(args) -> None:
@@ -37,7 +39,7 @@ def cmd_eval(args) -> int:
         config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps,
                                 reference_clips=args.reference_clips, **_guidance(args))
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else None
-    command = _command_line(args)
+    command = command_line(args)
     probe_clips = args.probe_clips if args.probe_clips is not None else (16 if args.quick else 64)
     result = run_table(args.table, args.cache, args.out, config, variants, checkpoints=args.checkpoints,
                        progress=not args.no_progress, command=command, max_seeds=_max_seeds(args),
@@ -45,13 +47,6 @@ def cmd_eval(args) -> int:
     print(result["markdown"])
     print(f"wrote {Path(args.out) / f'table{args.table}.md'} and .json in {result['seconds']:.0f} s")
     return 0
-
-
-def _command_line(args) -> str:
-    """The command as typed, quoted so that it can be pasted back into a shell (for the results files)."""
-    import shlex
-
-    return shlex.join(["gem4d-lite", *args.argv])
 
 
 def cmd_investigate(args) -> int:
@@ -66,7 +61,7 @@ def cmd_investigate(args) -> int:
     config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps, reference_clips=args.reference_clips)
     titles = [t.strip() for t in args.only.split(";")] if args.only else None
     result = investigate(args.cache, args.out, titles, config, checkpoints=args.checkpoints,
-                         progress=not args.no_progress, command=_command_line(args))
+                         progress=not args.no_progress, command=command_line(args))
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'investigation.md'} and .json in {result['seconds']:.0f} s")
     return 0
@@ -88,7 +83,7 @@ def cmd_levers(args) -> int:
     titles = [t.strip() for t in args.only.split(";")] if args.only else None
     result = run_levers(args.cache, args.out, titles, episodes=args.episodes, budget_steps=args.budget_steps,
                         checkpoints=args.checkpoints, quick=args.quick, progress=not args.no_progress,
-                        command=_command_line(args), device=args.device)
+                        command=command_line(args), device=args.device)
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'levers.md'} and .json in {result['seconds']:.0f} s")
     return 0
@@ -109,7 +104,7 @@ def _eval_motion(args) -> int:
     checkpoints = Path(args.checkpoints) if args.checkpoints else checkpoint_dir()
     variants = [v for v in (args.variants or "none,dynamic").split(",") if v]
     models = motion_models(variants, args.extra, checkpoints)
-    result = motion_by_part(models, args.clips, args.cache, args.out, checkpoints, _command_line(args),
+    result = motion_by_part(models, args.clips, args.cache, args.out, checkpoints, command_line(args),
                             **_guidance(args))
     print(result["markdown"])
     print(f"wrote {out} and .md in {result['seconds']:.0f} s")
@@ -129,7 +124,7 @@ def _eval_learning_curves(args) -> int:
     from gem4d_lite.checkpoints.loaders import checkpoint_dir
 
     curves = learning_curves(args.runs, args.clips, args.every, args.cache, args.checkpoints or checkpoint_dir(),
-                             args.out, add=args.add)
+                             args.out, add=args.add, command=command_line(args))
     for run, rows in curves.items():
         print(run, [(r["step"], round(r["psnr"], 2), round(r["tracking"], 3)) for r in rows], flush=True)
     print(f"wrote {Path(args.out) / RESULT_NAME}.json and .md; draw docs/learning_curves.png with "
@@ -157,14 +152,38 @@ def _eval_table2(args) -> int:
                                **_guidance(args))
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
     result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
-                        command=_command_line(args), max_seeds=_max_seeds(args), keep=args.add)
+                        command=command_line(args), max_seeds=_max_seeds(args), keep=args.add)
     print(result["markdown"])
     print(f"wrote {Path(args.out) / 'table2.md'} and .json in {result['seconds']:.0f} s")
     return 0
 
 
+def cmd_results_status(args) -> int:
+    """`results-status`: each results file against the checkpoints on disk (checkpoints.provenance)."""
+    check_in_dir(args.results, "--results")
+    from gem4d_lite.checkpoints.provenance import results_status
+
+    statuses = results_status(args.results)
+    width = max((len(s.path.name) for s in statuses), default=0)
+    for status in statuses:
+        line = f"{status.path.name:<{width}}  {status.state}"
+        if status.changed:
+            line += f": graded on {len(status.changed)} checkpoint(s) since replaced ({', '.join(status.changed)})"
+        if status.absent:
+            line += f"; {len(status.absent)} it read are not here to check"
+        if status.state != "current" and status.command:
+            line += f"\n{'':<{width}}  made by: {status.command}"
+        print(line)
+    states = ("current", "stale", "no record", "unreadable")
+    count = {state: sum(s.state == state for s in statuses) for state in states}
+    print(f"{len(statuses)} results files: {count['current']} current, {count['stale']} stale, "
+          f"{count['no record']} without a record (written before results kept one, or by a command that keeps none)"
+          + (f", {count['unreadable']} not JSON" if count["unreadable"] else ""))
+    return 1 if args.check and count["stale"] else 0
+
+
 def add_parsers(sub) -> None:
-    """The `eval`, `investigate` and `levers` commands."""
+    """The `eval`, `investigate`, `levers` and `results-status` commands."""
     p = sub.add_parser("eval", help="mini Table 1 / Table 3: grade shipped world models on held-out test episodes")
     p.add_argument("--table", type=int, choices=(1, 2, 3), default=1,
                    help="1: none, repa, dynamic, gf, tesseract (+ none at equal compute); 2: task success of AIDS on true videos "
@@ -236,3 +255,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--device", default="cpu", help="torch device to train the levers on, e.g. cuda (grading: CPU)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_levers)
+
+    p = sub.add_parser("results-status", help="which results files were graded on checkpoints that have been "
+                                              "replaced since (what a regrade has left to do)")
+    p.add_argument("--results", default="results", help="the folder of results files")
+    p.add_argument("--check", action="store_true", help="exit 1 when a results file is stale")
+    p.set_defaults(func=cmd_results_status)

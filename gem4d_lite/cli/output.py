@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shlex
 import shutil
 from pathlib import Path
 
@@ -101,6 +102,11 @@ def write_json(path: str | Path, obj, reasons: dict[str, str] | None = None) -> 
     with OutputDir(path.parent) as outputs:
         outputs.stage(path.name).write_text(text)
     return path
+
+
+def command_line(args) -> str:
+    """The command as typed, quoted so that it can be pasted back into a shell (for the results files)."""
+    return shlex.join(["gem4d-lite", *args.argv])
 
 
 def size_text(path: Path) -> str:

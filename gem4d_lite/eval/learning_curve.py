@@ -17,6 +17,7 @@ from pathlib import Path
 from gem4d_lite.checkpoints.io import read_header
 import numpy as np
 
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
 from gem4d_lite.data.clips import Clips, load_clips
 from gem4d_lite.eval.competence import competence, floors
@@ -90,19 +91,22 @@ RESULT_NAME = "learning_curves"  # results/<this>.json and .md
 
 
 def learning_curves(runs: list[str], clip_count: int, every: int, cache: str | Path, checkpoints: str | Path,
-                    out: str | Path, add: bool = False) -> dict[str, list[dict]]:
+                    out: str | Path, add: bool = False, command: str = "") -> dict[str, list[dict]]:
     """Grade every run's snapshots and final checkpoint (see the module docstring); writes
-    ``out/learning_curves.json`` (keeping the runs already there with ``add``) and the .md; returns the curves."""
+    ``out/learning_curves.json`` (keeping the runs already there with ``add``; ``command``: what made it) and the
+    .md; returns the curves."""
     path = Path(out) / f"{RESULT_NAME}.json"
     vae = load_vae()
     clips = load_clips(cache, "val", progress=False).subset(slice(0, clip_count))
-    curves = json.loads(path.read_text())["curves"] if add and path.exists() else {}
+    earlier = json.loads(path.read_text()) if add and path.exists() else None
+    curves = dict(earlier["curves"]) if earlier else {}
     for run in runs:
         shipped = Path(checkpoints) / run
         final = shipped if shipped.with_suffix(".json").exists() else Path(cache) / "runs" / run / "world_model"
         curves[run] = learning_curve(Path(cache) / "runs" / run, final, vae, clips, every=every)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"val_clips": clip_count, "curves": curves}, indent=1))
+    result = stamp({"val_clips": clip_count, "command": command, "curves": curves}, earlier)
+    path.write_text(json.dumps(result, indent=1))
     path.with_suffix(".md").write_text(difference_table(curves))
     return curves
 

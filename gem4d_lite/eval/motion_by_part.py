@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
 from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
@@ -267,11 +268,11 @@ def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, 
               "followed_per_clip": {k: v.tolist() for k, v in followed.items()},
               "followed": {k: summarize_followed(v).tolist() for k, v in followed.items()},
               "approach_per_clip": {k: v.tolist() for k, v in approach.items()},
-              "markdown": text,
+              "markdown": text, "command": command,
               "seconds": round(seconds, 1)}
     path = Path(out) / f"{RESULT_NAME}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=1))
+    path.write_text(json.dumps(stamp(result), indent=1))
     path.with_suffix(".md").write_text(text)
     return result
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import (checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder,
                                             load_world_model)
 from gem4d_lite.data.clips import Clips, load_clips
@@ -213,7 +214,7 @@ def run_table(table: int, cache: str | Path, out: str | Path, config: ProtocolCo
               "rows": [r.to_dict() for r in rows], "comparisons": comparisons}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"table{table}.json").write_text(json.dumps(result, indent=1))
+    (out / f"table{table}.json").write_text(json.dumps(stamp(result), indent=1))
     text = markdown(rows, comparisons, config, command, seconds, probes)
     (out / f"table{table}.md").write_text(text)
     result["markdown"] = text

@@ -30,6 +30,7 @@ from tqdm.auto import tqdm
 
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function, load_vae, load_world_model
 from gem4d_lite.eval.aids_evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop_runs
@@ -209,7 +210,8 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
     for variant, paths in stems.items():
         hashes[variant] = hashes[variant + OWN_DEPTH_SUFFIX] = weights_hashes(paths) + estimator
     kept = kept_rows(out / "table2.json", config, episodes, hashes) if keep else {}
-    earlier_seconds = json.loads((out / "table2.json").read_text())["seconds"] if kept else 0.0
+    earlier = json.loads((out / "table2.json").read_text()) if kept else None
+    earlier_seconds = earlier["seconds"] if kept else 0.0
     depth_fn = depth_function(checkpoints / "depth_estimator")
     vae = load_vae(checkpoints / "vae")
     rows = {}
@@ -232,7 +234,7 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
               "paired": {f"{a} - {b}": paired_success(rows[a]["success"], rows[b]["success"])
                          for a, b in PAIRED if a in rows and b in rows}}
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table2.json").write_text(json.dumps(result, indent=1))
+    (out / "table2.json").write_text(json.dumps(stamp(result, earlier), indent=1))
     text = markdown(rows, tasks, config, command, seconds)
     (out / "table2.md").write_text(text)
     result["markdown"] = text

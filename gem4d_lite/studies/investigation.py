@@ -21,6 +21,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
 from gem4d_lite.data.clips import load_clips
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
@@ -152,7 +153,7 @@ def investigate(cache: str | Path, out: str | Path, titles: list[str] | None = N
               "rows": [r.to_dict() for r in all_rows], "comparisons": comparisons, "markdown": text}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "investigation.json").write_text(json.dumps(result, indent=1))
+    (out / "investigation.json").write_text(json.dumps(stamp(result), indent=1))
     (out / "investigation.md").write_text(text)
     return result
 

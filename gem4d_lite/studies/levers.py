@@ -33,6 +33,7 @@ from tqdm.auto import tqdm
 
 from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import Clips, clips_from_episodes
 from gem4d_lite.data.images import to_model_images, to_uint8_images
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
@@ -220,8 +221,11 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     summaries = {name: summarize(grades, ceiling) for name, grades in rows.items()}
     per_clip = {name: grades.progress.tolist() for name, grades in rows.items()}
     commands = [{"command": command, "minutes": round((time.perf_counter() - start) / 60, 1)}]
+    kept_from = None  # the earlier result whose rows this one keeps
     if earlier and earlier["validation_seeds"] == [int(e.seed) for e in val]:
-        commands = keep_earlier_levers(earlier, titles, summaries, steps_of, per_clip) + commands
+        earlier_commands = keep_earlier_levers(earlier, titles, summaries, steps_of, per_clip)
+        commands = earlier_commands + commands
+        kept_from = earlier if earlier_commands else None
     paired = {name: paired_progress(progress, per_clip[REFERENCE_ROW]) for name, progress in per_clip.items()
               if name not in (CEILING_ROW, FLOOR_ROW, REFERENCE_ROW)}
     seconds = time.perf_counter() - start
@@ -230,6 +234,7 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
               "instruction_dropout": INSTRUCTION_DROPOUT, "validation_seeds": [int(e.seed) for e in val],
               "summaries": summaries, "per_clip_progress": per_clip, "paired_with_shipped": paired}
     result["markdown"] = levers_markdown(result)
+    stamp(result, kept_from)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "levers.json").write_text(json.dumps(_finite(result), indent=1, allow_nan=False))

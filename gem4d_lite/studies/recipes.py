@@ -166,7 +166,7 @@ def train_teacher(cache: str | Path, out: str | Path, flavor: str = "dynamic", s
 DEPTH_STEPS = 3000  # training steps of the shipped evaluation depth estimator (batch 32)
 # weight of its gradient-matching loss: with it and 5x the steps of the first estimator (600 steps,
 # L1 only), validation AbsRel went from 0.027 to 0.012 and AIDS on estimated depth from 2 to 12 of
-# 24 validation episodes (scripts/aids_depth_diagnosis.py)
+# 24 validation episodes (`gem4d-lite aids-depth`)
 DEPTH_GRADIENT_WEIGHT = 1.0
 
 

@@ -98,9 +98,17 @@ def test_table2_counts_successes_per_task_with_the_true_video_rows(tmp_path):
     ceiling = rows["true video, true depth"]["per_seed"]["all"][0]
     assert ceiling >= 0.75  # AIDS on true frames with true depth (aids-eval: 100 % on 100 test episodes)
     assert "| none | 1 x 2 |" in (tmp_path / "table2.md").read_text()
+    from gem4d_lite.checkpoints.io import read_header
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir
+    from gem4d_lite.checkpoints.provenance import record_key
+
+    graded_on = json.loads((tmp_path / "table2.json").read_text())["graded_on"]
+    for stem in (checkpoint_dir() / n for n in ("world_none_s0", "vae", "depth_estimator")):
+        assert graded_on[record_key(stem)] == read_header(stem)["weights_sha256"]
     again = run_table2(tmp_path, SuccessConfig(episodes_per_task=1, k=2, steps=2), variants=("none",),
                        progress=False, max_seeds=1, keep=True)  # every row holds: nothing is rolled out again
     assert again["kept_rows"] == sorted(rows) and again["rows"] == rows and again["seconds"] >= result["seconds"]
+    assert json.loads((tmp_path / "table2.json").read_text())["graded_on"].items() >= graded_on.items()  # carried on
     episodes = table2_episodes(SuccessConfig(episodes_per_task=1))
     hashes = {name: row["checkpoints"] for name, row in rows.items()}
     assert sorted(kept_rows(tmp_path / "table2.json", SuccessConfig(episodes_per_task=1, k=2, steps=2), episodes,

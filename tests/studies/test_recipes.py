@@ -11,6 +11,7 @@ import torch
 
 from gem4d_lite import cli
 from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.provenance import record_key
 from gem4d_lite.checkpoints.loaders import (load_depth_estimator, load_teacher, load_vae, load_video_encoder,
                                             load_world_model)
 from gem4d_lite.eval.protocol import ProtocolConfig
@@ -77,6 +78,9 @@ def test_eval_writes_table1_with_every_seed_and_the_paired_comparisons(rebuilt, 
     assert list(rows) == ["ground-truth video", "copy I_0", "zero motion", "none", "repa", "dynamic", "gf", "tesseract",
                           "tesseract (its own depth)", "none (equal compute)"]
     assert rows["none"]["seeds"] == [0, 1, 2] and len(rows["none"]["per_run"]["psnr"]) == 3  # per-seed values
+    for name in ("world_none_s2", "world_dynamic_s0", "world_none_eqc_s0"):  # what it was graded on, recorded
+        stem = rebuilt / name
+        assert result["graded_on"][record_key(stem)] == read_header(stem)["weights_sha256"]
     assert all(len(per_seed) == 2 for per_seed in rows["dynamic"]["per_run"]["tracking"])  # k generations
     assert len(rows["dynamic"]["per_clip"]["tracking"][0][0]) == 2  # per test episode
     baselines = ("gf", "tesseract", "tesseract (its own depth)")
