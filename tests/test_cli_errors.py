@@ -146,6 +146,10 @@ CASES: list[tuple[str, list[str], str]] = [
      E + "argument --guidance: must be a finite number, got nan"),
     ("demo: --guidance below 0", ["demo", "--guidance", "-1", "--out", "{new}"],
      E + "argument --guidance: must lie in >= 0.0, got -1.0"),
+    ("eval: --split val with --table 1", ["eval", "--table", "1", "--split", "val", "--cache", "{new}",
+                                          "--out", "{new}"],
+     E + "argument --split: only --table 2 has a validation version (--motion and --learning-curves grade "
+         "validation clips already)"),
     ("results-status: --results is not a folder", ["results-status", "--results", "{new}"],
      E + "argument --results: {new} is not a directory"),
     ("bench: --out is a folder", ["bench", "--out", "{dir}"],

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from gem4d_lite.cli.checks import check_float, check_in_dir, check_in_file, check_int, check_out_dir
+from gem4d_lite.cli.checks import CLIError, check_float, check_in_dir, check_in_file, check_int, check_out_dir
 from gem4d_lite.cli.output import command_line
 
 
@@ -24,6 +24,9 @@ def check_grading(args) -> None:
 
 def cmd_eval(args) -> int:
     check_grading(args)
+    if args.split != "test" and (args.motion or args.learning_curves or args.table != 2):
+        raise CLIError("argument --split: only --table 2 has a validation version (--motion and --learning-curves "
+                       "grade validation clips already)")
     if args.motion:
         return _eval_motion(args)
     if args.learning_curves:
@@ -143,18 +146,18 @@ def _max_seeds(args) -> int | None:
 
 
 def _eval_table2(args) -> int:
-    from gem4d_lite.eval.task_success import TABLE2_VARIANTS, SuccessConfig, run_table2
+    from gem4d_lite.eval.task_success import TABLE2_VARIANTS, SuccessConfig, run_table2, table2_name
 
     if args.quick:
-        config = SuccessConfig(episodes_per_task=2, k=1, steps=10, **_guidance(args))
+        config = SuccessConfig(episodes_per_task=2, k=1, steps=10, split=args.split, **_guidance(args))
     else:
         config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps,
-                               **_guidance(args))
+                               split=args.split, **_guidance(args))
     variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
     result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
                         command=command_line(args), max_seeds=_max_seeds(args), keep=args.add)
     print(result["markdown"])
-    print(f"wrote {Path(args.out) / 'table2.md'} and .json in {result['seconds']:.0f} s")
+    print(f"wrote {Path(args.out) / table2_name(config)}.md and .json in {result['seconds']:.0f} s")
     return 0
 
 
@@ -195,6 +198,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--guidance", type=float,
                    help="classifier-free guidance scale w of every rollout (1: off; other values need world models "
                         "trained with instruction dropout; default: the shipped models' scale; --motion too)")
+    p.add_argument("--split", choices=("test", "val"), default="test",
+                   help="--table 2: held-out test episodes (the table), or validation episodes to make choices on "
+                        "(the guidance scale, the recipe, the best variant; writes table2_val.md and .json)")
     p.add_argument("--reference-clips", type=int, default=128, help="real test clips FVD-lite compares against")
     p.add_argument("--checkpoints", help="where the world models and graders are (default: tiny_data/checkpoints)")
     p.add_argument("--max-seeds", type=int, help="grade only the first N training seeds of each variant")

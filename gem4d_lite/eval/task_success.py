@@ -11,6 +11,9 @@ the episode's true start state. Rows:
 - for ``tesseract``, which generates depth and is given the true first-frame depth, a second row
   on the same rollouts with AIDS reading the depth it generated (``tesseract (its own depth)``).
 
+The same table on validation episodes (``SuccessConfig.split = "val"``: ``table2_val.json``) is the one to make
+choices on (the guidance scale, the recipe, the best variant), so that the test table is run once at the end.
+
 A run can keep the rows of an earlier ``table2.json`` (``keep=True``) when they were made with the
 same configuration and episodes; only the variants that have no row there are rolled out.
 
@@ -50,25 +53,34 @@ TABLE2_SEED_OFFSET = 3000  # test-split seeds of Table 2's episodes (the other t
 class SuccessConfig:
     """episodes_per_task: held-out episodes of each task; k: rollouts per episode and model;
     steps: sampler steps; seed: offsets the rollout noise (as ProtocolConfig.seed); guidance: classifier-free
-    guidance scale w of every rollout (as ProtocolConfig.guidance)."""
+    guidance scale w of every rollout (as ProtocolConfig.guidance); split: "test" (the table) or "val" (the same
+    table on validation episodes, to make choices on)."""
 
     episodes_per_task: int = 8
     k: int = 4
     steps: int = 20
     seed: int = 0
     guidance: float = SHIPPED_GUIDANCE
+    split: str = "test"
 
     def __post_init__(self):
         check_guidance_scale(self.guidance)
+        if self.split not in ("test", "val"):
+            raise ValueError(f"split must be 'test' or 'val', got {self.split!r}")
         for name in ("episodes_per_task", "k", "steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
 
 def table2_episodes(config: SuccessConfig) -> list[Episode]:
-    """The held-out episodes, task-major: test-split seeds from TABLE2_SEED_OFFSET on."""
-    return [make_episode(task, SEED_START["test"] + TABLE2_SEED_OFFSET + i)
+    """The held-out episodes, task-major: seeds of config.split from TABLE2_SEED_OFFSET on."""
+    return [make_episode(task, SEED_START[config.split] + TABLE2_SEED_OFFSET + i)
             for task in TASKS for i in range(config.episodes_per_task)]
+
+
+def table2_name(config: SuccessConfig) -> str:
+    """The stem of the table's files: "table2" (test episodes) or "table2_val"."""
+    return "table2" if config.split == "test" else f"table2_{config.split}"
 
 
 def rollout_seed(episode: Episode, generation: int, config: SuccessConfig) -> int:
@@ -157,7 +169,8 @@ def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, com
             d = paired_success(rows[a]["success"], rows[b]["success"])
             lines.append(f"| {a} - {b} (paired, 95 % interval) | | | | | | {100 * d['difference']:+.1f} points "
                          f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}] |")
-    lines += ["", f"{config.episodes_per_task} held-out test episodes per task, k = {config.k} rollouts each "
+    split = "test" if config.split == "test" else "validation"
+    lines += ["", f"{config.episodes_per_task} held-out {split} episodes per task, k = {config.k} rollouts each "
               f"({config.steps} Heun steps{guidance_words(config.guidance)}); AIDS with the camera estimated from the "
               f"video; command: `{command}` "
               f"({seconds / 60:.1f} min, with the run that made any kept rows)."]
@@ -191,12 +204,13 @@ def kept_rows(path: Path, config: SuccessConfig, episodes: list[Episode], hashes
 def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variants: tuple[str, ...] = TABLE2_VARIANTS,
                checkpoints: str | Path | None = None, progress: bool = True, command: str = "",
                max_seeds: int | None = None, keep: bool = False) -> dict:
-    """Write table2.md / table2.json under ``out``; returns the result (with "markdown").
+    """Write table2.md / table2.json under ``out`` (table2_val.* for validation episodes: :func:`table2_name`);
+    returns the result (with "markdown").
 
-    ``keep``: reuse the rows of ``out/table2.json`` that :func:`kept_rows` accepts; the time reported
+    ``keep``: reuse the rows of the JSON already there that :func:`kept_rows` accepts; the time reported
     is then this run's plus that of the run which made the kept rows."""
     start = time.perf_counter()
-    out = Path(out)
+    out, table = Path(out), table2_name(config)
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
     stems = {v: shipped_stems(v, checkpoints)[:max_seeds] for v in variants}
     missing = [v for v, s in stems.items() if not s]
@@ -209,8 +223,8 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
     hashes = {"true video, true depth": [], "true video, estimated depth": estimator}
     for variant, paths in stems.items():
         hashes[variant] = hashes[variant + OWN_DEPTH_SUFFIX] = weights_hashes(paths) + estimator
-    kept = kept_rows(out / "table2.json", config, episodes, hashes) if keep else {}
-    earlier = json.loads((out / "table2.json").read_text()) if kept else None
+    kept = kept_rows(out / f"{table}.json", config, episodes, hashes) if keep else {}
+    earlier = json.loads((out / f"{table}.json").read_text()) if kept else None
     earlier_seconds = earlier["seconds"] if kept else 0.0
     depth_fn = depth_function(checkpoints / "depth_estimator")
     vae = load_vae(checkpoints / "vae")
@@ -234,8 +248,8 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
               "paired": {f"{a} - {b}": paired_success(rows[a]["success"], rows[b]["success"])
                          for a, b in PAIRED if a in rows and b in rows}}
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table2.json").write_text(json.dumps(stamp(result, earlier), indent=1))
+    (out / f"{table}.json").write_text(json.dumps(stamp(result, earlier), indent=1))
     text = markdown(rows, tasks, config, command, seconds)
-    (out / "table2.md").write_text(text)
+    (out / f"{table}.md").write_text(text)
     result["markdown"] = text
     return result

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from gem4d_lite.eval.task_success import SuccessConfig, markdown, paired_success
+from gem4d_lite.eval.task_success import SuccessConfig, markdown, paired_success, table2_episodes, table2_name
+from gem4d_lite.world.dataset import SEED_START, SPLIT_SIZE
 
 TASKS_OF_8 = ["reach_target", "pick_up_block", "slide_block_to_target", "put_block_in_bin"] * 2
 
@@ -33,3 +35,15 @@ def test_the_table_prints_the_paired_rows():
     assert "| dynamic - none (paired, 95 % interval) |" in text and "| repa - none (paired, 95 % interval) |" in text
     alone = markdown({"dynamic": rows["dynamic"]}, TASKS_OF_8, SuccessConfig(episodes_per_task=2, k=2), "", 1.0)
     assert "paired" not in alone  # nothing to pair with
+
+
+def test_the_validation_table_has_its_own_episodes_and_files():
+    test, val = SuccessConfig(episodes_per_task=1), SuccessConfig(episodes_per_task=1, split="val")
+    assert table2_name(test) == "table2" and table2_name(val) == "table2_val"
+    val_seeds = [e.seed for e in table2_episodes(val)]
+    assert all(SEED_START["val"] <= s < SEED_START["val"] + SPLIT_SIZE for s in val_seeds)
+    assert not set(val_seeds) & {e.seed for e in table2_episodes(test)}
+    rows = {"none": {"success": np.ones((1, 1, 8), bool)}}
+    assert "held-out validation episodes" in markdown(rows, TASKS_OF_8, val, "", 1.0)
+    with pytest.raises(ValueError, match="split must be 'test' or 'val'"):
+        SuccessConfig(split="train")  # training episodes are no held-out grade
