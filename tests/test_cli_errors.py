@@ -150,6 +150,11 @@ CASES: list[tuple[str, list[str], str]] = [
                                           "--out", "{new}"],
      E + "argument --split: only --table 2 has a validation version (--motion and --learning-curves grade "
          "validation clips already)"),
+    ("eval: --guidance-sweep with --guidance", ["eval", "--guidance-sweep", "1", "2", "--guidance", "2", "--cache",
+                                                "{new}", "--out", "{new}"],
+     E + "argument --guidance: not with --guidance-sweep, which sets the scale of each pass"),
+    ("eval: --guidance-sweep nan", ["eval", "--guidance-sweep", "1", "nan", "--cache", "{new}", "--out", "{new}"],
+     E + "argument --guidance-sweep: must be a finite number, got nan"),
     ("results-status: --results is not a folder", ["results-status", "--results", "{new}"],
      E + "argument --results: {new} is not a directory"),
     ("bench: --out is a folder", ["bench", "--out", "{dir}"],

@@ -24,6 +24,8 @@ def check_grading(args) -> None:
 
 def cmd_eval(args) -> int:
     check_grading(args)
+    if args.guidance_sweep:
+        return _eval_guidance_sweep(args)
     if args.split != "test" and (args.motion or args.learning_curves or args.table != 2):
         raise CLIError("argument --split: only --table 2 has a validation version (--motion and --learning-curves "
                        "grade validation clips already)")
@@ -145,6 +147,31 @@ def _max_seeds(args) -> int | None:
     return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
 
 
+def _eval_guidance_sweep(args) -> int:
+    """`eval --guidance-sweep W ...`: the closed loop on validation episodes at each scale (eval.guidance_choice)."""
+    if args.guidance is not None:
+        raise CLIError("argument --guidance: not with --guidance-sweep, which sets the scale of each pass")
+    for w in args.guidance_sweep:
+        check_float("--guidance-sweep", w, 0.0)
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir
+    from gem4d_lite.eval.guidance_choice import RESULT_NAME, sweep_guidance, sweep_stems
+    from gem4d_lite.eval.task_success import SuccessConfig
+
+    config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps, split="val")
+    variants = tuple(v for v in args.variants.split(",") if v) if args.variants else ("none", "dynamic")
+    checkpoints = args.checkpoints or checkpoint_dir()
+    try:
+        sweep_stems(checkpoints, args.guidance_sweep, variants)
+    except (ValueError, FileNotFoundError) as err:
+        raise CLIError(f"argument --guidance-sweep: {err}") from err
+    result = sweep_guidance(checkpoints, args.guidance_sweep, variants, config, args.out, command_line(args),
+                            progress=not args.no_progress)
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / RESULT_NAME}.md and .json; chosen w = {result['chosen']:g}: set SHIPPED_GUIDANCE "
+          "in gem4d_lite/models/world_model.py to it once these are the shipped models")
+    return 0
+
+
 def _eval_table2(args) -> int:
     from gem4d_lite.eval.task_success import TABLE2_VARIANTS, SuccessConfig, run_table2, table2_name
 
@@ -198,6 +225,10 @@ def add_parsers(sub) -> None:
     p.add_argument("--guidance", type=float,
                    help="classifier-free guidance scale w of every rollout (1: off; other values need world models "
                         "trained with instruction dropout; default: the shipped models' scale; --motion too)")
+    p.add_argument("--guidance-sweep", type=float, nargs="+", metavar="W",
+                   help="instead of a table: the closed loop on validation episodes at each of these guidance scales "
+                        "(every seed of --variants, default none,dynamic), and the scale to ship "
+                        "(results/guidance_choice.md and .json)")
     p.add_argument("--split", choices=("test", "val"), default="test",
                    help="--table 2: held-out test episodes (the table), or validation episodes to make choices on "
                         "(the guidance scale, the recipe, the best variant; writes table2_val.md and .json)")

@@ -17,8 +17,8 @@ from pathlib import Path
 from gem4d_lite.checkpoints.io import read_header
 import numpy as np
 
-from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import Clips, load_clips
 from gem4d_lite.eval.competence import competence, floors
 from gem4d_lite.models.vae import TinyVAE

@@ -33,8 +33,8 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
 from gem4d_lite.eval.part_motion import closest_approach_px, part_errors

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import (checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder,
                                             load_world_model)
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import Clips, load_clips
 from gem4d_lite.eval.probes import mid_features, probe_report
 from gem4d_lite.eval.protocol import (CLIP_METRICS, HIGHER_IS_BETTER, OWN_DEPTH_SUFFIX, Graders, ProtocolConfig, Row,

@@ -33,8 +33,8 @@ from tqdm.auto import tqdm
 
 from gem4d_lite.aids.config import AIDSConfig
 from gem4d_lite.checkpoints.io import read_header
-from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function, load_vae, load_world_model
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.eval.aids_evaluate import run_on_episode
 from gem4d_lite.eval.closed_loop import CLOSED_LOOP_AIDS, closed_loop_runs
 from gem4d_lite.eval.protocol import (OWN_DEPTH_SUFFIX, bootstrap_differences, guidance_words, noise_seed,
@@ -88,7 +88,7 @@ def rollout_seed(episode: Episode, generation: int, config: SuccessConfig) -> in
     return noise_seed(episode.seed, generation, config.seed)
 
 
-def _rates(success: np.ndarray, tasks: list[str]) -> dict[str, list[float]]:
+def success_rates(success: np.ndarray, tasks: list[str]) -> dict[str, list[float]]:
     """success (S, K, N) bool -> {task or "all": per-seed success rates (S,)}."""
     tasks_array = np.array(tasks)
     out = {task: success[:, :, tasks_array == task].mean(axis=(1, 2)).tolist() for task in TASKS}
@@ -157,7 +157,7 @@ def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, com
     columns = [*TASKS, "all"]
     lines = ["| row | seeds x gens | " + " | ".join(columns) + " |", "|" + "---|" * (len(columns) + 2)]
     for name, row in rows.items():
-        rates = _rates(row["success"], tasks)
+        rates = success_rates(row["success"], tasks)
         cells = []
         for column in columns:
             values = np.array(rates[column])
@@ -241,7 +241,7 @@ def run_table2(out: str | Path, config: SuccessConfig = SuccessConfig(), variant
     result = {"table": 2, "config": vars(config), "command": command, "seconds": round(seconds, 1),
               "kept_rows": sorted(kept),
               "episodes": [{"task": e.task, "seed": int(e.seed)} for e in episodes],
-              "rows": {name: {"seeds": row["seeds"], "per_seed": _rates(row["success"], tasks),
+              "rows": {name: {"seeds": row["seeds"], "per_seed": success_rates(row["success"], tasks),
                               "success": row["success"].tolist(), "checkpoints": hashes[name],
                               **({"median_ee_error_m": row["median_ee_error_m"]} if "median_ee_error_m" in row else {})}
                        for name, row in rows.items()},

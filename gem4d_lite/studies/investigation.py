@@ -21,8 +21,8 @@ from dataclasses import asdict
 from pathlib import Path
 
 from gem4d_lite.checkpoints.io import read_header
-from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
+from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import load_clips
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.eval.protocol import (Graders, ProtocolConfig, Row, model_row, paired_difference, reference_rows,

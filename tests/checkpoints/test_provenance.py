@@ -2,11 +2,19 @@
 
 import json
 
+import pytest
 import torch
 
 from gem4d_lite import cli
+from gem4d_lite.checkpoints import io
 from gem4d_lite.checkpoints.io import read_header, read_tensors, save_checkpoint
 from gem4d_lite.checkpoints.provenance import GRADED_ON, graded_on, record_key, result_status, stamp
+
+
+@pytest.fixture(autouse=True)
+def fresh_read_log(monkeypatch):
+    """Each test starts from a process that has read nothing (other tests read, and then damage, checkpoints)."""
+    monkeypatch.setattr(io, "_READ_LOG", {})
 
 
 def _save(stem, value: float) -> None:

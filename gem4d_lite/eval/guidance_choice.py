@@ -1,0 +1,128 @@
+"""The guidance scale to ship, chosen on validation episodes by the closed loop (docs/design.md §10).
+
+For each scale w of a sweep, every seed of each variant rolls out k generations of the same validation
+episodes (mini Table 2's episodes, drawn from the validation split; the same noise for every w and model), AIDS
+extracts the actions and the simulator replays them. The table gives the success per task and overall (mean ±
+sd over seeds), the median EE error of the extracted path, and, per variant and for all variants together, the
+paired difference to w = 1 (the same episodes, seeds and noise). The choice is the scale with the highest
+success over every rollout of the sweep; a tie goes to the smaller w (at w = 1 a step costs one pass, not two).
+The test tables are then graded once, at that scale (``SHIPPED_GUIDANCE``).
+
+    gem4d-lite eval --guidance-sweep 1 1.5 2 3 --checkpoints rebuild/<name> [--episodes 64] [--k 1]
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from gem4d_lite.checkpoints.loaders import depth_function, load_vae
+from gem4d_lite.checkpoints.provenance import stamp
+from gem4d_lite.eval.protocol import require_guidable
+from gem4d_lite.eval.tables import shipped_stems
+from gem4d_lite.eval.task_success import (SuccessConfig, model_success_rows, paired_success, success_rates,
+                                          table2_episodes)
+from gem4d_lite.models.world_model import check_guidance_scale
+from gem4d_lite.world.tasks import TASKS
+
+RESULT_NAME = "guidance_choice"  # results/<this>.json and .md
+ALL = "all variants"  # the pooled row of each scale
+
+
+def chosen_scale(success: dict[float, np.ndarray]) -> float:
+    """The scale whose rollouts succeed most often (scale -> pooled (S, K, N) bool); the smaller one on a tie."""
+    return min(success, key=lambda w: (-float(np.mean(success[w])), w))
+
+
+def sweep_stems(checkpoints: str | Path, scales: list[float], variants: tuple[str, ...]) -> dict[str, list[Path]]:
+    """Variant -> its world models' stems (every seed) in ``checkpoints``, after the checks a sweep needs before
+    any work: distinct scales >= 0, a world model for every variant, instruction dropout in all of them where a
+    scale is not 1 (ValueError, FileNotFoundError)."""
+    if not scales or len(set(scales)) != len(scales):
+        raise ValueError(f"the scales must be distinct and at least one, got {list(scales)}")
+    for w in scales:
+        check_guidance_scale(w)
+    stems = {v: shipped_stems(v, Path(checkpoints)) for v in variants}
+    missing = [v for v, s in stems.items() if not s]
+    if missing:
+        raise FileNotFoundError(f"no world models for {missing} in {checkpoints}")
+    for w in scales:
+        require_guidable([s for paths in stems.values() for s in paths], w)
+    return stems
+
+
+def sweep_guidance(checkpoints: str | Path, scales: list[float], variants: tuple[str, ...] = ("none", "dynamic"),
+                   config: SuccessConfig = SuccessConfig(episodes_per_task=16, k=1, split="val"),
+                   out: str | Path = "results", command: str = "", progress: bool = True) -> dict:
+    """Grade every seed of ``variants`` in ``checkpoints`` in the closed loop at each guidance scale of ``scales``
+    on the validation episodes of ``config`` (its own guidance is ignored); writes ``out/guidance_choice.json`` and
+    ``.md``; returns the result (with "chosen" and "markdown")."""
+    if config.split != "val":
+        raise ValueError(f"the guidance scale is chosen on validation episodes, got split {config.split!r}")
+    checkpoints = Path(checkpoints)
+    stems = sweep_stems(checkpoints, scales, variants)
+    start = time.perf_counter()
+    episodes = table2_episodes(config)
+    tasks = [e.task for e in episodes]
+    vae, depth_fn = load_vae(checkpoints / "vae"), depth_function(checkpoints / "depth_estimator")
+    success, ee_error = {}, {}  # (w, variant) -> (S, K, N) bool / median EE error (m)
+    for w in sorted(scales):
+        for variant in variants:
+            row = model_success_rows(f"{variant}, w {w:g}", stems[variant], vae, depth_fn, episodes,
+                                     replace(config, guidance=w), progress)[f"{variant}, w {w:g}"]
+            success[w, variant], ee_error[w, variant] = row["success"], row["median_ee_error_m"]
+    pooled = {w: np.concatenate([success[w, v] for v in variants]) for w in sorted(scales)}
+    chosen = chosen_scale(pooled)
+    rows = []
+    for w in sorted(scales):
+        for name in (*variants, ALL):
+            value = pooled[w] if name == ALL else success[w, name]
+            unguided = None
+            if 1.0 in scales and w != 1.0:
+                unguided = paired_success(value, pooled[1.0] if name == ALL else success[1.0, name])
+            rows.append({"scale": w, "row": name, "success": value.tolist(), "rates": success_rates(value, tasks),
+                         "median_ee_error_m": ee_error.get((w, name)), "vs_unguided": unguided})
+    seconds = time.perf_counter() - start
+    result = {"config": vars(config), "scales": sorted(scales), "variants": list(variants), "chosen": chosen,
+              "checkpoints": str(checkpoints), "command": command, "seconds": round(seconds, 1),
+              "episodes": [{"task": e.task, "seed": int(e.seed)} for e in episodes], "rows": rows}
+    result["markdown"] = markdown(result)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{RESULT_NAME}.json").write_text(json.dumps(stamp(result), indent=1))
+    (out / f"{RESULT_NAME}.md").write_text(result["markdown"])
+    return result
+
+
+def markdown(result: dict) -> str:
+    """The sweep's table (one row per scale and variant, then all variants pooled) and its footnote."""
+    columns = [*TASKS, "all"]
+    lines = ["| w | row | seeds x gens | " + " | ".join(columns) + " | median EE error (cm) | - w 1 (paired, 95 %) |",
+             "|" + "---|" * (len(columns) + 5)]
+    for row in result["rows"]:
+        cells = []
+        for column in columns:
+            values = np.array(row["rates"][column])
+            cells.append(f"{values.mean():.0%}" + (f" ± {values.std(ddof=1):.0%}" if len(values) > 1 else ""))
+        shape = np.array(row["success"]).shape
+        error = "-" if row["median_ee_error_m"] is None else f"{100 * row['median_ee_error_m']:.1f}"
+        paired = row["vs_unguided"]
+        paired = ("-" if paired is None else f"{100 * paired['difference']:+.1f} points "
+                  f"[{100 * paired['ci95'][0]:+.1f}, {100 * paired['ci95'][1]:+.1f}]")
+        name = f"**{row['row']}**" if row["row"] == ALL else row["row"]
+        lines.append(f"| {row['scale']:g} | {name} | {shape[0]} x {shape[1]} | " + " | ".join(cells)
+                     + f" | {error} | {paired} |")
+    config = result["config"]
+    lines += ["", f"Chosen: w = {result['chosen']:g} (the most successes over every rollout; a tie goes to the "
+              f"smaller w). {config['episodes_per_task']} validation episodes per task, k = {config['k']} "
+              f"rollouts each ({config['steps']} Heun steps), the same noise at every w; AIDS on estimated depth "
+              f"with the camera estimated from the video; world models from `{result['checkpoints']}`; command: "
+              f"`{result['command']}` ({result['seconds'] / 60:.1f} min)."]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["ALL", "RESULT_NAME", "chosen_scale", "markdown", "sweep_guidance", "sweep_stems"]
