@@ -21,8 +21,8 @@ def _save(stem, value: float) -> None:
     save_checkpoint(stem, {"w": torch.full((2, 3), value)}, "world_model", {"hidden": 8}, {"steps": 1})
 
 
-def _write_result(path, record_of=None) -> None:
-    path.write_text(json.dumps(stamp({"command": "gem4d-lite eval --table 1"}, record_of)))
+def _write_result(path) -> None:
+    path.write_text(json.dumps(stamp({"command": "gem4d-lite eval --table 1"})))
 
 
 def test_every_read_is_recorded_with_the_sha256_its_header_holds(tmp_path):
