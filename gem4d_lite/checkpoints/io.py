@@ -29,7 +29,8 @@ Loading (:func:`read_tensors`, :func:`load_state`) checks the format version, th
 hashes, that every int8 matrix has its scales and every scale its matrix, and every tensor
 name and shape against the module, with no missing and no extra tensor under the prefix
 being loaded. Each failure raises :class:`CheckpointError`: one line naming the file and
-what is wrong.
+what is wrong. Each checkpoint read is logged with its weights' sha256 (:func:`read_log`), so that a result can
+record what it was graded on (:mod:`gem4d_lite.checkpoints.provenance`).
 """
 
 from __future__ import annotations
