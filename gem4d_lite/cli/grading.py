@@ -43,7 +43,7 @@ def cmd_eval(args) -> int:
     else:
         config = ProtocolConfig(episodes=args.episodes, k=args.k, steps=args.steps,
                                 reference_clips=args.reference_clips, **_guidance(args))
-    variants = tuple(v for v in args.variants.split(",") if v) if args.variants else None
+    variants = _variants(args, None)
     command = command_line(args)
     probe_clips = args.probe_clips if args.probe_clips is not None else (16 if args.quick else 64)
     result = run_table(args.table, args.cache, args.out, config, variants, checkpoints=args.checkpoints,
@@ -142,6 +142,11 @@ def _guidance(args) -> dict:
     return {} if args.guidance is None else {"guidance": args.guidance}
 
 
+def _variants(args, default: tuple[str, ...] | None) -> tuple[str, ...] | None:
+    """The variants --variants names (comma-separated), or ``default`` without it."""
+    return tuple(v for v in args.variants.split(",") if v) if args.variants else default
+
+
 def _max_seeds(args) -> int | None:
     """How many training seeds of each variant to grade: --max-seeds, 1 with --quick, else all."""
     return args.max_seeds if args.max_seeds is not None else (1 if args.quick else None)
@@ -158,7 +163,7 @@ def _eval_guidance_sweep(args) -> int:
     from gem4d_lite.eval.task_success import SuccessConfig
 
     config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps, split="val")
-    variants = tuple(v for v in args.variants.split(",") if v) if args.variants else ("none", "dynamic")
+    variants = _variants(args, ("none", "dynamic"))
     checkpoints = args.checkpoints or checkpoint_dir()
     try:
         sweep_stems(checkpoints, args.guidance_sweep, variants)
@@ -180,7 +185,7 @@ def _eval_table2(args) -> int:
     else:
         config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps,
                                split=args.split, **_guidance(args))
-    variants = tuple(v for v in args.variants.split(",") if v) if args.variants else TABLE2_VARIANTS
+    variants = _variants(args, TABLE2_VARIANTS)
     result = run_table2(args.out, config, variants, checkpoints=args.checkpoints, progress=not args.no_progress,
                         command=command_line(args), max_seeds=_max_seeds(args), keep=args.add)
     print(result["markdown"])

@@ -24,8 +24,8 @@ from gem4d_lite.checkpoints.loaders import depth_function, load_vae
 from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.eval.protocol import require_guidable
 from gem4d_lite.eval.tables import shipped_stems
-from gem4d_lite.eval.task_success import (SuccessConfig, model_success_rows, paired_success, success_rates,
-                                          table2_episodes)
+from gem4d_lite.eval.task_success import (SuccessConfig, model_success_rows, paired_success, rate_cells,
+                                          success_rates, table2_episodes)
 from gem4d_lite.models.world_model import check_guidance_scale
 from gem4d_lite.world.tasks import TASKS
 
@@ -104,10 +104,7 @@ def markdown(result: dict) -> str:
     lines = ["| w | row | seeds x gens | " + " | ".join(columns) + " | median EE error (cm) | - w 1 (paired, 95 %) |",
              "|" + "---|" * (len(columns) + 5)]
     for row in result["rows"]:
-        cells = []
-        for column in columns:
-            values = np.array(row["rates"][column])
-            cells.append(f"{values.mean():.0%}" + (f" ± {values.std(ddof=1):.0%}" if len(values) > 1 else ""))
+        cells = rate_cells(row["rates"], columns)
         shape = np.array(row["success"]).shape
         error = "-" if row["median_ee_error_m"] is None else f"{100 * row['median_ee_error_m']:.1f}"
         paired = row["vs_unguided"]

@@ -152,16 +152,21 @@ def paired_success(a: np.ndarray, b: np.ndarray, resamples: int = 2000, seed: in
     return {"difference": float(xa.mean() - xb.mean()), "ci95": [float(low), float(high)]}
 
 
+def rate_cells(rates: dict[str, list[float]], columns: list[str]) -> list[str]:
+    """Table cells of per-seed success rates ({column: (S,)}): the mean, +- the sd over seeds when there are several."""
+    cells = []
+    for column in columns:
+        values = np.array(rates[column])
+        cells.append(f"{values.mean():.0%}" + (f" ± {values.std(ddof=1):.0%}" if len(values) > 1 else ""))
+    return cells
+
+
 def markdown(rows: dict[str, dict], tasks: list[str], config: SuccessConfig, command: str, seconds: float) -> str:
     """Success per task and overall: mean +- std over training seeds; then the paired differences."""
     columns = [*TASKS, "all"]
     lines = ["| row | seeds x gens | " + " | ".join(columns) + " |", "|" + "---|" * (len(columns) + 2)]
     for name, row in rows.items():
-        rates = success_rates(row["success"], tasks)
-        cells = []
-        for column in columns:
-            values = np.array(rates[column])
-            cells.append(f"{values.mean():.0%}" + (f" ± {values.std(ddof=1):.0%}" if len(values) > 1 else ""))
+        cells = rate_cells(success_rates(row["success"], tasks), columns)
         runs = f"{row['success'].shape[0]} x {row['success'].shape[1]}"
         lines.append(f"| {name} | {runs} | " + " | ".join(cells) + " |")
     for a, b in PAIRED:
