@@ -1,4 +1,5 @@
-"""docs/rollouts.png: held-out clips, the truth beside rollouts of the shipped world models.
+"""docs/rollouts.png: held-out clips, the truth beside rollouts of the shipped world models (sampled at the
+shipped guidance scale, SHIPPED_GUIDANCE).
 
     python scripts/make_rollout_figure.py [--models world_none_s0 world_dynamic_s0] [--clips 3]
 """
@@ -17,6 +18,7 @@ import numpy as np  # noqa: E402
 from gem4d_lite.eval.competence import clip_psnr, generate_clips  # noqa: E402
 from gem4d_lite.data.clips import load_clips
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
+from gem4d_lite.models.world_model import SHIPPED_GUIDANCE, sampling_guidance
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,7 +35,8 @@ def main() -> None:
     rows = [("truth", clips.rgb)]
     for name in args.models:
         video, config, _ = load_world_model(checkpoint_dir() / name)
-        rows.append((name, generate_clips(video, vae, config.tokenizer(), clips)))
+        rows.append((name, generate_clips(video, vae, config.tokenizer(), clips,
+                                                guidance=sampling_guidance(config, SHIPPED_GUIDANCE))))
     frames = clips.rgb.shape[1]
     fig, axes = plt.subplots(len(rows) * args.clips, frames, figsize=(frames * 1.1, len(rows) * args.clips * 1.15))
     for c in range(args.clips):
@@ -47,7 +50,8 @@ def main() -> None:
             axes[c * len(rows) + r, 0].set_ylabel(label, fontsize=6)
         axes[c * len(rows), 0].set_title(f'"{clips.instructions[c]}"', fontsize=7, loc="left")
     copy = np.mean([clip_psnr(np.repeat(clip[:1], frames, 0), clip) for clip in clips.rgb])
-    fig.suptitle(f"held-out clips: truth and rollouts (frame 0 = the true I_0); copy-I_0 floor {copy:.1f} dB",
+    scale = "" if SHIPPED_GUIDANCE == 1.0 else f", guidance w {SHIPPED_GUIDANCE:g}"
+    fig.suptitle(f"held-out clips: truth and rollouts (frame 0 = the true I_0{scale}); copy-I_0 floor {copy:.1f} dB",
                  fontsize=8)
     fig.tight_layout()
     out = ROOT / "docs" / "rollouts.png"

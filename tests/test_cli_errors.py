@@ -157,6 +157,12 @@ CASES: list[tuple[str, list[str], str]] = [
      E + "argument --guidance-sweep: must be a finite number, got nan"),
     ("results-status: --results is not a folder", ["results-status", "--results", "{new}"],
      E + "argument --results: {new} is not a directory"),
+    ("eval: --learning-curves of a run without snapshots", ["eval", "--learning-curves", "--runs", "world_x_s0",
+                                                            "--cache", "{new}", "--out", "{new}"],
+     E + "argument --runs: no snapshots at multiples of 1000 steps in {new}/runs/world_x_s0/snapshots (written by "
+         "the training runs; a run trained elsewhere can be linked there)"),
+    ("regrade: --results is not a folder", ["regrade", "--dry-run", "--results", "{new}"],
+     E + "argument --results: {new} is not a directory"),
     ("bench: --out is a folder", ["bench", "--out", "{dir}"],
      E + "argument --out: {dir} is a directory, expected a file name"),
 ]

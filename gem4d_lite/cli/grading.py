@@ -1,5 +1,5 @@
 """`gem4d-lite eval`, `investigate` and `levers`: the tables and the studies of the world models; `results-status`:
-which of the results files are graded on checkpoints replaced since."""
+which of the results files are graded on checkpoints replaced since; `regrade`: the graders a ship calls for."""
 
 from __future__ import annotations
 
@@ -127,6 +127,13 @@ def _eval_learning_curves(args) -> int:
     check_int("--clips", args.clips, 1)
     check_int("--every", args.every, 1)
     from gem4d_lite.checkpoints.loaders import checkpoint_dir
+    from gem4d_lite.eval.learning_curve import snapshot_stems
+
+    bare = [run for run in args.runs if not snapshot_stems(Path(args.cache) / "runs" / run, args.every)]
+    if bare:
+        raise CLIError(f"argument --runs: no snapshots at multiples of {args.every} steps in "
+                       f"{', '.join(str(Path(args.cache) / 'runs' / run / 'snapshots') for run in bare)} "
+                       "(written by the training runs; a run trained elsewhere can be linked there)")
 
     curves = learning_curves(args.runs, args.clips, args.every, args.cache, args.checkpoints or checkpoint_dir(),
                              args.out, add=args.add, command=command_line(args))
@@ -217,8 +224,27 @@ def cmd_results_status(args) -> int:
     return 1 if args.check and count["stale"] else 0
 
 
+def cmd_regrade(args) -> int:
+    """`regrade`: the graders that a ship left stale, in order, then the figures and pages (studies.regrade_plan)."""
+    check_in_dir(args.results, "--results")
+    from gem4d_lite.studies.regrade_plan import FINISH, guidance_gate, plan, run_plan
+
+    results = Path(args.results)
+    if not args.dry_run:
+        return run_plan(results, say=lambda line: print(line, flush=True))
+    steps = plan(results)
+    for step, why in steps:
+        print(f"{'to do' if why else 'done':5s}  {step.name}" + (f" (about {step.minutes} min): {why}" if why else ""))
+    left = [step for step, why in steps if why]
+    if gate := guidance_gate(results):
+        print(gate)
+    print(f"{len(left)} of {len(steps)} graders left (about {sum(s.minutes for s in left)} min on 2 cores), then "
+          f"{len(FINISH)} finishing steps: {', '.join(dict.fromkeys(s.name for s in FINISH))}")
+    return 0
+
+
 def add_parsers(sub) -> None:
-    """The `eval`, `investigate`, `levers` and `results-status` commands."""
+    """The `eval`, `investigate`, `levers`, `results-status` and `regrade` commands."""
     p = sub.add_parser("eval", help="mini Table 1 / Table 3: grade shipped world models on held-out test episodes")
     p.add_argument("--table", type=int, choices=(1, 2, 3), default=1,
                    help="1: none, repa, dynamic, gf, tesseract (+ none at equal compute); 2: task success of AIDS on true videos "
@@ -303,3 +329,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--results", default="results", help="the folder of results files")
     p.add_argument("--check", action="store_true", help="exit 1 when a results file is stale")
     p.set_defaults(func=cmd_results_status)
+
+    p = sub.add_parser("regrade", help="after a ship: run the graders whose results are not yet graded on the shipped "
+                                       "world models, then redraw the figures and pages (resumes where it stopped)")
+    p.add_argument("--results", default="results", help="the folder of results files")
+    p.add_argument("--dry-run", action="store_true", help="only say what is done and what is left, and why")
+    p.set_defaults(func=cmd_regrade)

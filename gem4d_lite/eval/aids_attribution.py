@@ -34,7 +34,8 @@ from gem4d_lite.aids.trajectory import CLOSED, OPEN
 from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
 from gem4d_lite.eval.aids_evaluate import EpisodeReport, run_on_episode
 from gem4d_lite.eval.closed_loop import closed_loop
-from gem4d_lite.eval.protocol import noise_seed
+from gem4d_lite.eval.protocol import guidance_words, noise_seed, require_guidable
+from gem4d_lite.models.world_model import SHIPPED_GUIDANCE, sampling_guidance
 from gem4d_lite.world import assets
 from gem4d_lite.world.dataset import SEED_START
 from gem4d_lite.world.episode import Episode, make_episode
@@ -132,19 +133,22 @@ ROLLOUT_ROWS = (ROWS[0], "without the shape fits", *ROWS[2:6], "all true but dep
 
 
 def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int = 0, steps: int = 20,
-                        progress: bool = True) -> dict:
+                        progress: bool = True, guidance: float = SHIPPED_GUIDANCE) -> dict:
     """The swaps on world-model rollouts of the episodes: AIDS on the generated frames and their estimated depth.
 
     The truth handed in is the episode's (the video the instruction should have produced): a rollout
     has no true depth, so the depth row is left out, and "without the shape fits" runs the previous
-    AIDS (no shape fits, insertions or start anchoring) on the same rollout. stem: a world-model checkpoint.
+    AIDS (no shape fits, insertions or start anchoring) on the same rollout. stem: a world-model checkpoint,
+    sampled at classifier-free guidance scale ``guidance`` (default: the shipped models').
     """
+    require_guidable([stem], guidance)
     video, model_config, _ = load_world_model(stem)
     vae, tokenizer = load_vae(), model_config.tokenizer()
     before = BASE.with_(shape={"enabled": False}, pose={"anchor_start": False})
     outcomes, reports = [], []
     for episode in tqdm(episodes, desc=f"rollout attribution {Path(stem).name}", disable=not progress):
-        run = closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed(episode.seed, generation, 0), steps)
+        run = closed_loop(episode, video, vae, tokenizer, depth_fn, noise_seed(episode.seed, generation, 0), steps,
+                          guidance=sampling_guidance(model_config, guidance))
         reports.append(run.report)
         dreamed = replace(episode, rgb=run.generated, depth=run.depth)
         depth = lambda frames, d=run.depth: d  # noqa: E731
@@ -162,7 +166,7 @@ def rollout_attribution(episodes: list[Episode], stem, depth_fn, generation: int
                             "all": float(np.mean([o[name] for o in outcomes]))} for name in ROLLOUT_ROWS},
             "ee_pose": {**{t: ee_pose_stats([r for r in reports if r.task == t]) for t in tasks},
                         "all": ee_pose_stats(reports)},
-            "outcomes": outcomes, "model": str(stem)}
+            "outcomes": outcomes, "model": str(stem), "guidance": guidance}
 
 
 def markdown(result: dict, split: str, per_task: int, command: str, seconds: float) -> str:
@@ -194,8 +198,9 @@ def ee_pose_table(stats: dict) -> list[str]:
 def rollout_markdown(result: dict, per_task: int) -> str:
     """The rollout attribution rows as a Markdown section."""
     columns = [*[t for t in TASKS if t in result["rows"][ROWS[0]]], "all"]
+    scale = guidance_words(result.get("guidance", 1.0))
     lines = ["", f"## On world-model rollouts ({Path(result['model']).name}, {per_task} episodes per task, one rollout "
-             "each; estimated depth on the generated frames)", "",
+             f"each{scale}; estimated depth on the generated frames)", "",
              "| swapped in | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
     for name, rates in result["rows"].items():
         lines.append(f"| {name} | " + " | ".join(f"{rates[c]:.0%}" for c in columns) + " |")

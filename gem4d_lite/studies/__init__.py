@@ -6,6 +6,8 @@
   at a time into rebuild/<name>, and shipped whole (``gem4d-lite rebuild``, ``ship-rebuild``);
 - :mod:`.investigation`: one-factor studies of the recipe, graded on validation (``gem4d-lite investigate``);
 - :mod:`.levers`: which lever makes the world models finish the instructed motion (``gem4d-lite levers``);
+- :mod:`.regrade_plan`: after a ship, the graders still to do, run in order (``gem4d-lite regrade``);
+  :mod:`.regrade`: the per-frame models' held-out numbers (``gem4d-lite regrade-frame-models``);
 - :mod:`.loss_lab_sweep`: the loss lab's cached sweep (``python -m gem4d_lite.studies.loss_lab_sweep``).
 
 Layer: above ``eval`` and ``viz`` (it trains with ``train`` and grades with ``eval``), below ``cli``.
