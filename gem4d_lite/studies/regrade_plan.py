@@ -8,9 +8,10 @@ only redraw what the graders wrote (``FINISH``: the checkpoints table, the figur
 docs' copies), once every grader is done.
 
 A grader is done when every results file it writes is current (``checkpoints.provenance``: graded on the
-checkpoints now on disk), was graded on the shipped world models (not on a rebuild folder's copies, as the
-sweep that chose the scale before the ship was) and, where the file says at which guidance scale it sampled,
-at ``SHIPPED_GUIDANCE``. The guidance sweep comes first: while its choice differs from ``SHIPPED_GUIDANCE``
+checkpoints now on disk), was graded on the shipped world models (or on the same weights in the rebuild's
+folder, before the ship: a grader that needs only the models already landed may run beside the rebuild's
+training, ``--checkpoints rebuild/<name> --guidance W --out rebuild/<name>/results``, its files moved into
+results/ at the ship) and, where the file says at which guidance scale it sampled, at ``SHIPPED_GUIDANCE``. The guidance sweep comes first: while its choice differs from ``SHIPPED_GUIDANCE``
 the plan stops there and says what to set, since every later grader samples at that scale.
 
     gem4d-lite regrade --dry-run       # what is done and what is left, with the reasons
@@ -27,10 +28,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from gem4d_lite.checkpoints.io import CheckpointError, read_header
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.checkpoints.provenance import GRADED_ON, record_key, result_status
 from gem4d_lite.eval.guidance_choice import RESULT_NAME as SWEEP_RESULT
 from gem4d_lite.models.world_model import SHIPPED_GUIDANCE
+from gem4d_lite.paths import REPO_ROOT
 
 SEEDS_OF_THE_CURVES = tuple(f"world_{v}_s{s}" for v in ("none", "dynamic") for s in range(3))
 
@@ -86,6 +89,18 @@ def recorded_guidance(result: dict) -> float | None:
     return None
 
 
+def _is_shipped(stem: str, sha: str, shipped: str) -> bool:
+    """Whether the checkpoint ``stem`` (a record key) with weights ``sha`` is a shipped one: it lies in the shipped
+    folder (record key ``shipped``), or the shipped checkpoint of its name has the same weights (a rebuild's model,
+    graded before the ship)."""
+    if str(Path(stem).parent) == shipped:
+        return True
+    try:
+        return read_header(REPO_ROOT / shipped / Path(stem).name)["weights_sha256"] == sha
+    except (CheckpointError, OSError, KeyError):
+        return False
+
+
 def why_not_done(path: Path, shipped: Path | None = None, guidance: float = SHIPPED_GUIDANCE) -> str:
     """'' when the results JSON at ``path`` is a regrade of the shipped world models (see the module docstring),
     else the reason: missing, no record, stale, graded elsewhere or at another scale."""
@@ -98,10 +113,10 @@ def why_not_done(path: Path, shipped: Path | None = None, guidance: float = SHIP
     if status.state != "current":
         return f"{status.state} of what it was graded on"
     result = json.loads(path.read_text())
-    world = [stem for stem in result[GRADED_ON] if Path(stem).name.startswith("world_")]
-    elsewhere = sorted({str(Path(stem).parent) for stem in world if str(Path(stem).parent) != shipped})
+    elsewhere = sorted({str(Path(stem).parent) for stem, sha in result[GRADED_ON].items()
+                        if Path(stem).name.startswith("world_") and not _is_shipped(stem, sha, shipped)})
     if elsewhere:
-        return f"graded on world models in {', '.join(elsewhere)}, not the shipped ones"
+        return f"graded on world models in {', '.join(elsewhere)} that are not the shipped ones"
     scale = recorded_guidance(result)
     if scale is not None and path.stem != SWEEP_RESULT and scale != guidance:
         return f"sampled at w {scale:g}; the shipped scale is {guidance:g}"

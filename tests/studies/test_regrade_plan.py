@@ -1,6 +1,7 @@
 """The regrade plan: which graders a ship left to do and why, and running them in order until one fails."""
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -48,11 +49,17 @@ def test_a_result_is_done_only_when_graded_on_the_shipped_models_at_the_shipped_
     assert why_not_done(results / "table1.json", shipped, guidance=3.0) == ""
     assert why_not_done(results / "table1.json", shipped, guidance=1.0) == "sampled at w 3; the shipped scale is 1"
 
-    rebuild = tmp_path / "rebuild"
-    _save(rebuild / "world_none_s0", 1.0)
+    rebuild, other = tmp_path / "rebuild", tmp_path / "other"
+    rebuild.mkdir()
+    for suffix in (".json", ".safetensors"):  # the files that were shipped: graded before the ship, it counts
+        shutil.copy(shipped / f"world_none_s0{suffix}", rebuild)
+    _save(other / "world_none_s0", 5.0)
     io._READ_LOG.clear()
     _graded(results / "table3.json", [rebuild / "world_none_s0"])
-    assert "not the shipped ones" in why_not_done(results / "table3.json", shipped)
+    assert why_not_done(results / "table3.json", shipped) == ""
+    io._READ_LOG.clear()
+    _graded(results / "table3.json", [other / "world_none_s0"])
+    assert "that are not the shipped ones" in why_not_done(results / "table3.json", shipped)
 
     _save(shipped / "world_none_s0", 2.0)  # the ship replaces it
     assert why_not_done(results / "table1.json", shipped, guidance=3.0) == "graded on 1 checkpoint(s) since replaced"
