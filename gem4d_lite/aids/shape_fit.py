@@ -77,17 +77,25 @@ def shape_polygons(kind: str, params: np.ndarray, config: ShapeConfig) -> np.nda
 
 
 def soft_coverage(polygons_uv: np.ndarray, pixels: np.ndarray, softness: float) -> np.ndarray:
-    """Coverage (N, M) in [0, 1] of pixel centers (M, 2) by the union of convex pixel polygons (N, P, V, 2)."""
-    v0 = polygons_uv
-    edges = np.roll(v0, -1, axis=2) - v0  # (N, P, V, 2)
-    area = 0.5 * (v0[..., 0] * np.roll(v0[..., 1], -1, 2) - np.roll(v0[..., 0], -1, 2) * v0[..., 1]).sum(-1)
-    sign = np.where(area >= 0, 1.0, -1.0)[..., None]  # orient every polygon counter-clockwise
-    length = np.maximum(np.linalg.norm(edges, axis=-1), 1e-9)
-    rel = pixels[None, None, None] - v0[..., None, :]  # (N, P, V, M, 2)
-    cross = edges[..., None, 0] * rel[..., 1] - edges[..., None, 1] * rel[..., 0]
-    inside = (sign[..., None] * cross / length[..., None]).min(axis=2)  # (N, P, M) signed px inside
+    """Coverage (N, M) in [0, 1] of pixel centers (M, 2) by the union of convex pixel polygons (N, P, V, 2).
+
+    A pixel's signed distance inside a polygon is the smallest, over its edges a -> b, of
+    cross(b - a, pixel - a) / |b - a| (the polygon turned counter-clockwise first). Coordinates are taken as
+    separate rows, so every pass over the (N, P, V, M) array is contiguous."""
+    x0, y0 = polygons_uv[..., 0], polygons_uv[..., 1]  # (N, P, V) each edge's start a
+    x1, y1 = np.roll(x0, -1, axis=2), np.roll(y0, -1, axis=2)  # its end b
+    ex, ey = x1 - x0, y1 - y0
+    area = 0.5 * (x0 * y1 - x1 * y0).sum(-1)  # (N, P) signed, the shoelace formula
+    sign = np.where(area >= 0, 1.0, -1.0)[..., None, None]  # orient every polygon counter-clockwise
+    length = np.maximum(np.sqrt(ex * ex + ey * ey), 1e-9)
+    u, v = np.ascontiguousarray(pixels[:, 0]), np.ascontiguousarray(pixels[:, 1])
+    cross = ex[..., None] * (v - y0[..., None])  # (N, P, V, M)
+    cross -= ey[..., None] * (u - x0[..., None])
+    cross *= sign
+    cross /= length[..., None]
+    inside = cross.min(axis=2)  # (N, P, M) signed px inside
     degenerate = np.abs(area) < 1e-6  # a face seen edge-on covers nothing
-    inside = np.where(degenerate[..., None], -np.inf, inside)
+    inside[degenerate] = -np.inf
     return 1.0 / (1.0 + np.exp(-np.clip(inside.max(axis=1) / softness, -30, 30)))
 
 
@@ -109,11 +117,12 @@ def _window(mask: np.ndarray, ignore: np.ndarray | None, margin: int) -> _Window
     return _Window(pixels, mask[r0:r1, c0:c1][keep].astype(np.float64), float(mask.sum()))
 
 
-def silhouette_costs(kind: str, params: np.ndarray, window: _Window, K: np.ndarray, world_T_cam: np.ndarray,
+def silhouette_costs(kind: str, params: np.ndarray, window: _Window, K: np.ndarray, cam_T_world: np.ndarray,
                      config: ShapeConfig) -> np.ndarray:
-    """Mismatch (N,) of shapes at params (N, 3) against the window's mask (see ShapeFit.mismatch)."""
+    """Mismatch (N,) of shapes at params (N, 3) against the window's mask (see ShapeFit.mismatch), seen from
+    cam_T_world (4, 4) with K (3, 3)."""
     polygons = shape_polygons(kind, params, config)  # (N, P, V, 3)
-    cam = transform_points(invert_pose(world_T_cam), polygons.reshape(-1, 3))
+    cam = transform_points(cam_T_world, polygons.reshape(-1, 3))
     uv, _ = project(cam, K)
     uv = uv.reshape(polygons.shape[:-1] + (2,))
     out = np.empty(len(polygons))
@@ -153,14 +162,15 @@ def fit_shape(kind: str, mask: np.ndarray, K: np.ndarray, world_T_cam: np.ndarra
     yaws = (np.arange(0, np.pi / 2, np.radians(config.yaw_step_deg)) if kind == "block" else np.zeros(1))
     dx, dy, dyaw = [a.ravel() for a in np.meshgrid(offsets, offsets, yaws, indexing="ij")]
     grid = np.stack([start[0] + dx, start[1] + dy, dyaw], -1)
-    costs = silhouette_costs(kind, grid, window, K, world_T_cam, config)
+    cam_T_world = invert_pose(world_T_cam)
+    costs = silhouette_costs(kind, grid, window, K, cam_T_world, config)
     best = None
     for i in np.argsort(costs)[: config.refine_starts]:
         free = 3 if kind == "block" else 2
 
         def cost(p, base=grid[i]):
             full = np.concatenate([p, base[free:]])
-            return float(silhouette_costs(kind, full[None], window, K, world_T_cam, config)[0])
+            return float(silhouette_costs(kind, full[None], window, K, cam_T_world, config)[0])
 
         res = minimize(cost, grid[i][:free], method="Nelder-Mead",
                        options={"xatol": 2e-4, "fatol": 1e-4, "maxiter": config.refine_iterations,
