@@ -81,7 +81,7 @@ def cmd_ship_rebuild(args) -> int:
         check_rebuild(Path(args.folder))
         print(f"{args.folder}: all {len(NAMES)} world models, one recipe")
     else:
-        print(ship(Path(args.folder), checkpoint_dir()))
+        print(ship(Path(args.folder), checkpoint_dir(), Path(args.results)))
     return 0
 
 
@@ -156,6 +156,8 @@ def add_parsers(sub) -> None:
                                             "the plan's world models under one recipe, or nothing")
     p.add_argument("folder", help="the rebuild's folder, e.g. rebuild/<name>")
     p.add_argument("--check", action="store_true", help="only check that the rebuild is complete")
+    p.add_argument("--results", default="results", help="where the results graded on the rebuild before the ship "
+                                                         "(<folder>/results) move to")
     p.set_defaults(func=cmd_ship_rebuild)
 
     p = sub.add_parser("checkpoints", help="the markdown table of the shipped checkpoints, from their own headers")

@@ -10,8 +10,8 @@ docs' copies), once every grader is done.
 A grader is done when every results file it writes is current (``checkpoints.provenance``: graded on the
 checkpoints now on disk), was graded on the shipped world models (or on the same weights in the rebuild's
 folder, before the ship: a grader that needs only the models already landed may run beside the rebuild's
-training, ``--checkpoints rebuild/<name> --guidance W --out rebuild/<name>/results``, its files moved into
-results/ at the ship) and, where the file says at which guidance scale it sampled, at ``SHIPPED_GUIDANCE``. The guidance sweep comes first: while its choice differs from ``SHIPPED_GUIDANCE``
+training, ``--checkpoints rebuild/<name> --guidance W --out rebuild/<name>/results``, which `ship-rebuild` moves into
+results/) and, where the file says at which guidance scale it sampled, at ``SHIPPED_GUIDANCE``. The guidance sweep comes first: while its choice differs from ``SHIPPED_GUIDANCE``
 the plan stops there and says what to set, since every later grader samples at that scale.
 
     gem4d-lite regrade --dry-run       # what is done and what is left, with the reasons

@@ -4,7 +4,8 @@ A rebuild of the world models under a changed recipe (``gem4d-lite rebuild``, ``
 trained into its own folder and committed there model by model, because it takes longer than one
 session. Once the folder holds every world model of the plan, this copies them into
 ``tiny_data/checkpoints``, merges their wall times into ``training_times.json`` and rewrites the
-manifest. It refuses a folder that lacks one of them or whose models disagree on the recipe (every
+manifest; the results already graded on its models (``<folder>/results``, written beside its training) move
+into results/. It refuses a folder that lacks one of them or whose models disagree on the recipe (every
 field but the variant and its own fields, ``WorldModelConfig.recipe``), so the shipped tables never mix two recipes.
 
     gem4d-lite ship-rebuild rebuild/<name> [--check]
@@ -41,15 +42,22 @@ def check_rebuild(folder: Path) -> dict[str, float]:
     return {name: times[name] for name in NAMES}
 
 
-def ship(folder: Path, target: Path) -> str:
-    """Copy the rebuild's world models into ``target`` and merge their wall times; what was shipped, in words."""
+def ship(folder: Path, target: Path, results: Path | None = None) -> str:
+    """Copy the rebuild's world models into ``target`` and merge their wall times; move the results graded on them
+    before the ship (``folder/results``, see ``studies.regrade_plan``) into ``results``, replacing the files of the
+    same names; what was shipped, in words."""
     times = check_rebuild(folder)
     for name in NAMES:
         for suffix in (".json", ".safetensors"):
             shutil.copyfile(folder / f"{name}{suffix}", target / f"{name}{suffix}")
+    graded = sorted(p for p in (folder / "results").glob("*") if p.is_file()) if results is not None else []
+    for path in graded:
+        results.mkdir(parents=True, exist_ok=True)
+        shutil.move(path, results / path.name)
     log = target / "training_times.json"
     log.write_text(json.dumps({**json.loads(log.read_text()), **times}, indent=1, sort_keys=True))
     write_manifest()
     size = sum(p.stat().st_size for p in target.parent.rglob("*") if p.is_file())
+    moved = f"; moved {len(graded)} results files graded on them into {results}" if graded else ""
     return (f"shipped {len(NAMES)} world models from {folder}; tiny_data is {size / 1e6:.1f} MB"
-            f" (limit {SIZE_LIMIT_BYTES / 1e6:.0f})")
+            f" (limit {SIZE_LIMIT_BYTES / 1e6:.0f}){moved}")

@@ -45,6 +45,23 @@ def test_a_complete_rebuild_of_one_recipe_ships_with_its_times(tmp_path, monkeyp
     assert times["vae"] == 420.0 and times[NAMES[0]] == 60.0  # the rebuild's time replaces the old one
 
 
+def test_the_results_graded_before_the_ship_move_with_it(tmp_path, monkeypatch):
+    folder = _rebuild(tmp_path / "rebuild", object_weight=20.0)
+    (folder / "results").mkdir()
+    (folder / "results" / "table2.json").write_text('{"new": 1}')
+    target, results = tmp_path / "checkpoints", tmp_path / "results"
+    target.mkdir()
+    results.mkdir()
+    (target / "training_times.json").write_text("{}")
+    (results / "table2.json").write_text('{"old": 1}')
+    (results / "table1.json").write_text('{"old": 1}')
+    monkeypatch.setattr("gem4d_lite.studies.ship_rebuild.write_manifest", lambda: None)
+    assert ship(folder, target, results).endswith(f"moved 1 results files graded on them into {results}")
+    assert json.loads((results / "table2.json").read_text()) == {"new": 1}  # replaced
+    assert json.loads((results / "table1.json").read_text()) == {"old": 1}  # left for the regrade
+    assert not (folder / "results" / "table2.json").exists()
+
+
 def test_an_unfinished_or_mixed_rebuild_is_refused(tmp_path):
     folder = _rebuild(tmp_path / "rebuild", object_weight=20.0)
     (folder / f"{NAMES[3]}.safetensors").unlink()
