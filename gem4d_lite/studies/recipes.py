@@ -95,9 +95,8 @@ def train_vae(cache: str | Path, out: str | Path, steps: int = 2000, batch_size:
     train_clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     val_clips = load_clips(cache, "val", count=episode_count("val", quick=quick), progress=progress)
     job = VAEJob(train_clips.rgb.reshape(-1, *train_clips.rgb.shape[2:]), VAEConfig())
-    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick),
-                      lr=1e-3, warmup_steps=100, seed=seed, progress=progress,
-                      device=device)
+    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick), lr=1e-3, warmup_steps=100, seed=seed,
+                      progress=progress, device=device)
     result = train(job, loop, Path(cache) / "runs" / "vae", name="vae",
                    depends_on={"data": train_clips.fingerprint()})
     if not _is_main_process():  # under torchrun only rank 0 grades and ships
@@ -177,9 +176,8 @@ def train_depth_estimator(cache: str | Path, out: str | Path, steps: int = DEPTH
     torch.manual_seed(seed)
     clips = load_clips(cache, "train", count=episode_count("train", quick=quick), progress=progress)
     job = DepthEstimatorJob(clips, gradient_weight=gradient_weight)
-    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick),
-                      lr=1e-3, warmup_steps=50, seed=seed, progress=progress,
-                      device=device)
+    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick), lr=1e-3, warmup_steps=50, seed=seed,
+                      progress=progress, device=device)
     result = train(job, loop, Path(cache) / "runs" / name, name="depth_estimator",
                    depends_on={"data": clips.fingerprint()})
     if not _is_main_process():  # under torchrun only rank 0 grades and ships
@@ -244,8 +242,10 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
     return teacher_tokens(teacher, clips.rgb)
 
 
+# the shipped world models' recipe (`train all`; tests/studies/test_shipped_recipe.py): a shipped rebuild's moves here
 WORLD_EMA_DECAY = 0.998  # decay of the EMA of a world model's weights (the EMA is what ships)
-WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16); 6000 (~30 min) once that rebuild ships
+WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16)
+WORLD_SETTINGS: dict = {}  # the WorldModelConfig fields that the recipe sets away from their defaults
 WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in the cache): learning curves, resume
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
@@ -276,7 +276,7 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     ``train_episodes``: use only the first N training episodes (default: the recipe's 1536);
     ``teacher_layer``: g_0 from this teacher block instead of the last (recorded in meta);
     ``ema_decay``: decay of the weights' EMA, which is what ships;
-    ``overrides``: fields of WorldModelConfig (alpha, mid_block, mask_ratio, ...).
+    ``overrides``: fields of WorldModelConfig (alpha, mid_block, mask_ratio, ...), over the recipe's WORLD_SETTINGS.
     """
     name = name or f"world_{variant}_s{seed}"
     available = episode_count("train", quick=quick)
@@ -285,14 +285,12 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     clips = load_clips(cache, "train", count=train_episodes or available, progress=progress)
     vae = load_vae(Path(out) / "vae")
     config = WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
-                              num_frames=clips.rgb.shape[1] - 1, **overrides)
+                              num_frames=clips.rgb.shape[1] - 1, **{**WORLD_SETTINGS, **overrides})
     targets = geometry_targets_for(variant, clips, out, teacher_layer)
     torch.manual_seed(seed)
     job = WorldModelJob(clips, vae, config, targets)
-    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick),
-                      lr=lr, warmup_steps=100, ema_decay=ema_decay, seed=seed,
-                      device=device,
-                      snapshot_every=snapshot_every, progress=progress)
+    loop = LoopConfig(steps=steps, batch_size=batch_for(batch_size, quick), lr=lr, warmup_steps=100,
+                      ema_decay=ema_decay, seed=seed, device=device, snapshot_every=snapshot_every, progress=progress)
     depends_on = {"data": clips.fingerprint(), "vae": read_header(Path(out) / "vae")["weights_sha256"]}
     if variant in TEACHER_OF:
         depends_on["teacher"] = read_header(Path(out) / f"teacher_{TEACHER_OF[variant]}")["weights_sha256"]
