@@ -166,7 +166,7 @@ def _eval_guidance_sweep(args) -> int:
     for w in args.guidance_sweep:
         check_float("--guidance-sweep", w, 0.0)
     from gem4d_lite.checkpoints.loaders import checkpoint_dir
-    from gem4d_lite.eval.guidance_choice import RESULT_NAME, sweep_guidance, sweep_stems
+    from gem4d_lite.eval.guidance_choice import RESULT_NAME, SweepMismatch, sweep_guidance, sweep_stems
     from gem4d_lite.eval.task_success import SuccessConfig
 
     config = SuccessConfig(episodes_per_task=max(1, args.episodes // 4), k=args.k, steps=args.steps, split="val")
@@ -176,8 +176,11 @@ def _eval_guidance_sweep(args) -> int:
         sweep_stems(checkpoints, args.guidance_sweep, variants)
     except (ValueError, FileNotFoundError) as err:
         raise CLIError(f"argument --guidance-sweep: {err}") from err
-    result = sweep_guidance(checkpoints, args.guidance_sweep, variants, config, args.out, command_line(args),
-                            progress=not args.no_progress)
+    try:
+        result = sweep_guidance(checkpoints, args.guidance_sweep, variants, config, args.out, command_line(args),
+                                progress=not args.no_progress, add=args.add)
+    except SweepMismatch as err:
+        raise CLIError(f"argument --add: {err}") from err
     print(result["markdown"])
     print(f"wrote {Path(args.out) / RESULT_NAME}.md and .json; chosen w = {result['chosen']:g}: set SHIPPED_GUIDANCE "
           "in gem4d_lite/models/world_model.py to it once these are the shipped models")
@@ -285,7 +288,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--every", type=int, default=1000, help="--learning-curves: grade the snapshots at multiples of this")
     p.add_argument("--add", action="store_true",
                    help="--learning-curves: keep the curves already in --out; --table 2: keep the rows of "
-                        "--out/table2.json made with the same settings, episodes and checkpoints")
+                        "--out/table2.json made with the same settings, episodes and checkpoints; --guidance-sweep: "
+                        "keep the other scales of --out/guidance_choice.json and choose among all")
     p.add_argument("--tables-only", action="store_true",
                    help="--learning-curves: rewrite only the .md from the curves already in --out")
     p.add_argument("--no-progress", action="store_true")

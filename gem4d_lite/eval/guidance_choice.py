@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from gem4d_lite.checkpoints.loaders import depth_function, load_vae
-from gem4d_lite.checkpoints.provenance import stamp
+from gem4d_lite.checkpoints.provenance import GRADED_ON, changed_checkpoints, record_key, stamp
 from gem4d_lite.eval.protocol import require_guidable
 from gem4d_lite.eval.tables import shipped_stems
 from gem4d_lite.eval.task_success import (SuccessConfig, model_success_rows, paired_success, rate_cells,
@@ -55,27 +55,54 @@ def sweep_stems(checkpoints: str | Path, scales: list[float], variants: tuple[st
     return stems
 
 
+class SweepMismatch(ValueError):
+    """An earlier sweep that a sweep with --add cannot keep."""
+
+
+def kept_scales(earlier: dict, config: SuccessConfig, episodes: list, variants: tuple[str, ...],
+                stems: dict[str, list[Path]]) -> dict[tuple[float, str], dict]:
+    """The rows (scale, variant) -> row of an ``earlier`` sweep that a sweep of other scales can keep beside its own:
+    SweepMismatch unless it ran on the same episodes and settings (but the scale) and on the same world models, their
+    weights unchanged since (``provenance.changed_checkpoints``)."""
+    differs = [what for what, same in (
+        ("settings", {**earlier["config"], "guidance": None} == {**vars(config), "guidance": None}),
+        ("episodes", earlier["episodes"] == [{"task": e.task, "seed": int(e.seed)} for e in episodes]),
+        ("variants", earlier["variants"] == list(variants)),
+        ("world models", {record_key(s) for paths in stems.values() for s in paths}
+         <= set(earlier.get(GRADED_ON, {})) and not changed_checkpoints(earlier[GRADED_ON])[0]
+         and all(len(row["success"]) == len(stems[row["row"]]) for row in earlier["rows"] if row["row"] in stems)),
+    ) if not same]
+    if differs:
+        raise SweepMismatch(f"the earlier sweep was made with other {', '.join(differs)}; run it without --add")
+    return {(row["scale"], row["row"]): row for row in earlier["rows"] if row["row"] in variants}
+
+
 def sweep_guidance(checkpoints: str | Path, scales: list[float], variants: tuple[str, ...] = ("none", "dynamic"),
                    config: SuccessConfig = SuccessConfig(episodes_per_task=16, k=1, split="val"),
-                   out: str | Path = "results", command: str = "", progress: bool = True) -> dict:
+                   out: str | Path = "results", command: str = "", progress: bool = True, add: bool = False) -> dict:
     """Grade every seed of ``variants`` in ``checkpoints`` in the closed loop at each guidance scale of ``scales``
-    on the validation episodes of ``config`` (its own guidance is ignored); writes ``out/guidance_choice.json`` and
-    ``.md``; returns the result (with "chosen" and "markdown")."""
+    on the validation episodes of ``config`` (its own guidance is ignored); with ``add``, keep the other scales of
+    the sweep already in ``out`` (:func:`kept_scales`) and choose among all. Writes ``out/guidance_choice.json``
+    and ``.md``; returns the result (with "chosen" and "markdown")."""
     if config.split != "val":
         raise ValueError(f"the guidance scale is chosen on validation episodes, got split {config.split!r}")
-    checkpoints = Path(checkpoints)
+    checkpoints, path = Path(checkpoints), Path(out) / f"{RESULT_NAME}.json"
     stems = sweep_stems(checkpoints, scales, variants)
     start = time.perf_counter()
     episodes = table2_episodes(config)
     tasks = [e.task for e in episodes]
+    earlier = json.loads(path.read_text()) if add and path.exists() else None
+    kept = kept_scales(earlier, config, episodes, variants, stems) if earlier else {}
+    success = {key: np.array(row["success"], dtype=bool) for key, row in kept.items()}  # (w, variant) -> (S, K, N)
+    ee_error = {key: row["median_ee_error_m"] for key, row in kept.items()}  # median EE error (m)
     vae, depth_fn = load_vae(checkpoints / "vae"), depth_function(checkpoints / "depth_estimator")
-    success, ee_error = {}, {}  # (w, variant) -> (S, K, N) bool / median EE error (m)
-    for w in sorted(scales):
+    for w in sorted(set(scales) - {w for w, _ in kept}):
         for variant in variants:
             row = model_success_rows(f"{variant}, w {w:g}", stems[variant], vae, depth_fn, episodes,
                                      replace(config, guidance=w), progress)[f"{variant}, w {w:g}"]
             success[w, variant], ee_error[w, variant] = row["success"], row["median_ee_error_m"]
-    pooled = {w: np.concatenate([success[w, v] for v in variants]) for w in sorted(scales)}
+    scales = sorted({w for w, _ in success})
+    pooled = {w: np.concatenate([success[w, v] for v in variants]) for w in scales}
     chosen = chosen_scale(pooled)
     rows = []
     for w in sorted(scales):
@@ -86,15 +113,15 @@ def sweep_guidance(checkpoints: str | Path, scales: list[float], variants: tuple
                 unguided = paired_success(value, pooled[1.0] if name == ALL else success[1.0, name])
             rows.append({"scale": w, "row": name, "success": value.tolist(), "rates": success_rates(value, tasks),
                          "median_ee_error_m": ee_error.get((w, name)), "vs_unguided": unguided})
-    seconds = time.perf_counter() - start
-    result = {"config": vars(config), "scales": sorted(scales), "variants": list(variants), "chosen": chosen,
-              "checkpoints": str(checkpoints), "command": command, "seconds": round(seconds, 1),
+    seconds = time.perf_counter() - start + (earlier["seconds"] if kept else 0.0)
+    commands = (earlier.get("commands") or [earlier["command"]] if kept else []) + [command]
+    result = {"config": vars(config), "scales": scales, "variants": list(variants), "chosen": chosen,
+              "checkpoints": str(checkpoints), "command": command, "commands": commands, "seconds": round(seconds, 1),
               "episodes": [{"task": e.task, "seed": int(e.seed)} for e in episodes], "rows": rows}
     result["markdown"] = markdown(result)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / f"{RESULT_NAME}.json").write_text(json.dumps(stamp(result), indent=1))
-    (out / f"{RESULT_NAME}.md").write_text(result["markdown"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(stamp(result, earlier if kept else None), indent=1))
+    path.with_suffix(".md").write_text(result["markdown"])
     return result
 
 
@@ -113,13 +140,14 @@ def markdown(result: dict) -> str:
         name = f"**{row['row']}**" if row["row"] == ALL else row["row"]
         lines.append(f"| {row['scale']:g} | {name} | {shape[0]} x {shape[1]} | " + " | ".join(cells)
                      + f" | {error} | {paired} |")
-    config = result["config"]
+    config, commands = result["config"], result.get("commands") or [result["command"]]
     lines += ["", f"Chosen: w = {result['chosen']:g} (the most successes over every rollout; a tie goes to the "
               f"smaller w). {config['episodes_per_task']} validation episodes per task, k = {config['k']} "
               f"rollouts each ({config['steps']} Heun steps), the same noise at every w; AIDS on estimated depth "
-              f"with the camera estimated from the video; world models from `{result['checkpoints']}`; command: "
-              f"`{result['command']}` ({result['seconds'] / 60:.1f} min)."]
+              f"with the camera estimated from the video; world models from `{result['checkpoints']}`; "
+              f"{'commands' if len(commands) > 1 else 'command'}: " + "; ".join(f"`{c}`" for c in commands)
+              + f" ({result['seconds'] / 60:.1f} min)."]
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["ALL", "RESULT_NAME", "chosen_scale", "markdown", "sweep_guidance", "sweep_stems"]
+__all__ = ["ALL", "RESULT_NAME", "SweepMismatch", "chosen_scale", "kept_scales", "markdown", "sweep_guidance", "sweep_stems"]

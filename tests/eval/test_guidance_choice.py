@@ -59,3 +59,23 @@ def test_the_sweep_pairs_every_scale_with_unguided_rollouts_of_the_same_episodes
     assert all((r["vs_unguided"] is None) == (r["scale"] == 1.0) for r in result["rows"])
     assert "world_none_s0" in " ".join(result["graded_on"]) and "| 2 | **all variants** | 2 x 1 |" in result["markdown"]
     assert f"chosen w = {result['chosen']:g}" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_add_keeps_the_earlier_scales_and_chooses_among_all(tmp_path):
+    _world_models(tmp_path / "ckpt")
+    base = ["eval", "--checkpoints", str(tmp_path / "ckpt"), "--episodes", "4", "--k", "1", "--steps", "2", "--out",
+            str(tmp_path / "out"), "--no-progress"]
+    assert cli.main([*base, "--guidance-sweep", "1"]) == 0
+    first = json.loads((tmp_path / "out" / "guidance_choice.json").read_text())
+    assert cli.main([*base, "--guidance-sweep", "2", "--add"]) == 0
+    both = json.loads((tmp_path / "out" / "guidance_choice.json").read_text())
+    assert both["scales"] == [1.0, 2.0] and len(both["commands"]) == 2
+    assert [r for r in both["rows"] if r["scale"] == 1.0] == first["rows"]  # kept as they were
+    pooled = {r["scale"]: np.array(r["success"]) for r in both["rows"] if r["row"] == ALL}
+    assert both["chosen"] == chosen_scale(pooled)
+    assert all(r["vs_unguided"] is not None for r in both["rows"] if r["scale"] == 2.0)  # paired with the kept w 1
+    assert both["graded_on"] == first["graded_on"]
+
+    assert cli.main([*base[:-3], "--steps", "3", "--out", str(tmp_path / "out"), "--guidance-sweep", "4", "--add",
+                     "--no-progress"]) == 2  # other settings: refused before any work
