@@ -150,4 +150,5 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["ALL", "RESULT_NAME", "SweepMismatch", "chosen_scale", "kept_scales", "markdown", "sweep_guidance", "sweep_stems"]
+__all__ = ["ALL", "RESULT_NAME", "SweepMismatch", "chosen_scale", "kept_scales", "markdown", "sweep_guidance",
+           "sweep_stems"]

@@ -8,11 +8,12 @@ only redraw what the graders wrote (``FINISH``: the checkpoints table, the figur
 docs' copies), once every grader is done.
 
 A grader is done when every results file it writes is current (``checkpoints.provenance``: graded on the
-checkpoints now on disk), was graded on the shipped world models (or on the same weights in the rebuild's
-folder, before the ship: a grader that needs only the models already landed may run beside the rebuild's
-training, ``--checkpoints rebuild/<name> --guidance W --out rebuild/<name>/results``, which `ship-rebuild` moves into
-results/) and, where the file says at which guidance scale it sampled, at ``SHIPPED_GUIDANCE``. The guidance sweep comes first: while its choice differs from ``SHIPPED_GUIDANCE``
-the plan stops there and says what to set, since every later grader samples at that scale.
+checkpoints now on disk), was graded on the shipped world models and, where the file says at which guidance
+scale it sampled, at ``SHIPPED_GUIDANCE``. The same weights in a rebuild's folder count as shipped (a shipped
+file is a copy, with the same sha256): a grader that needs only the models already landed may run beside the
+rebuild's training (``--checkpoints rebuild/<name> --guidance W --out rebuild/<name>/results``; `ship-rebuild`
+moves those files into results/). The guidance sweep comes first: while its choice differs from
+``SHIPPED_GUIDANCE`` the plan stops there and says what to set, since every later grader samples at that scale.
 
     gem4d-lite regrade --dry-run       # what is done and what is left, with the reasons
     gem4d-lite regrade                 # run what is left (nohup it: hours)

@@ -88,7 +88,8 @@ def test_the_plan_stops_after_the_sweep_until_its_choice_is_the_shipped_scale(tm
 
     finish = (Step("figure", ("python", "scripts/make_rollout_figure.py")),)
     assert run_plan(results, (sweep, later), finish, runner, guidance=2.0, shipped=shipped, say=said.append) == 0
-    assert [a[:4] for a in ran[1:]] == [["gem4d-lite", "eval", "--table", "1"], ["python", "scripts/make_rollout_figure.py"]]
+    assert [a[:4] for a in ran[1:]] == [["gem4d-lite", "eval", "--table", "1"],
+                                        ["python", "scripts/make_rollout_figure.py"]]
     assert all(not why for _, why in plan(results, (sweep, later), shipped, 2.0))
 
     ran.clear()  # all done: a second run only redraws
