@@ -64,12 +64,12 @@ def kept_scales(earlier: dict, config: SuccessConfig, episodes: list, variants: 
     """The rows (scale, variant) -> row of an ``earlier`` sweep that a sweep of other scales can keep beside its own:
     SweepMismatch unless it ran on the same episodes and settings (but the scale) and on the same world models, their
     weights unchanged since (``provenance.changed_checkpoints``)."""
+    record, keys = earlier.get(GRADED_ON, {}), {record_key(s) for paths in stems.values() for s in paths}
     differs = [what for what, same in (
         ("settings", {**earlier["config"], "guidance": None} == {**vars(config), "guidance": None}),
         ("episodes", earlier["episodes"] == [{"task": e.task, "seed": int(e.seed)} for e in episodes]),
         ("variants", earlier["variants"] == list(variants)),
-        ("world models", {record_key(s) for paths in stems.values() for s in paths}
-         <= set(earlier.get(GRADED_ON, {})) and not changed_checkpoints(earlier[GRADED_ON])[0]
+        ("world models", keys <= set(record) and not changed_checkpoints({k: record[k] for k in keys})[0]
          and all(len(row["success"]) == len(stems[row["row"]]) for row in earlier["rows"] if row["row"] in stems)),
     ) if not same]
     if differs:

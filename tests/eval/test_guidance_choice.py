@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from gem4d_lite import cli
+from gem4d_lite.checkpoints import io
 from gem4d_lite.checkpoints.io import save_checkpoint
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.data.vocabulary import world_vocabulary
@@ -62,7 +63,8 @@ def test_the_sweep_pairs_every_scale_with_unguided_rollouts_of_the_same_episodes
 
 
 @pytest.mark.slow
-def test_add_keeps_the_earlier_scales_and_chooses_among_all(tmp_path):
+def test_add_keeps_the_earlier_scales_and_chooses_among_all(tmp_path, monkeypatch):
+    monkeypatch.setattr(io, "_READ_LOG", {})  # what other tests in this process read is no part of the record
     _world_models(tmp_path / "ckpt")
     base = ["eval", "--checkpoints", str(tmp_path / "ckpt"), "--episodes", "4", "--k", "1", "--steps", "2", "--out",
             str(tmp_path / "out"), "--no-progress"]
