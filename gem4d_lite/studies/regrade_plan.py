@@ -56,8 +56,8 @@ class Step:
 
 
 REGRADE: tuple[Step, ...] = (
-    Step("guidance sweep", ("gem4d-lite", "eval", "--guidance-sweep", "1", "1.5", "2", "3", "--episodes", "64",
-                            "--k", "1", "--out", "{results}", "--no-progress"), (SWEEP_RESULT,), 40),
+    Step("guidance sweep", ("gem4d-lite", "eval", "--guidance-sweep", "1", "1.5", "2", "3", "4", "5", "--episodes",
+                            "64", "--k", "1", "--out", "{results}", "--no-progress"), (SWEEP_RESULT,), 60),
     Step("motion by part", ("gem4d-lite", "eval", "--motion", "--clips", "128", "--out", "{results}",
                             "--no-progress"), ("motion_by_part",), 15),
     Step("learning curves", ("gem4d-lite", "eval", "--learning-curves", "--runs", *SEEDS_OF_THE_CURVES, "--out",
