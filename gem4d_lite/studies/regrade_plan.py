@@ -33,6 +33,8 @@ from gem4d_lite.checkpoints.io import CheckpointError, read_header
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.checkpoints.provenance import GRADED_ON, record_key, result_status
 from gem4d_lite.eval.guidance_choice import RESULT_NAME as SWEEP_RESULT
+from gem4d_lite.eval.tables import EQUAL_COMPUTE_STEM, TABLE_VARIANTS
+from gem4d_lite.eval.task_success import TABLE2_VARIANTS
 from gem4d_lite.models.world_model import SHIPPED_GUIDANCE
 from gem4d_lite.paths import REPO_ROOT
 
@@ -43,12 +45,23 @@ SEEDS_OF_THE_CURVES = tuple(f"world_{v}_s{s}" for v in ("none", "dynamic") for s
 class Step:
     """One command of the regrade. argv: what to run, "gem4d-lite ..." or "python ...", with "{results}" standing
     for the results folder; results: the names of the results JSONs (in that folder) that it writes, which tell
-    whether it is done (none: a finishing step); minutes: its cost on 2 idle cores, as last measured."""
+    whether it is done (none: a finishing step); minutes: its cost on 2 idle cores, as last measured; grades: the
+    world models each of its results must have been graded on, as the variants whose shipped seeds it reads (and
+    checkpoint names that it reads where shipped), so that a table graded on only some of them is not done."""
 
     name: str
     argv: tuple[str, ...]
     results: tuple[str, ...] = ()
     minutes: int = 0
+    grades: tuple[str, ...] = ()
+
+    def models(self, shipped: Path) -> list[str]:
+        """The names of the shipped checkpoints (in the folder ``shipped``) that ``grades`` names."""
+        names = []
+        for entry in self.grades:
+            pattern = entry if entry.startswith("world_") else f"world_{entry}_s[0-9]"
+            names += sorted(p.stem for p in shipped.glob(f"{pattern}.safetensors"))
+        return names
 
     def command(self, results: Path) -> list[str]:
         """The argv with the results folder filled in."""
@@ -57,18 +70,22 @@ class Step:
 
 REGRADE: tuple[Step, ...] = (
     Step("guidance sweep", ("gem4d-lite", "eval", "--guidance-sweep", "1", "1.5", "2", "3", "4", "5", "--episodes",
-                            "64", "--k", "1", "--out", "{results}", "--no-progress"), (SWEEP_RESULT,), 60),
+                            "64", "--k", "1", "--out", "{results}", "--no-progress"), (SWEEP_RESULT,), 60,
+         ("none", "dynamic")),
     Step("motion by part", ("gem4d-lite", "eval", "--motion", "--clips", "128", "--out", "{results}",
-                            "--no-progress"), ("motion_by_part",), 15),
+                            "--no-progress"), ("motion_by_part",), 15, ("none", "dynamic")),
     Step("learning curves", ("gem4d-lite", "eval", "--learning-curves", "--runs", *SEEDS_OF_THE_CURVES, "--out",
                              "{results}", "--no-progress"), ("learning_curves",), 20),
-    Step("table 1", ("gem4d-lite", "eval", "--table", "1", "--out", "{results}", "--no-progress"), ("table1",), 25),
-    Step("table 3", ("gem4d-lite", "eval", "--table", "3", "--out", "{results}", "--no-progress"), ("table3",), 25),
-    Step("table 2", ("gem4d-lite", "eval", "--table", "2", "--episodes", "64", "--k", "2", "--out", "{results}",
-                     "--no-progress"), ("table2",), 90),
+    Step("table 1", ("gem4d-lite", "eval", "--table", "1", "--out", "{results}", "--no-progress"), ("table1",), 25,
+         (*TABLE_VARIANTS[1], EQUAL_COMPUTE_STEM)),
+    Step("table 3", ("gem4d-lite", "eval", "--table", "3", "--out", "{results}", "--no-progress"), ("table3",), 25,
+         TABLE_VARIANTS[3]),
+    # --add: rows graded beside the rebuild's training (some variants at a time) are kept, the stale ones redone
+    Step("table 2", ("gem4d-lite", "eval", "--table", "2", "--episodes", "64", "--k", "2", "--add", "--out",
+                     "{results}", "--no-progress"), ("table2",), 90, TABLE2_VARIANTS),
     Step("AIDS attribution", ("gem4d-lite", "aids-attribution", "--split", "val", "--episodes", "8",
                               "--rollout-episodes", "4", "--model", "world_dynamic_s0", "--out", "{results}"),
-         ("aids_attribution",), 5),
+         ("aids_attribution",), 5, ("world_dynamic_s0",)),
 )
 FINISH: tuple[Step, ...] = (
     Step("checkpoints table", ("gem4d-lite", "checkpoints", "--out", "{results}/checkpoints.md")),
@@ -102,9 +119,11 @@ def _is_shipped(stem: str, sha: str, shipped: str) -> bool:
         return False
 
 
-def why_not_done(path: Path, shipped: Path | None = None, guidance: float = SHIPPED_GUIDANCE) -> str:
-    """'' when the results JSON at ``path`` is a regrade of the shipped world models (see the module docstring),
-    else the reason: missing, no record, stale, graded elsewhere or at another scale."""
+def why_not_done(path: Path, shipped: Path | None = None, guidance: float = SHIPPED_GUIDANCE,
+                 models: Sequence[str] = ()) -> str:
+    """'' when the results JSON at ``path`` is a regrade of the shipped world models (see the module docstring)
+    graded on every checkpoint named in ``models``, else the reason: missing, no record, stale, graded elsewhere,
+    at another scale or without some of ``models``."""
     shipped = record_key(checkpoint_dir() if shipped is None else shipped)
     if not path.exists():
         return "not written yet"
@@ -118,6 +137,9 @@ def why_not_done(path: Path, shipped: Path | None = None, guidance: float = SHIP
                         if Path(stem).name.startswith("world_") and not _is_shipped(stem, sha, shipped)})
     if elsewhere:
         return f"graded on world models in {', '.join(elsewhere)} that are not the shipped ones"
+    graded = {Path(stem).name for stem in result[GRADED_ON]}
+    if lacking := [name for name in models if name not in graded]:
+        return f"not graded on {', '.join(lacking)}"
     scale = recorded_guidance(result)
     if scale is not None and path.stem != SWEEP_RESULT and scale != guidance:
         return f"sampled at w {scale:g}; the shipped scale is {guidance:g}"
@@ -143,8 +165,10 @@ def guidance_gate(results: Path, guidance: float = SHIPPED_GUIDANCE, shipped: Pa
 def plan(results: Path, steps: Sequence[Step] = REGRADE, shipped: Path | None = None,
          guidance: float = SHIPPED_GUIDANCE) -> list[tuple[Step, str]]:
     """Each grader of ``steps`` with why it is not done ('' when it is)."""
+    folder = checkpoint_dir() if shipped is None else shipped
     return [(step, "; ".join(f"{name}.json: {why}" for name in step.results
-                             if (why := why_not_done(results / f"{name}.json", shipped, guidance))))
+                             if (why := why_not_done(results / f"{name}.json", shipped, guidance,
+                                                     step.models(folder)))))
             for step in steps]
 
 

@@ -10,6 +10,7 @@ import torch
 from gem4d_lite import cli
 from gem4d_lite.checkpoints import io
 from gem4d_lite.checkpoints.io import read_tensors, save_checkpoint
+from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.studies.regrade_plan import FINISH, REGRADE, Step, guidance_gate, plan, run_plan, why_not_done
 
@@ -65,6 +66,19 @@ def test_a_result_is_done_only_when_graded_on_the_shipped_models_at_the_shipped_
     assert why_not_done(results / "table1.json", shipped, guidance=3.0) == "graded on 1 checkpoint(s) since replaced"
 
 
+def test_a_table_graded_on_only_some_of_its_world_models_is_not_done(tmp_path, shipped):
+    _save(shipped / "world_dynamic_s0", 3.0)
+    _save(shipped / "world_gf_s0", 4.0)
+    results = tmp_path / "results"
+    results.mkdir()
+    table = Step("table", ("gem4d-lite", "eval"), ("table2",), grades=("none", "gf", "world_none_eqc_s0"))
+    assert table.models(shipped) == ["world_none_s0", "world_gf_s0"]  # no shipped eqc model: not asked for
+    _graded(results / "table2.json", [shipped / "world_none_s0"])
+    assert plan(results, (table,), shipped) == [(table, "table2.json: not graded on world_gf_s0")]
+    _graded(results / "table2.json", [shipped / "world_none_s0", shipped / "world_gf_s0"])
+    assert plan(results, (table,), shipped) == [(table, "")]
+
+
 def test_the_plan_stops_after_the_sweep_until_its_choice_is_the_shipped_scale(tmp_path, shipped):
     results = tmp_path / "results"
     results.mkdir()
@@ -115,6 +129,13 @@ def test_the_plan_names_real_commands_and_results():
             parser.parse_args(argv[1:])  # a typo'd flag would exit 2
     assert {name for step in REGRADE for name in step.results} >= {"guidance_choice", "motion_by_part", "table1",
                                                                     "table2", "table3", "learning_curves"}
+    table2 = next(step for step in REGRADE if step.results == ("table2",))
+    assert "--add" in table2.argv  # rows graded beside the rebuild's training are kept
+    folder = checkpoint_dir()
+    shipped = {p.stem for p in folder.glob("world_*.safetensors")}
+    assert {"world_gf_s0", "world_tesseract_s0", "world_none_s2"} <= set(table2.models(folder))
+    table1 = next(step for step in REGRADE if step.results == ("table1",))
+    assert "world_none_eqc_s0" in table1.models(folder) and set(table1.models(folder)) < shipped  # no dep, static
 
 
 def test_dry_run_lists_every_grader(tmp_path, capsys):
