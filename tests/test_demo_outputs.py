@@ -24,7 +24,8 @@ def _fake_models(monkeypatch, make_generated):
     import gem4d_lite.eval.closed_loop as closed_loop_module
     import gem4d_lite.checkpoints.loaders as loaders
 
-    monkeypatch.setattr(loaders, "load_world_model", lambda stem: (None, SimpleNamespace(tokenizer=lambda: None), {}))
+    config = SimpleNamespace(tokenizer=lambda: None, instruction_dropout=0.1)  # as if trained for guidance
+    monkeypatch.setattr(loaders, "load_world_model", lambda stem: (None, config, {}))
     monkeypatch.setattr(loaders, "load_vae", lambda: None)
     monkeypatch.setattr(loaders, "depth_function", lambda: None)
 

@@ -29,7 +29,7 @@ from gem4d_lite.eval.protocol import (Graders, ProtocolConfig, Row, model_row, p
                                       video_features)
 from gem4d_lite.eval.tables import COLUMNS, difference_cell, runs_cell, shipped_stems, summary_cell
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.studies.recipes import (QUICK_STEPS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS, episode_count,
+from gem4d_lite.studies.recipes import (QUICK_STEPS, WORLD_SETTINGS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS, episode_count,
                                         link_checkpoints, train_world_model)
 from gem4d_lite.world.dataset import build_dataset
 
@@ -65,12 +65,12 @@ def study_name(title: str) -> str:
 
 def check_study_recipe(stem: Path, variant: str, settings: dict, steps: int) -> None:
     """Raise if a cached study was trained with another recipe than the study asks for today (say,
-    before the shipped width changed): its config must equal WorldModelConfig(variant, **settings)
-    field by field, and its step count must be ``steps``."""
+    before the shipped width changed): its config must equal WorldModelConfig(variant, **WORLD_SETTINGS,
+    **settings) field by field (what `train_world_model` builds), and its step count must be ``steps``."""
     header = read_header(stem, "world_model")
     fields = {k: v for k, v in settings.items() if k != "teacher_layer"}
     expected = asdict(WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
-                                       **fields))
+                                       **{**WORLD_SETTINGS, **fields}))
     recorded = {**asdict(WorldModelConfig.from_record(header["config"])), "steps": header["meta"].get("steps")}
     for field, value in {**expected, "steps": steps}.items():
         if recorded.get(field) != value:

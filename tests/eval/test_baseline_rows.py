@@ -67,7 +67,7 @@ def test_table1_gives_a_depth_model_a_second_row_of_the_same_rollouts(clips, tmp
     video, config = _world_model("tesseract", clips.rgb.shape[1] - 1)
     stem = tmp_path / "world_tesseract_s0"
     save_checkpoint(stem, video.state_dict(), "world_model", config.as_dict(), {"loop": {"seed": 0}})
-    protocol = ProtocolConfig(episodes=2, k=1, steps=2, reference_clips=2, bootstrap=10)
+    protocol = ProtocolConfig(episodes=2, k=1, steps=2, reference_clips=2, bootstrap=10, guidance=1.0)  # no dropout
     rows = model_rows("tesseract", [stem], vae, clips, graders, np.random.default_rng(0).normal(size=(4, 16)),
                       protocol, progress=False)
     assert [r.name for r in rows] == ["tesseract", "tesseract" + OWN_DEPTH_SUFFIX]

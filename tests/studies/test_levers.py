@@ -123,7 +123,7 @@ def test_train_levers_sizes_each_run_by_its_compute_and_passes_its_loop_settings
     assert longer["steps"] == 9000 and longer["ema_decay"] == 0.999 and "compute" not in longer
     assert runs[lever_name("width 224")]["steps"] == 1500 and runs[lever_name("width 224")]["hidden"] == 224
     weight = runs[lever_name("block weight 5")]
-    assert weight["object_weight"] == 5.0 and weight["ema_decay"] == 0.998 and weight["steps"] == 3000
+    assert weight["object_weight"] == 5.0 and weight["ema_decay"] == levers.WORLD_EMA_DECAY and weight["steps"] == 3000
 
 
 def test_the_markdown_names_a_longer_lever_and_the_sampler_rows(episodes):
