@@ -60,4 +60,14 @@ def ship(folder: Path, target: Path, results: Path | None = None) -> str:
     size = sum(p.stat().st_size for p in target.parent.rglob("*") if p.is_file())
     moved = f"; moved {len(graded)} results files graded on them into {results}" if graded else ""
     return (f"shipped {len(NAMES)} world models from {folder}; tiny_data is {size / 1e6:.1f} MB"
-            f" (limit {SIZE_LIMIT_BYTES / 1e6:.0f}){moved}")
+            f" (limit {SIZE_LIMIT_BYTES / 1e6:.0f}){moved}\n{AFTER_THE_SHIP}")
+
+
+# what the ship leaves to do by hand: the pins and the tables of the shipped weights that the suite checks
+AFTER_THE_SHIP = """next:
+  set WORLD_STEPS, WORLD_EMA_DECAY and WORLD_SETTINGS in gem4d_lite/studies/recipes.py to the rebuild's recipe
+    (tests/studies/test_shipped_recipe.py) and SHIPPED_GUIDANCE in gem4d_lite/models/world_model.py to the sweep's
+    choice (results/guidance_choice.md)
+  python tests/checkpoints/test_shipped_samples.py        # re-pin the shipped world models' rollouts
+  python tests/checkpoints/test_checkpoint_integrity.py   # docs/bad_inputs.md: the shipped files' sizes
+  python -m pytest, commit, then gem4d-lite regrade (hours: nohup it)"""

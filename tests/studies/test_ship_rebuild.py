@@ -38,7 +38,9 @@ def test_a_complete_rebuild_of_one_recipe_ships_with_its_times(tmp_path, monkeyp
     target.mkdir(parents=True)
     (target / "training_times.json").write_text(json.dumps({"vae": 420.0, NAMES[0]: 1.0}))
     monkeypatch.setattr("gem4d_lite.studies.ship_rebuild.write_manifest", lambda: None)
-    assert ship(folder, target).startswith(f"shipped {len(NAMES)} world models")
+    said = ship(folder, target)
+    assert said.startswith(f"shipped {len(NAMES)} world models")
+    assert "test_shipped_samples.py" in said and "SHIPPED_GUIDANCE" in said  # what is left to do by hand
     for name in NAMES:
         assert (target / f"{name}.safetensors").read_bytes() == (folder / f"{name}.safetensors").read_bytes()
     times = json.loads((target / "training_times.json").read_text())
@@ -56,7 +58,7 @@ def test_the_results_graded_before_the_ship_move_with_it(tmp_path, monkeypatch):
     (results / "table2.json").write_text('{"old": 1}')
     (results / "table1.json").write_text('{"old": 1}')
     monkeypatch.setattr("gem4d_lite.studies.ship_rebuild.write_manifest", lambda: None)
-    assert ship(folder, target, results).endswith(f"moved 1 results files graded on them into {results}")
+    assert f"moved 1 results files graded on them into {results}\n" in ship(folder, target, results)
     assert json.loads((results / "table2.json").read_text()) == {"new": 1}  # replaced
     assert json.loads((results / "table1.json").read_text()) == {"old": 1}  # left for the regrade
     assert not (folder / "results" / "table2.json").exists()
