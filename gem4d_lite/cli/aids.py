@@ -7,8 +7,8 @@ import argparse
 import time
 from pathlib import Path
 
-from gem4d_lite.cli.checks import (CLIError, aids_output_bytes, check_float, check_in_file, check_int, check_out_dir,
-                                   check_out_file, check_sizes)
+from gem4d_lite.cli.checks import (CLIError, aids_output_bytes, check_float, check_in_dir, check_in_file, check_int,
+                                   check_out_dir, check_out_file, check_sizes)
 from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.cli.output import OutputDir, command_line, json_text, write_json
 from gem4d_lite.cli.world import add_allow_large
@@ -115,8 +115,11 @@ def cmd_aids_attribution(args) -> int:
 
     check_int("--episodes", args.episodes, 1, SPLIT_SIZE)
     check_int("--rollout-episodes", args.rollout_episodes, 0, SPLIT_SIZE)
+    check_float("--guidance", args.guidance, 0.0)
+    check_in_dir(args.checkpoints, "--checkpoints")
     check_out_dir(args.out)
-    from gem4d_lite.checkpoints.loaders import depth_function
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir, depth_function
+    from gem4d_lite.models.world_model import SHIPPED_GUIDANCE
     from gem4d_lite.eval.aids_attribution import (attribution_episodes, markdown, rollout_attribution, rollout_markdown,
                                                   run_attribution)
 
@@ -125,15 +128,18 @@ def cmd_aids_attribution(args) -> int:
     result = run_attribution(attribution_episodes(args.split, args.episodes), depth_fn)
     rollouts = None
     if args.rollout_episodes:
-        from gem4d_lite.checkpoints.loaders import checkpoint_dir
-
+        guidance = SHIPPED_GUIDANCE if args.guidance is None else args.guidance
         rollouts = rollout_attribution(attribution_episodes(args.split, args.rollout_episodes),
-                                       checkpoint_dir() / args.model, depth_fn)
+                                       Path(args.checkpoints or checkpoint_dir()) / args.model, depth_fn,
+                                       guidance=guidance)
     seconds = time.perf_counter() - start
-    command = (f"gem4d-lite aids-attribution --split {args.split} --episodes {args.episodes}"
-               + (f" --rollout-episodes {args.rollout_episodes} --model {args.model}" if rollouts else ""))
+    options = [f"--{name.replace('_', '-')} {getattr(args, name)}" for name in ("guidance", "checkpoints")
+               if getattr(args, name) is not None]
+    command = " ".join(["gem4d-lite aids-attribution", f"--split {args.split} --episodes {args.episodes}"]
+                       + ([f"--rollout-episodes {args.rollout_episodes} --model {args.model}", *options]
+                          if rollouts is not None else []))
     text = markdown(result, args.split, args.episodes, command, seconds)
-    if rollouts:
+    if rollouts is not None:
         text += rollout_markdown(rollouts, args.rollout_episodes)
         result["rollouts"] = rollouts
     with OutputDir(args.out) as outputs:
@@ -235,6 +241,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--rollout-episodes", type=int, default=0,
                    help="also the swaps on one world-model rollout of this many episodes per task")
     p.add_argument("--model", default="world_dynamic_s0", help="the world-model checkpoint of the rollouts")
+    p.add_argument("--checkpoints", help="the folder of --model (default: tiny_data/checkpoints)")
+    p.add_argument("--guidance", type=float, help="classifier-free guidance scale w of the rollouts (default: the "
+                                                  "shipped models' scale)")
     p.add_argument("--out", default="results")
     p.set_defaults(func=cmd_aids_attribution)
 

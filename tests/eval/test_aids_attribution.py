@@ -1,5 +1,7 @@
 """The attribution table's swaps change what they claim to, and nothing else."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -68,6 +70,30 @@ def test_cli_rejects_bad_attribution_arguments(capsys):
     assert main(["aids-attribution", "--episodes", "0", "--out", "unused_out"]) == 2
     assert "--episodes" in capsys.readouterr().err
     assert main(["aids-attribution", "--split", "train"]) == 2
+    assert main(["aids-attribution", "--guidance", "nan", "--out", "unused_out"]) == 2
+    assert main(["aids-attribution", "--checkpoints", "no_such_folder", "--out", "unused_out"]) == 2
+    assert "--checkpoints" in capsys.readouterr().err
+
+
+def test_cli_samples_the_rollouts_from_its_folder_at_its_guidance(tmp_path, monkeypatch):
+    import gem4d_lite.checkpoints.loaders as loaders
+    import gem4d_lite.eval.aids_attribution as attribution
+    from gem4d_lite.cli import main
+
+    asked = {}
+    monkeypatch.setattr(loaders, "depth_function", lambda: "depth")
+    monkeypatch.setattr(attribution, "attribution_episodes", lambda split, count: [])
+    monkeypatch.setattr(attribution, "run_attribution", lambda episodes, depth_fn: {"rows": {}})
+    monkeypatch.setattr(attribution, "markdown", lambda result, split, count, command, seconds: command + "\n")
+    monkeypatch.setattr(attribution, "rollout_markdown", lambda rollouts, count: "")
+    monkeypatch.setattr(attribution, "rollout_attribution",
+                        lambda episodes, stem, depth_fn, guidance: asked.update(stem=stem, guidance=guidance) or {})
+    (tmp_path / "rebuild").mkdir()
+    assert main(["aids-attribution", "--rollout-episodes", "1", "--checkpoints", str(tmp_path / "rebuild"),
+                 "--guidance", "5", "--out", str(tmp_path / "out")]) == 0
+    assert asked == {"stem": tmp_path / "rebuild" / "world_dynamic_s0", "guidance": 5.0}
+    written = json.loads((tmp_path / "out" / "aids_attribution.json").read_text())
+    assert written["command"].endswith(f"--guidance 5.0 --checkpoints {tmp_path / 'rebuild'}")
 
 
 def test_rollout_attribution_reports_the_ee_pose_of_aids_on_the_rollout(pick):
