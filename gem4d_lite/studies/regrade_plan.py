@@ -100,8 +100,9 @@ FINISH: tuple[Step, ...] = (
 
 
 def recorded_guidance(result: dict) -> float | None:
-    """The guidance scale a results file says it sampled at (its "guidance" or its config's), if it says."""
-    for holder in (result, result.get("config") or {}):
+    """The guidance scale a results file says it sampled at (its "guidance", its config's or its rollouts'), if it
+    says."""
+    for holder in (result, result.get("config") or {}, result.get("rollouts") or {}):
         if isinstance(holder, dict) and isinstance(holder.get("guidance"), (int, float)):
             return float(holder["guidance"])
     return None

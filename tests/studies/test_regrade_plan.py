@@ -49,6 +49,8 @@ def test_a_result_is_done_only_when_graded_on_the_shipped_models_at_the_shipped_
     _graded(results / "table1.json", [shipped / "world_none_s0"], config={"guidance": 3.0})
     assert why_not_done(results / "table1.json", shipped, guidance=3.0) == ""
     assert why_not_done(results / "table1.json", shipped, guidance=1.0) == "sampled at w 3; the shipped scale is 1"
+    _graded(results / "aids_attribution.json", [shipped / "world_none_s0"], guidance=None, rollouts={"guidance": 3.0})
+    assert why_not_done(results / "aids_attribution.json", shipped, guidance=1.0).startswith("sampled at w 3")
 
     rebuild, other = tmp_path / "rebuild", tmp_path / "other"
     rebuild.mkdir()
