@@ -133,11 +133,11 @@ def cmd_aids_attribution(args) -> int:
                                        Path(args.checkpoints or checkpoint_dir()) / args.model, depth_fn,
                                        guidance=guidance)
     seconds = time.perf_counter() - start
-    options = [f"--{name.replace('_', '-')} {getattr(args, name)}" for name in ("guidance", "checkpoints")
-               if getattr(args, name) is not None]
-    command = " ".join(["gem4d-lite aids-attribution", f"--split {args.split} --episodes {args.episodes}"]
-                       + ([f"--rollout-episodes {args.rollout_episodes} --model {args.model}", *options]
-                          if rollouts is not None else []))
+    command = f"gem4d-lite aids-attribution --split {args.split} --episodes {args.episodes}"
+    if rollouts is not None:
+        command += f" --rollout-episodes {args.rollout_episodes} --model {args.model}"
+        command += f" --guidance {args.guidance}" if args.guidance is not None else ""
+        command += f" --checkpoints {args.checkpoints}" if args.checkpoints is not None else ""
     text = markdown(result, args.split, args.episodes, command, seconds)
     if rollouts is not None:
         text += rollout_markdown(rollouts, args.rollout_episodes)
