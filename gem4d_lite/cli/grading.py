@@ -78,7 +78,7 @@ def cmd_levers(args) -> int:
     if args.list:
         for title, settings in LEVERS.items():
             print(f"{title}: {settings}")
-        print(f"{SAMPLER_TITLE}: the shipped model sampled with {SAMPLER_STEPS} Heun steps (no training)")
+        print(f"{SAMPLER_TITLE}: the reference sampled with {SAMPLER_STEPS} Heun steps (no training)")
         return 0
     for arg in ("episodes", "budget_steps"):
         check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
@@ -319,8 +319,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--only", help="';'-separated lever titles (see --list)")
     p.add_argument("--list", action="store_true", help="print the levers and exit")
     p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")
-    p.add_argument("--budget-steps", type=int, default=3000, help="compute per lever, in steps of the shipped model")
-    p.add_argument("--checkpoints", help="shipped checkpoints (default: tiny_data/checkpoints)")
+    p.add_argument("--budget-steps", type=int, default=3000,
+                   help="compute per lever, in steps of the base recipe (the reference row, trained to this length)")
+    p.add_argument("--checkpoints", help="where the VAE is read (default: tiny_data/checkpoints)")
     p.add_argument("--cache", default="cache", help="dataset cache; the levers are trained into cache/levers")
     p.add_argument("--out", default="results")
     p.add_argument("--quick", action="store_true", help="a smoke run: a few clips, 3 training steps")

@@ -1,11 +1,11 @@
 """Which lever makes the world models finish the instructed motion? One seed each, at equal compute.
 
-Every lever run is the shipped recipe with one change, and with the instruction dropped (all
-padding ids) in ``INSTRUCTION_DROPOUT`` of its training clips, so that classifier-free guidance
-(:class:`gem4d_lite.models.world_model.Guidance`) is a free sampling-time sweep. Equal compute: a
-lever whose step costs c times the shipped step trains ``round(budget_steps / c)`` steps, with the
-step costs measured side by side in the same run (:func:`step_costs`), and the learning-rate
-schedule set to that length from the start.
+Every lever run is the base recipe (``lever_list``: the 3000-step recipe the world models had when the levers were
+measured) with one change, and with the instruction dropped (all padding ids) in ``INSTRUCTION_DROPOUT`` of its
+training clips, so that classifier-free guidance (:class:`gem4d_lite.models.world_model.Guidance`) is a free
+sampling-time sweep. Equal compute: a lever whose step costs c times the base step trains
+``round(budget_steps / c)`` steps, with the step costs measured side by side in the same run (:func:`step_costs`),
+and the learning-rate schedule set to that length from the start.
 
 Each run is graded on VALIDATION episodes with the tracker-free follower of
 :mod:`gem4d_lite.eval.part_motion`, the recipe's lever at every guidance setting of ``GUIDANCE``, the
@@ -13,10 +13,10 @@ others at ``GUIDANCE_OF_OTHER_LEVERS``: per task, the path
 progress of the gripper and of the moved block by the last frame (median over clips, and as a
 share of the VAE reconstruction's, the latent ceiling), the final-frame centroid errors (median px),
 and the share of rollouts whose block is lost in the last frame (its colour changed or smeared
-away) or whose gripper went the wrong way (progress < 0). The shipped model (no dropout, no
-guidance), the VAE reconstruction and zero motion stand beside them.
+away) or whose gripper went the wrong way (progress < 0). The reference (the base recipe itself, seed 0, no
+dropout, no guidance), the VAE reconstruction and zero motion stand beside them.
 
-``gem4d-lite levers`` trains what is missing (into ``cache/levers``; resumable) and writes
+``gem4d-lite levers`` trains what is missing, the reference included (into ``cache/levers``; resumable), and writes
 ``results/levers.md`` + ``.json``.
 """
 
@@ -32,6 +32,7 @@ import torch
 from tqdm.auto import tqdm
 
 from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
+from gem4d_lite.checkpoints.io import read_header
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
 from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import Clips, clips_from_episodes
@@ -42,50 +43,15 @@ from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.models.world_model import Guidance
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.lever_grades import MotionGrades, grade_motion, paired_progress, summarize
-from gem4d_lite.studies.recipes import (QUICK_SAMPLER_STEPS, QUICK_STEPS, WORLD_EMA_DECAY, ensure_data,
-                                       link_checkpoints, train_world_model)
+from gem4d_lite.studies.lever_list import (BASE_EMA_DECAY, BASE_STEPS, CEILING_ROW, FLOOR_ROW, GUIDANCE,
+                                           GUIDANCE_OF_OTHER_LEVERS, INSTRUCTION_DROPOUT, LEVERS, LOOP_FIELDS,
+                                           REFERENCE_NAME, REFERENCE_ROW, REFERENCE_TITLE, SAMPLER_STEPS,
+                                           SAMPLER_TITLE, architecture, base_settings, lever_name)
+from gem4d_lite.studies.lever_tables import levers_markdown
+from gem4d_lite.studies.recipes import QUICK_SAMPLER_STEPS, QUICK_STEPS, ensure_data, link_checkpoints, train_world_model
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
 from gem4d_lite.train.world_model_job import JointObjective
 from gem4d_lite.world.dataset import build_dataset, open_dataset
-
-INSTRUCTION_DROPOUT = 0.1
-LEVERS: dict[str, dict] = {
-    "recipe + dropout": {},
-    "width 224": {"hidden": 224},
-    "8x8-pixel tokens": {"patch": 2},
-    "weight on every moving part": {"weight_parts": "moving"},
-    "block weight 5": {"object_weight": 5.0},
-    "3x the compute, EMA 0.999": {"compute": 3.0, "ema_decay": 0.999},
-    "block weight 5, 3x the compute, EMA 0.999": {"object_weight": 5.0, "compute": 3.0, "ema_decay": 0.999},
-    "instruction tokens in attention": {"instruction_tokens": True},
-    "instruction tokens, 3x the compute, EMA 0.999": {"instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
-    "instruction tokens in attention, seed 1": {"instruction_tokens": True, "seed": 1},  # is the gain the seed's?
-    "instruction tokens in attention, seed 2": {"instruction_tokens": True, "seed": 2},
-    # as many steps as the instruction tokens' 1x run: what the finer grid adds when it is paid for
-    "8x8-pixel tokens + instruction tokens, 5x the compute": {"patch": 2, "instruction_tokens": True, "compute": 5.0},
-    "instruction tokens, 3x the compute, EMA 0.999, seed 1": {"instruction_tokens": True, "compute": 3.0,
-                                                              "ema_decay": 0.999, "seed": 1},
-    "instruction tokens, 3x the compute, EMA 0.999, seed 2": {"instruction_tokens": True, "compute": 3.0,
-                                                              "ema_decay": 0.999, "seed": 2},
-}
-LOOP_FIELDS = ("compute", "ema_decay", "seed")  # a lever's training-loop settings: budget (x budget_steps), EMA, seed
-SAMPLER_TITLE = "shipped none s0, Heun steps"  # a sampling-only lever: the shipped model at other sampler step counts
-SAMPLER_STEPS = (10, 40)  # beside the protocol's 20
-SHIPPED_TITLE = "shipped none s0 (no dropout)"  # the shipped model, graded at w 1 in every run
-REFERENCE_ROW = f"{SHIPPED_TITLE}, w 1"  # what every row is paired with, clip by clip
-CEILING_ROW, FLOOR_ROW = "VAE reconstruction (latent ceiling)", "zero motion (floor)"
-GUIDANCE: dict[str, Guidance] = {
-    "w 1": Guidance(1.0), "w 1.5": Guidance(1.5), "w 2": Guidance(2.0), "w 3": Guidance(3.0),
-    "w 2 on t in [0.2, 0.8]": Guidance(2.0, 0.2, 0.8),
-}
-GUIDANCE_OF_OTHER_LEVERS = ("w 1", "w 2")  # the full sweep runs on the recipe's lever; the others at off and 2
-ARCHITECTURE_FIELDS = ("hidden", "depth", "heads", "patch", "instruction_tokens")  # what sets a step's cost
-
-
-def lever_name(title: str) -> str:
-    """Checkpoint name of a lever run: ``lever_`` + the title's words."""
-    return "lever_" + "_".join("".join(c if c.isalnum() else " " for c in title).split())
-
 
 def cpu_step_seconds(objective, batch: dict, steps: int) -> float:
     """Median CPU seconds of one training step (forward, backward, AdamW) on ONE thread, after one warm-up step.
@@ -110,11 +76,6 @@ def cpu_step_seconds(objective, batch: dict, steps: int) -> float:
     return statistics.median(times[1:])
 
 
-def architecture(change: dict) -> tuple:
-    """What sets a step's cost: the model's size (``ARCHITECTURE_FIELDS``), not its loss or loop."""
-    return tuple(sorted((k, v) for k, v in change.items() if k in ARCHITECTURE_FIELDS))
-
-
 def interleaved_step_costs(configs: dict, rounds: int = 3, steps: int = 3) -> dict:
     """CPU seconds per training step (batch 16, one thread) of each WorldModelConfig in ``configs`` (key -> config),
     median over ``rounds`` interleaved rounds, so that a host's changing load hits every model alike."""
@@ -132,8 +93,8 @@ def interleaved_step_costs(configs: dict, rounds: int = 3, steps: int = 3) -> di
 
 def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, float]:
     """CPU seconds per training step (batch 16, one thread) of each lever's model, median over ``rounds``
-    interleaved rounds, with the shipped recipe as ``"shipped"``: the costs that set equal compute."""
-    changes = {"shipped": {}, **{t: LEVERS[t] for t in titles}}
+    interleaved rounds, with the base recipe as ``"reference"``: the costs that set equal compute."""
+    changes = {"reference": {}, **{t: LEVERS[t] for t in titles}}
     distinct = {architecture(c): WorldModelConfig(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
                                                   **dict(architecture(c))) for c in changes.values()}
     costs = interleaved_step_costs(distinct, rounds, steps)
@@ -143,26 +104,45 @@ def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, 
 def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget_steps: int,
                  costs: dict[str, float], quick: bool = False, progress: bool = True,
                  device: str = "cpu") -> dict[str, Path]:
-    """Train (or resume, or reuse) each lever for ``budget_steps`` shipped steps' worth of compute (the costs are
+    """Train (or resume, or reuse) each lever for ``budget_steps`` base steps' worth of compute (the costs are
     CPU seconds, so a run on another ``device`` takes the same steps); returns title -> checkpoint stem under
     ``cache/levers``."""
-    ensure_data(cache, quick=quick, progress=progress)
-    out = Path(cache) / "levers"
-    out.mkdir(parents=True, exist_ok=True)
-    link_checkpoints(checkpoints, out, ("vae",))
+    out = _lever_folder(cache, checkpoints, quick, progress)
     stems = {}
     for title in titles:
         change = {k: v for k, v in LEVERS[title].items() if k not in LOOP_FIELDS}
-        loop = {"ema_decay": LEVERS[title].get("ema_decay", WORLD_EMA_DECAY)}
+        loop = {"ema_decay": LEVERS[title].get("ema_decay", BASE_EMA_DECAY)}
         compute = budget_steps * LEVERS[title].get("compute", 1.0)
-        steps = QUICK_STEPS if quick else max(1, round(compute * costs["shipped"] / costs[title]))
+        steps = QUICK_STEPS if quick else max(1, round(compute * costs["reference"] / costs[title]))
         name = lever_name(title)
         if not (out / f"{name}.safetensors").exists():
             train_world_model(cache, out, "none", seed=LEVERS[title].get("seed", 0), steps=steps, name=name,
                               quick=quick, progress=progress, val_clips=4 if quick else 32, device=device,
-                              instruction_dropout=INSTRUCTION_DROPOUT, **loop, **change)
+                              **loop, **{**base_settings(), **change, "instruction_dropout": INSTRUCTION_DROPOUT})
         stems[title] = out / name
     return stems
+
+
+def train_reference(cache: str | Path, checkpoints: Path, budget_steps: int, quick: bool = False,
+                    progress: bool = True, device: str = "cpu") -> Path:
+    """The reference row's model: the base recipe itself, `none` seed 0 without dropout (the world model the base
+    recipe shipped), trained into ``cache/levers`` when absent; returns its stem."""
+    out = _lever_folder(cache, checkpoints, quick, progress)
+    stem = out / REFERENCE_NAME
+    if not stem.with_suffix(".safetensors").exists():
+        train_world_model(cache, out, "none", seed=0, steps=QUICK_STEPS if quick else budget_steps,
+                          name=REFERENCE_NAME, quick=quick, progress=progress, val_clips=4 if quick else 32,
+                          device=device, ema_decay=BASE_EMA_DECAY, **base_settings())
+    return stem
+
+
+def _lever_folder(cache: str | Path, checkpoints: Path, quick: bool, progress: bool) -> Path:
+    """``cache/levers``, with the training data built and the VAE linked in: where every lever run trains."""
+    ensure_data(cache, quick=quick, progress=progress)
+    out = Path(cache) / "levers"
+    out.mkdir(parents=True, exist_ok=True)
+    link_checkpoints(checkpoints, out, ("vae",))
+    return out
 
 
 def _reconstructed(vae, clips: Clips) -> np.ndarray:
@@ -175,10 +155,10 @@ def _reconstructed(vae, clips: Clips) -> np.ndarray:
 
 
 def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = None, episodes: int = 64,
-               budget_steps: int = 3000, checkpoints: str | Path | None = None, quick: bool = False,
+               budget_steps: int = BASE_STEPS, checkpoints: str | Path | None = None, quick: bool = False,
                progress: bool = True, command: str = "", device: str = "cpu") -> dict:
-    """Measure the step costs, train the missing levers (on ``device``), grade them on the CPU beside the shipped
-    `none` seed 0 on the first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
+    """Measure the step costs, train the missing levers and the reference (on ``device``), grade them on the CPU
+    on the first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
     start = time.perf_counter()
     titles = list(titles or [*LEVERS, SAMPLER_TITLE])
     unknown = sorted(set(titles) - set(LEVERS) - {SAMPLER_TITLE})
@@ -186,7 +166,9 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
         raise ValueError(f"unknown levers {unknown}; known: {[*LEVERS, SAMPLER_TITLE]}")
     trained = [t for t in titles if t in LEVERS]
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
-    earlier = _earlier_result(Path(out), episodes, budget_steps, quick)
+    reference = train_reference(cache, checkpoints, budget_steps, quick, progress, device)
+    reference_sha = read_header(reference)["weights_sha256"]
+    earlier = _earlier_result(Path(out), episodes, budget_steps, quick, reference_sha)
     costs_path = Path(cache) / "levers" / "step_costs.json"
     # the costs the earlier levers were sized by: measured once, on a quiet machine, before the first one trained
     known = json.loads(costs_path.read_text()) if costs_path.exists() else earlier["step_costs_s"] if earlier else {}
@@ -204,13 +186,12 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     ceiling = grade_motion(_reconstructed(vae, clips), val)
     rows = {CEILING_ROW: ceiling, FLOOR_ROW: grade_motion(None, val)}
     heun = 4 if quick else 20
-    shipped = checkpoints / "world_none_s0"
-    models = {SHIPPED_TITLE: (shipped, {"w 1": (GUIDANCE["w 1"], heun)})}
+    models = {REFERENCE_TITLE: (reference, {"w 1": (GUIDANCE["w 1"], heun)})}
     for title, stem in stems.items():
         sweep = GUIDANCE if title == "recipe + dropout" else {k: GUIDANCE[k] for k in GUIDANCE_OF_OTHER_LEVERS}
         models[title] = (stem, {name: (guidance, heun) for name, guidance in sweep.items()})
     if SAMPLER_TITLE in titles:
-        models[SAMPLER_TITLE] = (shipped, {f"{n} steps, w 1": (GUIDANCE["w 1"], QUICK_SAMPLER_STEPS if quick else n)
+        models[SAMPLER_TITLE] = (reference, {f"{n} steps, w 1": (GUIDANCE["w 1"], QUICK_SAMPLER_STEPS if quick else n)
                                            for n in SAMPLER_STEPS})
     steps_of = {}
     for title, (stem, settings) in models.items():
@@ -230,9 +211,10 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
               if name not in (CEILING_ROW, FLOOR_ROW, REFERENCE_ROW)}
     seconds = time.perf_counter() - start
     result = {"command": command, "commands": commands, "seconds": round(seconds, 1), "episodes": episodes,
-              "budget_steps": budget_steps, "step_costs_s": costs, "steps": steps_of,
+              "budget_steps": budget_steps, "base_ema_decay": BASE_EMA_DECAY, "reference_sha256": reference_sha,
+              "step_costs_s": costs, "steps": steps_of,
               "instruction_dropout": INSTRUCTION_DROPOUT, "validation_seeds": [int(e.seed) for e in val],
-              "summaries": summaries, "per_clip_progress": per_clip, "paired_with_shipped": paired}
+              "summaries": summaries, "per_clip_progress": per_clip, "paired_with_reference": paired}
     result["markdown"] = levers_markdown(result)
     stamp(result, kept_from)
     out = Path(out)
@@ -244,21 +226,21 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
 
 def missing_step_costs(titles: list[str], earlier_costs: dict[str, float], quick: bool = False) -> dict[str, float]:
     """``earlier_costs`` (what the earlier levers were sized by) and the step costs of those of ``titles`` it
-    lacks: each measured beside the shipped step in one run and kept as its ratio to it, times the earlier
-    shipped cost, so that the old and new levers share one unit. Without earlier costs, the measured ones."""
+    lacks: each measured beside the base step in one run and kept as its ratio to it, times the earlier
+    base cost, so that the old and new levers share one unit. Without earlier costs, the measured ones."""
     missing = [t for t in titles if t not in earlier_costs]
     measured = step_costs(missing, rounds=1, steps=1) if quick else step_costs(missing)
-    if "shipped" not in earlier_costs:
+    if "reference" not in earlier_costs:
         return measured
-    scale = earlier_costs["shipped"] / measured["shipped"]
+    scale = earlier_costs["reference"] / measured["reference"]
     return {**earlier_costs, **{t: measured[t] * scale for t in missing}}
 
 
 def known_architecture_costs(costs: dict[str, float], titles: list[str]) -> dict[str, float]:
     """``costs`` with a cost added for each of ``titles`` whose architecture a costed row shares (a loss or
-    loop lever costs the shipped step), so that adding such a lever measures nothing."""
+    loop lever costs the base step), so that adding such a lever measures nothing."""
     by_architecture = {architecture(LEVERS.get(t, {})): cost for t, cost in costs.items()
-                       if t in LEVERS or t == "shipped"}
+                       if t in LEVERS or t == "reference"}
     return {**costs, **{t: by_architecture[architecture(LEVERS[t])] for t in titles
                         if t not in costs and architecture(LEVERS[t]) in by_architecture}}
 
@@ -277,14 +259,16 @@ def grade_settings(video, vae, config: WorldModelConfig, clips: Clips, episodes:
     return out
 
 
-def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool) -> dict | None:
-    """The levers.json already under ``out`` when it was graded at the same size and compute (its rows of
-    levers that are not rerun are kept, so one lever can be added at a time); None otherwise."""
+def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool, reference_sha: str) -> dict | None:
+    """The levers.json already under ``out`` when it was graded at the same size and compute, against the same
+    reference weights (its rows of levers that are not rerun are kept, so one lever can be added at a time: their
+    pairs with the reference stay clip by clip); None otherwise (a retrained reference regrades every lever)."""
     path = out / "levers.json"
     if quick or not path.exists():
         return None
     earlier = json.loads(path.read_text())
-    if earlier.get("episodes") != episodes or earlier.get("budget_steps") != budget_steps:
+    if (earlier.get("episodes"), earlier.get("budget_steps"), earlier.get("reference_sha256")) != (
+            episodes, budget_steps, reference_sha):
         return None
     if "commands" not in earlier:  # written before one table could gather several runs
         earlier["commands"] = [{"command": earlier["command"], "minutes": round(earlier["seconds"] / 60, 1)}]
@@ -312,76 +296,3 @@ def _finite(value):
     if isinstance(value, list):
         return [_finite(v) for v in value]
     return None if isinstance(value, float) and not np.isfinite(value) else value
-
-
-def _cell(value: float, fmt: str) -> str:
-    return "-" if value is None or not np.isfinite(value) else fmt.format(value)
-
-
-COLUMNS = (("gripper_progress", "gripper progress", "{:.2f}"), ("gripper_of_ceiling", "of ceiling", "{:.2f}"),
-           ("gripper_final_error_px", "gripper final error (px)", "{:.1f}"),
-           ("object_progress", "block progress", "{:.2f}"), ("object_of_ceiling", "of ceiling", "{:.2f}"),
-           ("object_final_error_px", "block final error (px)", "{:.1f}"), ("object_lost", "block lost", "{:.0%}"),
-           ("gripper_wrong_way", "gripper wrong way", "{:.0%}"),
-           ("other_object", "went for another of its kind", "{:.0%}"), ("reached_none", "reached none", "{:.0%}"))
-
-
-def levers_markdown(result: dict) -> str:
-    """One table over all validation clips, then the share of the ceiling per task for every row."""
-    summaries = result["summaries"]
-    lines = ["| row | " + " | ".join(title for _, title, _ in COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
-    for name, by_task in summaries.items():
-        lines.append(f"| {name} | " + " | ".join(_cell(by_task["all"].get(k), f) for k, _, f in COLUMNS) + " |")
-    tasks = [t for t in next(iter(summaries.values())) if t != "all"]
-    lines += ["", "Path progress as a share of the VAE reconstruction's (gripper / block), per task:", "",
-              "| row | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
-    for name, by_task in summaries.items():
-        cells = [f"{_cell(by_task[t].get('gripper_of_ceiling'), '{:.2f}')} / "
-                 f"{_cell(by_task[t].get('object_of_ceiling'), '{:.2f}')}" for t in tasks]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += choice_markdown(summaries, tasks)
-    lines += paired_markdown(result.get("paired_with_shipped", {}))
-    costs = result["step_costs_s"]
-    cost_text = ", ".join(f"{t} {1e3 * s:.0f} ms ({result['steps'][t]} steps)" for t, s in costs.items()
-                          if t in result["steps"] and t in LEVERS)
-    more = [f"{t} at {LEVERS[t]['compute']:g} times that" for t in result["steps"]
-            if t in LEVERS and LEVERS[t].get("compute", 1.0) != 1.0]
-    if SAMPLER_TITLE in result["steps"]:
-        more.append(f"{SAMPLER_TITLE}: the shipped model sampled with {' and '.join(map(str, SAMPLER_STEPS))} Heun "
-                    "steps instead of 20")
-    lines += ["", f"{result['episodes']} validation episodes, one rollout each (20 Heun steps, the protocol's noise "
-              f"for generation 0). Lever runs: the shipped `none` recipe with one change and the instruction "
-              f"dropped in {result['instruction_dropout']:.0%} of the training clips, at the compute of "
-              f"{result['budget_steps']} shipped steps ({1e3 * costs['shipped']:.0f} CPU ms each on one thread): "
-              f"{cost_text}" + "".join(f"; {m}" for m in more) + ". "
-              + "Commands: " + "; ".join(f"`{c['command']}` ({c['minutes']:.1f} min)" for c in result["commands"])
-              + "."]
-    return "\n".join(lines) + "\n"
-
-
-def choice_markdown(summaries: dict, tasks: list[str]) -> list[str]:
-    """Lines of the per-task table of where the gripper went (rows graded before it was recorded are left out)."""
-    rows = {name: by_task for name, by_task in summaries.items() if "other_object" in by_task["all"]}
-    if not rows:
-        return []
-    lines = ["", "Where the gripper went in the true approach frame or the one before (`eval.target_choice`), per "
-             "task: the share of clips in which it went for another block (another target, for a reach) than the "
-             "instructed one / came within 8 px of none:", "",
-             "| row | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
-    for name, by_task in rows.items():
-        cells = [" / ".join(_cell(by_task[t].get(k), "{:.0%}") for k in ("other_object", "reached_none"))
-                 for t in tasks]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return lines
-
-
-def paired_markdown(paired: dict) -> list[str]:
-    """Lines of the table of each row's paired difference from the shipped model (none when nothing is paired)."""
-    if not paired:
-        return []
-    def cell(d: dict) -> str:
-        return f"{d['difference']:+.2f} [{d['ci95'][0]:+.2f}, {d['ci95'][1]:+.2f}]"
-    lines = ["", f"Paired with `{REFERENCE_ROW}`, clip by clip: the mean difference of path progress (a share of the "
-             "path; 95 % bootstrap interval over the validation clips):", "",
-             "| row | gripper | block |", "|---|---|---|"]
-    return lines + [f"| {name} | {cell(d['gripper'])} | {cell(d['object'])} |" for name, d in paired.items()]

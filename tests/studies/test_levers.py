@@ -39,7 +39,7 @@ def test_the_markdown_names_every_row_and_the_compute(episodes):
     truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
     result = {"summaries": {"true video": summarize(truth, truth), "zero motion": summarize(grade_motion(None, episodes),
                                                                                          truth)},
-              "step_costs_s": {"shipped": 0.25, "width 224": 0.5, "8x8-pixel tokens": 1.4}, "steps": {"width 224": 1500},
+              "step_costs_s": {"reference": 0.25, "width 224": 0.5, "8x8-pixel tokens": 1.4}, "steps": {"width 224": 1500},
               "episodes": len(episodes), "instruction_dropout": 0.1, "budget_steps": 3000,
               "commands": [{"command": "gem4d-lite levers", "minutes": 1.0}]}
     text = levers_markdown(result)
@@ -66,33 +66,33 @@ def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
 
     monkeypatch.setattr(levers, "cpu_step_seconds", fake_seconds)
     costs = step_costs(list(LEVERS), rounds=2, steps=1)
-    assert costs["recipe + dropout"] == costs["weight on every moving part"] == costs["shipped"] == 160 / 16
+    assert costs["recipe + dropout"] == costs["weight on every moving part"] == costs["reference"] == 160 / 16
     assert costs["width 224"] == 224 / 16 and costs["8x8-pixel tokens"] == 160 / 4
     assert len(calls) == 2 * 5  # five architectures (the instruction tokens' runs share one), two rounds
 
 
-def test_a_new_architecture_is_measured_beside_the_shipped_step_and_kept_in_the_earlier_unit(monkeypatch):
+def test_a_new_architecture_is_measured_beside_the_base_step_and_kept_in_the_earlier_unit(monkeypatch):
     from gem4d_lite.studies import levers
 
-    measured = {"shipped": 0.25, "instruction tokens in attention": 0.30}  # this host: 1.2x the shipped step
-    monkeypatch.setattr(levers, "step_costs", lambda titles, **_: {t: measured[t] for t in ["shipped", *titles]})
+    measured = {"reference": 0.25, "instruction tokens in attention": 0.30}  # this host: 1.2x the base step
+    monkeypatch.setattr(levers, "step_costs", lambda titles, **_: {t: measured[t] for t in ["reference", *titles]})
     costs = levers.missing_step_costs(["block weight 5", "instruction tokens in attention"],
-                                      {"shipped": 0.5, "block weight 5": 0.5})
-    assert costs == {"shipped": 0.5, "block weight 5": 0.5, "instruction tokens in attention": pytest.approx(0.6)}
+                                      {"reference": 0.5, "block weight 5": 0.5})
+    assert costs == {"reference": 0.5, "block weight 5": 0.5, "instruction tokens in attention": pytest.approx(0.6)}
     assert levers.missing_step_costs(["instruction tokens in attention"], {}) == measured
 
 
 def test_a_second_run_keeps_the_rows_of_levers_it_does_not_rerun():
-    earlier = {"steps": {"shipped none s0 (no dropout)": 3000, "recipe + dropout": 3000, "width 224": 1824},
+    earlier = {"steps": {"3000-step none s0 (no dropout)": 3000, "recipe + dropout": 3000, "width 224": 1824},
                "summaries": {"recipe + dropout, w 1": {"all": {"x": 1}}, "width 224, w 1": {"all": {"x": 2}},
-                             "shipped none s0 (no dropout), w 1": {"all": {"x": 0}}},
+                             "3000-step none s0 (no dropout), w 1": {"all": {"x": 0}}},
                "commands": [{"command": "gem4d-lite levers --only 'recipe + dropout'", "minutes": 5.6}]}
-    summaries = {"shipped none s0 (no dropout), w 1": {"all": {"x": 9}}, "width 224, w 1": {"all": {"x": 3}}}
-    steps_of = {"shipped none s0 (no dropout)": 3000, "width 224": 1824}
+    summaries = {"3000-step none s0 (no dropout), w 1": {"all": {"x": 9}}, "width 224, w 1": {"all": {"x": 3}}}
+    steps_of = {"3000-step none s0 (no dropout)": 3000, "width 224": 1824}
     commands = keep_earlier_levers(earlier, ["width 224"], summaries, steps_of)
     assert summaries["recipe + dropout, w 1"] == {"all": {"x": 1}}  # kept from the earlier run
     assert summaries["width 224, w 1"] == {"all": {"x": 3}}  # rerun: this run's grade, not the earlier one
-    assert summaries["shipped none s0 (no dropout), w 1"] == {"all": {"x": 9}}  # regraded every run
+    assert summaries["3000-step none s0 (no dropout), w 1"] == {"all": {"x": 9}}  # regraded every run
     assert steps_of["recipe + dropout"] == 3000 and commands == earlier["commands"]
     assert keep_earlier_levers(earlier, ["recipe + dropout", "width 224"], {}, {}) == []
 
@@ -100,7 +100,7 @@ def test_a_second_run_keeps_the_rows_of_levers_it_does_not_rerun():
 def test_a_lever_costs_the_step_of_a_costed_architecture_and_a_new_architecture_is_measured():
     from gem4d_lite.studies.levers import known_architecture_costs
 
-    costs = known_architecture_costs({"shipped": 0.5, "width 224": 0.8, "instruction tokens in attention": 0.6},
+    costs = known_architecture_costs({"reference": 0.5, "width 224": 0.8, "instruction tokens in attention": 0.6},
                                      ["block weight 5", "3x the compute, EMA 0.999", "8x8-pixel tokens",
                                       "instruction tokens, 3x the compute, EMA 0.999"])
     assert costs["block weight 5"] == costs["3x the compute, EMA 0.999"] == 0.5 and costs["width 224"] == 0.8
@@ -116,14 +116,45 @@ def test_train_levers_sizes_each_run_by_its_compute_and_passes_its_loop_settings
     monkeypatch.setattr(levers, "link_checkpoints", lambda *a, **k: None)
     monkeypatch.setattr(levers, "train_world_model", lambda cache, out, variant, **kw: runs.setdefault(kw["name"], kw))
     titles = ["width 224", "block weight 5", "3x the compute, EMA 0.999"]
-    costs = {"shipped": 0.5, "width 224": 1.0, "block weight 5": 0.5, "3x the compute, EMA 0.999": 0.5}
+    costs = {"reference": 0.5, "width 224": 1.0, "block weight 5": 0.5, "3x the compute, EMA 0.999": 0.5}
     levers.train_levers(tmp_path, tmp_path, titles, 3000, costs, progress=False, device="cuda")
     assert {kw["device"] for kw in runs.values()} == {"cuda"}  # the steps stay those the CPU costs set
     longer = runs[lever_name("3x the compute, EMA 0.999")]
     assert longer["steps"] == 9000 and longer["ema_decay"] == 0.999 and "compute" not in longer
     assert runs[lever_name("width 224")]["steps"] == 1500 and runs[lever_name("width 224")]["hidden"] == 224
     weight = runs[lever_name("block weight 5")]
-    assert weight["object_weight"] == 5.0 and weight["ema_decay"] == levers.WORLD_EMA_DECAY and weight["steps"] == 3000
+    assert weight["object_weight"] == 5.0 and weight["ema_decay"] == levers.BASE_EMA_DECAY and weight["steps"] == 3000
+
+
+def test_a_lever_run_is_the_base_recipe_after_the_shipped_recipe_has_moved_on(monkeypatch, tmp_path):
+    from gem4d_lite.studies import lever_list, levers
+
+    runs = {}
+    monkeypatch.setattr(lever_list, "WORLD_SETTINGS", {"instruction_tokens": True, "instruction_dropout": 0.1})
+    monkeypatch.setattr(levers, "ensure_data", lambda *a, **k: None)
+    monkeypatch.setattr(levers, "link_checkpoints", lambda *a, **k: None)
+    monkeypatch.setattr(levers, "train_world_model", lambda cache, out, variant, **kw: runs.setdefault(kw["name"], kw))
+    levers.train_levers(tmp_path, tmp_path, ["block weight 5", "instruction tokens in attention"], 3000,
+                        {"reference": 0.5, "block weight 5": 0.5, "instruction tokens in attention": 0.6}, progress=False)
+    levers.train_reference(tmp_path, tmp_path, 3000, progress=False)
+    weight, tokens = runs[lever_name("block weight 5")], runs[lever_name("instruction tokens in attention")]
+    reference = runs[levers.REFERENCE_NAME]
+    assert weight["instruction_tokens"] is False and weight["instruction_dropout"] == levers.INSTRUCTION_DROPOUT
+    assert tokens["instruction_tokens"] is True  # the lever's own change wins over the base
+    assert reference["instruction_tokens"] is False and reference["instruction_dropout"] == 0.0
+    assert reference["steps"] == 3000 and reference["ema_decay"] == levers.BASE_EMA_DECAY and reference["seed"] == 0
+
+
+def test_earlier_rows_are_kept_only_when_the_reference_weights_are_the_same(tmp_path):
+    import json
+
+    from gem4d_lite.studies.levers import _earlier_result
+
+    (tmp_path / "levers.json").write_text(json.dumps({"episodes": 64, "budget_steps": 3000, "reference_sha256": "a1",
+                                                      "commands": []}))
+    assert _earlier_result(tmp_path, 64, 3000, False, "a1")["reference_sha256"] == "a1"
+    assert _earlier_result(tmp_path, 64, 3000, False, "b2") is None  # a retrained reference: every lever regraded
+    assert _earlier_result(tmp_path, 32, 3000, False, "a1") is None
 
 
 def test_the_markdown_names_a_longer_lever_and_the_sampler_rows(episodes):
@@ -131,7 +162,7 @@ def test_the_markdown_names_a_longer_lever_and_the_sampler_rows(episodes):
 
     truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
     result = {"summaries": {"true video": summarize(truth, truth)},
-              "step_costs_s": {"shipped": 0.5, "3x the compute, EMA 0.999": 0.5},
+              "step_costs_s": {"reference": 0.5, "3x the compute, EMA 0.999": 0.5},
               "steps": {"3x the compute, EMA 0.999": 9000, SAMPLER_TITLE: 3000},
               "episodes": len(episodes), "instruction_dropout": 0.1, "budget_steps": 3000,
               "commands": [{"command": "gem4d-lite levers", "minutes": 1.0}]}
@@ -175,7 +206,7 @@ def test_kept_rows_bring_their_per_clip_progress_and_the_table_prints_the_pairs(
     assert per_clip == {"block weight 5, w 1": [[0.5, None], [0.7, 0.2]]}
     pairs = {"block weight 5, w 1": paired_progress(np.array([[0.5, np.nan], [0.7, 0.2]]), np.array([[0.4, 0.1],
                                                                                                     [0.5, 0.1]]))}
-    from gem4d_lite.studies.levers import paired_markdown
+    from gem4d_lite.studies.lever_tables import paired_markdown
 
     text = "\n".join(paired_markdown(pairs))
     assert "| block weight 5, w 1 | +0.15 [+0.10, +0.20] | +0.10 [+0.10, +0.10] |" in text

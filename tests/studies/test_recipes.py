@@ -222,7 +222,7 @@ def test_a_named_rebuild_trains_its_recipe_into_its_own_folder(rebuilt, tmp_path
 
 
 @pytest.mark.slow
-def test_levers_train_a_lever_and_grade_it_paired_with_the_shipped_model(rebuilt, tmp_path, capsys):
+def test_levers_train_a_lever_and_grade_it_paired_with_the_reference(rebuilt, tmp_path, capsys):
     from gem4d_lite.studies.levers import REFERENCE_ROW, SAMPLER_TITLE, lever_name
 
     cache = rebuilt.parent / "cache"
@@ -234,6 +234,6 @@ def test_levers_train_a_lever_and_grade_it_paired_with_the_shipped_model(rebuilt
     assert {REFERENCE_ROW, "block weight 5, w 1", "block weight 5, w 2", f"{SAMPLER_TITLE}, 10 steps, w 1",
             f"{SAMPLER_TITLE}, 40 steps, w 1"} <= set(result["summaries"])
     assert all(len(progress) == 2 for progress in result["per_clip_progress"].values())  # per validation clip
-    assert set(result["paired_with_shipped"]) == set(result["summaries"]) - {
+    assert set(result["paired_with_reference"]) == set(result["summaries"]) - {
         REFERENCE_ROW, "VAE reconstruction (latent ceiling)", "zero motion (floor)"}
     assert "| block weight 5, w 2 | " in (tmp_path / "levers.md").read_text()
