@@ -45,7 +45,7 @@ class Guidance:
         return self.scale != 1.0 and self.t_low <= t <= self.t_high
 
 
-SHIPPED_GUIDANCE = 1.0  # the scale w at which the shipped world models are sampled and graded (chosen on validation)
+SHIPPED_GUIDANCE = 5.0  # the scale w at which the shipped world models are sampled and graded (chosen on validation)
 
 
 def check_guidance_scale(scale: float) -> None:

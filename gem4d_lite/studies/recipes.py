@@ -243,9 +243,10 @@ def geometry_targets_for(variant: str, clips, checkpoints: str | Path,
 
 
 # the shipped world models' recipe (`train all`; tests/studies/test_shipped_recipe.py): a shipped rebuild's moves here
-WORLD_EMA_DECAY = 0.998  # decay of the EMA of a world model's weights (the EMA is what ships)
-WORLD_STEPS = 3000  # training steps of every shipped world model (batch 16)
-WORLD_SETTINGS: dict = {}  # the WorldModelConfig fields that the recipe sets away from their defaults
+WORLD_EMA_DECAY = 0.999  # decay of the EMA of a world model's weights (the EMA is what ships)
+WORLD_STEPS = 7954  # training steps of every shipped world model (batch 16)
+# the WorldModelConfig fields that the recipe sets away from their defaults
+WORLD_SETTINGS: dict = {"instruction_tokens": True, "instruction_dropout": 0.1}
 WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in the cache): learning curves, resume
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
