@@ -462,18 +462,19 @@ for name, frames in videos.items():
 
 # %% [markdown]
 # The same measurement on 128 validation clips and every shipped seed is in `results/motion_by_part.md`
-# (`gem4d-lite eval --motion`), with the LK tracking split by part beside it, the path progress by task, and
-# models trained with the plain flow loss (`object_weight` 0) as a baseline. The gripper gets 0.8 of its way; the block gets 0.54 of its way
-# over all clips: 0.83 in the bin drops, 0.23-0.35 in the slides, 0.27-0.30 in the lifts.
+# (`gem4d-lite eval --motion`), with the LK tracking split by part beside it and the path progress by task. At the
+# shipped guidance scale the gripper gets 0.93-0.94 of its way (the VAE's reconstruction: 0.98); the block gets 0.67
+# of its way over all clips: 0.88-0.92 in the bin drops, 0.50-0.57 in the slides, 0.58-0.59 in the lifts.
 #
 # The block moves because of the loss. It covers about 4 of the 256 latent cells of a frame, so in the plain mean of
 # $\mathcal L^{vid}_{FM}$ its motion weighs under 2 %, next to the camera's orbit over the textured table, and the
-# models trained on that plain mean moved it only when they carried it to the bin (path progress 0.08-0.10 over all
-# clips, 0.03-0.04 in the lifts). The shipped recipe, `WorldModelConfig(object_weight=20)`, weights each latent
-# cell's squared velocity error by $1 + 20\,c$, $c$ the fraction of its pixels showing a moved object now or in
-# $I_0$ (`train.world_model_job.object_weights`, from the simulator's masks at training time only; the sampler never
-# sees them). It costs scene: 0.4 dB of validation PSNR and a scene tracking that only just clears zero motion
-# (0.45 against 0.43). The cell below shows the weights of one lift.
+# models trained on that plain mean (with the earlier 3000-step recipe, `results/motion_object_weight.md`) moved it
+# only when they carried it to the bin (path progress 0.10 over all clips, 0.04 in the lifts). The shipped
+# recipe's `WorldModelConfig(object_weight=20)` weights each latent cell's squared velocity error by $1 + 20\,c$,
+# $c$ the fraction of its pixels showing a moved object now or in $I_0$ (`train.world_model_job.object_weights`, from the simulator's masks at training time only; the sampler never
+# sees them). It costs scene: with the 3000-step recipe, 0.4 dB of validation PSNR and a scene tracking that only
+# just cleared zero motion (0.45 against 0.43; the shipped models, trained longer, track the scene at 0.47). The cell
+# below shows the weights of one lift.
 
 # %%
 import matplotlib.pyplot as plt
