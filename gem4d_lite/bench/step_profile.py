@@ -7,11 +7,10 @@ from collections import defaultdict
 import torch
 from torch.profiler import ProfilerActivity, profile
 
-from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
-from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
+from gem4d_lite.bench.world_model import shipped_settings
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
-from gem4d_lite.train.world_model_job import JointObjective
+from gem4d_lite.train.world_model_job import TEACHER_DIM, JointObjective, random_batch
 
 # aten op names (forward and autograd backward nodes) -> kind: a fragment in the name, first match wins
 KINDS: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -42,7 +41,7 @@ def step_profile(steps: int = 3, batch: int = 16, **size) -> dict[str, float]:
     """Share of the self-CPU time of ``steps`` full training steps (forward, backward, AdamW) of the `none`
     video DiT per kind of op, after one warm-up step. ``size``: WorldModelConfig fields (hidden, patch, ...)."""
     torch.manual_seed(0)
-    config = WorldModelConfig(variant="none", vocabulary=world_vocabulary(), instruction_length=MAX_WORDS, **size)
+    config = WorldModelConfig(variant="none", **{**shipped_settings(), **size})
     objective = JointObjective(config)
     data = random_batch(config, batch, TEACHER_DIM, torch.Generator().manual_seed(0))
     optimizer = make_optimizer(list(objective.parameters()), LoopConfig(lr=1e-4))

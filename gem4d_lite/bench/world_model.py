@@ -17,24 +17,10 @@ from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models.vae import TinyVAE
 from gem4d_lite.models.world_model import rollout, rollout_noise
 from gem4d_lite.models.world_model_config import WorldModelConfig
+from gem4d_lite.studies.recipes import WORLD_SETTINGS
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
-from gem4d_lite.train.world_model_job import JointObjective
+from gem4d_lite.train.world_model_job import TEACHER_DIM, JointObjective, random_batch
 
-TEACHER_DIM = 128  # channels of the dynamic teacher's tokens (the geometry DiT's target width)
-
-
-def random_batch(config: WorldModelConfig, batch: int, geo_dim: int, generator: torch.Generator) -> dict:
-    """A batch with the shapes of WorldModelJob.batch (random values; speed does not depend on them)."""
-    video = config.build_video()
-    tokens = video.num_tokens
-    shape = (batch, config.num_frames, config.latent_channels, config.latent_size, config.latent_size)
-    return {"latents": torch.randn(shape, generator=generator), "noise": torch.randn(shape, generator=generator),
-            "first": torch.randn(shape[:1] + shape[2:], generator=generator),
-            "ids": torch.randint(1, len(config.vocabulary), (batch, MAX_WORDS), generator=generator),
-            "t": torch.rand(batch, generator=generator),
-            "g0": torch.randn(batch, tokens, geo_dim, generator=generator),
-            "g_noise": torch.randn(batch, tokens, geo_dim, generator=generator),
-            "mask_scores": torch.rand(batch, tokens, generator=generator)}
 
 
 def step_seconds(objective: JointObjective, batch: dict, steps: int, bf16: bool = False) -> float:
@@ -95,6 +81,12 @@ class WorldModelSpeed:
     sample_steps: int
 
 
+def shipped_settings() -> dict:
+    """The WorldModelConfig fields of the shipped world models but the variant: the tokenizer's, and the recipe's
+    settings (``recipes.WORLD_SETTINGS``, e.g. the instruction tokens), so that every row times the shipped step."""
+    return dict(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS, **WORLD_SETTINGS)
+
+
 def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8, sample_steps: int = 10,
                         repeats: int = 6) -> WorldModelSpeed:
     """Measure the shipped world-model architecture (random weights: speed does not depend on them),
@@ -102,7 +94,7 @@ def measure_world_model(steps: int = 20, batch: int = 16, sample_clips: int = 8,
     tokens, 4x as many), timed for a quarter of ``steps`` (at least 1)."""
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
-    base = dict(vocabulary=world_vocabulary(), instruction_length=MAX_WORDS)
+    base = shipped_settings()
     none = JointObjective(WorldModelConfig(variant="none", **base))
     dynamic = JointObjective(WorldModelConfig(variant="dynamic", **base), geo_dim=TEACHER_DIM)
     dynamic.video.load_state_dict(none.video.state_dict())
@@ -164,7 +156,7 @@ class SizeSpeed:
 def measure_sizes(steps: int = 6, batch: int = 16) -> list[SizeSpeed]:
     """The `none` video step at the shipped size, at twice the width and with 8 x 8-pixel tokens
     (patch 2: 4x the tokens), the sizes the world models are likely to need."""
-    base = dict(variant="none", vocabulary=world_vocabulary(), instruction_length=MAX_WORDS)
+    base = dict(variant="none", **shipped_settings())
     shipped = WorldModelConfig(**base)
     sizes = {"shipped": {}, "2x width": {"hidden": 2 * shipped.hidden},
              "8x8-pixel tokens": {"patch": shipped.patch // 2}}
@@ -183,7 +175,7 @@ def compile_speed(steps: int = 10, batch: int = 16) -> tuple[float, float, float
     """(eager step s, ``torch.compile``d step s, seconds of the first compiled step) of the shipped `none`
     video step, to weigh the compile time against its gain over a run's length."""
     torch.manual_seed(0)
-    base = dict(variant="none", vocabulary=world_vocabulary(), instruction_length=MAX_WORDS)
+    base = dict(variant="none", **shipped_settings())
     objective = JointObjective(WorldModelConfig(**base))
     data = random_batch(objective.config, batch, TEACHER_DIM, torch.Generator().manual_seed(0))
     eager = step_seconds(objective, data, steps)
@@ -198,12 +190,11 @@ def compile_speed(steps: int = 10, batch: int = 16) -> tuple[float, float, float
 
 _STEP_IN_A_FRESH_PROCESS = """
 import sys, torch
-from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch, step_seconds
-from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
+from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch, shipped_settings, step_seconds
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.train.world_model_job import JointObjective
 torch.manual_seed(0)
-objective = JointObjective(WorldModelConfig(variant="none", vocabulary=world_vocabulary(), instruction_length=MAX_WORDS))
+objective = JointObjective(WorldModelConfig(variant="none", **shipped_settings()))
 data = random_batch(objective.config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
 print(step_seconds(objective, data, int(sys.argv[1])))
 """

@@ -31,7 +31,6 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch
 from gem4d_lite.checkpoints.io import read_header
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
 from gem4d_lite.checkpoints.provenance import stamp
@@ -50,7 +49,7 @@ from gem4d_lite.studies.lever_list import (BASE_EMA_DECAY, BASE_STEPS, CEILING_R
 from gem4d_lite.studies.lever_tables import levers_markdown
 from gem4d_lite.studies.recipes import QUICK_SAMPLER_STEPS, QUICK_STEPS, ensure_data, link_checkpoints, train_world_model
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
-from gem4d_lite.train.world_model_job import JointObjective
+from gem4d_lite.train.world_model_job import TEACHER_DIM, JointObjective, random_batch
 from gem4d_lite.world.dataset import build_dataset, open_dataset
 
 def cpu_step_seconds(objective, batch: dict, steps: int) -> float:

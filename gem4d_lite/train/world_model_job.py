@@ -42,6 +42,7 @@ from torch import nn
 from gem4d_lite.data.clips import Clips
 from gem4d_lite.data.images import to_model_images
 from gem4d_lite.data.tokenizer import PAD_ID
+from gem4d_lite.data.vocabulary import MAX_WORDS
 from gem4d_lite.flow.losses import flow_matching_loss, geometry_forcing_losses, negative_cosine_alignment
 from gem4d_lite.flow.path import interpolate, sample_times
 from gem4d_lite.models.geometry_dit import GeometryDiT
@@ -243,3 +244,20 @@ class WorldModelJob:
     def export(self, module: nn.Module) -> dict[str, torch.Tensor]:
         """Only the video DiT ships: the geometry branch is training-time only."""
         return module.video.state_dict()
+
+
+TEACHER_DIM = 128  # channels of the dynamic teacher's tokens (the geometry DiT's target width)
+
+
+def random_batch(config: WorldModelConfig, batch: int, geo_dim: int, generator: torch.Generator) -> dict:
+    """A batch with the shapes of WorldModelJob.batch (random values; speed does not depend on them)."""
+    video = config.build_video()
+    tokens = video.num_tokens
+    shape = (batch, config.num_frames, config.latent_channels, config.latent_size, config.latent_size)
+    return {"latents": torch.randn(shape, generator=generator), "noise": torch.randn(shape, generator=generator),
+            "first": torch.randn(shape[:1] + shape[2:], generator=generator),
+            "ids": torch.randint(1, len(config.vocabulary), (batch, MAX_WORDS), generator=generator),
+            "t": torch.rand(batch, generator=generator),
+            "g0": torch.randn(batch, tokens, geo_dim, generator=generator),
+            "g_noise": torch.randn(batch, tokens, geo_dim, generator=generator),
+            "mask_scores": torch.rand(batch, tokens, generator=generator)}

@@ -33,7 +33,7 @@ def _textbook_final(self: dit.FinalLayer, x: torch.Tensor, c: torch.Tensor) -> t
 
 
 def _batch(objective: JointObjective, geo_dim: int) -> dict:
-    from gem4d_lite.bench.world_model import random_batch
+    from gem4d_lite.train.world_model_job import random_batch
 
     return random_batch(objective.config, 4, geo_dim, torch.Generator().manual_seed(3))
 
