@@ -58,7 +58,6 @@ def lever_name(title: str) -> str:
     return "lever_" + "_".join("".join(c if c.isalnum() else " " for c in title).split())
 
 
-
 def architecture(change: dict) -> tuple:
     """What sets a step's cost: the model's size (``ARCHITECTURE_FIELDS``), not its loss or loop."""
     return tuple(sorted((k, v) for k, v in change.items() if k in ARCHITECTURE_FIELDS))
