@@ -47,7 +47,8 @@ from gem4d_lite.studies.lever_list import (BASE_EMA_DECAY, BASE_STEPS, CEILING_R
                                            REFERENCE_NAME, REFERENCE_ROW, REFERENCE_TITLE, SAMPLER_STEPS,
                                            SAMPLER_TITLE, architecture, base_settings, lever_name)
 from gem4d_lite.studies.lever_tables import levers_markdown
-from gem4d_lite.studies.recipes import QUICK_SAMPLER_STEPS, QUICK_STEPS, ensure_data, link_checkpoints, train_world_model
+from gem4d_lite.studies.recipes import (QUICK_SAMPLER_STEPS, QUICK_STEPS, ensure_data, link_checkpoints,
+                                       train_world_model)
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
 from gem4d_lite.train.world_model_job import TEACHER_DIM, JointObjective, random_batch
 from gem4d_lite.world.dataset import build_dataset, open_dataset
