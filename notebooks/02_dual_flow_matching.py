@@ -515,11 +515,11 @@ geo_video, geo_config = models[GEO_LABEL]
 objective = JointObjective(replace(geo_config, variant="dynamic"), geo_dim=TeacherConfig().hidden)
 objective.video.load_state_dict(geo_video.state_dict())
 objective.eval()
-cost_clips = val_clips.subset(slice(0, 4))
+cost_clips = val_clips.subset(slice(0, 2 if QUICK else 4))
 first_images = to_model_images(cost_clips.rgb[:, 0])
 instruction_ids = geo_config.tokenizer().encode(list(cost_clips.instructions))
 cost_noise = rollout_noise(list(range(len(cost_clips))), objective.video)
-repeats = 2
+repeats = 1 if QUICK else 2  # quick mode (the tests): one timing, a smoke test of the cell
 
 
 def run_rollout():

@@ -96,3 +96,9 @@ def replay_states(episode, clean):
     _, states = replay_actions(clean["result"], episode.layout(), spec, episode.joints[0], episode.gripper[0],
                                substeps=episode.config["substeps"])
     return states
+
+
+def pytest_collection_modifyitems(config, items):
+    """The tests marked slow first (in collection order, the rest after them): xdist hands tests out as workers
+    free up, so a long test started last would leave the other worker idle while it finishes."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -107,6 +107,7 @@ def test_the_readme_notebooks_exist():
         assert (ROOT / "notebooks" / f"{notebook}.py").exists(), notebook
 
 
+@pytest.mark.slow
 def test_the_readme_python_snippet_runs():
     snippets = re.findall(r"```python\n(.+?)\n```", README.read_text(), flags=re.S)
     assert snippets
@@ -136,6 +137,7 @@ def _helps(*subcommands: str) -> dict[str, str]:
     return json.loads(result.stdout.splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_every_command_the_readme_shows_exists_with_its_options():
     """Each `gem4d-lite SUB --opt ...` in the README: SUB is a command and each --opt one of its options; in a row
     of the *Commands* table, every --opt the row names belongs to one of the row's commands."""
@@ -157,6 +159,7 @@ def test_every_command_the_readme_shows_exists_with_its_options():
         assert option in helps["demo"], option
 
 
+@pytest.mark.slow
 def test_console_script_help_lists_the_commands():
     out = subprocess.run([sys.executable, "-m", "gem4d_lite.cli", "--help"], capture_output=True, text=True,
                          check=True).stdout
@@ -189,6 +192,7 @@ def test_design_citations_name_existing_sections():
     assert [(path, n) for path, n in cited if n not in sections] == []
 
 
+@pytest.mark.slow
 def test_cli_reports_bad_input_without_a_traceback(tmp_path):
     result = subprocess.run([sys.executable, "-m", "gem4d_lite.cli", "world", "--width", "7", "--out",
                              str(tmp_path)], capture_output=True, text=True)
@@ -196,6 +200,7 @@ def test_cli_reports_bad_input_without_a_traceback(tmp_path):
     assert "bad resolution" in result.stderr and "Traceback" not in result.stderr
 
 
+@pytest.mark.slow
 def test_cli_world_then_aids_writes_every_output(tmp_path):
     """`gem4d-lite world`, then AIDS on its episode: files exist and the report says success."""
     import json

@@ -277,12 +277,26 @@ def model_rows(name: str, stems: list[Path], vae: TinyVAE, clips: Clips, graders
 def bootstrap_differences(xa: np.ndarray, xb: np.ndarray, resamples: int, rng: np.random.Generator) -> list[float]:
     """Resampled mean(xa) - mean(xb) of per-clip values (S, K, N): the N episodes drawn with replacement and
     shared by both (the pairing), each array's S training seeds drawn independently."""
-    n, diffs = xa.shape[-1], []
-    for _ in range(resamples):
-        episodes = rng.integers(0, n, n)
-        sa, sb = rng.integers(0, xa.shape[0], xa.shape[0]), rng.integers(0, xb.shape[0], xb.shape[0])
-        diffs.append(np.nanmean(xa[sa][:, :, episodes]) - np.nanmean(xb[sb][:, :, episodes]))
-    return diffs
+    n = xa.shape[-1]
+    # drawn one resample at a time (episodes, a's seeds, b's seeds), so the intervals stay those of the stream
+    sa, sb = xa.shape[0], xb.shape[0]
+    draws = [(rng.integers(0, n, n), rng.integers(0, sa, sa), rng.integers(0, sb, sb)) for _ in range(resamples)]
+    if not draws:
+        return []
+    episodes, seeds_a, seeds_b = (np.stack(d) for d in zip(*draws))  # (R, N), (R, S_a), (R, S_b)
+    return list(_resampled_means(xa, seeds_a, episodes) - _resampled_means(xb, seeds_b, episodes))
+
+
+def _resampled_means(x: np.ndarray, seeds: np.ndarray, episodes: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """nanmean of x (S, K, N) over each resample's seeds (R, S) x all K x episodes (R, N): (R,), in chunks of
+    resamples so that the gathered (chunk, S, K, N) block stays small."""
+    generations = np.arange(x.shape[1])[None, None, :, None]
+    means = []
+    for start in range(0, len(seeds), chunk):
+        s, e = seeds[start:start + chunk], episodes[start:start + chunk]
+        picked = x[s[:, :, None, None], generations, e[:, None, None, :]]  # (chunk, S, K, N)
+        means.append(np.nanmean(picked.reshape(len(s), -1), axis=1))
+    return np.concatenate(means)
 
 
 def paired_difference(a: Row, b: Row, metric: str, resamples: int = 2000, seed: int = 0) -> dict:

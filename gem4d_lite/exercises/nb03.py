@@ -83,13 +83,14 @@ def check_floor(answer: Callable, episode: Episode, fakes: list[dict], pose_cfg)
 
     Checked against the pipeline with the floor off and at its default, for every fake of ``fakes``.
     """
-    accepted = {floor: [f["seed"] for f in fakes if pipeline_accepts(episode, f, floor)]
-                for floor in (0.0, pose_cfg.kappa_floor)}
-    for floor in accepted:
-        yours = [f["seed"] for f in fakes
-                 if call(answer, f, pose_cfg.eps_t, pose_cfg.eps_R, pose_cfg.kappa_star, floor)]
-        assert yours == accepted[floor], (f"floor {floor}: you accept the fakes of fault seeds {yours}, the pipeline "
-                                          f"accepted {accepted[floor]}")
+    floors = (0.0, pose_cfg.kappa_floor)
+    # the answer first: a blank stub stops here, before the pipeline's 2 x len(fakes) runs
+    yours = {floor: [f["seed"] for f in fakes if call(answer, f, pose_cfg.eps_t, pose_cfg.eps_R, pose_cfg.kappa_star,
+                                                       floor)] for floor in floors}
+    accepted = {floor: [f["seed"] for f in fakes if pipeline_accepts(episode, f, floor)] for floor in floors}
+    for floor in floors:
+        assert yours[floor] == accepted[floor], (f"floor {floor}: you accept the fakes of fault seeds {yours[floor]}, "
+                                                 f"the pipeline accepted {accepted[floor]}")
     off, on = accepted[0.0], accepted[pose_cfg.kappa_floor]
     caught = [s for s in off if s not in on]
     return (f"the jump test alone lets {len(off)} of {len(fakes)} fake frames through; the floor rejects {len(caught)} of "

@@ -3,12 +3,14 @@
 import json
 
 import numpy as np
+import pytest
 
 from gem4d_lite.bench.aids_speed import aids_seconds
 from gem4d_lite.bench.suite import Row, as_json, format_table, notebook_seconds, suite_outcome, world_model_rows
 from gem4d_lite.bench.world_model import measure_world_model
 
 
+@pytest.mark.slow
 def test_world_model_measurements_are_positive_and_sampling_ignores_the_branch():
     speed = measure_world_model(steps=1, batch=2, sample_clips=2, sample_steps=2, repeats=1)
     assert speed.bit_identical
@@ -58,6 +60,7 @@ def test_world_model_rows_name_their_references():
     assert all(r.value > 0 and r.reference > 0 for r in rows)
 
 
+@pytest.mark.slow
 def test_the_sizes_the_world_models_may_need_cost_more_flops_than_the_shipped_one():
     from gem4d_lite.bench.host import has_native_bf16
     from gem4d_lite.bench.world_model import measure_sizes

@@ -255,6 +255,7 @@ def test_a_torn_resume_state_is_refused_in_one_line(tmp_path, monkeypatch):
         train(_LineJob(), _loop(steps=4), tmp_path)
 
 
+@pytest.mark.slow
 def test_a_world_model_recipe_records_what_it_depends_on(tmp_path):
     from gem4d_lite.studies.recipes import ensure_data, train_world_model
 

@@ -73,6 +73,7 @@ def outputs() -> dict[str, np.ndarray]:
     return shipped_outputs()
 
 
+@pytest.mark.slow
 def test_loading_for_inference_imports_no_training_code():
     """Loading every shipped model and rolling out a world model needs models, data and checkpoints only."""
     code = ("import sys; from gem4d_lite.checkpoints import load_depth_estimator, load_teacher, load_vae, "

@@ -66,8 +66,8 @@ def test_the_sweep_pairs_every_scale_with_unguided_rollouts_of_the_same_episodes
 def test_add_keeps_the_earlier_scales_and_chooses_among_all(tmp_path, monkeypatch):
     monkeypatch.setattr(io, "_READ_LOG", {})  # what other tests in this process read is no part of the record
     _world_models(tmp_path / "ckpt")
-    base = ["eval", "--checkpoints", str(tmp_path / "ckpt"), "--episodes", "4", "--k", "1", "--steps", "2", "--out",
-            str(tmp_path / "out"), "--no-progress"]
+    base = ["eval", "--checkpoints", str(tmp_path / "ckpt"), "--variants", "none", "--episodes", "4", "--k", "1",
+            "--steps", "2", "--out", str(tmp_path / "out"), "--no-progress"]  # one variant: the other test pairs both
     assert cli.main([*base, "--guidance-sweep", "1"]) == 0
     first = json.loads((tmp_path / "out" / "guidance_choice.json").read_text())
     assert cli.main([*base, "--guidance-sweep", "2", "--add"]) == 0

@@ -8,8 +8,8 @@ import torch
 
 from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import tracking_scores
-from gem4d_lite.eval.protocol import (CLIP_METRICS, Graders, ProtocolConfig, Row, clip_chamfer, grade_clips,
-                                      noise_seeds, paired_difference, reference_rows, video_features)
+from gem4d_lite.eval.protocol import (CLIP_METRICS, Graders, ProtocolConfig, Row, bootstrap_differences, clip_chamfer,
+                                      grade_clips, noise_seeds, paired_difference, reference_rows, video_features)
 from gem4d_lite.models.depth_estimator import DepthEstimator
 from gem4d_lite.models.video_encoder import VideoEncoder
 
@@ -122,3 +122,25 @@ def test_fvd_lite_of_single_sets_has_no_interval():
     result = paired_difference(a, b, "fvd_lite", resamples=50)
     assert result["difference"] == pytest.approx(0.1)
     assert np.isnan(result["ci95"]).all() and not result["significant_better"] and not result["significant_worse"]
+
+
+def _loop_bootstrap(xa, xb, resamples, rng):
+    """The bootstrap written one resample at a time: what the vectorized one must reproduce."""
+    n, diffs = xa.shape[-1], []
+    for _ in range(resamples):
+        episodes = rng.integers(0, n, n)
+        sa, sb = rng.integers(0, xa.shape[0], xa.shape[0]), rng.integers(0, xb.shape[0], xb.shape[0])
+        diffs.append(np.nanmean(xa[sa][:, :, episodes]) - np.nanmean(xb[sb][:, :, episodes]))
+    return diffs
+
+
+def test_the_vectorized_bootstrap_draws_the_same_resamples_as_the_loop():
+    rng = np.random.default_rng(4)
+    xa, xb = rng.normal(size=(3, 2, 17)), rng.normal(size=(1, 2, 17))
+    xa[0, 1, 5] = xb[0, 0, 3] = np.nan  # a missing grade is skipped, as nanmean does
+    ours = bootstrap_differences(xa, xb, 600, np.random.default_rng(9))  # 600: more than one chunk of resamples
+    np.testing.assert_allclose(ours, _loop_bootstrap(xa, xb, 600, np.random.default_rng(9)), rtol=0, atol=1e-12)
+    success = rng.random((2, 1, 9)) < 0.5  # Table 2's per-episode successes are booleans
+    np.testing.assert_allclose(bootstrap_differences(success, success[::-1], 50, np.random.default_rng(1)),
+                               _loop_bootstrap(success, success[::-1], 50, np.random.default_rng(1)), atol=1e-12)
+    assert bootstrap_differences(xa, xb, 0, rng) == []

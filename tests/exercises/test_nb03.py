@@ -30,6 +30,7 @@ def test_checked_frames(episode):
         checks.check_checked_frames(ignores_kappa_star, episode)
 
 
+@pytest.mark.slow
 def test_floor(episode):
     pose_cfg = AIDSConfig().pose
     fakes = checks.collapsed_fakes(episode, range(4))

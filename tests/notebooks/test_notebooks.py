@@ -79,10 +79,11 @@ def test_notebook_runs_without_errors(path):
     assert verdicts and not others, f"{path.name}: a blank stub should read 'not solved yet', got {others}"
 
 
+@pytest.mark.slow
 def test_a_notebook_past_its_limit_is_stopped():
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("import time\ntime.sleep(60)")])
     with pytest.raises(TimeoutError):
-        execute(nb, limit_s=8)
+        execute(nb, limit_s=4)  # past the kernel's start, well before the cell's end
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])

@@ -68,6 +68,7 @@ def screenshots(tmp_path_factory):
     return images
 
 
+@pytest.mark.slow
 def test_screenshots_have_the_window_size(screenshots):
     for image in screenshots.values():
         assert image.shape == (HEIGHT, WIDTH, 3)
