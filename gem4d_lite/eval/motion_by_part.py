@@ -14,8 +14,12 @@ centroid, followed by color in each video, against their true centroids from the
 median over clips of how far along its true path the part got by the last frame: 0 = stood still,
 1 = arrived). The third table splits the path progress by task (the block only moves when the
 task moves it). The fourth gives, per task that moves a block, the gripper's closest approach to it
-(`eval.part_motion.closest_approach_px`): the block only moves once the gripper gets there.
-`redo_task_tables` (`--tasks-only`) redraws the last two from the per-clip values in the JSON. Beside the true frames,
+(`eval.part_motion.closest_approach_px`): the block only moves once the gripper gets there. The fifth is the
+last frame (`eval.motion_grades`): how far the gripper and the block end from where they should (median over
+clips, px), and the share of rollouts whose block is lost in it (smeared or recolored), whose gripper went for
+another object of the instructed one's kind, or reached none: progress bought with overshoot or smears shows
+here. `redo_task_tables` (`--tasks-only`) redraws the third and fourth from the per-clip values in the JSON.
+Beside the true frames,
 every table grades the VAE's reconstruction of them: what the latent grid keeps of the motion, the
 ceiling of any world model decoded by that VAE.
 
@@ -37,6 +41,7 @@ from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
 from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import clips_from_episodes
 from gem4d_lite.eval.competence import PARTS, generate_clips, track_parts, tracking_by_part
+from gem4d_lite.eval.motion_grades import MotionGrades, grade_motion, summarize
 from gem4d_lite.eval.part_motion import closest_approach_px, part_errors
 from gem4d_lite.eval.protocol import guidance_words, noise_seed, require_guidable
 from gem4d_lite.eval.tables import shipped_stems
@@ -143,9 +148,42 @@ def parse_extra(extra: str) -> tuple[str, list[Path]]:
     return name, paths
 
 
+LAST_FRAME_COLUMNS = (("gripper_final_error_px", "gripper final error (px)", "{:.1f}"),
+                      ("object_final_error_px", "block final error (px)", "{:.1f}"),
+                      ("object_lost", "block lost", "{:.0%}"),
+                      ("other_object", "went for another of its kind", "{:.0%}"),
+                      ("reached_none", "reached none", "{:.0%}"))
+
+
+def last_frame_summaries(grades: list[MotionGrades], ceiling: MotionGrades) -> list[dict]:
+    """Per seed, `eval.motion_grades.summarize` (task -> column -> value) of that seed's rollouts."""
+    return [summarize(g, ceiling) for g in grades]
+
+
+def last_frame_table(summaries: dict[str, list[dict]]) -> list[str]:
+    """Markdown lines: the last-frame columns over all clips, then the gripper's final error per task; each cell
+    the mean ± sd over seeds of the per-seed value. summaries: row -> per seed, task -> column -> value."""
+    tasks = sorted(t for t in next(iter(summaries.values()))[0] if t != "all")
+    lines = ["| row | " + " | ".join(title for _, title, _ in LAST_FRAME_COLUMNS) + " | gripper final error (px): "
+             + " / ".join(tasks) + " |", "|---|" + "---|" * (len(LAST_FRAME_COLUMNS) + 1)]
+
+    def cell(per_seed: list[dict], task: str, key: str, fmt: str) -> str:
+        values = np.array([s[task].get(key, np.nan) for s in per_seed], dtype=float)
+        values = values[np.isfinite(values)]
+        if not len(values):
+            return "-"
+        return fmt.format(values.mean()) + (f" ± {fmt.format(values.std(ddof=1))}" if len(values) > 1 else "")
+
+    for name, per_seed in summaries.items():
+        cells = [cell(per_seed, "all", key, fmt) for key, _, fmt in LAST_FRAME_COLUMNS]
+        cells.append(" / ".join(cell(per_seed, t, "gripper_final_error_px", "{:.1f}") for t in tasks))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
 FOOTNOTE = ("First table: LK delta_avg per part; second: the followed centroids; third: path progress by task; "
             "fourth: the gripper's closest approach to the block it should move, and how far the block got "
-            "where the gripper reached it.")
+            "where the gripper reached it; fifth: the last frame (median final errors, share of rollouts).")
 
 
 def redo_task_tables(out: str | Path) -> str:
@@ -159,14 +197,14 @@ def redo_task_tables(out: str | Path) -> str:
     rest = blocks[-1].split(" validation clips", 1)[1]
     tables = [task_table(saved["followed_per_clip"], saved["tasks"]),
               approach_table(saved["approach_per_clip"], saved["followed_per_clip"], saved["tasks"])]
-    saved["markdown"] = "\n\n".join([*blocks[:2], *("\n".join(t) for t in tables),
+    saved["markdown"] = "\n\n".join([*blocks[:2], *("\n".join(t) for t in tables), *blocks[4:-1],  # the last frame
                                      f"{FOOTNOTE} {saved['clips']} validation clips{rest}"]) + "\n"
     out.write_text(json.dumps(saved, indent=1))
     out.with_suffix(".md").write_text(saved["markdown"])
     return saved["markdown"]
 
 
-def _references(clips, episodes, parts, vae) -> tuple[dict, dict, dict]:
+def _references(clips, episodes, parts, vae) -> tuple[dict, dict, dict, dict]:
     """The rows of the true video (ceiling), its VAE reconstruction (latent ceiling) and zero motion (floor)."""
     # what the latent grid keeps of the motion: every generation is decoded by this VAE
     reconstructed = vae_reconstructions(vae, clips.rgb.reshape(-1, *clips.rgb.shape[2:]))[0].reshape(clips.rgb.shape)
@@ -175,17 +213,18 @@ def _references(clips, episodes, parts, vae) -> tuple[dict, dict, dict]:
     rows = {name: by_part(frames, clips, parts) for name, frames in references.items()}
     followed = {name: centroid_errors(frames, episodes) for name, frames in references.items()}
     approach = {name: closest_approaches(frames, episodes) for name, frames in references.items()}
-    return rows, followed, approach
+    last = {name: [grade_motion(frames, episodes)] for name, frames in references.items()}
+    return rows, followed, approach, last
 
 
 def _grade_models(models: dict[str, list], clips, episodes, parts, vae, rows: dict, followed: dict,
-                  approach: dict, guidance: float = 1.0) -> dict:
+                  approach: dict, last: dict, guidance: float = 1.0) -> dict:
     """One rollout per episode of every model's seeds (classifier-free guidance scale ``guidance``), graded into
-    rows / followed / approach; the per-seed means."""
+    rows / followed / approach / last (the last frame's grades); the per-seed means."""
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     per_seed = {}
     for name, stems in models.items():
-        values, errors, closest = [], [], []
+        values, errors, closest, last[name] = [], [], [], []
         for stem in tqdm(stems, desc=name):
             video, config, _ = load_world_model(stem)
             with torch.no_grad():
@@ -194,6 +233,7 @@ def _grade_models(models: dict[str, list], clips, episodes, parts, vae, rows: di
             values.append(by_part(frames, clips, parts))
             errors.append(centroid_errors(frames, episodes))
             closest.append(closest_approaches(frames, episodes))
+            last[name].append(grade_motion(frames, episodes))
         per_seed[name] = [np.nanmean(v, axis=0).tolist() for v in values]
         rows[name] = np.stack(values)
         followed[name] = np.stack(errors)
@@ -248,13 +288,15 @@ def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, 
     largest = [np.linalg.norm(clips.tracks[i] - clips.tracks[i, :1], axis=-1).max(0) for i in range(len(clips))]
     travel = {p: float(np.median(np.concatenate([d[part == p] for d, part in zip(largest, parts)]))) for p in PARTS}
     vae = load_vae(Path(checkpoints) / "vae")
-    rows, followed, approach = _references(clips, episodes, parts, vae)
-    per_seed = _grade_models(models, clips, episodes, parts, vae, rows, followed, approach, guidance)
+    rows, followed, approach, last = _references(clips, episodes, parts, vae)
+    per_seed = _grade_models(models, clips, episodes, parts, vae, rows, followed, approach, last, guidance)
+    ceiling = last["VAE reconstruction (latent ceiling)"][0]
+    last_frame = {name: last_frame_summaries(grades, ceiling) for name, grades in last.items()}
     followed = {k: v if v.ndim == 4 else v[None] for k, v in followed.items()}  # (seeds, clips, parts, columns)
     approach = {k: v if v.ndim == 2 else v[None] for k, v in approach.items()}  # (seeds, clips)
     tasks = [e.task for e in episodes]
     lines = [*_part_lines(rows, parts, travel), "", *_followed_lines(followed), "", *task_table(followed, tasks), "",
-             *approach_table(approach, followed, tasks)]
+             *approach_table(approach, followed, tasks), "", *last_frame_table(last_frame)]
     seconds = time.perf_counter() - start
     lines.append(f"\n{FOOTNOTE} {clip_count} validation "
                  f"clips, one rollout per clip and model (20 Heun steps{guidance_words(guidance)}), "
@@ -268,6 +310,7 @@ def motion_by_part(models: dict[str, list], clip_count: int, cache: str | Path, 
               "followed_per_clip": {k: v.tolist() for k, v in followed.items()},
               "followed": {k: summarize_followed(v).tolist() for k, v in followed.items()},
               "approach_per_clip": {k: v.tolist() for k, v in approach.items()},
+              "last_frame": last_frame,
               "markdown": text, "command": command,
               "seconds": round(seconds, 1)}
     path = Path(out) / f"{RESULT_NAME}.json"

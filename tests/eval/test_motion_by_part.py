@@ -45,3 +45,22 @@ def test_bad_motion_arguments_are_one_error_line(tmp_path, capsys):
     assert cli.main(["eval", "--motion", "--extra", "bad", "--out", str(tmp_path / "r"), "--cache", str(tmp_path)]) == 2
     assert "NAME=STEM" in capsys.readouterr().err
     assert cli.main(["eval", "--motion", "--tasks-only", "--out", str(tmp_path / "r"), "--cache", str(tmp_path)]) == 2
+
+
+def test_the_last_frame_table_reads_the_truth_as_exact_and_zero_motion_as_reaching_nothing(episodes_by_task):
+    from gem4d_lite.eval.motion_by_part import last_frame_summaries, last_frame_table
+    from gem4d_lite.eval.motion_grades import grade_motion
+
+    episodes = list(episodes_by_task.values())
+    truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
+    summaries = {"true video": last_frame_summaries([truth], truth),
+                 "zero motion": last_frame_summaries([grade_motion(None, episodes)], truth),
+                 "two seeds": last_frame_summaries([truth, truth], truth)}
+    lines = last_frame_table(summaries)
+    header, rows = lines[0], {line.split(" | ")[0][2:]: line.split(" | ")[1:] for line in lines[2:]}
+    assert header.endswith("gripper final error (px): " + " / ".join(sorted(episodes_by_task)) + " |")
+    assert float(rows["true video"][0]) < 1.0 and rows["true video"][2:4] == ["0%", "0%"]  # on the truth: exact
+    assert rows["zero motion"][4].startswith("100%")  # standing still reaches no object
+    assert float(rows["zero motion"][0]) > 5.0  # and leaves the gripper where it started
+    assert rows["two seeds"][0].endswith("± 0.0")  # identical seeds: mean ± 0 over seeds
+    assert len(rows["true video"][-1].split(" / ")) == len(episodes_by_task)

@@ -9,7 +9,7 @@ import pytest
 from gem4d_lite.eval.part_motion import true_centroids
 from gem4d_lite.eval.target_choice import (APPROACH_FRAMES, NONE, approach_frame, candidates, choice_of,
                                            instructed_object, went_for)
-from gem4d_lite.studies.lever_grades import grade_motion, summarize
+from gem4d_lite.eval.motion_grades import grade_motion, summarize
 from gem4d_lite.world.assets import FIXED_COLORS
 from gem4d_lite.world.episode import make_episode
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gem4d_lite.studies.lever_grades import grade_motion, paired_progress, summarize
+from gem4d_lite.eval.motion_grades import grade_motion, paired_progress, summarize
 from gem4d_lite.studies.levers import GUIDANCE, LEVERS, keep_earlier_levers, lever_name, levers_markdown
 
 

@@ -1,6 +1,8 @@
-"""How a lever's rollouts are graded: the gripper and the moved block followed through the frames
-(:mod:`gem4d_lite.eval.part_motion`), per clip, summarized per task as a share of the latent ceiling, and
-compared with another row clip by clip (a paired bootstrap over the validation clips)."""
+"""Where a rollout's gripper and moved block end, and which object the gripper went for: per clip, from the
+parts followed by color through the frames (:mod:`gem4d_lite.eval.part_motion`) and the target choice
+(:mod:`gem4d_lite.eval.target_choice`), then summarized per task against the latent ceiling. The levers'
+table (`studies.levers`) and the last-frame table of `eval.motion_by_part` both read these grades; two rows'
+progress is compared clip by clip with a paired bootstrap over the validation clips (:func:`paired_progress`)."""
 
 from __future__ import annotations
 
