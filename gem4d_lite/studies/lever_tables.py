@@ -21,7 +21,8 @@ COLUMNS = (("gripper_progress", "gripper progress", "{:.2f}"), ("gripper_of_ceil
 
 
 def levers_markdown(result: dict) -> str:
-    """One table over all validation clips, then the share of the ceiling per task for every row."""
+    """One table over all validation clips, then per task for every row: the share of the ceiling, the gripper's
+    final error and where the gripper went; then the rows paired with the reference."""
     summaries = result["summaries"]
     lines = ["| row | " + " | ".join(title for _, title, _ in COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
     for name, by_task in summaries.items():
@@ -32,6 +33,12 @@ def levers_markdown(result: dict) -> str:
     for name, by_task in summaries.items():
         cells = [f"{_cell(by_task[t].get('gripper_of_ceiling'), '{:.2f}')} / "
                  f"{_cell(by_task[t].get('object_of_ceiling'), '{:.2f}')}" for t in tasks]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "The gripper's final-frame error (px, median over the task's clips), per task: a reach or a slide "
+              "counts within 3 cm of its goal, 3-5 px at the 0.4-0.7 m the camera sees the gripper at:", "",
+              "| row | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
+    for name, by_task in summaries.items():
+        cells = [_cell(by_task[t].get("gripper_final_error_px"), "{:.1f}") for t in tasks]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += choice_markdown(summaries, tasks)
     lines += paired_markdown(result.get("paired_with_reference", {}))

@@ -46,6 +46,11 @@ def test_the_markdown_names_every_row_and_the_compute(episodes):
     assert "| true video | 1.00 | 1.00 |" in text and "| zero motion | 0.00 | 0.00 |" in text
     assert "width 224 500 ms (1500 steps)" in text and "`gem4d-lite levers` (1.0 min)" in text
     assert "8x8-pixel tokens" not in text  # a lever that was not run is not listed
+    final = text.split("final-frame error")[1].split("\n\n")[1].splitlines()  # the per-task final error table
+    by_row = {line.split(" | ")[0][2:]: line.split(" | ")[1:] for line in final[2:]}
+    assert final[0] == "| row | " + " | ".join(sorted(e.task for e in episodes)) + " |"
+    assert all(float(cell.rstrip(" |")) < 1.5 for cell in by_row["true video"])  # the truth ends where it should
+    assert all(float(cell.rstrip(" |")) > 3.0 for cell in by_row["zero motion"])
 
 
 def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
