@@ -99,6 +99,8 @@ def replay_states(episode, clean):
 
 
 def pytest_collection_modifyitems(config, items):
-    """The tests marked slow first (in collection order, the rest after them): xdist hands tests out as workers
-    free up, so a long test started last would leave the other worker idle while it finishes."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    """The modules that hold a test marked slow first, each module's tests kept together and in order: xdist hands
+    tests out as workers free up, so a long test started last would leave the other worker idle while it finishes,
+    and a module split apart would set its module fixtures up again."""
+    slow_modules = {item.module.__name__ for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.module.__name__ not in slow_modules)

@@ -27,6 +27,8 @@ from gem4d_lite.train.trainer import train
 
 torch.set_num_threads(1)
 
+pytestmark = pytest.mark.xdist_group("ddp")  # one worker runs torchrun once for every test of the module
+
 REPO = Path(__file__).resolve().parents[2]
 STEPS = 4
 

@@ -13,7 +13,7 @@ from gem4d_lite.viz import meshcat_scene
 from gem4d_lite.viz.meshcat_scene import write_scene_html
 from gem4d_lite.world.episode import WorldConfig, make_episode
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("browser")]  # one worker takes the screenshots once
 
 CHROMIUM = shutil.which("chromium")
 WIDTH, HEIGHT = 800, 600
