@@ -34,6 +34,8 @@ LEVERS: dict[str, dict] = {
                                                               "ema_decay": 0.999, "seed": 2},
     # the gripper's final error fell 11.5 -> 8 px from 1x to 3x: does it keep falling with the compute?
     "instruction tokens, 5x the compute, EMA 0.999": {"instruction_tokens": True, "compute": 5.0, "ema_decay": 0.999},
+    "instruction tokens, 5x the compute, EMA 0.999, seed 1": {"instruction_tokens": True, "compute": 5.0,
+                                                              "ema_decay": 0.999, "seed": 1},  # the block's gain
 }
 LOOP_FIELDS = ("compute", "ema_decay", "seed")  # a lever's training-loop settings: budget (x budget_steps), EMA, seed
 # The recipe every lever changes one thing of: the world models' recipe when the levers were measured (3000 steps,
