@@ -19,9 +19,8 @@ last frame (`eval.motion_grades`): how far the gripper and the block end from wh
 clips, px), and the share of rollouts whose block is lost in it (smeared or recolored), whose gripper went for
 another object of the instructed one's kind, or reached none: progress bought with overshoot or smears shows
 here. `redo_task_tables` (`--tasks-only`) redraws the third and fourth from the per-clip values in the JSON.
-Beside the true frames,
-every table grades the VAE's reconstruction of them: what the latent grid keeps of the motion, the
-ceiling of any world model decoded by that VAE.
+Beside the true frames, every table grades the VAE's reconstruction of them: what the latent grid keeps of the
+motion, the ceiling of any world model decoded by that VAE.
 
     gem4d-lite eval --motion [--clips 32] [--variants none,dynamic] [--checkpoints DIR]
                              [--extra 'NAME=STEM[,STEM...]' ...] [--out results] [--tasks-only]

@@ -84,9 +84,12 @@ def check_floor(answer: Callable, episode: Episode, fakes: list[dict], pose_cfg)
     Checked against the pipeline with the floor off and at its default, for every fake of ``fakes``.
     """
     floors = (0.0, pose_cfg.kappa_floor)
+
+    def you_accept(fake: dict, floor: float) -> bool:
+        return call(answer, fake, pose_cfg.eps_t, pose_cfg.eps_R, pose_cfg.kappa_star, floor)
+
     # the answer first: a blank stub stops here, before the pipeline's 2 x len(fakes) runs
-    yours = {floor: [f["seed"] for f in fakes if call(answer, f, pose_cfg.eps_t, pose_cfg.eps_R, pose_cfg.kappa_star,
-                                                       floor)] for floor in floors}
+    yours = {floor: [f["seed"] for f in fakes if you_accept(f, floor)] for floor in floors}
     accepted = {floor: [f["seed"] for f in fakes if pipeline_accepts(episode, f, floor)] for floor in floors}
     for floor in floors:
         assert yours[floor] == accepted[floor], (f"floor {floor}: you accept the fakes of fault seeds {yours[floor]}, "

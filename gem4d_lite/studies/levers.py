@@ -38,10 +38,10 @@ from gem4d_lite.data.clips import Clips, clips_from_episodes
 from gem4d_lite.data.images import to_model_images, to_uint8_images
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.eval.competence import generate_clips
+from gem4d_lite.eval.motion_grades import MotionGrades, grade_motion, paired_progress, summarize
 from gem4d_lite.eval.protocol import noise_seed
 from gem4d_lite.models.world_model import Guidance
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.eval.motion_grades import MotionGrades, grade_motion, paired_progress, summarize
 from gem4d_lite.studies.lever_list import (BASE_EMA_DECAY, BASE_STEPS, CEILING_ROW, FLOOR_ROW, GUIDANCE,
                                            GUIDANCE_OF_OTHER_LEVERS, INSTRUCTION_DROPOUT, LEVERS, LOOP_FIELDS,
                                            REFERENCE_NAME, REFERENCE_ROW, REFERENCE_TITLE, SAMPLER_STEPS,
