@@ -471,8 +471,8 @@ for name, frames in videos.items():
 # models trained on that plain mean (with the earlier 3000-step recipe, `results/motion_object_weight.md`) moved it
 # only when they carried it to the bin (path progress 0.10 over all clips, 0.04 in the lifts). The shipped
 # recipe's `WorldModelConfig(object_weight=20)` weights each latent cell's squared velocity error by $1 + 20\,c$,
-# $c$ the fraction of its pixels showing a moved object now or in $I_0$ (`train.world_model_job.object_weights`, from the simulator's masks at training time only; the sampler never
-# sees them). It costs scene: with the 3000-step recipe, 0.4 dB of validation PSNR and a scene tracking that only
+# $c$ the fraction of its pixels showing a moved object now or in $I_0$ (`train.world_model_job.object_weights`,
+# from the simulator's masks at training time only; the sampler never sees them). It costs scene: with the 3000-step recipe, 0.4 dB of validation PSNR and a scene tracking that only
 # just cleared zero motion (0.45 against 0.43; the shipped models, trained longer, track the scene at 0.47). The cell
 # below shows the weights of one lift.
 

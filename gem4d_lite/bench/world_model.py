@@ -190,9 +190,9 @@ def compile_speed(steps: int = 10, batch: int = 16) -> tuple[float, float, float
 
 _STEP_IN_A_FRESH_PROCESS = """
 import sys, torch
-from gem4d_lite.bench.world_model import TEACHER_DIM, random_batch, shipped_settings, step_seconds
+from gem4d_lite.bench.world_model import shipped_settings, step_seconds
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.train.world_model_job import JointObjective
+from gem4d_lite.train.world_model_job import TEACHER_DIM, JointObjective, random_batch
 torch.manual_seed(0)
 objective = JointObjective(WorldModelConfig(variant="none", **shipped_settings()))
 data = random_batch(objective.config, 16, TEACHER_DIM, torch.Generator().manual_seed(0))
