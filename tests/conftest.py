@@ -50,6 +50,7 @@ def random_clips():
             depth=rng.uniform(0.5, 2.0, (n, frames, size, size)).astype(np.float16),
             moving=rng.random((n, frames, size, size)) < 0.1,
             moved_objects=np.zeros((n, frames, size, size), bool),
+            gripper=np.zeros((n, frames, size, size), bool),
             cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (n, frames, 1, 1)),
             K=np.array([[40.0, 0, half], [0, 40.0, half], [0, 0, 1]], dtype=np.float32),
             tracks=np.zeros((n, frames, 4, 2), np.float32), visible=np.ones((n, frames, 4), bool),

@@ -10,6 +10,7 @@ Fields (N clips, F frames, H x W pixels, P tracks):
     (pixels of the arm, the gripper and every object that moves during the clip, the motion
     mask the teacher learns); moved_objects (N, F, H, W) bool (the same, objects only, without the
     arm and the gripper: where the manipulated block is, for the world model's ``object_weight``);
+    gripper (N, F, H, W) bool (the gripper's pixels, moving or not: the end effector AIDS follows);
     cam0_T_cam (N, F, 4, 4) float32 (camera pose of frame f in the camera frame of frame 0;
     identity at f = 0); K (3, 3); tracks (N, F, P, 2) float32 and
     visible (N, F, P) bool (exact tracks, for grading); track_moving (N, P) bool (the track's surface
@@ -31,7 +32,7 @@ from gem4d_lite.geometry.se3 import invert_pose
 from gem4d_lite.world.dataset import open_dataset
 from gem4d_lite.world.episode import Episode
 
-CACHE_VERSION = 5
+CACHE_VERSION = 6
 MOVING_TOLERANCE_M = 1e-3  # an object "moves" when its origin travels more than 1 mm in the clip
 MOVING_TRACK_M = 5e-3  # a track "moves" when its surface point travels more than 5 mm in the clip
 
@@ -44,6 +45,7 @@ class Clips:
     depth: np.ndarray
     moving: np.ndarray
     moved_objects: np.ndarray
+    gripper: np.ndarray
     cam0_T_cam: np.ndarray
     K: np.ndarray
     tracks: np.ndarray
@@ -95,6 +97,7 @@ def clip_arrays(episode: Episode) -> dict[str, np.ndarray]:
         "depth": episode.depth.astype(np.float16),
         "moving": moving_mask(episode),
         "moved_objects": moving_mask(episode, objects_only=True),
+        "gripper": episode.instance == list(episode.instance_names).index("gripper"),
         "cam0_T_cam": (cam0_T_world[None] @ episode.world_T_cam).astype(np.float32),
         "tracks": episode.tracks.astype(np.float32),
         "visible": episode.visible,

@@ -18,6 +18,7 @@ VARIANT_FIELDS = ("gf_scale_weight", "depth_subcells")  # set for gf / tesseract
 OFF_BY_DEFAULT = ("instruction_tokens",)  # added after the shipped set: a record leaves them out while off
 TEACHER_OF = {"static": "static", "dynamic": "dynamic", "repa": "dynamic", "gf": "dynamic"}
 TESSERACT_SUBCELLS = 2  # 2 x 2 log depths per latent cell: D = 4 channels, as many as the VAE latent's
+WEIGHT_PARTS = ("objects", "gripper", "moving")
 GF_SCALE_WEIGHT = 1.0  # weight of GF's scale term beside its angular term (the release's default)
 
 
@@ -36,8 +37,9 @@ class WorldModelConfig:
     the shipped recipe is 20, which moves the block in every task, docs/results.md *Which motion is learned*);
     instruction_dropout: the fraction of training clips whose instruction is replaced by padding ids (the null condition of
     classifier-free guidance, :class:`gem4d_lite.models.world_model.Guidance`; 0 = never);
-    weight_parts: which pixels ``object_weight`` weights, ``"objects"`` (the moved objects) or
-    ``"moving"`` (everything that moves: the arm and the gripper too);
+    weight_parts: which pixels ``object_weight`` weights (``WEIGHT_PARTS``): ``"objects"`` (the moved objects),
+    ``"gripper"`` (the moved objects and the gripper, not the arm) or ``"moving"`` (everything that moves: the arm and
+    the gripper too);
     gf_scale_weight: ``gf`` only, the weight of its scale term in L_geo (None = :data:`GF_SCALE_WEIGHT`);
     depth_subcells: ``tesseract`` only, s x s log depths per latent cell (None = :data:`TESSERACT_SUBCELLS`);
     instruction_tokens: the instruction's words also enter the video DiT's attention as tokens
@@ -78,8 +80,8 @@ class WorldModelConfig:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
         if not self.object_weight >= 0:
             raise ValueError(f"object_weight must be >= 0, got {self.object_weight}")
-        if self.weight_parts not in ("objects", "moving"):
-            raise ValueError(f"weight_parts must be 'objects' or 'moving', got {self.weight_parts!r}")
+        if self.weight_parts not in WEIGHT_PARTS:
+            raise ValueError(f"weight_parts must be one of {WEIGHT_PARTS}, got {self.weight_parts!r}")
         if not 0 <= self.instruction_dropout < 1:
             raise ValueError(f"instruction_dropout must lie in [0, 1), got {self.instruction_dropout}")
         self._resolve("gf_scale_weight", "gf", GF_SCALE_WEIGHT)

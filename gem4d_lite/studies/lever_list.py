@@ -36,6 +36,9 @@ LEVERS: dict[str, dict] = {
     "instruction tokens, 5x the compute, EMA 0.999": {"instruction_tokens": True, "compute": 5.0, "ema_decay": 0.999},
     "instruction tokens, 5x the compute, EMA 0.999, seed 1": {"instruction_tokens": True, "compute": 5.0,
                                                               "ema_decay": 0.999, "seed": 1},  # the block's gain
+    # compute stopped buying precision past 3x: weight the gripper's pixels too (not the arm's, as "every moving part")
+    "gripper and block weight, instruction tokens, 3x the compute, EMA 0.999": {
+        "weight_parts": "gripper", "instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
 }
 LOOP_FIELDS = ("compute", "ema_decay", "seed")  # a lever's training-loop settings: budget (x budget_steps), EMA, seed
 # The recipe every lever changes one thing of: the world models' recipe when the levers were measured (3000 steps,

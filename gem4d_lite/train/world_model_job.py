@@ -217,7 +217,8 @@ class WorldModelJob:
             video.residual_scale.copy_(change.transpose(0, 2).flatten(1).std(dim=1).clamp_min(1e-3))
         with torch.no_grad():
             self.latents = video.to_flow_space(latents[:, 1:], self.first).contiguous()
-        weighted = clips.moved_objects if config.weight_parts == "objects" else clips.moving
+        weighted = {"objects": clips.moved_objects, "gripper": clips.moved_objects | clips.gripper,
+                    "moving": clips.moving}[config.weight_parts]
         self.weights = (object_weights(weighted, config.latent_size, config.object_weight)
                         if config.object_weight > 0 else None)
 

@@ -80,6 +80,7 @@ def _clips(n: int = 64) -> Clips:
     return Clips(rgb=rng.integers(0, 256, (n, f, size, size, 3), dtype=np.uint8),
                  depth=np.ones((n, f, size, size), np.float16), moving=np.zeros((n, f, size, size), bool),
                  moved_objects=np.zeros((n, f, size, size), bool),
+                 gripper=np.zeros((n, f, size, size), bool),
                  cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (n, f, 1, 1)), K=np.eye(3, dtype=np.float32),
                  tracks=np.zeros((n, f, 1, 2), np.float32), visible=np.ones((n, f, 1), bool),
                  track_moving=np.zeros((n, 1), bool), instructions=np.array(["pick up the red block"] * n),

@@ -75,6 +75,7 @@ def _clips(n: int = 4, seed: int = 0) -> Clips:
         depth=_plane_depth(n, frames),
         moving=rng.random((n, frames, SIZE, SIZE)) > 0.8,
         moved_objects=rng.random((n, frames, SIZE, SIZE)) > 0.9,
+        gripper=np.zeros((n, frames, SIZE, SIZE), bool),
         cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (n, frames, 1, 1)),
         K=np.array([[20.0, 0, 8], [0, 20.0, 8], [0, 0, 1]], dtype=np.float32),
         tracks=rng.uniform(0, SIZE, (n, frames, tracks, 2)).astype(np.float32),

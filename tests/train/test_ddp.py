@@ -59,6 +59,7 @@ SCRIPT = textwrap.dedent('''
         clips = Clips(rgb=rng.integers(0, 256, (n, f, s, s, 3), dtype=np.uint8),
                       depth=np.ones((n, f, s, s), np.float16), moving=np.zeros((n, f, s, s), bool),
                       moved_objects=np.zeros((n, f, s, s), bool),
+                      gripper=np.zeros((n, f, s, s), bool),
                       cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (n, f, 1, 1)), K=np.eye(3, dtype=np.float32),
                       tracks=np.zeros((n, f, 1, 2), np.float32), visible=np.ones((n, f, 1), bool),
                       track_moving=np.zeros((n, 1), bool),

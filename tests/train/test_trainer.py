@@ -40,6 +40,7 @@ def _clips(n: int = 8, frames: int = 3, size: int = 16, seed: int = 0) -> Clips:
         depth=np.ones((n, frames, size, size), np.float16),
         moving=np.zeros((n, frames, size, size), bool),
         moved_objects=np.zeros((n, frames, size, size), bool),
+        gripper=np.zeros((n, frames, size, size), bool),
         cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (n, frames, 1, 1)),
         K=np.eye(3, dtype=np.float32),
         tracks=np.zeros((n, frames, 1, 2), np.float32),

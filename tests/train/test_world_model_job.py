@@ -79,6 +79,7 @@ def _clips(n=4, frames=FRAMES + 1, size=16, tracks=5, seed=0) -> Clips:
         depth=rng.uniform(0.5, 3.0, (n, frames, size, size)).astype(np.float16),
         moving=rng.random((n, frames, size, size)) > 0.8,
         moved_objects=rng.random((n, frames, size, size)) > 0.9,
+        gripper=np.zeros((n, frames, size, size), bool),
         cam0_T_cam=np.tile(np.eye(4, dtype=np.float32), (n, frames, 1, 1)),
         K=np.array([[20.0, 0, 8], [0, 20.0, 8], [0, 0, 1]], dtype=np.float32),
         tracks=rng.uniform(0, size, (n, frames, tracks, 2)).astype(np.float32),
@@ -373,6 +374,15 @@ def test_weight_parts_moving_weights_the_arm_and_gripper_too():
     assert not torch.equal(objects.weights, moving.weights)
     with pytest.raises(ValueError, match="weight_parts"):
         _config("none", weight_parts="arm")
+
+
+def test_weight_parts_gripper_weights_the_gripper_beside_the_objects():
+    clips = _clips()
+    clips.gripper[:, :, 8:12, :4] = True
+    gripper = WorldModelJob(clips, _vae(), _config("none", object_weight=5.0, weight_parts="gripper"))
+    assert torch.equal(gripper.weights, object_weights(clips.moved_objects | clips.gripper, LATENT, 5.0))
+    objects = WorldModelJob(clips, _vae(), _config("none", object_weight=5.0))
+    assert (gripper.weights >= objects.weights).all() and (gripper.weights > objects.weights).any()
 
 
 def test_object_weight_reweights_only_the_video_loss():
