@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gem4d_lite.eval.part_motion import followed_centroids, path_progress
+from gem4d_lite.eval.part_motion import MIN_TRAVEL_PX, followed_centroids, path_progress
 from gem4d_lite.eval.protocol import bootstrap_differences
 from gem4d_lite.eval.target_choice import NONE, OTHER, choice_of
 
@@ -19,15 +19,30 @@ PARTS = ("gripper", "object")
 
 @dataclass
 class MotionGrades:
-    """Per clip: progress and final-frame error (px) of the gripper and the object, the object lost in the
-    last frame, which object the gripper went for (`eval.target_choice.CHOICES`), and the task. NaN where a
-    clip has no such part (the object of a reach)."""
+    """Per clip: progress and final-frame error (px) of the gripper and the object, that error split along and
+    across the part's true path (:func:`final_miss`), the object lost in the last frame, which object the gripper
+    went for (`eval.target_choice.CHOICES`), and the task. NaN where a clip has no such part (the object of a
+    reach)."""
 
     progress: np.ndarray  # (N, 2) gripper, object
     final_error_px: np.ndarray  # (N, 2)
+    short_px: np.ndarray  # (N, 2) along the true path: > 0 short of its end, < 0 past it
+    across_px: np.ndarray  # (N, 2) unsigned, across the true path
     lost: np.ndarray  # (N, 2) bool
     choice: np.ndarray  # (N,) str: "instructed", "other object" or "none"
     tasks: np.ndarray  # (N,) str
+
+
+def final_miss(followed: np.ndarray, truth: np.ndarray, min_travel_px: float = MIN_TRAVEL_PX) -> tuple[float, float]:
+    """The last frame's miss (truth - followed, px) split along and across the true path from frame 0 to the last
+    frame: (short, across). short > 0: the part stopped short of the true end (< 0: went past it); across >= 0: how
+    far to the side of the path's line it ended. followed, truth (F, 2) pixels; NaN where `path_progress` is."""
+    step = truth[-1] - truth[0]
+    length = float(np.linalg.norm(step))
+    if not np.isfinite(length) or length < min_travel_px or np.isnan(followed[-1]).any():
+        return float("nan"), float("nan")
+    miss = (truth[-1] - followed[-1]) / length
+    return float(miss @ step), float(abs(miss[0] * step[1] - miss[1] * step[0]))
 
 
 def grade_motion(frames: np.ndarray | None, episodes: list) -> MotionGrades:
@@ -35,15 +50,17 @@ def grade_motion(frames: np.ndarray | None, episodes: list) -> MotionGrades:
     no object)."""
     n = len(episodes)
     progress, error, lost = np.full((n, 2), np.nan), np.full((n, 2), np.nan), np.zeros((n, 2), bool)
+    short, across = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
     choice = np.array([NONE if frames is None else choice_of(frames[i], e) for i, e in enumerate(episodes)])
     for i, episode in enumerate(episodes):
         for name, (truth, followed) in followed_centroids(None if frames is None else frames[i], episode).items():
             j = PARTS.index(name)
             progress[i, j] = path_progress(followed, truth)
+            short[i, j], across[i, j] = final_miss(followed, truth)
             lost[i, j] = bool(np.isnan(followed[-1]).any())
             if not lost[i, j] and not np.isnan(truth[-1]).any():
                 error[i, j] = float(np.linalg.norm(followed[-1] - truth[-1]))
-    return MotionGrades(progress, error, lost, choice, np.array([e.task for e in episodes]))
+    return MotionGrades(progress, error, short, across, lost, choice, np.array([e.task for e in episodes]))
 
 
 def _median(values: np.ndarray) -> float:
@@ -52,9 +69,10 @@ def _median(values: np.ndarray) -> float:
 
 
 def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str, float]]:
-    """Per task and over all clips: median progress (and its share of the ceiling's), median final error,
-    the share of clips with the object lost, with the gripper going the wrong way, going for another object
-    of the instructed one's kind and reaching none (`eval.target_choice`)."""
+    """Per task and over all clips: median progress (and its share of the ceiling's), median final error and its
+    parts along and across the true path (`final_miss`), the share of clips with the object lost, with the gripper
+    going the wrong way, going for another object of the instructed one's kind and reaching none
+    (`eval.target_choice`)."""
     out = {}
     for task in ["all", *sorted(set(grades.tasks))]:
         rows = np.ones(len(grades.tasks), bool) if task == "all" else grades.tasks == task
@@ -67,6 +85,8 @@ def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str
             row[f"{part}_progress"] = progress
             row[f"{part}_of_ceiling"] = progress / _median(ceiling.progress[rows, j])
             row[f"{part}_final_error_px"] = _median(grades.final_error_px[rows, j])
+            row[f"{part}_short_px"] = _median(grades.short_px[rows, j])
+            row[f"{part}_across_px"] = _median(grades.across_px[rows, j])
             row[f"{part}_lost"] = float(grades.lost[rows, j][has].mean())
         row["gripper_wrong_way"] = float(np.nanmean(grades.progress[rows, 0] < 0))
         row["other_object"] = float(np.mean(grades.choice[rows] == OTHER))

@@ -40,6 +40,7 @@ def levers_markdown(result: dict) -> str:
     for name, by_task in summaries.items():
         cells = [_cell(by_task[t].get("gripper_final_error_px"), "{:.1f}") for t in tasks]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += miss_markdown(summaries, tasks)
     lines += choice_markdown(summaries, tasks)
     lines += paired_markdown(result.get("paired_with_reference", {}))
     costs = result["step_costs_s"]
@@ -59,6 +60,22 @@ def levers_markdown(result: dict) -> str:
               + "Commands: " + "; ".join(f"`{c['command']}` ({c['minutes']:.1f} min)" for c in result["commands"])
               + "."]
     return "\n".join(lines) + "\n"
+
+
+def miss_markdown(summaries: dict, tasks: list[str]) -> list[str]:
+    """Lines of the per-task table of the gripper's final miss along / across its true path (rows graded before it
+    was recorded are left out)."""
+    rows = {name: by_task for name, by_task in summaries.items() if "gripper_across_px" in by_task["all"]}
+    if not rows:
+        return []
+    lines = ["", "The gripper's final miss split along its true path (px short of the path's end; negative: past it) "
+             "/ across it (px to the side), median over the task's clips (`eval.motion_grades.final_miss`):", "",
+             "| row | all | " + " | ".join(tasks) + " |", "|---|---|" + "---|" * len(tasks)]
+    for name, by_task in rows.items():
+        cells = [" / ".join(_cell(by_task[t].get(k), "{:.1f}") for k in ("gripper_short_px", "gripper_across_px"))
+                 for t in ["all", *tasks]]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def choice_markdown(summaries: dict, tasks: list[str]) -> list[str]:

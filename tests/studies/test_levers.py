@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gem4d_lite.eval.motion_grades import grade_motion, paired_progress, summarize
+from gem4d_lite.eval.motion_grades import final_miss, grade_motion, paired_progress, summarize
 from gem4d_lite.studies.levers import GUIDANCE, LEVERS, keep_earlier_levers, lever_name, levers_markdown
 
 
@@ -51,6 +51,29 @@ def test_the_markdown_names_every_row_and_the_compute(episodes):
     assert final[0] == "| row | " + " | ".join(sorted(e.task for e in episodes)) + " |"
     assert all(float(cell.rstrip(" |")) < 1.5 for cell in by_row["true video"])  # the truth ends where it should
     assert all(float(cell.rstrip(" |")) > 3.0 for cell in by_row["zero motion"])
+
+
+def test_the_final_miss_splits_into_short_of_the_end_and_to_the_side():
+    truth = np.array([[10.0, 10.0], [20.0, 10.0], [30.0, 10.0]])  # 20 px to the right
+    assert final_miss(truth, truth) == (0.0, 0.0)
+    assert final_miss(np.array([[10.0, 10.0], [0, 0], [25.0, 13.0]]), truth) == pytest.approx((5.0, 3.0))
+    assert final_miss(np.array([[10.0, 10.0], [0, 0], [34.0, 6.0]]), truth) == pytest.approx((-4.0, 4.0))  # past
+    assert np.isnan(final_miss(np.array([[10.0, 10.0], [0, 0], [np.nan, np.nan]]), truth)).all()  # lost
+    assert np.isnan(final_miss(truth, np.repeat(truth[:1], 3, axis=0))).all()  # no path to follow
+
+
+def test_zero_motion_stops_a_whole_path_short_and_the_table_splits_the_miss(episodes):
+    truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
+    still = grade_motion(None, episodes)
+    has = np.isfinite(still.short_px[:, 0])
+    assert has.any() and np.allclose(still.short_px[has, 0], still.final_error_px[has, 0])  # all of it along
+    assert np.allclose(still.across_px[has, 0], 0.0, atol=1e-9)
+    result = {"summaries": {"true video": summarize(truth, truth), "zero motion": summarize(still, truth)},
+              "step_costs_s": {"reference": 0.25}, "steps": {}, "episodes": len(episodes),
+              "instruction_dropout": 0.1, "budget_steps": 3000, "commands": []}
+    table = levers_markdown(result).split("along its true path")[1].split("\n\n")[1].splitlines()
+    assert table[0] == "| row | all | " + " | ".join(sorted(e.task for e in episodes)) + " |"
+    assert table[3].startswith("| zero motion | ") and "/ 0.0 |" in table[3]
 
 
 def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
