@@ -42,7 +42,8 @@ def levers_markdown(result: dict) -> str:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += miss_markdown(summaries, tasks)
     lines += choice_markdown(summaries, tasks)
-    lines += paired_markdown(result.get("paired_with_reference", {}))
+    lines += paired_markdown(result.get("paired_with_reference", {}),
+                             result.get("paired_final_error_with_reference", {}))
     costs = result["step_costs_s"]
     cost_text = ", ".join(f"{t} {1e3 * s:.0f} ms ({result['steps'][t]} steps)" for t, s in costs.items()
                           if t in result["steps"] and t in LEVERS)
@@ -94,13 +95,20 @@ def choice_markdown(summaries: dict, tasks: list[str]) -> list[str]:
     return lines
 
 
-def paired_markdown(paired: dict) -> list[str]:
-    """Lines of the table of each row's paired difference from the reference (none when nothing is paired)."""
+def paired_markdown(paired: dict, paired_error: dict | None = None) -> list[str]:
+    """Lines of the table of each row's paired difference from the reference (none when nothing is paired): path
+    progress, and the gripper's final error where the row's per-clip errors were recorded (``paired_error``)."""
     if not paired:
         return []
-    def cell(d: dict) -> str:
-        return f"{d['difference']:+.2f} [{d['ci95'][0]:+.2f}, {d['ci95'][1]:+.2f}]"
+    paired_error = paired_error or {}
+
+    def cell(d: dict | None, fmt: str = "{:+.2f}") -> str:
+        if d is None:
+            return "-"
+        return f"{fmt.format(d['difference'])} [{fmt.format(d['ci95'][0])}, {fmt.format(d['ci95'][1])}]"
     lines = ["", f"Paired with `{REFERENCE_ROW}`, clip by clip: the mean difference of path progress (a share of the "
-             "path; 95 % bootstrap interval over the validation clips):", "",
-             "| row | gripper | block |", "|---|---|---|"]
-    return lines + [f"| {name} | {cell(d['gripper'])} | {cell(d['object'])} |" for name, d in paired.items()]
+             "path) and of the gripper's final error (px; negative: nearer its goal), 95 % bootstrap interval over "
+             "the validation clips:", "",
+             "| row | gripper | block | gripper final error (px) |", "|---|---|---|---|"]
+    return lines + [f"| {name} | {cell(d['gripper'])} | {cell(d['object'])} | "
+                    f"{cell(paired_error.get(name, {}).get('gripper'), '{:+.1f}')} |" for name, d in paired.items()]

@@ -201,20 +201,24 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
                      grade_settings(video, vae, config, clips, val, settings, title, progress).items()})
     summaries = {name: summarize(grades, ceiling) for name, grades in rows.items()}
     per_clip = {name: grades.progress.tolist() for name, grades in rows.items()}
+    per_clip_error = {name: grades.final_error_px.tolist() for name, grades in rows.items()}
     commands = [{"command": command, "minutes": round((time.perf_counter() - start) / 60, 1)}]
     kept_from = None  # the earlier result whose rows this one keeps
     if earlier and earlier["validation_seeds"] == [int(e.seed) for e in val]:
-        earlier_commands = keep_earlier_levers(earlier, titles, summaries, steps_of, per_clip)
+        earlier_commands = keep_earlier_levers(earlier, titles, summaries, steps_of, per_clip, per_clip_error)
         commands = earlier_commands + commands
         kept_from = earlier if earlier_commands else None
-    paired = {name: paired_progress(progress, per_clip[REFERENCE_ROW]) for name, progress in per_clip.items()
-              if name not in (CEILING_ROW, FLOOR_ROW, REFERENCE_ROW)}
+    graded = [name for name in per_clip if name not in (CEILING_ROW, FLOOR_ROW, REFERENCE_ROW)]
+    paired = {name: paired_progress(per_clip[name], per_clip[REFERENCE_ROW]) for name in graded}
+    paired_error = {name: paired_progress(per_clip_error[name], per_clip_error[REFERENCE_ROW])
+                    for name in graded if name in per_clip_error}
     seconds = time.perf_counter() - start
     result = {"command": command, "commands": commands, "seconds": round(seconds, 1), "episodes": episodes,
               "budget_steps": budget_steps, "base_ema_decay": BASE_EMA_DECAY, "reference_sha256": reference_sha,
               "step_costs_s": costs, "steps": steps_of,
               "instruction_dropout": INSTRUCTION_DROPOUT, "validation_seeds": [int(e.seed) for e in val],
-              "summaries": summaries, "per_clip_progress": per_clip, "paired_with_reference": paired}
+              "summaries": summaries, "per_clip_progress": per_clip, "paired_with_reference": paired,
+              "per_clip_final_error_px": per_clip_error, "paired_final_error_with_reference": paired_error}
     result["markdown"] = levers_markdown(result)
     stamp(result, kept_from)
     out = Path(out)
@@ -276,15 +280,17 @@ def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool, re
 
 
 def keep_earlier_levers(earlier: dict, titles: list[str], summaries: dict, steps_of: dict,
-                        per_clip: dict | None = None) -> list[dict]:
-    """Add to ``summaries``, ``steps_of`` and ``per_clip`` (in place) the rows of the levers that ``earlier``
-    graded and this run does not rerun; returns the earlier commands when any row was kept, else []."""
+                        per_clip: dict | None = None, per_clip_error: dict | None = None) -> list[dict]:
+    """Add to ``summaries``, ``steps_of``, ``per_clip`` (progress) and ``per_clip_error`` (final errors) in place
+    the rows of the levers that ``earlier`` graded and this run does not rerun; returns the earlier commands when
+    any row was kept, else []."""
     kept = [t for t in earlier["steps"] if t in (*LEVERS, SAMPLER_TITLE) and t not in titles]
     names = [name for name in earlier["summaries"] if any(name.startswith(f"{t}, ") for t in kept)]
     summaries.update({name: earlier["summaries"][name] for name in names})
-    if per_clip is not None:  # rows graded before per-clip progress was recorded have none (and no paired row)
-        per_clip.update({name: earlier["per_clip_progress"][name] for name in names
-                         if name in earlier.get("per_clip_progress", {})})
+    # rows graded before a per-clip grade was recorded have none of it (and no paired row of it)
+    for key, per_clip_rows in (("per_clip_progress", per_clip), ("per_clip_final_error_px", per_clip_error)):
+        if per_clip_rows is not None:
+            per_clip_rows.update({name: earlier[key][name] for name in names if name in earlier.get(key, {})})
     steps_of.update({t: earlier["steps"][t] for t in kept})
     return earlier["commands"] if kept else []
 

@@ -229,13 +229,20 @@ def test_kept_rows_bring_their_per_clip_progress_and_the_table_prints_the_pairs(
     earlier = {"steps": {"block weight 5": 3000}, "commands": [],
                "summaries": {"block weight 5, w 1": {"all": {}}},
                "per_clip_progress": {"block weight 5, w 1": [[0.5, None], [0.7, 0.2]]}}
-    per_clip = {}
-    keep_earlier_levers(earlier, ["width 224"], {}, {}, per_clip)
+    per_clip, per_clip_error = {}, {}
+    keep_earlier_levers(earlier, ["width 224"], {}, {}, per_clip, per_clip_error)
     assert per_clip == {"block weight 5, w 1": [[0.5, None], [0.7, 0.2]]}
-    pairs = {"block weight 5, w 1": paired_progress(np.array([[0.5, np.nan], [0.7, 0.2]]), np.array([[0.4, 0.1],
-                                                                                                    [0.5, 0.1]]))}
+    assert per_clip_error == {}  # graded before per-clip errors were recorded
+    earlier["per_clip_final_error_px"] = {"block weight 5, w 1": [[6.0, None], [8.0, 3.0]]}
+    keep_earlier_levers(earlier, ["width 224"], {}, {}, per_clip, per_clip_error)
+    assert per_clip_error == earlier["per_clip_final_error_px"]
+    pairs = {name: paired_progress(np.array([[0.5, np.nan], [0.7, 0.2]]), np.array([[0.4, 0.1], [0.5, 0.1]]))
+             for name in ("block weight 5, w 1", "width 224, w 1")}
+    errors = {"block weight 5, w 1": paired_progress(np.array([[6.0, np.nan], [8.0, 3.0]]), np.array([[9.0, 4.0],
+                                                                                                     [10.0, 4.0]]))}
     from gem4d_lite.studies.lever_tables import paired_markdown
 
-    text = "\n".join(paired_markdown(pairs))
-    assert "| block weight 5, w 1 | +0.15 [+0.10, +0.20] | +0.10 [+0.10, +0.10] |" in text
+    text = "\n".join(paired_markdown(pairs, errors))
+    assert "| block weight 5, w 1 | +0.15 [+0.10, +0.20] | +0.10 [+0.10, +0.10] | -2.5 [-3.0, -2.0] |" in text
+    assert "| width 224, w 1 | +0.15 [+0.10, +0.20] | +0.10 [+0.10, +0.10] | - |" in text  # no per-clip errors
     assert paired_markdown({}) == []

@@ -236,4 +236,6 @@ def test_levers_train_a_lever_and_grade_it_paired_with_the_reference(rebuilt, tm
     assert all(len(progress) == 2 for progress in result["per_clip_progress"].values())  # per validation clip
     assert set(result["paired_with_reference"]) == set(result["summaries"]) - {
         REFERENCE_ROW, "VAE reconstruction (latent ceiling)", "zero motion (floor)"}
+    assert set(result["paired_final_error_with_reference"]) == set(result["paired_with_reference"])
+    assert all(len(errors) == 2 for errors in result["per_clip_final_error_px"].values())
     assert "| block weight 5, w 2 | " in (tmp_path / "levers.md").read_text()
