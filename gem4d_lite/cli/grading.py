@@ -3,6 +3,7 @@ which of the results files are graded on checkpoints replaced since; `regrade`: 
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -72,6 +73,24 @@ def cmd_investigate(args) -> int:
     return 0
 
 
+def _print_pair(path: Path, a: str, b: str) -> int:
+    """`levers --pair`: row a minus row b of the levers result at ``path``, clip by clip."""
+    from gem4d_lite.studies.levers import pair_rows
+
+    check_in_file(path, "--pair (the levers result OUT/levers.json)")
+    try:
+        pair = pair_rows(json.loads(path.read_text()), a, b)
+    except ValueError as error:
+        raise CLIError(f"argument --pair: {error}") from None
+    print(f"{a}\n  minus {b}, clip by clip (mean difference [95 % paired bootstrap interval]):")
+    for grade, fmt in (("progress", "{:+.2f}"), ("final_error_px", "{:+.1f}")):
+        for part, d in pair[grade].items():
+            low, high = d["ci95"]
+            print(f"  {part} {grade}: {fmt.format(d['difference'])} [{fmt.format(low)}, {fmt.format(high)}] "
+                  f"({d['clips']} clips)")
+    return 0
+
+
 def cmd_levers(args) -> int:
     from gem4d_lite.studies.levers import LEVERS, SAMPLER_STEPS, SAMPLER_TITLE, run_levers
 
@@ -80,6 +99,8 @@ def cmd_levers(args) -> int:
             print(f"{title}: {settings}")
         print(f"{SAMPLER_TITLE}: the reference sampled with {SAMPLER_STEPS} Heun steps (no training)")
         return 0
+    if args.pair:
+        return _print_pair(Path(args.out) / "levers.json", *args.pair)
     for arg in ("episodes", "budget_steps"):
         check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
     check_in_dir(args.checkpoints, "--checkpoints")
@@ -318,6 +339,8 @@ def add_parsers(sub) -> None:
                                       "motion of the gripper and the block on validation")
     p.add_argument("--only", help="';'-separated lever titles (see --list)")
     p.add_argument("--list", action="store_true", help="print the levers and exit")
+    p.add_argument("--pair", nargs=2, metavar=("ROW_A", "ROW_B"),
+                   help="print row A minus row B of OUT/levers.json, clip by clip (paired intervals), and exit")
     p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")
     p.add_argument("--budget-steps", type=int, default=3000,
                    help="compute per lever, in steps of the base recipe (the reference row, trained to this length)")

@@ -263,6 +263,19 @@ def grade_settings(video, vae, config: WorldModelConfig, clips: Clips, episodes:
     return out
 
 
+def pair_rows(result: dict, a: str, b: str) -> dict:
+    """Row ``a`` minus row ``b`` of a levers result, clip by clip (`paired_progress`): {"progress": per part,
+    "final_error_px": per part}; the rows must have been graded with their per-clip values."""
+    for name in (a, b):
+        if name not in result["summaries"]:
+            raise ValueError(f"no row {name!r}; the rows: {list(result['summaries'])}")
+        if name not in result.get("per_clip_final_error_px", {}) or name not in result["per_clip_progress"]:
+            raise ValueError(f"row {name!r} was graded before its per-clip values were recorded: rerun its lever")
+    return {"progress": paired_progress(result["per_clip_progress"][a], result["per_clip_progress"][b]),
+            "final_error_px": paired_progress(result["per_clip_final_error_px"][a],
+                                              result["per_clip_final_error_px"][b])}
+
+
 def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool, reference_sha: str) -> dict | None:
     """The levers.json already under ``out`` when it was graded at the same size and compute, against the same
     reference weights (its rows of levers that are not rerun are kept, so one lever can be added at a time: their

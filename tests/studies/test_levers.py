@@ -246,3 +246,23 @@ def test_kept_rows_bring_their_per_clip_progress_and_the_table_prints_the_pairs(
     assert "| block weight 5, w 1 | +0.15 [+0.10, +0.20] | +0.10 [+0.10, +0.10] | -2.5 [-3.0, -2.0] |" in text
     assert "| width 224, w 1 | +0.15 [+0.10, +0.20] | +0.10 [+0.10, +0.10] | - |" in text  # no per-clip errors
     assert paired_markdown({}) == []
+
+
+def test_pair_prints_one_row_minus_another_clip_by_clip(tmp_path, capsys):
+    import json
+
+    from gem4d_lite import cli
+
+    base = np.random.default_rng(0).uniform(0.2, 0.8, (16, 2))
+    result = {"summaries": {"a, w 2": {}, "b, w 2": {}, "old, w 1": {}},
+              "per_clip_progress": {"a, w 2": (base + 0.1).tolist(), "b, w 2": base.tolist(), "old, w 1": []},
+              "per_clip_final_error_px": {"a, w 2": (10 * base - 2).tolist(), "b, w 2": (10 * base).tolist()}}
+    (tmp_path / "levers.json").write_text(json.dumps(result))
+    assert cli.main(["levers", "--pair", "a, w 2", "b, w 2", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "gripper progress: +0.10 [+0.10, +0.10] (16 clips)" in out
+    assert "gripper final_error_px: -2.0 [-2.0, -2.0] (16 clips)" in out
+    assert cli.main(["levers", "--pair", "old, w 1", "b, w 2", "--out", str(tmp_path)]) == 2  # no per-clip errors
+    assert "rerun its lever" in capsys.readouterr().err
+    assert cli.main(["levers", "--pair", "c, w 2", "b, w 2", "--out", str(tmp_path)]) == 2
+    assert "no row 'c, w 2'" in capsys.readouterr().err
