@@ -85,6 +85,9 @@ def _print_pair(path: Path, a: str, b: str) -> int:
     print(f"{a}\n  minus {b}, clip by clip (mean difference [95 % paired bootstrap interval]):")
     for grade, fmt in (("progress", "{:+.2f}"), ("final_error_px", "{:+.1f}")):
         for part, d in pair[grade].items():
+            if not d["clips"]:
+                print(f"  {part} {grade}: no clip graded in both rows")
+                continue
             low, high = d["ci95"]
             print(f"  {part} {grade}: {fmt.format(d['difference'])} [{fmt.format(low)}, {fmt.format(high)}] "
                   f"({d['clips']} clips)")
@@ -92,12 +95,15 @@ def _print_pair(path: Path, a: str, b: str) -> int:
 
 
 def cmd_levers(args) -> int:
-    from gem4d_lite.studies.levers import LEVERS, SAMPLER_STEPS, SAMPLER_TITLE, run_levers
+    from gem4d_lite.studies.levers import (LEVERS, SAMPLER_STEPS, SAMPLER_TITLE, TEMPERATURE_OF, TEMPERATURE_TITLE,
+                                           TEMPERATURES, run_levers)
 
     if args.list:
         for title, settings in LEVERS.items():
             print(f"{title}: {settings}")
         print(f"{SAMPLER_TITLE}: the reference sampled with {SAMPLER_STEPS} Heun steps (no training)")
+        print(f"{TEMPERATURE_TITLE}: {TEMPERATURE_OF!r} sampled at w 2 from its noise times {TEMPERATURES} "
+              "(no training beyond that lever's)")
         return 0
     if args.pair:
         return _print_pair(Path(args.out) / "levers.json", *args.pair)

@@ -32,28 +32,36 @@ from gem4d_lite.models.world_model import Guidance, rollout, rollout_4d, rollout
 
 def generate_clips(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
                    steps: int = 20, method: str = "heun", batch: int = 32,
-                   noise_seeds: list[int] | None = None, guidance: Guidance | None = None) -> np.ndarray:
+                   noise_seeds: list[int] | None = None, guidance: Guidance | None = None,
+                   noise_scale: float = 1.0) -> np.ndarray:
     """Rollouts of every clip: uint8 (N, F, H, W, 3) with the TRUE I_0 as frame 0.
 
-    Clip i starts from the noise of seed ``noise_seeds[i]`` (default ``noise_seed + i``); ``guidance``:
-    classifier-free guidance on the instruction (default: none). A video DiT with depth channels
-    (``tesseract``) is given each clip's true first-frame depth, as it is given I_0.
+    Clip i starts from the noise of seed ``noise_seeds[i]`` (default ``noise_seed + i``) times ``noise_scale``
+    (the sampling temperature: 1 samples the model, 0 integrates from the origin); ``guidance``: classifier-free
+    guidance on the instruction (default: none). A video DiT with depth channels (``tesseract``) is given each
+    clip's true first-frame depth, as it is given I_0.
     """
-    return generate_clips_4d(video, vae, tokenizer, clips, noise_seed, steps, method, batch, noise_seeds, guidance)[0]
+    return generate_clips_4d(video, vae, tokenizer, clips, noise_seed, steps, method, batch, noise_seeds, guidance,
+                             noise_scale)[0]
 
 
 def generate_clips_4d(video: VideoDiT, vae: TinyVAE, tokenizer: WordTokenizer, clips: Clips, noise_seed: int = 0,
                       steps: int = 20, method: str = "heun", batch: int = 32, noise_seeds: list[int] | None = None,
-                      guidance: Guidance | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+                      guidance: Guidance | None = None, noise_scale: float = 1.0
+                      ) -> tuple[np.ndarray, np.ndarray | None]:
     """:func:`generate_clips` and, for a video DiT with depth channels, its own depth: float32
     (N, F, H, W) meters with the TRUE first-frame depth as frame 0 (None for the other models)."""
     seeds = list(noise_seeds) if noise_seeds is not None else [noise_seed + i for i in range(len(clips))]
     if len(seeds) != len(clips):
         raise ValueError(f"{len(seeds)} noise seeds for {len(clips)} clips")
+    if not (np.isfinite(noise_scale) and noise_scale >= 0):
+        raise ValueError(f"noise_scale must be a finite number >= 0, got {noise_scale}")
     frames_out, depth_out = [], []
     for start in range(0, len(clips), batch):
         part = clips.subset(slice(start, start + batch))
         noise = rollout_noise(seeds[start : start + len(part)], video)
+        if noise_scale != 1.0:  # the depth channels too (tesseract): the whole starting point of the flow
+            noise = noise * noise_scale
         first, ids = to_model_images(part.rgb[:, 0]), tokenizer.encode(list(part.instructions))
         if video.depth_channels:
             first_depth = part.depth[:, 0].astype(np.float32)

@@ -105,6 +105,9 @@ def paired_progress(a: list[list[float]], b: list[list[float]], resamples: int =
     out = {}
     for j, part in enumerate(PARTS):
         both = np.isfinite(xa[:, j]) & np.isfinite(xb[:, j])
+        if not both.any():  # no clip graded in both rows (a reach's block, a part lost in every clip)
+            out[part] = {"difference": float("nan"), "ci95": [float("nan")] * 2, "clips": 0}
+            continue
         va, vb = xa[both, j][None, None], xb[both, j][None, None]  # (1 seed, 1 rollout, clips)
         diffs = bootstrap_differences(va, vb, resamples, np.random.default_rng(seed))
         low, high = (float(v) for v in np.percentile(diffs, [2.5, 97.5]))

@@ -51,6 +51,12 @@ REFERENCE_NAME = "lever_reference_none_s0"  # its checkpoint under cache/levers 
 REFERENCE_ROW = f"{REFERENCE_TITLE}, w 1"  # what every row is paired with, clip by clip
 SAMPLER_TITLE = "3000-step none s0, Heun steps"  # a sampling-only lever: the reference at other sampler step counts
 SAMPLER_STEPS = (10, 40)  # beside the protocol's 20
+# a sampling-only lever on a lever's model: its starting noise times a temperature below 1 (1 = the protocol's). Is the
+# gripper's final error the spread of the samples (which a lower temperature narrows) or a bias of them?
+TEMPERATURE_TITLE = "instruction tokens, 5x the compute, EMA 0.999, noise temperature"
+TEMPERATURE_OF = "instruction tokens, 5x the compute, EMA 0.999"  # the lever whose model it samples, at w 2
+TEMPERATURES = (0.5, 0.0)
+SAMPLING_TITLES = (SAMPLER_TITLE, TEMPERATURE_TITLE)  # the levers that sample a trained model and train nothing
 CEILING_ROW, FLOOR_ROW = "VAE reconstruction (latent ceiling)", "zero motion (floor)"
 GUIDANCE: dict[str, Guidance] = {
     "w 1": Guidance(1.0), "w 1.5": Guidance(1.5), "w 2": Guidance(2.0), "w 3": Guidance(3.0),

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from gem4d_lite.studies.lever_list import LEVERS, REFERENCE_ROW, SAMPLER_STEPS, SAMPLER_TITLE
+from gem4d_lite.studies.lever_list import (LEVERS, REFERENCE_ROW, SAMPLER_STEPS, SAMPLER_TITLE, TEMPERATURE_OF,
+                                           TEMPERATURE_TITLE, TEMPERATURES)
 
 
 def _cell(value: float, fmt: str) -> str:
@@ -52,6 +53,9 @@ def levers_markdown(result: dict) -> str:
     if SAMPLER_TITLE in result["steps"]:
         more.append(f"{SAMPLER_TITLE}: the reference sampled with {' and '.join(map(str, SAMPLER_STEPS))} Heun "
                     "steps instead of 20")
+    if TEMPERATURE_TITLE in result["steps"]:
+        more.append(f"{TEMPERATURE_TITLE}: the model of `{TEMPERATURE_OF}` sampled at w 2 from its starting noise "
+                    f"times {' and '.join(f'{t:g}' for t in TEMPERATURES)}")
     lines += ["", f"{result['episodes']} validation episodes, one rollout each (20 Heun steps, the protocol's noise "
               f"for generation 0). Lever runs: the base `none` recipe ({result['budget_steps']} steps, EMA "
               f"{result.get('base_ema_decay', 0.998)}, the reference row) with one change and the instruction "
@@ -103,7 +107,7 @@ def paired_markdown(paired: dict, paired_error: dict | None = None) -> list[str]
     paired_error = paired_error or {}
 
     def cell(d: dict | None, fmt: str = "{:+.2f}") -> str:
-        if d is None:
+        if d is None or not d["clips"]:
             return "-"
         return f"{fmt.format(d['difference'])} [{fmt.format(d['ci95'][0])}, {fmt.format(d['ci95'][1])}]"
     lines = ["", f"Paired with `{REFERENCE_ROW}`, clip by clip: the mean difference of path progress (a share of the "

@@ -45,7 +45,8 @@ from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.lever_list import (BASE_EMA_DECAY, BASE_STEPS, CEILING_ROW, FLOOR_ROW, GUIDANCE,
                                            GUIDANCE_OF_OTHER_LEVERS, INSTRUCTION_DROPOUT, LEVERS, LOOP_FIELDS,
                                            REFERENCE_NAME, REFERENCE_ROW, REFERENCE_TITLE, SAMPLER_STEPS,
-                                           SAMPLER_TITLE, architecture, base_settings, lever_name)
+                                           SAMPLER_TITLE, SAMPLING_TITLES, TEMPERATURE_OF, TEMPERATURE_TITLE,
+                                           TEMPERATURES, architecture, base_settings, lever_name)
 from gem4d_lite.studies.lever_tables import levers_markdown
 from gem4d_lite.studies.recipes import (QUICK_SAMPLER_STEPS, QUICK_STEPS, ensure_data, link_checkpoints,
                                        train_world_model)
@@ -160,11 +161,13 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     """Measure the step costs, train the missing levers and the reference (on ``device``), grade them on the CPU
     on the first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
     start = time.perf_counter()
-    titles = list(titles or [*LEVERS, SAMPLER_TITLE])
-    unknown = sorted(set(titles) - set(LEVERS) - {SAMPLER_TITLE})
+    titles = list(titles or [*LEVERS, *SAMPLING_TITLES])
+    unknown = sorted(set(titles) - set(LEVERS) - set(SAMPLING_TITLES))
     if unknown:
-        raise ValueError(f"unknown levers {unknown}; known: {[*LEVERS, SAMPLER_TITLE]}")
-    trained = [t for t in titles if t in LEVERS]
+        raise ValueError(f"unknown levers {unknown}; known: {[*LEVERS, *SAMPLING_TITLES]}")
+    graded = [t for t in titles if t in LEVERS]
+    sampled = [TEMPERATURE_OF] if TEMPERATURE_TITLE in titles and TEMPERATURE_OF not in graded else []
+    trained = graded + sampled  # a sampling lever's model is trained when missing, not graded unless asked
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
     reference = train_reference(cache, checkpoints, budget_steps, quick, progress, device)
     reference_sha = read_header(reference)["weights_sha256"]
@@ -186,13 +189,16 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     ceiling = grade_motion(_reconstructed(vae, clips), val)
     rows = {CEILING_ROW: ceiling, FLOOR_ROW: grade_motion(None, val)}
     heun = 4 if quick else 20
-    models = {REFERENCE_TITLE: (reference, {"w 1": (GUIDANCE["w 1"], heun)})}
-    for title, stem in stems.items():
+    models = {REFERENCE_TITLE: (reference, {"w 1": (GUIDANCE["w 1"], heun, 1.0)})}
+    for title in graded:
         sweep = GUIDANCE if title == "recipe + dropout" else {k: GUIDANCE[k] for k in GUIDANCE_OF_OTHER_LEVERS}
-        models[title] = (stem, {name: (guidance, heun) for name, guidance in sweep.items()})
+        models[title] = (stems[title], {name: (guidance, heun, 1.0) for name, guidance in sweep.items()})
     if SAMPLER_TITLE in titles:
-        models[SAMPLER_TITLE] = (reference, {f"{n} steps, w 1": (GUIDANCE["w 1"], QUICK_SAMPLER_STEPS if quick else n)
-                                           for n in SAMPLER_STEPS})
+        models[SAMPLER_TITLE] = (reference, {f"{n} steps, w 1": (GUIDANCE["w 1"], QUICK_SAMPLER_STEPS if quick else n,
+                                                                 1.0) for n in SAMPLER_STEPS})
+    if TEMPERATURE_TITLE in titles:
+        models[TEMPERATURE_TITLE] = (stems[TEMPERATURE_OF], {f"{tau:g}, w 2": (GUIDANCE["w 2"], heun, tau)
+                                                            for tau in TEMPERATURES})
     steps_of = {}
     for title, (stem, settings) in models.items():
         video, config, meta = load_world_model(stem)
@@ -250,15 +256,15 @@ def known_architecture_costs(costs: dict[str, float], titles: list[str]) -> dict
 
 
 def grade_settings(video, vae, config: WorldModelConfig, clips: Clips, episodes: list,
-                   settings: dict[str, tuple[Guidance, int]], title: str = "", progress: bool = True
+                   settings: dict[str, tuple[Guidance, int, float]], title: str = "", progress: bool = True
                    ) -> dict[str, MotionGrades]:
-    """One rollout per clip (the protocol's noise for generation 0) at each setting name -> (guidance,
-    Heun steps), graded by :func:`grade_motion`."""
+    """One rollout per clip (the protocol's noise for generation 0, times a temperature) at each setting name ->
+    (guidance, Heun steps, noise temperature), graded by :func:`grade_motion`."""
     seeds = [noise_seed(e.seed, 0) for e in episodes]
     out = {}
-    for name, (guidance, steps) in tqdm(settings.items(), desc=title, disable=not progress):
+    for name, (guidance, steps, temperature) in tqdm(settings.items(), desc=title, disable=not progress):
         frames = generate_clips(video, vae, config.tokenizer(), clips, noise_seeds=seeds, steps=steps,
-                                guidance=guidance)
+                                guidance=guidance, noise_scale=temperature)
         out[name] = grade_motion(frames, episodes)
     return out
 
@@ -292,13 +298,20 @@ def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool, re
     return earlier
 
 
+def row_title(name: str) -> str | None:
+    """The lever (or the reference) whose row ``name`` ("<title>, <setting>") is: the longest title it starts with,
+    so that a seed's rows ("<title>, seed 1, w 2") are not its seed 0's."""
+    titles = [t for t in (*LEVERS, *SAMPLING_TITLES, REFERENCE_TITLE) if name.startswith(f"{t}, ")]
+    return max(titles, key=len) if titles else None
+
+
 def keep_earlier_levers(earlier: dict, titles: list[str], summaries: dict, steps_of: dict,
                         per_clip: dict | None = None, per_clip_error: dict | None = None) -> list[dict]:
     """Add to ``summaries``, ``steps_of``, ``per_clip`` (progress) and ``per_clip_error`` (final errors) in place
     the rows of the levers that ``earlier`` graded and this run does not rerun; returns the earlier commands when
     any row was kept, else []."""
-    kept = [t for t in earlier["steps"] if t in (*LEVERS, SAMPLER_TITLE) and t not in titles]
-    names = [name for name in earlier["summaries"] if any(name.startswith(f"{t}, ") for t in kept)]
+    kept = [t for t in earlier["steps"] if t in (*LEVERS, *SAMPLING_TITLES) and t not in titles]
+    names = [name for name in earlier["summaries"] if row_title(name) in kept]
     summaries.update({name: earlier["summaries"][name] for name in names})
     # rows graded before a per-clip grade was recorded have none of it (and no paired row of it)
     for key, per_clip_rows in (("per_clip_progress", per_clip), ("per_clip_final_error_px", per_clip_error)):

@@ -104,6 +104,13 @@ def test_generated_clips_keep_the_true_first_frame_and_pair_noise_across_batches
     assert np.abs(together.astype(int) - one_by_one.astype(int)).max() <= 1  # same noise per clip
     other_seed = generate_clips(video, vae, tokenizer, clips, noise_seed=100, steps=2, batch=4)
     assert not np.array_equal(other_seed, together)
+    # temperature 0: every seed starts from the origin, the same rollout; 1 is the plain sampler
+    cold = [generate_clips(video, vae, tokenizer, clips, noise_seed=s, steps=2, batch=4, noise_scale=0.0)
+            for s in (0, 100)]
+    assert np.array_equal(cold[0], cold[1]) and not np.array_equal(cold[0], together)
+    assert np.array_equal(generate_clips(video, vae, tokenizer, clips, steps=2, batch=4, noise_scale=1.0), together)
+    with pytest.raises(ValueError, match="noise_scale"):
+        generate_clips(video, vae, tokenizer, clips, steps=2, noise_scale=-1.0)
 
 
 def test_static_twin_has_an_empty_motion_mask():

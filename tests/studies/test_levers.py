@@ -201,11 +201,29 @@ def test_the_markdown_names_a_longer_lever_and_the_sampler_rows(episodes):
 
 def test_levers_list_names_every_lever_and_the_sampler_sweep(capsys):
     from gem4d_lite import cli
-    from gem4d_lite.studies.levers import SAMPLER_TITLE
+    from gem4d_lite.studies.levers import SAMPLER_TITLE, TEMPERATURE_TITLE
 
     assert cli.main(["levers", "--list"]) == 0
     out = capsys.readouterr().out
     assert all(f"{title}: " in out for title in LEVERS) and f"{SAMPLER_TITLE}: " in out and "(10, 40)" in out
+    assert f"{TEMPERATURE_TITLE}: " in out and "(0.5, 0.0)" in out
+
+
+def test_a_row_belongs_to_the_longest_title_it_starts_with():
+    from gem4d_lite.studies.levers import REFERENCE_TITLE, TEMPERATURE_TITLE, row_title
+
+    assert row_title("instruction tokens in attention, w 2") == "instruction tokens in attention"
+    assert row_title("instruction tokens in attention, seed 1, w 2") == "instruction tokens in attention, seed 1"
+    assert row_title(f"{TEMPERATURE_TITLE}, 0.5, w 2") == TEMPERATURE_TITLE
+    assert row_title(f"{REFERENCE_TITLE}, w 1") == REFERENCE_TITLE and row_title("zero motion (floor)") is None
+    earlier = {"steps": {"instruction tokens in attention": 2651, "instruction tokens in attention, seed 1": 2651},
+               "summaries": {"instruction tokens in attention, w 1": {"all": {"x": 0}},
+                             "instruction tokens in attention, seed 1, w 1": {"all": {"x": 1}}},
+               "commands": []}
+    summaries = {"instruction tokens in attention, seed 1, w 1": {"all": {"x": 2}}}  # this run's regrade
+    keep_earlier_levers(earlier, ["instruction tokens in attention, seed 1"], summaries, {})
+    assert summaries == {"instruction tokens in attention, seed 1, w 1": {"all": {"x": 2}},
+                         "instruction tokens in attention, w 1": {"all": {"x": 0}}}
 
 
 def test_paired_progress_sees_a_shift_of_every_clip_and_nothing_against_itself():
@@ -223,6 +241,8 @@ def test_paired_progress_sees_a_shift_of_every_clip_and_nothing_against_itself()
     assert noisy["gripper"]["ci95"][0] < 0 < noisy["gripper"]["ci95"][1]
     with pytest.raises(ValueError, match="same clips"):
         paired_progress(base[:10], base)
+    lost = paired_progress(np.full((4, 2), np.nan), base[:4])  # nothing graded in both rows: no difference
+    assert lost["gripper"]["clips"] == 0 and np.isnan(lost["gripper"]["difference"])
 
 
 def test_kept_rows_bring_their_per_clip_progress_and_the_table_prints_the_pairs():

@@ -223,16 +223,20 @@ def test_a_named_rebuild_trains_its_recipe_into_its_own_folder(rebuilt, tmp_path
 
 @pytest.mark.slow
 def test_levers_train_a_lever_and_grade_it_paired_with_the_reference(rebuilt, tmp_path, capsys):
-    from gem4d_lite.studies.levers import REFERENCE_ROW, SAMPLER_TITLE, lever_name
+    from gem4d_lite.studies.levers import REFERENCE_ROW, SAMPLER_TITLE, TEMPERATURE_OF, TEMPERATURE_TITLE, lever_name
 
     cache = rebuilt.parent / "cache"
-    code = cli.main(["levers", "--quick", "--only", f"block weight 5;{SAMPLER_TITLE}", "--checkpoints", str(rebuilt),
-                     "--cache", str(cache), "--out", str(tmp_path), "--episodes", "2", "--no-progress"])
+    code = cli.main(["levers", "--quick", "--only", f"block weight 5;{SAMPLER_TITLE};{TEMPERATURE_TITLE}",
+                     "--checkpoints", str(rebuilt), "--cache", str(cache), "--out", str(tmp_path), "--episodes", "2",
+                     "--no-progress"])
     assert code == 0
     assert read_header(cache / "levers" / lever_name("block weight 5"))["config"]["object_weight"] == 5.0
+    assert (cache / "levers" / f"{lever_name(TEMPERATURE_OF)}.safetensors").exists()  # trained to be sampled
     result = json.loads((tmp_path / "levers.json").read_text())
     assert {REFERENCE_ROW, "block weight 5, w 1", "block weight 5, w 2", f"{SAMPLER_TITLE}, 10 steps, w 1",
-            f"{SAMPLER_TITLE}, 40 steps, w 1"} <= set(result["summaries"])
+            f"{SAMPLER_TITLE}, 40 steps, w 1", f"{TEMPERATURE_TITLE}, 0.5, w 2",
+            f"{TEMPERATURE_TITLE}, 0, w 2"} <= set(result["summaries"])
+    assert f"{TEMPERATURE_OF}, w 2" not in result["summaries"]  # its model is sampled, its own rows not regraded
     assert all(len(progress) == 2 for progress in result["per_clip_progress"].values())  # per validation clip
     assert set(result["paired_with_reference"]) == set(result["summaries"]) - {
         REFERENCE_ROW, "VAE reconstruction (latent ceiling)", "zero motion (floor)"}
