@@ -1,7 +1,8 @@
 """The levers of the world-model study: what each one changes, on which base recipe, and the rows it is graded in.
 
 A lever is a dict of WorldModelConfig fields to change, plus loop settings (``LOOP_FIELDS``): its compute as a
-multiple of the base recipe's steps, its EMA decay and its seed. :mod:`gem4d_lite.studies.levers` trains and grades
+multiple of the base recipe's steps, its EMA decay, its seed and its training data as a multiple of the recipe's
+episodes. :mod:`gem4d_lite.studies.levers` trains and grades
 them; :mod:`gem4d_lite.studies.lever_tables` writes their tables.
 """
 
@@ -36,11 +37,15 @@ LEVERS: dict[str, dict] = {
     "instruction tokens, 5x the compute, EMA 0.999": {"instruction_tokens": True, "compute": 5.0, "ema_decay": 0.999},
     "instruction tokens, 5x the compute, EMA 0.999, seed 1": {"instruction_tokens": True, "compute": 5.0,
                                                               "ema_decay": 0.999, "seed": 1},  # the block's gain
+    # the 5x lever ends the gripper 2.8 px off on its training clips and 6.8 px off on validation: more episodes
+    "instruction tokens, 3x the compute, EMA 0.999, 4x the data": {"instruction_tokens": True, "compute": 3.0,
+                                                                   "ema_decay": 0.999, "data": 4.0},
     # compute stopped buying precision past 3x: weight the gripper's pixels too (not the arm's, as "every moving part")
     "gripper and block weight, instruction tokens, 3x the compute, EMA 0.999": {
         "weight_parts": "gripper", "instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
 }
-LOOP_FIELDS = ("compute", "ema_decay", "seed")  # a lever's training-loop settings: budget (x budget_steps), EMA, seed
+# a lever's training-loop settings: budget (x budget_steps), EMA, seed, training episodes (x the recipe's 1536)
+LOOP_FIELDS = ("compute", "ema_decay", "seed", "data")
 # The recipe every lever changes one thing of: the world models' recipe when the levers were measured (3000 steps,
 # EMA 0.998, every WorldModelConfig field at its default, no instruction dropout). Frozen here, so that the study
 # stays the same study once the shipped recipe has moved on to what the levers chose (docs/design.md §9).

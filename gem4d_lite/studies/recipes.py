@@ -274,15 +274,17 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
                       **overrides) -> Path:
     """Train one world-model variant; grade it on validation clips beside the floors (meta["val"]).
 
-    ``train_episodes``: use only the first N training episodes (default: the recipe's 1536);
+    ``train_episodes``: train on the first N training episodes (default: the recipe's 1536; more are built first);
     ``teacher_layer``: g_0 from this teacher block instead of the last (recorded in meta);
     ``ema_decay``: decay of the weights' EMA, which is what ships;
     ``overrides``: fields of WorldModelConfig (alpha, mid_block, mask_ratio, ...), over the recipe's WORLD_SETTINGS.
     """
     name = name or f"world_{variant}_s{seed}"
     available = episode_count("train", quick=quick)
-    if train_episodes is not None and not 1 <= train_episodes <= available:
-        raise ValueError(f"train_episodes must lie in [1, {available}], got {train_episodes}")
+    if train_episodes is not None and not (isinstance(train_episodes, int) and train_episodes >= 1):
+        raise ValueError(f"train_episodes must be an integer >= 1, got {train_episodes!r}")
+    if train_episodes is not None and train_episodes > available:  # more data than the recipe's: build it
+        build_dataset("train", train_episodes, cache, workers=2, progress=progress)
     clips = load_clips(cache, "train", count=train_episodes or available, progress=progress)
     vae = load_vae(Path(out) / "vae")
     config = WorldModelConfig(variant=variant, vocabulary=world_vocabulary(), instruction_length=MAX_WORDS,
@@ -311,6 +313,8 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
     else:
         summary = competence(video, vae, config.tokenizer(), val, steps=heun).summary()
     meta = {**header["meta"], "val": summary, "val_clips": len(val)}
+    if train_episodes is not None:
+        meta["train_episodes"] = len(clips)
     if teacher_layer is not None:
         meta["teacher_layer"] = teacher_layer
     return save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], meta,

@@ -143,8 +143,9 @@ def test_train_levers_sizes_each_run_by_its_compute_and_passes_its_loop_settings
     monkeypatch.setattr(levers, "ensure_data", lambda *a, **k: None)
     monkeypatch.setattr(levers, "link_checkpoints", lambda *a, **k: None)
     monkeypatch.setattr(levers, "train_world_model", lambda cache, out, variant, **kw: runs.setdefault(kw["name"], kw))
-    titles = ["width 224", "block weight 5", "3x the compute, EMA 0.999"]
-    costs = {"reference": 0.5, "width 224": 1.0, "block weight 5": 0.5, "3x the compute, EMA 0.999": 0.5}
+    data = "instruction tokens, 3x the compute, EMA 0.999, 4x the data"
+    titles = ["width 224", "block weight 5", "3x the compute, EMA 0.999", data]
+    costs = {"reference": 0.5, "width 224": 1.0, "block weight 5": 0.5, "3x the compute, EMA 0.999": 0.5, data: 0.6}
     levers.train_levers(tmp_path, tmp_path, titles, 3000, costs, progress=False, device="cuda")
     assert {kw["device"] for kw in runs.values()} == {"cuda"}  # the steps stay those the CPU costs set
     longer = runs[lever_name("3x the compute, EMA 0.999")]
@@ -152,6 +153,9 @@ def test_train_levers_sizes_each_run_by_its_compute_and_passes_its_loop_settings
     assert runs[lever_name("width 224")]["steps"] == 1500 and runs[lever_name("width 224")]["hidden"] == 224
     weight = runs[lever_name("block weight 5")]
     assert weight["object_weight"] == 5.0 and weight["ema_decay"] == levers.BASE_EMA_DECAY and weight["steps"] == 3000
+    assert "train_episodes" not in weight  # the recipe's episodes
+    more = runs[lever_name(data)]
+    assert more["train_episodes"] == 4 * 1536 and more["steps"] == 7500 and "data" not in more
 
 
 def test_a_lever_run_is_the_base_recipe_after_the_shipped_recipe_has_moved_on(monkeypatch, tmp_path):
