@@ -95,8 +95,8 @@ def _print_pair(path: Path, a: str, b: str) -> int:
 
 
 def cmd_levers(args) -> int:
-    from gem4d_lite.studies.levers import (LEVERS, SAMPLER_STEPS, SAMPLER_TITLE, TEMPERATURE_OF, TEMPERATURE_TITLE,
-                                           TEMPERATURES, run_levers)
+    from gem4d_lite.studies.levers import (LEVERS, RESULT_STEMS, SAMPLER_STEPS, SAMPLER_TITLE, TEMPERATURE_OF,
+                                           TEMPERATURE_TITLE, TEMPERATURES, run_levers)
 
     if args.list:
         for title, settings in LEVERS.items():
@@ -115,9 +115,9 @@ def cmd_levers(args) -> int:
     titles = [t.strip() for t in args.only.split(";")] if args.only else None
     result = run_levers(args.cache, args.out, titles, episodes=args.episodes, budget_steps=args.budget_steps,
                         checkpoints=args.checkpoints, quick=args.quick, progress=not args.no_progress,
-                        command=command_line(args), device=args.device)
+                        command=command_line(args), device=args.device, split=args.split)
     print(result["markdown"])
-    print(f"wrote {Path(args.out) / 'levers.md'} and .json in {result['seconds']:.0f} s")
+    print(f"wrote {Path(args.out) / RESULT_STEMS[args.split]}.md and .json in {result['seconds']:.0f} s")
     return 0
 
 
@@ -348,6 +348,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--pair", nargs=2, metavar=("ROW_A", "ROW_B"),
                    help="print row A minus row B of OUT/levers.json, clip by clip (paired intervals), and exit")
     p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")
+    p.add_argument("--split", choices=("val", "train"), default="val",
+                   help="train: grade the first --episodes TRAINING episodes instead (OUT/levers_train.*), to see "
+                        "how much of a lever's motion is memorized")
     p.add_argument("--budget-steps", type=int, default=3000,
                    help="compute per lever, in steps of the base recipe (the reference row, trained to this length)")
     p.add_argument("--checkpoints", help="where the VAE is read (default: tiny_data/checkpoints)")

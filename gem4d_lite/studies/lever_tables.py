@@ -56,7 +56,8 @@ def levers_markdown(result: dict) -> str:
     if TEMPERATURE_TITLE in result["steps"]:
         more.append(f"{TEMPERATURE_TITLE}: the model of `{TEMPERATURE_OF}` sampled at w 2 from its starting noise "
                     f"times {' and '.join(f'{t:g}' for t in TEMPERATURES)}")
-    lines += ["", f"{result['episodes']} validation episodes, one rollout each (20 Heun steps, the protocol's noise "
+    split = {"val": "validation", "train": "TRAINING"}[result.get("split", "val")]
+    lines += ["", f"{result['episodes']} {split} episodes, one rollout each (20 Heun steps, the protocol's noise "
               f"for generation 0). Lever runs: the base `none` recipe ({result['budget_steps']} steps, EMA "
               f"{result.get('base_ema_decay', 0.998)}, the reference row) with one change and the instruction "
               f"dropped in {result['instruction_dropout']:.0%} of the training clips, at the compute of "

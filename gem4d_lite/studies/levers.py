@@ -102,6 +102,9 @@ def step_costs(titles: list[str], rounds: int = 3, steps: int = 3) -> dict[str, 
     return {t: costs[architecture(c)] for t, c in changes.items()}
 
 
+RESULT_STEMS = {"val": "levers", "train": "levers_train"}  # what each split's grades are written as, under out
+
+
 def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget_steps: int,
                  costs: dict[str, float], quick: bool = False, progress: bool = True,
                  device: str = "cpu") -> dict[str, Path]:
@@ -159,10 +162,14 @@ def _reconstructed(vae, clips: Clips) -> np.ndarray:
 
 def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = None, episodes: int = 64,
                budget_steps: int = BASE_STEPS, checkpoints: str | Path | None = None, quick: bool = False,
-               progress: bool = True, command: str = "", device: str = "cpu") -> dict:
+               progress: bool = True, command: str = "", device: str = "cpu", split: str = "grading_episodes") -> dict:
     """Measure the step costs, train the missing levers and the reference (on ``device``), grade them on the CPU
-    on the first ``episodes`` validation episodes; writes levers.md / .json under ``out``."""
+    on the first ``episodes`` validation episodes; writes levers.md / .json under ``out``. ``split="train"``: the
+    same grades on the first training episodes instead (``levers_train.*``): how much of a lever's motion is
+    memorized rather than learned (every choice is still made on validation)."""
     start = time.perf_counter()
+    if split not in RESULT_STEMS:
+        raise ValueError(f"split must be one of {list(RESULT_STEMS)}, got {split!r}")
     titles = list(titles or [*LEVERS, *SAMPLING_TITLES])
     unknown = sorted(set(titles) - set(LEVERS) - set(SAMPLING_TITLES))
     if unknown:
@@ -173,7 +180,7 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
     reference = train_reference(cache, checkpoints, budget_steps, quick, progress, device)
     reference_sha = read_header(reference)["weights_sha256"]
-    earlier = _earlier_result(Path(out), episodes, budget_steps, quick, reference_sha)
+    earlier = _earlier_result(Path(out) / f"{RESULT_STEMS[split]}.json", episodes, budget_steps, quick, reference_sha)
     costs_path = Path(cache) / "levers" / "step_costs.json"
     # the costs the earlier levers were sized by: measured once, on a quiet machine, before the first one trained
     known = json.loads(costs_path.read_text()) if costs_path.exists() else earlier["step_costs_s"] if earlier else {}
@@ -183,13 +190,13 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
         costs_path.parent.mkdir(parents=True, exist_ok=True)
         costs_path.write_text(json.dumps(costs, indent=1))
     stems = train_levers(cache, checkpoints, trained, budget_steps, costs, quick, progress, device)
-    build_dataset("val", episodes, cache, workers=2, progress=progress)
-    dataset = open_dataset(cache, "val")
-    val = [dataset[i] for i in range(episodes)]
-    clips = clips_from_episodes(val)
+    build_dataset(split, episodes, cache, workers=2, progress=progress)
+    dataset = open_dataset(cache, split)
+    grading_episodes = [dataset[i] for i in range(episodes)]
+    clips = clips_from_episodes(grading_episodes)
     vae = load_vae(checkpoints / "vae")
-    ceiling = grade_motion(_reconstructed(vae, clips), val)
-    rows = {CEILING_ROW: ceiling, FLOOR_ROW: grade_motion(None, val)}
+    ceiling = grade_motion(_reconstructed(vae, clips), grading_episodes)
+    rows = {CEILING_ROW: ceiling, FLOOR_ROW: grade_motion(None, grading_episodes)}
     heun = 4 if quick else 20
     models = {REFERENCE_TITLE: (reference, {"w 1": (GUIDANCE["w 1"], heun, 1.0)})}
     for title in graded:
@@ -206,13 +213,14 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
         video, config, meta = load_world_model(stem)
         steps_of[title] = meta.get("steps")
         rows.update({f"{title}, {name}": grades for name, grades in
-                     grade_settings(video, vae, config, clips, val, settings, title, progress).items()})
+                     grade_settings(video, vae, config, clips, grading_episodes, settings, title, progress).items()})
     summaries = {name: summarize(grades, ceiling) for name, grades in rows.items()}
     per_clip = {name: grades.progress.tolist() for name, grades in rows.items()}
     per_clip_error = {name: grades.final_error_px.tolist() for name, grades in rows.items()}
     commands = [{"command": command, "minutes": round((time.perf_counter() - start) / 60, 1)}]
     kept_from = None  # the earlier result whose rows this one keeps
-    if earlier and earlier["validation_seeds"] == [int(e.seed) for e in val]:
+    seeds = [int(e.seed) for e in grading_episodes]
+    if earlier and earlier.get("graded_seeds", earlier.get("validation_seeds")) == seeds:  # the key's earlier name
         earlier_commands = keep_earlier_levers(earlier, titles, summaries, steps_of, per_clip, per_clip_error)
         commands = earlier_commands + commands
         kept_from = earlier if earlier_commands else None
@@ -222,17 +230,18 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
                     for name in graded if name in per_clip_error}
     seconds = time.perf_counter() - start
     result = {"command": command, "commands": commands, "seconds": round(seconds, 1), "episodes": episodes,
+              "split": split,
               "budget_steps": budget_steps, "base_ema_decay": BASE_EMA_DECAY, "reference_sha256": reference_sha,
               "step_costs_s": costs, "steps": steps_of,
-              "instruction_dropout": INSTRUCTION_DROPOUT, "validation_seeds": [int(e.seed) for e in val],
+              "instruction_dropout": INSTRUCTION_DROPOUT, "graded_seeds": seeds,
               "summaries": summaries, "per_clip_progress": per_clip, "paired_with_reference": paired,
               "per_clip_final_error_px": per_clip_error, "paired_final_error_with_reference": paired_error}
     result["markdown"] = levers_markdown(result)
     stamp(result, kept_from)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "levers.json").write_text(json.dumps(_finite(result), indent=1, allow_nan=False))
-    (out / "levers.md").write_text(result["markdown"])
+    (out / f"{RESULT_STEMS[split]}.json").write_text(json.dumps(_finite(result), indent=1, allow_nan=False))
+    (out / f"{RESULT_STEMS[split]}.md").write_text(result["markdown"])
     return result
 
 
@@ -284,11 +293,10 @@ def pair_rows(result: dict, a: str, b: str) -> dict:
                                               result["per_clip_final_error_px"][b])}
 
 
-def _earlier_result(out: Path, episodes: int, budget_steps: int, quick: bool, reference_sha: str) -> dict | None:
-    """The levers.json already under ``out`` when it was graded at the same size and compute, against the same
+def _earlier_result(path: Path, episodes: int, budget_steps: int, quick: bool, reference_sha: str) -> dict | None:
+    """The levers result already at ``path`` when it was graded at the same size and compute, against the same
     reference weights (its rows of levers that are not rerun are kept, so one lever can be added at a time: their
     pairs with the reference stay clip by clip); None otherwise (a retrained reference regrades every lever)."""
-    path = out / "levers.json"
     if quick or not path.exists():
         return None
     earlier = json.loads(path.read_text())

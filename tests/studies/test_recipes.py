@@ -258,3 +258,10 @@ def test_levers_train_a_lever_and_grade_it_paired_with_the_reference(rebuilt, tm
     assert set(result["paired_final_error_with_reference"]) == set(result["paired_with_reference"])
     assert all(len(errors) == 2 for errors in result["per_clip_final_error_px"].values())
     assert "| block weight 5, w 2 | " in (tmp_path / "levers.md").read_text()
+    validation = (tmp_path / "levers.json").read_text()
+    code = cli.main(["levers", "--quick", "--only", "block weight 5", "--split", "train", "--checkpoints", str(rebuilt),
+                     "--cache", str(cache), "--out", str(tmp_path), "--episodes", "2", "--no-progress"])
+    assert code == 0 and (tmp_path / "levers.json").read_text() == validation  # its own files
+    on_training = json.loads((tmp_path / "levers_train.json").read_text())
+    assert on_training["split"] == "train" and on_training["graded_seeds"] == [0, 1]  # the first training seeds
+    assert "2 TRAINING episodes" in (tmp_path / "levers_train.md").read_text()
