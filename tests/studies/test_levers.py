@@ -184,9 +184,11 @@ def test_earlier_rows_are_kept_only_when_the_reference_weights_are_the_same(tmp_
 
     (tmp_path / "levers.json").write_text(json.dumps({"episodes": 64, "budget_steps": 3000, "reference_sha256": "a1",
                                                       "commands": []}))
-    assert _earlier_result(tmp_path, 64, 3000, False, "a1")["reference_sha256"] == "a1"
-    assert _earlier_result(tmp_path, 64, 3000, False, "b2") is None  # a retrained reference: every lever regraded
-    assert _earlier_result(tmp_path, 32, 3000, False, "a1") is None
+    path = tmp_path / "levers.json"
+    assert _earlier_result(path, 64, 3000, False, "a1")["reference_sha256"] == "a1"
+    assert _earlier_result(path, 64, 3000, False, "b2") is None  # a retrained reference: every lever regraded
+    assert _earlier_result(path, 32, 3000, False, "a1") is None
+    assert _earlier_result(tmp_path / "levers_train.json", 64, 3000, False, "a1") is None  # none on that split yet
 
 
 def test_the_markdown_names_a_longer_lever_and_the_sampler_rows(episodes):
