@@ -162,7 +162,7 @@ def _reconstructed(vae, clips: Clips) -> np.ndarray:
 
 def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = None, episodes: int = 64,
                budget_steps: int = BASE_STEPS, checkpoints: str | Path | None = None, quick: bool = False,
-               progress: bool = True, command: str = "", device: str = "cpu", split: str = "grading_episodes") -> dict:
+               progress: bool = True, command: str = "", device: str = "cpu", split: str = "val") -> dict:
     """Measure the step costs, train the missing levers and the reference (on ``device``), grade them on the CPU
     on the first ``episodes`` validation episodes; writes levers.md / .json under ``out``. ``split="train"``: the
     same grades on the first training episodes instead (``levers_train.*``): how much of a lever's motion is
@@ -224,10 +224,10 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
         earlier_commands = keep_earlier_levers(earlier, titles, summaries, steps_of, per_clip, per_clip_error)
         commands = earlier_commands + commands
         kept_from = earlier if earlier_commands else None
-    graded = [name for name in per_clip if name not in (CEILING_ROW, FLOOR_ROW, REFERENCE_ROW)]
-    paired = {name: paired_progress(per_clip[name], per_clip[REFERENCE_ROW]) for name in graded}
+    lever_rows = [name for name in per_clip if name not in (CEILING_ROW, FLOOR_ROW, REFERENCE_ROW)]
+    paired = {name: paired_progress(per_clip[name], per_clip[REFERENCE_ROW]) for name in lever_rows}
     paired_error = {name: paired_progress(per_clip_error[name], per_clip_error[REFERENCE_ROW])
-                    for name in graded if name in per_clip_error}
+                    for name in lever_rows if name in per_clip_error}
     seconds = time.perf_counter() - start
     result = {"command": command, "commands": commands, "seconds": round(seconds, 1), "episodes": episodes,
               "split": split,
