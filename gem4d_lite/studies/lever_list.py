@@ -40,6 +40,9 @@ LEVERS: dict[str, dict] = {
     # the 5x lever ends the gripper 2.8 px off on its training clips and 6.8 px off on validation: more episodes
     "instruction tokens, 3x the compute, EMA 0.999, 4x the data": {"instruction_tokens": True, "compute": 3.0,
                                                                    "ema_decay": 0.999, "data": 4.0},
+    # on training episodes the 5x models end 2.8-2.9 px off (validation 6.8-7.3); 4x the episodes at 3x fit them less
+    "instruction tokens, 5x the compute, EMA 0.999, 4x the data": {"instruction_tokens": True, "compute": 5.0,
+                                                                   "ema_decay": 0.999, "data": 4.0},
     # compute stopped buying precision past 3x: weight the gripper's pixels too (not the arm's, as "every moving part")
     "gripper and block weight, instruction tokens, 3x the compute, EMA 0.999": {
         "weight_parts": "gripper", "instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
