@@ -143,19 +143,23 @@ def test_investigation_trains_a_study_and_grades_it_beside_the_shipped_seeds(reb
     assert header["config"]["variant"] == "dynamic"
 
 
-def test_a_world_model_on_more_episodes_than_the_recipe_builds_them_first(rebuilt, tmp_path):
-    from gem4d_lite.data.clips import load_clips
-    from gem4d_lite.studies.recipes import QUICK_EPISODES, ensure_data, link_checkpoints, train_world_model
+def test_a_world_model_on_more_episodes_than_the_recipe_builds_them_first(monkeypatch, tmp_path):
+    from gem4d_lite.studies import recipes
 
-    cache = tmp_path / "cache"
-    ensure_data(cache, quick=True, progress=False)
-    link_checkpoints(rebuilt, tmp_path, ("vae",))
-    more = QUICK_EPISODES["train"] + 2
-    stem = train_world_model(cache, tmp_path, "none", quick=True, progress=False, val_clips=2, train_episodes=more)
-    assert read_header(stem.with_suffix(""))["meta"]["train_episodes"] == more
-    assert len(load_clips(cache, "train", count=more, progress=False)) == more  # built beside the recipe's
+    built = []
+
+    def build(split, count, cache, **_):
+        built.append((split, count))
+        raise KeyboardInterrupt  # stop before the data is read: the call is what is checked
+
+    monkeypatch.setattr(recipes, "build_dataset", build)
+    more = recipes.QUICK_EPISODES["train"] + 2
+    with pytest.raises(KeyboardInterrupt):
+        recipes.train_world_model(tmp_path, tmp_path, "none", quick=True, progress=False, train_episodes=more)
+    assert built == [("train", more)]
     with pytest.raises(ValueError, match="train_episodes"):
-        train_world_model(cache, tmp_path, "none", quick=True, progress=False, train_episodes=0)
+        recipes.train_world_model(tmp_path, tmp_path, "none", quick=True, progress=False, train_episodes=0)
+    assert len(built) == 1  # refused before any work
 
 
 @pytest.mark.slow
