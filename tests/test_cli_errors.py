@@ -143,7 +143,7 @@ CASES: list[tuple[str, list[str], str]] = [
                                         "{file}/r"],
      E + "argument --folder: cannot create {file}/r: {file} is not a directory"),
     ("levers: --pair with no levers result", ["levers", "--pair", "a, w 1", "b, w 1", "--out", "{new}"],
-     E + "argument --pair (the levers result OUT/levers.json): {new}/levers.json does not exist"),
+     E + "argument --pair (the levers result under OUT): {new}/levers.json does not exist"),
     ("eval: --guidance nan", ["eval", "--guidance", "nan", "--cache", "{new}", "--out", "{new}"],
      E + "argument --guidance: must be a finite number, got nan"),
     ("demo: --guidance below 0", ["demo", "--guidance", "-1", "--out", "{new}"],

@@ -77,7 +77,7 @@ def _print_pair(path: Path, a: str, b: str) -> int:
     """`levers --pair`: row a minus row b of the levers result at ``path``, clip by clip."""
     from gem4d_lite.studies.levers import pair_rows
 
-    check_in_file(path, "--pair (the levers result OUT/levers.json)")
+    check_in_file(path, "--pair (the levers result under OUT)")
     try:
         pair = pair_rows(json.loads(path.read_text()), a, b)
     except ValueError as error:
@@ -106,7 +106,7 @@ def cmd_levers(args) -> int:
               "(no training beyond that lever's)")
         return 0
     if args.pair:
-        return _print_pair(Path(args.out) / "levers.json", *args.pair)
+        return _print_pair(Path(args.out) / f"{RESULT_STEMS[args.split]}.json", *args.pair)
     for arg in ("episodes", "budget_steps"):
         check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
     check_in_dir(args.checkpoints, "--checkpoints")
@@ -346,7 +346,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--only", help="';'-separated lever titles (see --list)")
     p.add_argument("--list", action="store_true", help="print the levers and exit")
     p.add_argument("--pair", nargs=2, metavar=("ROW_A", "ROW_B"),
-                   help="print row A minus row B of OUT/levers.json, clip by clip (paired intervals), and exit")
+                   help="print row A minus row B of OUT/levers.json (levers_train.json with --split train), clip by "
+                        "clip (paired intervals), and exit")
     p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")
     p.add_argument("--split", choices=("val", "train"), default="val",
                    help="train: grade the first --episodes TRAINING episodes instead (OUT/levers_train.*), to see "

@@ -292,3 +292,7 @@ def test_pair_prints_one_row_minus_another_clip_by_clip(tmp_path, capsys):
     assert "rerun its lever" in capsys.readouterr().err
     assert cli.main(["levers", "--pair", "c, w 2", "b, w 2", "--out", str(tmp_path)]) == 2
     assert "no row 'c, w 2'" in capsys.readouterr().err
+    (tmp_path / "levers_train.json").write_text(json.dumps(result))  # --split train reads the training grades
+    assert cli.main(["levers", "--pair", "a, w 2", "b, w 2", "--split", "train", "--out", str(tmp_path)]) == 0
+    (tmp_path / "levers_train.json").unlink()
+    assert cli.main(["levers", "--pair", "a, w 2", "b, w 2", "--split", "train", "--out", str(tmp_path)]) == 2
