@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gem4d_lite.eval.part_motion import MIN_TRAVEL_PX, followed_centroids, path_progress
+from gem4d_lite.eval.part_motion import final_miss, followed_centroids, path_progress
 from gem4d_lite.eval.protocol import bootstrap_differences
 from gem4d_lite.eval.target_choice import NONE, OTHER, choice_of
 
@@ -20,9 +20,9 @@ PARTS = ("gripper", "object")
 @dataclass
 class MotionGrades:
     """Per clip: progress and final-frame error (px) of the gripper and the object, that error split along and
-    across the part's true path (:func:`final_miss`), the object lost in the last frame, which object the gripper
-    went for (`eval.target_choice.CHOICES`), and the task. NaN where a clip has no such part (the object of a
-    reach)."""
+    across the part's true path (`part_motion.final_miss`), the object lost in the last frame, which object the
+    gripper went for (`eval.target_choice.CHOICES`), and the task. NaN where a clip has no such part (the object
+    of a reach)."""
 
     progress: np.ndarray  # (N, 2) gripper, object
     final_error_px: np.ndarray  # (N, 2)
@@ -31,18 +31,6 @@ class MotionGrades:
     lost: np.ndarray  # (N, 2) bool
     choice: np.ndarray  # (N,) str: "instructed", "other object" or "none"
     tasks: np.ndarray  # (N,) str
-
-
-def final_miss(followed: np.ndarray, truth: np.ndarray, min_travel_px: float = MIN_TRAVEL_PX) -> tuple[float, float]:
-    """The last frame's miss (truth - followed, px) split along and across the true path from frame 0 to the last
-    frame: (short, across). short > 0: the part stopped short of the true end (< 0: went past it); across >= 0: how
-    far to the side of the path's line it ended. followed, truth (F, 2) pixels; NaN where `path_progress` is."""
-    step = truth[-1] - truth[0]
-    length = float(np.linalg.norm(step))
-    if not np.isfinite(length) or length < min_travel_px or np.isnan(followed[-1]).any():
-        return float("nan"), float("nan")
-    miss = (truth[-1] - followed[-1]) / length
-    return float(miss @ step), float(abs(miss[0] * step[1] - miss[1] * step[0]))
 
 
 def grade_motion(frames: np.ndarray | None, episodes: list) -> MotionGrades:
@@ -70,8 +58,8 @@ def _median(values: np.ndarray) -> float:
 
 def summarize(grades: MotionGrades, ceiling: MotionGrades) -> dict[str, dict[str, float]]:
     """Per task and over all clips: median progress (and its share of the ceiling's), median final error and its
-    parts along and across the true path (`final_miss`), the share of clips with the object lost, with the gripper
-    going the wrong way, going for another object of the instructed one's kind and reaching none
+    parts along and across the true path (`part_motion.final_miss`), the share of clips with the object lost, with
+    the gripper going the wrong way, going for another object of the instructed one's kind and reaching none
     (`eval.target_choice`)."""
     out = {}
     for task in ["all", *sorted(set(grades.tasks))]:

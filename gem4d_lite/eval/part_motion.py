@@ -86,11 +86,33 @@ def path_progress(followed: np.ndarray, truth: np.ndarray, min_travel_px: float 
     frame 0 projected on the true one, over the true one's length (0: stood still, 1: arrived,
     < 0: went the other way). followed, truth (F, 2) pixels; NaN when the last frame is lost or not
     visible, or when the true part travels less than ``min_travel_px``."""
-    true_step = truth[-1] - truth[0]
-    length = float(np.linalg.norm(true_step))
-    if not np.isfinite(length) or length < min_travel_px or np.isnan(followed[-1]).any():
+    path = _true_path(followed, truth, min_travel_px)
+    if path is None:
         return float("nan")
-    return float((followed[-1] - truth[0]) @ true_step / length**2)
+    step, length = path
+    return float((followed[-1] - truth[0]) @ step / length**2)
+
+
+def final_miss(followed: np.ndarray, truth: np.ndarray, min_travel_px: float = MIN_TRAVEL_PX) -> tuple[float, float]:
+    """The last frame's miss (truth - followed, px) split along and across the true path from frame 0 to the last
+    frame: (short, across). short > 0: the part stopped short of the true end (< 0: went past it); across >= 0: how
+    far to the side of the path's line it ended. followed, truth (F, 2) pixels; NaN where `path_progress` is."""
+    path = _true_path(followed, truth, min_travel_px)
+    if path is None:
+        return float("nan"), float("nan")
+    step, length = path
+    miss = (truth[-1] - followed[-1]) / length
+    return float(miss @ step), float(abs(miss[0] * step[1] - miss[1] * step[0]))
+
+
+def _true_path(followed: np.ndarray, truth: np.ndarray, min_travel_px: float) -> tuple[np.ndarray, float] | None:
+    """The true displacement (2,) from frame 0 to the last frame and its length, or None where there is no path to
+    grade against: the last frame lost in ``followed``, not visible in ``truth``, or a travel under min_travel_px."""
+    step = truth[-1] - truth[0]
+    length = float(np.linalg.norm(step))
+    if not np.isfinite(length) or length < min_travel_px or np.isnan(followed[-1]).any():
+        return None
+    return step, length
 
 
 def followed_centroids(frames: np.ndarray | None, episode: Episode) -> dict[str, tuple[np.ndarray, np.ndarray]]:

@@ -265,13 +265,11 @@ def link_checkpoints(checkpoints: Path, out: Path, names: tuple[str, ...]) -> No
 
 
 def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0,
-                      steps: int = WORLD_STEPS,
-                      batch_size: int = 16, lr: float = 4e-4, snapshot_every: int = WORLD_SNAPSHOT_EVERY,
-                      quick: bool = False,
-                      progress: bool = True, val_clips: int = 32, name: str | None = None, device: str = "cpu",
-                      train_episodes: int | None = None, teacher_layer: int | None = None,
-                      ema_decay: float = WORLD_EMA_DECAY,
-                      **overrides) -> Path:
+                      steps: int = WORLD_STEPS, batch_size: int = 16, lr: float = 4e-4,
+                      snapshot_every: int = WORLD_SNAPSHOT_EVERY, quick: bool = False, progress: bool = True,
+                      val_clips: int = 32, name: str | None = None,
+                      device: str = "cpu", train_episodes: int | None = None, teacher_layer: int | None = None,
+                      ema_decay: float = WORLD_EMA_DECAY, **overrides) -> Path:
     """Train one world-model variant; grade it on validation clips beside the floors (meta["val"]).
 
     ``train_episodes``: train on the first N training episodes (default: the recipe's 1536; more are built first);
@@ -312,11 +310,9 @@ def train_world_model(cache: str | Path, out: str | Path, variant: str = "none",
         summary = competence_4d(video, vae, config.tokenizer(), val, steps=heun)
     else:
         summary = competence(video, vae, config.tokenizer(), val, steps=heun).summary()
-    meta = {**header["meta"], "val": summary, "val_clips": len(val)}
-    if train_episodes is not None:
-        meta["train_episodes"] = len(clips)
-    if teacher_layer is not None:
-        meta["teacher_layer"] = teacher_layer
+    recorded = {"train_episodes": len(clips) if train_episodes is not None else None, "teacher_layer": teacher_layer}
+    meta = {**header["meta"], "val": summary, "val_clips": len(val),
+            **{key: value for key, value in recorded.items() if value is not None}}
     return save_checkpoint(Path(out) / name, video.state_dict(), "world_model", header["config"], meta,
                            precision=WORLD_PRECISION)  # int8 rounding is idempotent: the same bytes again
 
