@@ -1,5 +1,5 @@
 """The tables of the lever study (``results/levers.md``): every row over all validation clips, the share of the
-latent ceiling per task, where the gripper went, and each row paired with the reference clip by clip."""
+latent ceiling per task, where the gripper ended and went, and each row paired with the reference clip by clip."""
 
 from __future__ import annotations
 
@@ -42,6 +42,7 @@ def levers_markdown(result: dict) -> str:
         cells = [_cell(by_task[t].get("gripper_final_error_px"), "{:.1f}") for t in tasks]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += miss_markdown(summaries, tasks)
+    lines += grounding_markdown(summaries, tasks)
     lines += choice_markdown(summaries, tasks)
     lines += paired_markdown(result.get("paired_with_reference", {}),
                              result.get("paired_final_error_with_reference", {}))
@@ -79,6 +80,23 @@ def miss_markdown(summaries: dict, tasks: list[str]) -> list[str]:
              "| row | all | " + " | ".join(tasks) + " |", "|---|---|" + "---|" * len(tasks)]
     for name, by_task in rows.items():
         cells = [" / ".join(_cell(by_task[t].get(k), "{:.1f}") for k in ("gripper_short_px", "gripper_across_px"))
+                 for t in ["all", *tasks]]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def grounding_markdown(summaries: dict, tasks: list[str]) -> list[str]:
+    """Lines of the per-task table of how far the gripper's and the block's last positions follow the scene
+    (`eval.motion_grades.grounding_slope`; rows graded before it was recorded are left out)."""
+    rows = {name: by_task for name, by_task in summaries.items() if "gripper_grounding" in by_task["all"]}
+    if not rows:
+        return []
+    lines = ["", "Whether the parts end where each scene says (gripper / block): the slope of the followed last "
+             "position on the true one over the task's clips (`eval.motion_grades.grounding_slope`), 1 where each "
+             "clip ends where its scene asks, 0 where every clip ends at the task's usual place whatever the scene:",
+             "", "| row | all | " + " | ".join(tasks) + " |", "|---|---|" + "---|" * len(tasks)]
+    for name, by_task in rows.items():
+        cells = [" / ".join(_cell(by_task[t].get(k), "{:.2f}") for k in ("gripper_grounding", "object_grounding"))
                  for t in ["all", *tasks]]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines

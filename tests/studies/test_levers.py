@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gem4d_lite.eval.motion_grades import final_miss, grade_motion, paired_progress, summarize
+from gem4d_lite.eval.motion_grades import (MotionGrades, final_miss, grade_motion, grounding_slope, paired_progress,
+                                          summarize)
 from gem4d_lite.studies.levers import GUIDANCE, LEVERS, keep_earlier_levers, lever_name, levers_markdown
 
 
@@ -74,6 +75,35 @@ def test_zero_motion_stops_a_whole_path_short_and_the_table_splits_the_miss(epis
     table = levers_markdown(result).split("along its true path")[1].split("\n\n")[1].splitlines()
     assert table[0] == "| row | all | " + " | ".join(sorted(e.task for e in episodes)) + " |"
     assert table[3].startswith("| zero motion | ") and "/ 0.0 |" in table[3]
+
+
+def test_the_grounding_slope_is_one_where_ends_follow_the_scene_and_zero_where_they_do_not():
+    true_end = np.array([[10.0, 40.0], [30.0, 20.0], [50.0, 44.0], [20.0, 10.0]])
+    assert grounding_slope(true_end, true_end) == pytest.approx(1.0)
+    assert grounding_slope(np.repeat([[31.0, 29.0]], 4, axis=0), true_end) == pytest.approx(0.0)  # the usual place
+    halfway = true_end.mean(0) + 0.5 * (true_end - true_end.mean(0)) + 7.0  # an offset does not count, a pull does
+    assert grounding_slope(halfway, true_end) == pytest.approx(0.5)
+    lost = true_end.copy()
+    lost[0] = np.nan
+    assert grounding_slope(lost, true_end) == pytest.approx(1.0)  # a lost clip is left out
+    assert np.isnan(grounding_slope(true_end[:2], true_end[:2]))  # too few clips
+    groups = np.array(["a", "a", "a", "b"])  # b's one clip is too few and left out; a is centered on its own mean
+    assert grounding_slope(true_end + np.array([[0, 0]] * 3 + [[50, 50]]), true_end, groups) == pytest.approx(1.0)
+
+
+def test_grades_keep_the_ends_and_the_summary_their_slope(episodes):
+    truth = grade_motion(np.stack([e.rgb for e in episodes]), episodes)
+    has = np.isfinite(truth.true_end_px[:, 0]).all(1)
+    assert np.abs(truth.end_px[has, 0] - truth.true_end_px[has, 0]).max() < 3.0  # the follower on the true frames
+    assert grounding_slope(truth.end_px[:, 0], truth.true_end_px[:, 0]) > 0.9
+    n = 6  # one task, six clips: the gripper always ends at the same place
+    true_end = np.stack([np.linspace(10, 50, n), np.linspace(30, 20, n)], 1)[:, None].repeat(2, 1)
+    nan = np.full((n, 2), np.nan)
+    grades = MotionGrades(np.full((n, 2), 0.5), nan, nan, nan, np.full((n, 2, 2), 30.0), true_end,
+                          np.zeros((n, 2), bool), np.array(["instructed"] * n), np.array(["slide"] * n))
+    summary = summarize(grades, grades)
+    assert summary["slide"]["gripper_grounding"] == pytest.approx(0.0)
+    assert summary["all"]["object_grounding"] == pytest.approx(0.0)
 
 
 def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
