@@ -144,6 +144,10 @@ CASES: list[tuple[str, list[str], str]] = [
      E + "argument --folder: cannot create {file}/r: {file} is not a directory"),
     ("levers: --pair with no levers result", ["levers", "--pair", "a, w 1", "b, w 1", "--out", "{new}"],
      E + "argument --pair (the levers result under OUT): {new}/levers.json does not exist"),
+    ("levers: --heldout-loss of a run without snapshots", ["levers", "--heldout-loss", "no-such-run", "--cache",
+                                                             "{new}", "--out", "{new}"],
+     E + "argument --heldout-loss: no snapshots under {new}/runs for ['no-such-run'] (a lever title or a run folder "
+         "name)"),
     ("eval: --guidance nan", ["eval", "--guidance", "nan", "--cache", "{new}", "--out", "{new}"],
      E + "argument --guidance: must be a finite number, got nan"),
     ("demo: --guidance below 0", ["demo", "--guidance", "-1", "--out", "{new}"],

@@ -94,6 +94,27 @@ def _print_pair(path: Path, a: str, b: str) -> int:
     return 0
 
 
+def _heldout_loss(args) -> int:
+    """`levers --heldout-loss`: the runs' training objective on training and validation clips, per snapshot."""
+    from gem4d_lite.checkpoints.loaders import checkpoint_dir
+    from gem4d_lite.studies.heldout_loss import RESULT_NAME, heldout_losses
+    from gem4d_lite.studies.lever_list import LEVERS, lever_name
+
+    check_int("--episodes", args.episodes, 1)
+    runs = [lever_name(r) if r in LEVERS else r for r in args.heldout_loss]
+    missing = [r for r, name in zip(args.heldout_loss, runs) if not (Path(args.cache) / "runs" / name / "snapshots")
+               .is_dir()]
+    if missing:
+        raise CLIError(f"argument --heldout-loss: no snapshots under {Path(args.cache) / 'runs'} for {missing} (a "
+                       "lever title or a run folder name)")
+    check_out_dir(args.out)
+    heldout_losses(runs, args.episodes, args.cache, args.out, args.checkpoints or checkpoint_dir(),
+                   command=command_line(args), progress=not args.no_progress)
+    print((Path(args.out) / f"{RESULT_NAME}.md").read_text())
+    print(f"wrote {Path(args.out) / RESULT_NAME}.md and .json")
+    return 0
+
+
 def cmd_levers(args) -> int:
     from gem4d_lite.studies.levers import (LEVERS, RESULT_STEMS, SAMPLER_STEPS, SAMPLER_TITLE, TEMPERATURE_OF,
                                            TEMPERATURE_TITLE, TEMPERATURES, run_levers)
@@ -107,6 +128,8 @@ def cmd_levers(args) -> int:
         return 0
     if args.pair:
         return _print_pair(Path(args.out) / f"{RESULT_STEMS[args.split]}.json", *args.pair)
+    if args.heldout_loss:
+        return _heldout_loss(args)
     for arg in ("episodes", "budget_steps"):
         check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
     check_in_dir(args.checkpoints, "--checkpoints")
@@ -348,6 +371,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--pair", nargs=2, metavar=("ROW_A", "ROW_B"),
                    help="print row A minus row B of OUT/levers.json (levers_train.json with --split train), clip by "
                         "clip (paired intervals), and exit")
+    p.add_argument("--heldout-loss", nargs="+", metavar="RUN",
+                   help="instead: the training objective of these runs (lever titles or folders under CACHE/runs) on "
+                        "--episodes training and validation clips, snapshot by snapshot (OUT/heldout_loss.*), and exit")
     p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")
     p.add_argument("--split", choices=("val", "train"), default="val",
                    help="train: grade the first --episodes TRAINING episodes instead (OUT/levers_train.*), to see "

@@ -166,6 +166,16 @@ def object_weights(moved_objects: np.ndarray, latent_size: int, weight: float) -
     return (1.0 + weight * covered).view(n, f, 1, latent_size, latent_size)
 
 
+def clip_weights(clips: Clips, config: WorldModelConfig) -> torch.Tensor | None:
+    """The per-latent-cell weights of L_vid that ``config`` trains with (`object_weights` of the pixels its
+    ``weight_parts`` names), (N, F, 1, h, w); None for the plain mean (object_weight 0)."""
+    if config.object_weight <= 0:
+        return None
+    weighted = {"objects": clips.moved_objects, "gripper": clips.moved_objects | clips.gripper,
+                "moving": clips.moving}[config.weight_parts]
+    return object_weights(weighted, config.latent_size, config.object_weight)
+
+
 def standardize(tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Per-channel standardization over all clips and tokens: (standardized, mean (D,), std (D,))."""
     mean = tokens.mean(dim=(0, 1))
@@ -217,10 +227,7 @@ class WorldModelJob:
             video.residual_scale.copy_(change.transpose(0, 2).flatten(1).std(dim=1).clamp_min(1e-3))
         with torch.no_grad():
             self.latents = video.to_flow_space(latents[:, 1:], self.first).contiguous()
-        weighted = {"objects": clips.moved_objects, "gripper": clips.moved_objects | clips.gripper,
-                    "moving": clips.moving}[config.weight_parts]
-        self.weights = (object_weights(weighted, config.latent_size, config.object_weight)
-                        if config.object_weight > 0 else None)
+        self.weights = clip_weights(clips, config)
 
     def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:
         index = random_indices(generator, len(self.latents), batch_size)
