@@ -15,7 +15,7 @@ from gem4d_lite.models.video_dit import VideoDiT
 
 VARIANTS = ("none", "dep", "static", "dynamic", "repa", "gf", "tesseract")
 VARIANT_FIELDS = ("gf_scale_weight", "depth_subcells")  # set for gf / tesseract only (None elsewhere)
-OFF_BY_DEFAULT = ("instruction_tokens",)  # added after the shipped set: a record leaves them out while off
+OFF_BY_DEFAULT = ("instruction_tokens", "mirror")  # added after the shipped set: a record leaves them out while off
 TEACHER_OF = {"static": "static", "dynamic": "dynamic", "repa": "dynamic", "gf": "dynamic"}
 TESSERACT_SUBCELLS = 2  # 2 x 2 log depths per latent cell: D = 4 channels, as many as the VAE latent's
 WEIGHT_PARTS = ("objects", "gripper", "moving")
@@ -43,7 +43,9 @@ class WorldModelConfig:
     gf_scale_weight: ``gf`` only, the weight of its scale term in L_geo (None = :data:`GF_SCALE_WEIGHT`);
     depth_subcells: ``tesseract`` only, s x s log depths per latent cell (None = :data:`TESSERACT_SUBCELLS`);
     instruction_tokens: the instruction's words also enter the video DiT's attention as tokens
-    (CogVideoX's joint attention over text and video), beside the adaLN embedding (:class:`VideoDiT`).
+    (CogVideoX's joint attention over text and video), beside the adaLN embedding (:class:`VideoDiT`);
+    mirror: each training clip is shown mirrored left to right half of the time (a mirrored tabletop world, whose
+    instructions name no side; ``none`` only, whose targets are the frames alone).
     gf_scale_weight and depth_subcells stay None for the other variants and instruction_tokens stays off unless
     asked for, so configs (and checkpoints written before these fields existed) mean exactly what they meant
     before; see :meth:`as_dict`.
@@ -74,6 +76,7 @@ class WorldModelConfig:
     gf_scale_weight: float | None = None
     depth_subcells: int | None = None
     instruction_tokens: bool = False
+    mirror: bool = False
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -84,6 +87,9 @@ class WorldModelConfig:
             raise ValueError(f"weight_parts must be one of {WEIGHT_PARTS}, got {self.weight_parts!r}")
         if not 0 <= self.instruction_dropout < 1:
             raise ValueError(f"instruction_dropout must lie in [0, 1), got {self.instruction_dropout}")
+        if self.mirror and self.variant != "none":
+            raise ValueError(f"mirror applies to variant 'none' only (its geometry targets or depth would have to be "
+                             f"mirrored too), got {self.variant!r}")
         self._resolve("gf_scale_weight", "gf", GF_SCALE_WEIGHT)
         self._resolve("depth_subcells", "tesseract", TESSERACT_SUBCELLS)
         if self.variant == "gf" and not self.gf_scale_weight >= 0:

@@ -46,6 +46,10 @@ LEVERS: dict[str, dict] = {
     # compute stopped buying precision past 3x: weight the gripper's pixels too (not the arm's, as "every moving part")
     "gripper and block weight, instruction tokens, 3x the compute, EMA 0.999": {
         "weight_parts": "gripper", "instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
+    # on validation every model ends the gripper where the task usually ends, not where the scene asks (grounding
+    # near 0; near 1 on its training clips): mirrored clips double the layouts it sees, at the 3x seeds' compute
+    "mirrored clips, instruction tokens, 3x the compute, EMA 0.999": {
+        "mirror": True, "instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
 }
 # a lever's training-loop settings: budget (x budget_steps), EMA, seed, training episodes (x the recipe's 1536)
 LOOP_FIELDS = ("compute", "ema_decay", "seed", "data")

@@ -26,7 +26,9 @@ geometry branch either, its depth is part of the video DiT (and of its samples).
 
 Targets g_0 come from FROZEN models, so they are computed once for every training clip
 (:func:`geometry_targets`) and standardized per channel. Each batch carries all of its
-randomness (times, noise, mask scores), so the loss is a pure function of the batch.
+randomness (times, noise, mask scores, which clips are shown mirrored), so the loss is a pure function of the
+batch. With ``mirror`` (``none`` only) the frames of the clips are also encoded mirrored left to right, and each
+batch sample is drawn mirrored with probability 1/2: a mirrored tabletop world, whose instructions name no side.
 The geometry flow uses the same t as the video flow (the paper writes both losses at one t).
 The gradient of L_geo reaches the video DiT only through m_t (the geometry DiT's only scene
 input), which is paper Eq. 8 and is checked numerically in tests.
@@ -228,6 +230,13 @@ class WorldModelJob:
         with torch.no_grad():
             self.latents = video.to_flow_space(latents[:, 1:], self.first).contiguous()
         self.weights = clip_weights(clips, config)
+        self.mirrored = None  # config.mirror: the same clips mirrored left to right (latents, first, weights)
+        if config.mirror:
+            flipped = encode_clips(vae, np.ascontiguousarray(clips.rgb[:, :, :, ::-1]))
+            with torch.no_grad():
+                future = video.to_flow_space(flipped[:, 1:], flipped[:, 0]).contiguous()
+            weights = torch.flip(self.weights, dims=[-1]) if self.weights is not None else None  # exact: 4x4 pooling
+            self.mirrored = {"latents": future, "first": flipped[:, 0].contiguous(), "weights": weights}
 
     def batch(self, generator: torch.Generator, batch_size: int, device: torch.device) -> dict:
         index = random_indices(generator, len(self.latents), batch_size)
@@ -244,6 +253,11 @@ class WorldModelJob:
             g0 = self.g0[index]
             out.update(g0=g0, g_noise=torch.randn(g0.shape, generator=generator),
                        mask_scores=torch.rand(g0.shape[:2], generator=generator))
+        if self.mirrored is not None:  # drawn last, as the dropout: the rest of the batch stream is unchanged
+            flip = torch.rand(batch_size, generator=generator) < 0.5
+            for key, mirrored in self.mirrored.items():
+                if mirrored is not None:
+                    out[key][flip] = mirrored[index[flip]]
         return {k: v.to(device) for k, v in out.items()}
 
     def config(self) -> dict:

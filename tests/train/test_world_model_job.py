@@ -18,6 +18,7 @@ from gem4d_lite.models.teacher import GeometryTeacher
 from gem4d_lite.models.vae import TinyVAE, encode_clips
 from gem4d_lite.models.world_model import rollout, rollout_noise
 from gem4d_lite.models.world_model_config import VARIANTS, WorldModelConfig
+from gem4d_lite.train.jobs import random_indices
 from gem4d_lite.train.world_model_job import (JointObjective, WorldModelJob, depth_tokens, object_weights, standardize,
                                               teacher_tokens)
 
@@ -493,3 +494,32 @@ def test_a_checkpoint_from_before_object_weight_loads_as_the_plain_mean(tmp_path
     del recorded["object_weight"]  # as written before the field existed
     save_checkpoint(tmp_path / "old", video.state_dict(), "world_model", recorded)
     assert load_world_model(tmp_path / "old")[1].object_weight == 0.0
+
+
+def test_mirror_shows_about_half_of_each_batch_mirrored_and_leaves_the_rest_of_the_stream_alone():
+    clips = _clips(n=6)
+    plain = WorldModelJob(clips, _vae(), _config("none", object_weight=5.0))
+    mirror = WorldModelJob(clips, _vae(), _config("none", object_weight=5.0, mirror=True))
+    a = plain.batch(torch.Generator().manual_seed(5), 32, torch.device("cpu"))
+    b = mirror.batch(torch.Generator().manual_seed(5), 32, torch.device("cpu"))
+    flipped = torch.tensor([not torch.equal(x, y) for x, y in zip(a["latents"], b["latents"])])
+    assert 4 <= int(flipped.sum()) <= 28  # about half, drawn per sample
+    for key in ("ids", "t", "noise"):
+        assert torch.equal(a[key], b[key])  # the draws before the mirror's are unchanged
+    assert torch.equal(a["latents"][~flipped], b["latents"][~flipped])
+    assert torch.equal(b["weights"][flipped], torch.flip(a["weights"][flipped], dims=[-1]))
+    index = random_indices(torch.Generator().manual_seed(5), len(clips.rgb), 32)
+    # the mirrored rows are the VAE's latents of the mirrored frames, in the unmirrored clips' flow space
+    latents = encode_clips(_vae(), np.ascontiguousarray(clips.rgb[:, :, :, ::-1]))
+    video = mirror.module.video
+    assert torch.equal(video.residual_scale, plain.module.video.residual_scale)
+    assert torch.equal(b["first"][flipped], latents[index[flipped], 0])
+    assert torch.allclose(b["latents"][flipped], video.to_flow_space(latents[:, 1:], latents[:, 0])[index[flipped]],
+                          atol=1e-6)
+
+
+def test_mirror_is_for_the_plain_variant_and_left_out_of_the_record_while_off():
+    with pytest.raises(ValueError, match="mirror applies to variant 'none' only"):
+        _config("dynamic", mirror=True)
+    assert "mirror" not in _config("none").as_dict()
+    assert _config("none", mirror=True).as_dict()["mirror"] is True
