@@ -25,11 +25,11 @@ from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import Clips, load_clips
 from gem4d_lite.eval.learning_curve import snapshot_stems
 from gem4d_lite.flow.losses import flow_matching_loss
-from gem4d_lite.flow.path import interpolate
+from gem4d_lite.flow.path import interpolate, target_velocity
 from gem4d_lite.models.vae import TinyVAE, encode_clips
 from gem4d_lite.models.video_dit import VideoDiT
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.train.world_model_job import clip_weights
+from gem4d_lite.train.world_model_job import clip_weights, object_weights
 
 TIMES = (0.2, 0.4, 0.6, 0.8, 0.95)  # flow times the loss is averaged over (t = 1 is noise)
 RESULT_NAME = "heldout_loss"
@@ -37,8 +37,10 @@ SPLITS = ("train", "val")
 
 
 def clip_flow_loss(video: VideoDiT, config: WorldModelConfig, latents: torch.Tensor, clips: Clips,
-                   times: tuple[float, ...] = TIMES, noise_seed: int = 0, batch: int = 32) -> list[float]:
-    """L_vid (weighted as in training, no instruction dropout) of the clips at each flow time, one value per time.
+                   times: tuple[float, ...] = TIMES, noise_seed: int = 0, batch: int = 32) -> dict[str, list[float]]:
+    """At each flow time: ``"objective"``, L_vid as weighted in training (no instruction dropout), and
+    ``"gripper"``, the squared velocity error on the gripper's latent cells alone (each cell weighted by the share
+    of its pixels that show the gripper in the frame or in I_0, over all clips), one value per time each.
 
     latents: (N, F + 1, C, h, w) the VAE latents of ``clips`` (`encode_clips`); the noise of clip i is the same
     for every time and every model (seed ``noise_seed``), so two snapshots differ only in their weights."""
@@ -46,9 +48,10 @@ def clip_flow_loss(video: VideoDiT, config: WorldModelConfig, latents: torch.Ten
         raise ValueError("the held-out loss reads RGB latents only; a model with depth channels needs its depth")
     ids = config.tokenizer().encode(list(clips.instructions))
     weights = clip_weights(clips, config)
+    gripper = object_weights(clips.gripper, config.latent_size, 1.0) - 1.0  # (N, F, 1, h, w) gripper coverage
     generator = torch.Generator().manual_seed(noise_seed)
     noise = torch.randn(latents[:, 1:].shape, generator=generator)
-    totals = np.zeros(len(times))
+    objective, gripper_error = np.zeros(len(times)), np.zeros(len(times))
     with torch.no_grad():
         for start in range(0, len(latents), batch):
             part = slice(start, start + batch)
@@ -58,14 +61,19 @@ def clip_flow_loss(video: VideoDiT, config: WorldModelConfig, latents: torch.Ten
             for k, t in enumerate(times):
                 tt = torch.full((len(x),), float(t))
                 velocity = video(interpolate(x, noise[part], tt), tt, first, ids[part])
-                totals[k] += float(flow_matching_loss(velocity, x, noise[part], mask=w)) * len(x)
-    return (totals / len(latents)).tolist()
+                objective[k] += float(flow_matching_loss(velocity, x, noise[part], mask=w)) * len(x)
+                squared = (velocity - target_velocity(x, noise[part])) ** 2
+                gripper_error[k] += float((squared.mean(dim=2, keepdim=True) * gripper[part]).sum())
+    coverage = float(gripper.sum())
+    return {"objective": (objective / len(latents)).tolist(),
+            "gripper": (gripper_error / coverage).tolist() if coverage > 0 else [float("nan")] * len(times)}
 
 
 def loss_curve(run_dir: str | Path, final_stem: str | Path | None, latents: dict[str, torch.Tensor],
                clips: dict[str, Clips], progress: bool = True) -> list[dict]:
-    """One row per snapshot of ``run_dir`` and the final checkpoint: {"step", "train", "val", "train_by_t",
-    "val_by_t"} (the mean over TIMES, and per time), ``latents`` and ``clips`` keyed by split."""
+    """One row per snapshot of ``run_dir`` and the final checkpoint: {"step", "train", "val", "train_gripper",
+    "val_gripper", "train_by_t", "val_by_t"} (the objective and the gripper cells' error, means over TIMES; the
+    objective per time), ``latents`` and ``clips`` keyed by split."""
     stems = snapshot_stems(run_dir)
     if final_stem is not None and Path(final_stem).with_suffix(".json").exists():
         stems.append(Path(final_stem))
@@ -76,25 +84,32 @@ def loss_curve(run_dir: str | Path, final_stem: str | Path | None, latents: dict
         header = read_header(stem)["meta"]
         row = {"step": header.get("step", header.get("steps"))}
         for split in SPLITS:
-            by_t = clip_flow_loss(video, config, latents[split], clips[split])
-            row[split], row[f"{split}_by_t"] = float(np.mean(by_t)), by_t
+            losses = clip_flow_loss(video, config, latents[split], clips[split])
+            row[split], row[f"{split}_gripper"] = float(np.mean(losses["objective"])), float(np.mean(losses["gripper"]))
+            row[f"{split}_by_t"] = losses["objective"]
         rows.append(row)
     return rows
 
 
-def heldout_markdown(curves: dict[str, list[dict]], clip_count: int) -> str:
-    """Per run: the training and held-out objective at each snapshot, their gap, and the held-out minimum."""
+def heldout_markdown(curves: dict[str, list[dict]], clip_count: int, commands: list[dict] | None = None) -> str:
+    """Per run: the training and held-out objective at each snapshot, their gap, and the held-out minimum; then the
+    commands that made the curves."""
     lines = [f"The training objective (L_vid, block-weighted, mean over flow times {', '.join(map(str, TIMES))}) on "
              f"the first {clip_count} training clips and the first {clip_count} validation clips, same noise for "
-             "every snapshot (`studies.heldout_loss`). A gap that widens while the validation loss stops falling is "
-             "memorization.", ""]
+             "every snapshot (`studies.heldout_loss`), and the squared velocity error on the gripper's latent cells alone "
+             "(not weighted in training). A gap that widens while the validation loss stops falling is memorization.",
+             ""]
     for run, rows in curves.items():
         best = min(rows, key=lambda r: r["val"])
         lines += [f"**{run}** (validation minimum at step {best['step']}: {best['val']:.3f})", "",
-                  "| step | training clips | validation clips | gap |", "|---|---|---|---|"]
-        lines += [f"| {r['step']} | {r['train']:.3f} | {r['val']:.3f} | {r['val'] - r['train']:+.3f} |" for r in rows]
+                  "| step | training clips | validation clips | gap | gripper cells: training | validation |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r['step']} | {r['train']:.3f} | {r['val']:.3f} | {r['val'] - r['train']:+.3f} | "
+                  f"{r['train_gripper']:.3f} | {r['val_gripper']:.3f} |" for r in rows]
         lines.append("")
-    return "\n".join(lines)
+    if commands:
+        lines.append("Commands: " + "; ".join(f"`{c['command']}`" for c in commands) + ".")
+    return "\n".join(lines) + "\n"
 
 
 def heldout_losses(runs: list[str], clip_count: int, cache: str | Path, out: str | Path, checkpoints: str | Path,
@@ -117,8 +132,10 @@ def heldout_losses(runs: list[str], clip_count: int, cache: str | Path, out: str
         own = run_dir / "world_model"
         final = own if own.with_suffix(".json").exists() else Path(checkpoints) / run
         curves[run] = loss_curve(run_dir, final, latents, clips, progress)
-    result = stamp({"clips": clip_count, "times": list(TIMES), "command": command, "curves": curves}, earlier)
+    commands = [c for c in (earlier or {}).get("commands", []) if c.get("runs") != runs] + [
+        {"command": command, "runs": runs}]  # what made each run's curve (a rerun replaces its entry)
+    result = stamp({"clips": clip_count, "times": list(TIMES), "commands": commands, "curves": curves}, earlier)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=1))
-    path.with_suffix(".md").write_text(heldout_markdown(curves, clip_count))
+    path.with_suffix(".md").write_text(heldout_markdown(curves, clip_count, commands))
     return curves

@@ -22,6 +22,7 @@ def setting(random_clips):
     torch.manual_seed(0)
     clips = random_clips(n=5, frames=3, size=16, instructions=INSTRUCTIONS)
     clips.moved_objects[:, :, 4:8, 4:8] = True
+    clips.gripper[:, :, 8:12, 0:4] = True  # exactly latent cell (2, 0) of every frame
     vae = TinyVAE(latent_channels=4, widths=(8, 8, 8))
     config = WorldModelConfig(variant="none", hidden=32, depth=2, heads=4, patch=2, latent_size=4, num_frames=2,
                               vocabulary=world_vocabulary(), object_weight=5.0, instruction_tokens=True)
@@ -41,9 +42,15 @@ def test_the_heldout_loss_is_the_training_objective_with_the_same_noise(setting)
              "weights": job.weights}
     with torch.no_grad():
         trained_on, _ = job.module.video_loss(batch)
-    by_t = clip_flow_loss(job.module.video, config, latents, clips, times=(0.6, 0.95), noise_seed=3)
+    losses = clip_flow_loss(job.module.video, config, latents, clips, times=(0.6, 0.95), noise_seed=3)
+    by_t = losses["objective"]
     assert by_t[0] == pytest.approx(float(trained_on), rel=1e-5)
     assert by_t[1] != pytest.approx(by_t[0])  # another flow time, another loss
+    with torch.no_grad():  # the gripper's cells alone: the squared error of latent cell (2, 0), over every clip
+        x_t = batch["noise"] * 0.6 + batch["latents"] * 0.4
+        velocity = job.module.video(x_t, t, job.first, job.ids)
+    error = ((velocity - (noise - job.latents)) ** 2)[:, :, :, 2, 0].mean()
+    assert losses["gripper"][0] == pytest.approx(float(error), rel=1e-5)
 
 
 def test_the_heldout_loss_does_not_depend_on_the_batching(setting):
@@ -51,11 +58,14 @@ def test_the_heldout_loss_does_not_depend_on_the_batching(setting):
     latents = encode_clips(vae, clips.rgb)
     whole = clip_flow_loss(job.module.video, config, latents, clips, noise_seed=3)
     one_by_one = clip_flow_loss(job.module.video, config, latents, clips, noise_seed=3, batch=2)
-    assert np.allclose(whole, one_by_one, rtol=1e-5)
+    for key in ("objective", "gripper"):
+        assert np.allclose(whole[key], one_by_one[key], rtol=1e-5)
 
 
 def test_the_table_names_each_runs_validation_minimum():
-    rows = [{"step": s, "train": tr, "val": va} for s, tr, va in ((500, 2.0, 2.1), (1000, 1.0, 1.2), (1500, 0.5, 1.4))]
-    table = heldout_markdown({"lever_x": rows}, clip_count=8)
+    rows = [{"step": s, "train": tr, "val": va, "train_gripper": 0.5, "val_gripper": 0.75}
+            for s, tr, va in ((500, 2.0, 2.1), (1000, 1.0, 1.2), (1500, 0.5, 1.4))]
+    table = heldout_markdown({"lever_x": rows}, clip_count=8, commands=[{"command": "gem4d-lite levers x"}])
     assert "**lever_x** (validation minimum at step 1000: 1.200)" in table
-    assert "| 1500 | 0.500 | 1.400 | +0.900 |" in table
+    assert "| 1500 | 0.500 | 1.400 | +0.900 | 0.500 | 0.750 |" in table
+    assert table.endswith("Commands: `gem4d-lite levers x`.\n")
