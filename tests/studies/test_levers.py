@@ -112,6 +112,16 @@ def test_lever_names_are_checkpoint_stems_and_the_guidance_sweep_includes_off():
     assert any(g.scale == 1.0 for g in GUIDANCE.values())
 
 
+def test_every_lever_is_a_valid_none_config_plus_loop_settings():
+    from gem4d_lite.models.world_model_config import WorldModelConfig
+    from gem4d_lite.studies.lever_list import LOOP_FIELDS, base_settings
+
+    for title, change in LEVERS.items():
+        config = WorldModelConfig(variant="none", **{**base_settings(),
+                                                     **{k: v for k, v in change.items() if k not in LOOP_FIELDS}})
+        assert all(getattr(config, k) == v for k, v in change.items() if k not in LOOP_FIELDS), title
+
+
 def test_step_costs_are_one_measurement_per_architecture(monkeypatch):
     from gem4d_lite.studies import levers
     from gem4d_lite.studies.levers import step_costs
