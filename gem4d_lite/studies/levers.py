@@ -183,7 +183,7 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     earlier = _earlier_result(Path(out) / f"{RESULT_STEMS[split]}.json", episodes, budget_steps, quick, reference_sha)
     costs_path = Path(cache) / "levers" / "step_costs.json"
     # the costs the earlier levers were sized by: measured once, on a quiet machine, before the first one trained
-    known = json.loads(costs_path.read_text()) if costs_path.exists() else earlier["step_costs_s"] if earlier else {}
+    known = json.loads(costs_path.read_text()) if costs_path.exists() else sized_by(Path(out), earlier)
     costs = known_architecture_costs(known, trained)
     if not set(trained) <= set(costs):
         costs = missing_step_costs(trained, costs, quick)
@@ -243,6 +243,15 @@ def run_levers(cache: str | Path, out: str | Path, titles: list[str] | None = No
     (out / f"{RESULT_STEMS[split]}.json").write_text(json.dumps(_finite(result), indent=1, allow_nan=False))
     (out / f"{RESULT_STEMS[split]}.md").write_text(result["markdown"])
     return result
+
+
+def sized_by(out: Path, earlier: dict | None) -> dict[str, float]:
+    """The step costs the earlier levers were sized by, when the cache has lost its copy: those of ``earlier``, else
+    of the validation result under ``out`` (a first ``--split train`` run must not measure a new unit), else {}."""
+    if earlier:
+        return earlier["step_costs_s"]
+    path = out / f"{RESULT_STEMS['val']}.json"
+    return json.loads(path.read_text()).get("step_costs_s", {}) if path.exists() else {}
 
 
 def missing_step_costs(titles: list[str], earlier_costs: dict[str, float], quick: bool = False) -> dict[str, float]:

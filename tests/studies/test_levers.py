@@ -150,6 +150,17 @@ def test_a_new_architecture_is_measured_beside_the_base_step_and_kept_in_the_ear
     assert levers.missing_step_costs(["instruction tokens in attention"], {}) == measured
 
 
+def test_without_the_caches_copy_the_costs_come_from_the_earlier_result_then_the_validation_one(tmp_path):
+    import json
+
+    from gem4d_lite.studies.levers import sized_by
+
+    assert sized_by(tmp_path, None) == {}
+    (tmp_path / "levers.json").write_text(json.dumps({"step_costs_s": {"reference": 0.5}}))
+    assert sized_by(tmp_path, None) == {"reference": 0.5}  # a first --split train run: the validation run's unit
+    assert sized_by(tmp_path, {"step_costs_s": {"reference": 0.4}}) == {"reference": 0.4}
+
+
 def test_a_second_run_keeps_the_rows_of_levers_it_does_not_rerun():
     earlier = {"steps": {"3000-step none s0 (no dropout)": 3000, "recipe + dropout": 3000, "width 224": 1824},
                "summaries": {"recipe + dropout, w 1": {"all": {"x": 1}}, "width 224, w 1": {"all": {"x": 2}},
