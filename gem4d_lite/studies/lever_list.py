@@ -43,6 +43,9 @@ LEVERS: dict[str, dict] = {
     # on training episodes the 5x models end 2.8-2.9 px off (validation 6.8-7.3); 4x the episodes at 3x fit them less
     "instruction tokens, 5x the compute, EMA 0.999, 4x the data": {"instruction_tokens": True, "compute": 5.0,
                                                                    "ema_decay": 0.999, "data": 4.0},
+    # 4x the episodes at 5x: the gripper 5.6 px off and the held-out loss still falling at the last step, gap +0.08
+    "instruction tokens, 8x the compute, EMA 0.999, 4x the data": {"instruction_tokens": True, "compute": 8.0,
+                                                                   "ema_decay": 0.999, "data": 4.0},
     # compute stopped buying precision past 3x: weight the gripper's pixels too (not the arm's, as "every moving part")
     "gripper and block weight, instruction tokens, 3x the compute, EMA 0.999": {
         "weight_parts": "gripper", "instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
