@@ -96,7 +96,6 @@ def _print_pair(path: Path, a: str, b: str) -> int:
 
 def _heldout_loss(args) -> int:
     """`levers --heldout-loss`: the runs' training objective on training and validation clips, per snapshot."""
-    from gem4d_lite.checkpoints.loaders import checkpoint_dir
     from gem4d_lite.studies.heldout_loss import RESULT_NAME, heldout_losses
     from gem4d_lite.studies.lever_list import LEVERS, lever_name
 
@@ -108,8 +107,8 @@ def _heldout_loss(args) -> int:
         raise CLIError(f"argument --heldout-loss: no snapshots under {Path(args.cache) / 'runs'} for {missing} (a "
                        "lever title or a run folder name)")
     check_out_dir(args.out)
-    heldout_losses(runs, args.episodes, args.cache, args.out, args.checkpoints or checkpoint_dir(),
-                   command=command_line(args), progress=not args.no_progress)
+    heldout_losses(runs, args.episodes, args.cache, args.out, args.checkpoints, command=command_line(args),
+                   progress=not args.no_progress)
     print((Path(args.out) / f"{RESULT_NAME}.md").read_text())
     print(f"wrote {Path(args.out) / RESULT_NAME}.md and .json")
     return 0

@@ -22,9 +22,9 @@ PARTS = ("gripper", "object")
 @dataclass
 class MotionGrades:
     """Per clip: progress and final-frame error (px) of the gripper and the object, that error split along and
-    across the part's true path (`part_motion.final_miss`), its last position and the true one, the object lost in the last frame, which object the
-    gripper went for (`eval.target_choice.CHOICES`), and the task. NaN where a clip has no such part (the object
-    of a reach)."""
+    across the part's true path (`part_motion.final_miss`), its last position and the true one, the object lost
+    in the last frame, which object the gripper went for (`eval.target_choice.CHOICES`), and the task. NaN where a
+    clip has no such part (the object of a reach)."""
 
     progress: np.ndarray  # (N, 2) gripper, object
     final_error_px: np.ndarray  # (N, 2)

@@ -20,7 +20,7 @@ import torch
 from tqdm.auto import tqdm
 
 from gem4d_lite.checkpoints.io import read_header
-from gem4d_lite.checkpoints.loaders import load_vae, load_world_model
+from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
 from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import Clips, load_clips
 from gem4d_lite.eval.learning_curve import snapshot_stems
@@ -96,9 +96,9 @@ def heldout_markdown(curves: dict[str, list[dict]], clip_count: int, commands: l
     commands that made the curves."""
     lines = [f"The training objective (L_vid, block-weighted, mean over flow times {', '.join(map(str, TIMES))}) on "
              f"the first {clip_count} training clips and the first {clip_count} validation clips, same noise for "
-             "every snapshot (`studies.heldout_loss`), and the squared velocity error on the gripper's latent cells alone "
-             "(not weighted in training). A gap that widens while the validation loss stops falling is memorization.",
-             ""]
+             "every snapshot (`studies.heldout_loss`), and the squared velocity error on the gripper's latent cells "
+             "alone (not weighted in training). A gap that widens while the validation loss stops falling is "
+             "memorization.", ""]
     for run, rows in curves.items():
         best = min(rows, key=lambda r: r["val"])
         lines += [f"**{run}** (validation minimum at step {best['step']}: {best['val']:.3f})", "",
@@ -112,12 +112,14 @@ def heldout_markdown(curves: dict[str, list[dict]], clip_count: int, commands: l
     return "\n".join(lines) + "\n"
 
 
-def heldout_losses(runs: list[str], clip_count: int, cache: str | Path, out: str | Path, checkpoints: str | Path,
-                   add: bool = True, command: str = "", progress: bool = True) -> dict[str, list[dict]]:
+def heldout_losses(runs: list[str], clip_count: int, cache: str | Path, out: str | Path,
+                   checkpoints: str | Path | None = None, add: bool = True, command: str = "",
+                   progress: bool = True) -> dict[str, list[dict]]:
     """The curves of ``runs`` (folder names under ``cache/runs``; the final checkpoint is the run's own
-    world_model, else ``checkpoints/<run>``); writes ``out/heldout_loss.json`` and .md, keeping the other runs
-    already there with ``add``."""
-    vae: TinyVAE = load_vae(Path(checkpoints) / "vae")
+    world_model, else ``checkpoints/<run>``, default the shipped checkpoints, where the VAE is read too); writes
+    ``out/heldout_loss.json`` and .md, keeping the other runs already there with ``add``."""
+    checkpoints = Path(checkpoints) if checkpoints else checkpoint_dir()
+    vae: TinyVAE = load_vae(checkpoints / "vae")
     clips = {split: load_clips(cache, split, count=clip_count, progress=False) for split in SPLITS}
     latents = {split: encode_clips(vae, c.rgb) for split, c in clips.items()}
     path = Path(out) / f"{RESULT_NAME}.json"
@@ -130,7 +132,7 @@ def heldout_losses(runs: list[str], clip_count: int, cache: str | Path, out: str
         if not (run_dir / "snapshots").is_dir():
             raise FileNotFoundError(f"no snapshots in {run_dir}")
         own = run_dir / "world_model"
-        final = own if own.with_suffix(".json").exists() else Path(checkpoints) / run
+        final = own if own.with_suffix(".json").exists() else checkpoints / run
         curves[run] = loss_curve(run_dir, final, latents, clips, progress)
     commands = [c for c in (earlier or {}).get("commands", []) if c.get("runs") != runs] + [
         {"command": command, "runs": runs}]  # what made each run's curve (a rerun replaces its entry)
