@@ -294,9 +294,9 @@ def test_configs_without_the_new_fields_load_and_mean_what_they_meant(tmp_path):
         assert config.gf_scale_weight is None and config.depth_subcells is None
         recorded = config.as_dict()
         assert "gf_scale_weight" not in recorded and "depth_subcells" not in recorded  # as written before
-        assert "instruction_tokens" not in recorded  # off: left out, as written before the field existed
+        assert "instruction_tokens" not in recorded and "mirror" not in recorded  # off: left out, as written before
         assert recorded == {k: v for k, v in asdict(config).items()
-                            if k not in ("gf_scale_weight", "depth_subcells", "instruction_tokens")}
+                            if k not in ("gf_scale_weight", "depth_subcells", "instruction_tokens", "mirror")}
         video = config.build_video()
         assert not hasattr(video, "depth_mean") and video.channels == 4
         save_checkpoint(tmp_path / variant, video.state_dict(), "world_model", recorded)
