@@ -148,6 +148,10 @@ CASES: list[tuple[str, list[str], str]] = [
                                                              "{new}", "--out", "{new}"],
      E + "argument --heldout-loss: no snapshots under {new}/runs for ['no-such-run'] (a lever title or a run folder "
          "name)"),
+    ("levers: --swap-instruction of a model with no checkpoint",
+     ["levers", "--swap-instruction", "no-such-model", "--checkpoints", "{new}", "--cache", "{new}", "--out", "{new}"],
+     E + "argument --swap-instruction: no checkpoint for ['no-such-model'] (a trained lever's title, or a checkpoint "
+         "name under {new})"),
     ("eval: --guidance nan", ["eval", "--guidance", "nan", "--cache", "{new}", "--out", "{new}"],
      E + "argument --guidance: must be a finite number, got nan"),
     ("demo: --guidance below 0", ["demo", "--guidance", "-1", "--out", "{new}"],

@@ -3,11 +3,11 @@ which of the results files are graded on checkpoints replaced since; `regrade`: 
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
 from gem4d_lite.cli.checks import CLIError, check_float, check_in_dir, check_in_file, check_int, check_out_dir
+from gem4d_lite.cli.lever_diagnostics import heldout_loss, print_pair, swap_instruction
 from gem4d_lite.cli.output import command_line
 
 
@@ -73,47 +73,6 @@ def cmd_investigate(args) -> int:
     return 0
 
 
-def _print_pair(path: Path, a: str, b: str) -> int:
-    """`levers --pair`: row a minus row b of the levers result at ``path``, clip by clip."""
-    from gem4d_lite.studies.levers import pair_rows
-
-    check_in_file(path, "--pair (the levers result under OUT)")
-    try:
-        pair = pair_rows(json.loads(path.read_text()), a, b)
-    except ValueError as error:
-        raise CLIError(f"argument --pair: {error}") from None
-    print(f"{a}\n  minus {b}, clip by clip (mean difference [95 % paired bootstrap interval]):")
-    for grade, fmt in (("progress", "{:+.2f}"), ("final_error_px", "{:+.1f}")):
-        for part, d in pair[grade].items():
-            if not d["clips"]:
-                print(f"  {part} {grade}: no clip graded in both rows")
-                continue
-            low, high = d["ci95"]
-            print(f"  {part} {grade}: {fmt.format(d['difference'])} [{fmt.format(low)}, {fmt.format(high)}] "
-                  f"({d['clips']} clips)")
-    return 0
-
-
-def _heldout_loss(args) -> int:
-    """`levers --heldout-loss`: the runs' training objective on training and validation clips, per snapshot."""
-    from gem4d_lite.studies.heldout_loss import RESULT_NAME, heldout_losses
-    from gem4d_lite.studies.lever_list import LEVERS, lever_name
-
-    check_int("--episodes", args.episodes, 1)
-    runs = [lever_name(r) if r in LEVERS else r for r in args.heldout_loss]
-    missing = [r for r, name in zip(args.heldout_loss, runs) if not (Path(args.cache) / "runs" / name / "snapshots")
-               .is_dir()]
-    if missing:
-        raise CLIError(f"argument --heldout-loss: no snapshots under {Path(args.cache) / 'runs'} for {missing} (a "
-                       "lever title or a run folder name)")
-    check_out_dir(args.out)
-    heldout_losses(runs, args.episodes, args.cache, args.out, args.checkpoints, command=command_line(args),
-                   progress=not args.no_progress)
-    print((Path(args.out) / f"{RESULT_NAME}.md").read_text())
-    print(f"wrote {Path(args.out) / RESULT_NAME}.md and .json")
-    return 0
-
-
 def cmd_levers(args) -> int:
     from gem4d_lite.studies.levers import (LEVERS, RESULT_STEMS, SAMPLER_STEPS, SAMPLER_TITLE, TEMPERATURE_OF,
                                            TEMPERATURE_TITLE, TEMPERATURES, run_levers)
@@ -126,9 +85,11 @@ def cmd_levers(args) -> int:
               "(no training beyond that lever's)")
         return 0
     if args.pair:
-        return _print_pair(Path(args.out) / f"{RESULT_STEMS[args.split]}.json", *args.pair)
+        return print_pair(Path(args.out) / f"{RESULT_STEMS[args.split]}.json", *args.pair)
     if args.heldout_loss:
-        return _heldout_loss(args)
+        return heldout_loss(args)
+    if args.swap_instruction:
+        return swap_instruction(args)
     for arg in ("episodes", "budget_steps"):
         check_int(f"--{arg.replace('_', '-')}", getattr(args, arg), 1)
     check_in_dir(args.checkpoints, "--checkpoints")
@@ -373,6 +334,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--heldout-loss", nargs="+", metavar="RUN",
                    help="instead: the training objective of these runs (lever titles or folders under CACHE/runs) on "
                         "--episodes training and validation clips, snapshot by snapshot (OUT/heldout_loss.*), and exit")
+    p.add_argument("--swap-instruction", nargs="+", metavar="MODEL",
+                   help="instead: the instruction-swap test of these models (lever titles, or checkpoint names under "
+                        "--checkpoints) on --episodes validation episodes (OUT/instruction_swap.*), and exit")
     p.add_argument("--episodes", type=int, default=64, help="graded validation episodes")
     p.add_argument("--split", choices=("val", "train"), default="val",
                    help="train: grade the first --episodes TRAINING episodes instead (OUT/levers_train.*), to see "
