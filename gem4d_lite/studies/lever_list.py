@@ -46,9 +46,10 @@ LEVERS: dict[str, dict] = {
     # 4x the episodes at 5x: the gripper 5.6 px off and the held-out loss still falling at the last step, gap +0.08
     "instruction tokens, 8x the compute, EMA 0.999, 4x the data": {"instruction_tokens": True, "compute": 8.0,
                                                                    "ema_decay": 0.999, "data": 4.0},
-    # compute stopped buying precision past 3x: weight the gripper's pixels too (not the arm's, as "every moving part")
-    "gripper and block weight, instruction tokens, 3x the compute, EMA 0.999": {
-        "weight_parts": "gripper", "instruction_tokens": True, "compute": 3.0, "ema_decay": 0.999},
+    # the swap test: the 4x/5x gripper goes for the named object but ends within 8 px of none in 38 % of the clips
+    # (aside more than short): weight the gripper's pixels too (not the arm's, as "every moving part")
+    "gripper and block weight, instruction tokens, 5x the compute, EMA 0.999, 4x the data": {
+        "weight_parts": "gripper", "instruction_tokens": True, "compute": 5.0, "ema_decay": 0.999, "data": 4.0},
     # on validation every model ends the gripper where the task usually ends, not where the scene asks (grounding
     # near 0; near 1 on its training clips): mirrored clips double the layouts it sees, at the 3x seeds' compute
     "mirrored clips, instruction tokens, 3x the compute, EMA 0.999": {
