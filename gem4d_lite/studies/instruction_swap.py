@@ -45,13 +45,12 @@ def swap_model(stem: str | Path, episodes: list, vae, steps: int = 20, progress:
     clips = clips_from_episodes(chosen)
     swapped_clips = replace(clips, instructions=np.array([text for _, (text, _) in pairs]))
     seeds = [noise_seed(e.seed, 0) for e in chosen]
+    instructed, others = [instructed_object(e) for e in chosen], [other for _, (_, other) in pairs]
+    runs = {"original": (clips, instructed, others), "swapped": (swapped_clips, others, instructed)}
     sorts = {}
-    for which, c in tqdm((("original", clips), ("swapped", swapped_clips)), desc=Path(stem).name,
-                         disable=not progress):
+    for which, (c, named, other_named) in tqdm(runs.items(), desc=Path(stem).name, disable=not progress):
         frames = generate_clips(video, vae, config.tokenizer(), c, noise_seeds=seeds, steps=steps,
                                 guidance=GUIDANCE[guidance])
-        named = [instructed_object(e) if which == "original" else other for e, (_, other) in pairs]
-        other_named = [other if which == "original" else instructed_object(e) for e, (_, other) in pairs]
         sorts[which] = [sort_rollout(f, e, n, o) for f, e, n, o in zip(frames, chosen, named, other_named)]
     return {"guidance": guidance, "seeds": [int(e.seed) for e in chosen], **sorts,
             "summary": swap_summary(sorts["original"], sorts["swapped"], [e.task for e in chosen])}
