@@ -133,7 +133,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("train: --out under a file", ["train", "vae", "--cache", "{new}", "--out", "{file}/ckpt"],
      E + "argument --out: cannot create {file}/ckpt: {file} is not a directory"),
     ("rebuild: an unknown recipe name", ["rebuild", "no-such-recipe", "--cache", "{new}", "--folder", "{new}"],
-     E + "argument name: unknown rebuild 'no-such-recipe'; known: instruction-tokens-3x"),
+     E + "argument name: unknown rebuild 'no-such-recipe'; known: instruction-tokens-3x, "
+         "instruction-tokens-8x-4x-data"),
     ("rebuild: --only names no world model of the plan", ["rebuild", "instruction-tokens-3x", "--only", "vae",
                                                           "--cache", "{new}", "--folder", "{new}"],
      E + "argument --only: not world models of the plan: vae; the plan's: world_none_s0, world_dynamic_s0, "

@@ -23,7 +23,7 @@ from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.levers import interleaved_step_costs
-from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, link_checkpoints, rebuild_all
+from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, episode_count, link_checkpoints, rebuild_all
 from gem4d_lite.studies.ship_rebuild import NAMES
 
 SHARED = ("vae", "teacher_dynamic", "teacher_static", "depth_estimator", "video_encoder")  # read, not retrained
@@ -31,11 +31,20 @@ SHARED = ("vae", "teacher_dynamic", "teacher_static", "depth_estimator", "video_
 
 @dataclass(frozen=True)
 class Rebuild:
-    """One recipe change: the steps of every model (at equal steps; the equal-compute `none` gets more)
-    and the keywords of ``recipes.train_world_model`` that change (WorldModelConfig fields, ``ema_decay``)."""
+    """One recipe change: the steps of every model (at equal steps; the equal-compute `none` gets more),
+    the keywords of ``recipes.train_world_model`` that change (WorldModelConfig fields, ``ema_decay``) and the
+    training episodes as a multiple of the recipe's (``data``; more are built on first use)."""
 
     steps: int
     settings: dict = field(default_factory=dict)
+    data: float = 1.0
+
+    def world_settings(self, quick: bool = False) -> dict:
+        """The ``train_world_model`` keywords of every world model: ``settings``, and ``train_episodes`` where
+        ``data`` asks for other than the recipe's episodes."""
+        if self.data == 1.0:
+            return dict(self.settings)
+        return {**self.settings, "train_episodes": max(1, round(episode_count("train", quick=quick) * self.data))}
 
 
 REBUILDS: dict[str, Rebuild] = {
@@ -43,6 +52,11 @@ REBUILDS: dict[str, Rebuild] = {
     # the tokens' 1.13x step cost; its seeds 1 and 2 are the same train_world_model calls as world_none_s1 and _s2
     "instruction-tokens-3x": Rebuild(
         steps=7954, settings={"instruction_tokens": True, "instruction_dropout": 0.1, "ema_decay": 0.999}),
+    # the levers' "instruction tokens, 8x the compute, EMA 0.999, 4x the data": the first lever that beats the
+    # shipped recipe with a paired interval that excludes 0 (results/levers.md); 8 x 3000 base steps at the
+    # tokens' 1.13x step cost, on 6144 training episodes; its world_none_s0 is that lever's train_world_model call
+    "instruction-tokens-8x-4x-data": Rebuild(
+        steps=21211, settings={"instruction_tokens": True, "instruction_dropout": 0.1, "ema_decay": 0.999}, data=4.0),
 }
 
 
@@ -89,4 +103,4 @@ def train_rebuild(cache: str | Path, name: str, only: list[str] | None = None, f
     names = list(only or NAMES)
     equal_compute = equal_compute_steps(recipe, out) if EQUAL_COMPUTE_NAME in names and not quick else None
     return rebuild_all(cache, out, world_steps=recipe.steps, quick=quick, progress=progress, device=device,
-                       only=names, world_settings=recipe.settings, equal_compute=equal_compute)
+                       only=names, world_settings=recipe.world_settings(quick), equal_compute=equal_compute)

@@ -8,7 +8,7 @@ import pytest
 
 from gem4d_lite.studies import rebuilds
 from gem4d_lite.studies.rebuilds import REBUILDS, Rebuild, equal_compute_ratio, equal_compute_steps, train_rebuild
-from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME
+from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, episode_count
 
 
 def test_the_cost_ratio_is_measured_on_the_recipes_own_none_and_dynamic_steps():
@@ -40,3 +40,18 @@ def test_only_a_rebuild_that_trains_the_equal_compute_model_measures_its_steps(t
     assert calls[1]["world_steps"] == REBUILDS["instruction-tokens-3x"].steps
     with pytest.raises(ValueError, match="unknown rebuild"):
         train_rebuild(tmp_path, "no-such-recipe")
+
+
+def test_a_rebuild_on_more_data_trains_every_world_model_on_that_multiple_of_the_recipes_episodes(tmp_path,
+                                                                                                    monkeypatch):
+    calls = []
+    monkeypatch.setattr(rebuilds, "rebuild_all", lambda cache, out, **kwargs: calls.append(kwargs) or {})
+    recipe = REBUILDS["instruction-tokens-8x-4x-data"]
+    train_rebuild(tmp_path, "instruction-tokens-8x-4x-data", only=["world_none_s0"], folder=tmp_path / "r",
+                  checkpoints=tmp_path)
+    train_rebuild(tmp_path, "instruction-tokens-8x-4x-data", only=["world_none_s0"], folder=tmp_path / "q",
+                  checkpoints=tmp_path, quick=True)
+    full, quick = (c["world_settings"] for c in calls)
+    assert full == {**recipe.settings, "train_episodes": 4 * episode_count("train")}
+    assert quick["train_episodes"] == 4 * episode_count("train", quick=True)  # a smoke run builds no 6144 episodes
+    assert "train_episodes" not in REBUILDS["instruction-tokens-3x"].world_settings()
