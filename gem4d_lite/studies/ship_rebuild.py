@@ -31,9 +31,12 @@ def check_rebuild(folder: Path) -> dict[str, float]:
     if missing:
         raise FileNotFoundError(f"{folder}: missing {missing}; the rebuild is not finished")
     recipes = {}
-    for name in NAMES:
-        config = WorldModelConfig(**read_header(folder / name, "world_model")["config"])
-        recipes[name] = json.dumps(config.recipe(), sort_keys=True)
+    for name in NAMES:  # one architecture and loss, one EMA, one training set (the steps differ for the eqc model)
+        header = read_header(folder / name, "world_model")
+        config = WorldModelConfig(**header["config"])
+        meta = header["meta"]
+        recipes[name] = json.dumps({**config.recipe(), "ema_decay": meta.get("loop", {}).get("ema_decay"),
+                                    "train_episodes": meta.get("train_episodes")}, sort_keys=True)
     if len(set(recipes.values())) > 1:
         first = NAMES[0]
         other = next(name for name in NAMES if recipes[name] != recipes[first])

@@ -16,11 +16,11 @@ from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.ship_rebuild import NAMES, check_rebuild, ship
 
 
-def _write(folder: Path, name: str, **settings) -> None:
+def _write(folder: Path, name: str, meta: dict | None = None, **settings) -> None:
     variant = name.split("_")[1]
     config = WorldModelConfig(variant=variant, hidden=16, depth=1, heads=2, patch=4, latent_size=4, num_frames=1,
                               vocabulary=world_vocabulary(), **settings)
-    save_checkpoint(folder / name, {"w": torch.zeros(2)}, "world_model", asdict(config), {"steps": 3})
+    save_checkpoint(folder / name, {"w": torch.zeros(2)}, "world_model", asdict(config), {"steps": 3, **(meta or {})})
 
 
 def _rebuild(folder: Path, **settings) -> Path:
@@ -72,3 +72,11 @@ def test_an_unfinished_or_mixed_rebuild_is_refused(tmp_path):
     _write(folder, NAMES[3], object_weight=0.0)  # the plain recipe beside nine weighted ones
     with pytest.raises(ValueError, match=f"{NAMES[3]} was trained with another recipe"):
         check_rebuild(folder)
+    _write(folder, NAMES[3], meta={"train_episodes": 6144}, object_weight=20.0)  # on 4x the others' episodes
+    with pytest.raises(ValueError, match=f"{NAMES[3]} was trained with another recipe"):
+        check_rebuild(folder)
+    _write(folder, NAMES[3], meta={"loop": {"ema_decay": 0.99}}, object_weight=20.0)  # another EMA
+    with pytest.raises(ValueError, match=f"{NAMES[3]} was trained with another recipe"):
+        check_rebuild(folder)
+    _write(folder, NAMES[3], object_weight=20.0)
+    check_rebuild(folder)
