@@ -61,6 +61,21 @@ def random_clips():
     return make
 
 
+
+@pytest.fixture(scope="session")
+def tiny_vae():
+    """A factory of the tests' smallest VAE (4 latent channels, widths 8, 8, 8), initialized under
+    ``torch.manual_seed(seed)``, in eval mode: ``tiny_vae(seed=0)`` -> TinyVAE."""
+    import torch
+
+    from gem4d_lite.models.vae import TinyVAE
+
+    def make(seed: int = 0) -> TinyVAE:
+        torch.manual_seed(seed)
+        return TinyVAE(latent_channels=4, widths=(8, 8, 8)).eval()
+
+    return make
+
 # The AIDS results that tests of eval/aids_study, eval/aids_readout and the viz draw: a held-out pick, extracted
 # once per session at the default thresholds (`clean`) and with a tight jump threshold that makes fallback frames
 # (`tight`), and the replay of `clean`'s actions.

@@ -20,9 +20,8 @@ def clips(random_clips) -> Clips:
 
 
 @pytest.fixture(scope="module")
-def vae() -> TinyVAE:
-    torch.manual_seed(0)
-    return TinyVAE(latent_channels=4, widths=(8, 8, 8)).eval()
+def vae(tiny_vae) -> TinyVAE:
+    return tiny_vae(seed=0)
 
 
 @pytest.fixture(scope="module")
