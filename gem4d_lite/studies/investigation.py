@@ -29,8 +29,8 @@ from gem4d_lite.eval.protocol import (Graders, ProtocolConfig, Row, model_row, p
                                       video_features)
 from gem4d_lite.eval.tables import COLUMNS, difference_cell, runs_cell, shipped_stems, summary_cell
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.studies.recipes import (QUICK_STEPS, WORLD_SETTINGS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS, episode_count,
-                                        link_checkpoints, train_world_model)
+from gem4d_lite.studies.recipes import (QUICK_STEPS, WORLD_DATA, WORLD_SETTINGS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS,
+                                        episode_count, link_checkpoints, train_world_model)
 from gem4d_lite.world.dataset import build_dataset
 
 STUDIES: dict[str, dict] = {
@@ -94,7 +94,7 @@ def train_studies(cache: str | Path, checkpoints: Path, titles: list[str], quick
         fraction = settings.pop("train_fraction", 1.0)
         steps = settings.pop("steps", WORLD_STEPS)
         steps = QUICK_STEPS if quick else steps
-        episodes = max(1, round(fraction * episode_count("train", quick=quick)))
+        episodes = max(1, round(fraction * WORLD_DATA * episode_count("train", quick=quick)))  # the shipped recipe's
         name = study_name(title)
         if (out / f"{name}.safetensors").exists():
             check_study_recipe(out / name, variant, settings, steps)

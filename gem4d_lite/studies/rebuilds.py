@@ -23,7 +23,7 @@ from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.levers import interleaved_step_costs
-from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, episode_count, link_checkpoints, rebuild_all
+from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, link_checkpoints, rebuild_all, world_train_episodes
 from gem4d_lite.studies.ship_rebuild import NAMES
 
 SHARED = ("vae", "teacher_dynamic", "teacher_static", "depth_estimator", "video_encoder")  # read, not retrained
@@ -42,9 +42,8 @@ class Rebuild:
     def world_settings(self, quick: bool = False) -> dict:
         """The ``train_world_model`` keywords of every world model: ``settings``, and ``train_episodes`` where
         ``data`` asks for other than the recipe's episodes."""
-        if self.data == 1.0:
-            return dict(self.settings)
-        return {**self.settings, "train_episodes": max(1, round(episode_count("train", quick=quick) * self.data))}
+        episodes = world_train_episodes(self.data, quick)
+        return {**self.settings, **({"train_episodes": episodes} if episodes else {})}
 
 
 REBUILDS: dict[str, Rebuild] = {

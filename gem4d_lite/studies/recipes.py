@@ -247,6 +247,7 @@ WORLD_EMA_DECAY = 0.999  # decay of the EMA of a world model's weights (the EMA 
 WORLD_STEPS = 7954  # training steps of every shipped world model (batch 16)
 # the WorldModelConfig fields that the recipe sets away from their defaults
 WORLD_SETTINGS: dict = {"instruction_tokens": True, "instruction_dropout": 0.1}
+WORLD_DATA = 1.0  # training episodes of every shipped world model, as a multiple of the recipe's (`episode_count`)
 WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in the cache): learning curves, resume
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
@@ -262,6 +263,12 @@ def link_checkpoints(checkpoints: Path, out: Path, names: tuple[str, ...]) -> No
                 link.unlink()
             if not link.exists():
                 link.symlink_to((checkpoints / f"{name}{suffix}").resolve())
+
+
+def world_train_episodes(data: float = WORLD_DATA, quick: bool = False) -> int | None:
+    """``train_episodes`` of a world model trained on ``data`` times the recipe's training episodes: None (all the
+    recipe's, the default of `train_world_model`) for 1."""
+    return None if data == 1.0 else max(1, round(episode_count("train", quick=quick) * data))
 
 
 def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0,
@@ -354,6 +361,9 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
     """
     def steps(full: int) -> int:
         return QUICK_STEPS if quick else full
+
+    episodes = world_train_episodes(quick=quick)  # the shipped recipe's data, unless world_settings names other
+    world_settings = {**({"train_episodes": episodes} if episodes else {}), **(world_settings or {})}
 
     jobs: list[tuple[str, object]] = [
         ("vae", lambda: train_vae(cache, out, device=device, steps=steps(2000), quick=quick, progress=progress)),

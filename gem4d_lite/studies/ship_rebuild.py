@@ -68,9 +68,9 @@ def ship(folder: Path, target: Path, results: Path | None = None) -> str:
 
 # what the ship leaves to do by hand: the pins and the tables of the shipped weights that the suite checks
 AFTER_THE_SHIP = """next:
-  set WORLD_STEPS, WORLD_EMA_DECAY and WORLD_SETTINGS in gem4d_lite/studies/recipes.py to the rebuild's recipe
-    (tests/studies/test_shipped_recipe.py) and SHIPPED_GUIDANCE in gem4d_lite/models/world_model.py to the sweep's
-    choice (results/guidance_choice.md)
+  set WORLD_STEPS, WORLD_EMA_DECAY, WORLD_SETTINGS and WORLD_DATA in gem4d_lite/studies/recipes.py to the
+    rebuild's recipe (tests/studies/test_shipped_recipe.py) and SHIPPED_GUIDANCE in
+    gem4d_lite/models/world_model.py to the sweep's choice (results/guidance_choice.md)
   python tests/checkpoints/test_shipped_samples.py        # re-pin the shipped world models' rollouts
   python tests/checkpoints/test_checkpoint_integrity.py   # docs/bad_inputs.md: the shipped files' sizes
   python -m pytest, commit, then gem4d-lite regrade (hours: nohup it)"""

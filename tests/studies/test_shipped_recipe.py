@@ -1,14 +1,15 @@
 """`gem4d-lite train all` reproduces the shipped world models: the recipe in studies/recipes.py is theirs.
 
 When a rebuild ships (`gem4d-lite ship-rebuild`), its recipe (studies/rebuilds.py) must move into WORLD_STEPS,
-WORLD_EMA_DECAY and WORLD_SETTINGS; this fails until it has."""
+WORLD_EMA_DECAY, WORLD_SETTINGS and WORLD_DATA; this fails until it has."""
 
 import pytest
 
 from gem4d_lite.checkpoints.io import read_header
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, WORLD_EMA_DECAY, WORLD_SETTINGS, WORLD_STEPS
+from gem4d_lite.studies.recipes import (EQUAL_COMPUTE_NAME, WORLD_EMA_DECAY, WORLD_SETTINGS, WORLD_STEPS,
+                                       world_train_episodes)
 from gem4d_lite.studies.ship_rebuild import NAMES
 
 
@@ -21,6 +22,7 @@ def test_the_shipped_world_model_was_trained_by_the_recipe_of_train_all(name):
     else:
         assert loop["steps"] == WORLD_STEPS
     assert loop["ema_decay"] == WORLD_EMA_DECAY
+    assert header["meta"].get("train_episodes") == world_train_episodes()  # absent: the recipe's 1536
     defaults = WorldModelConfig(variant=config.variant)
     for field in ("instruction_tokens", "instruction_dropout", "object_weight", "hidden", "depth", "patch"):
         expected = WORLD_SETTINGS.get(field, getattr(defaults, field))
