@@ -24,6 +24,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -113,9 +114,33 @@ def clips_from_episodes(episodes: list[Episode]) -> Clips:
     """Stack episodes (all of one world config) into :class:`Clips`."""
     if not episodes:
         raise ValueError("clips_from_episodes needs at least one episode")
-    per_clip = [clip_arrays(e) for e in episodes]
-    stacked = {name: np.stack([c[name] for c in per_clip]) for name in per_clip[0]}
-    return Clips(K=episodes[0].K.astype(np.float32), **stacked)
+    return stack_clips(iter(episodes), len(episodes))
+
+
+def stack_clips(episodes: Iterator[Episode], count: int) -> Clips:
+    """:class:`Clips` of the first ``count`` episodes of an iterator, read one at a time: each episode's arrays go
+    into stacks allocated once, and the episode is dropped, so memory holds the clips (about 0.3 MB each at 64x64),
+    not the episodes (several times that). What ``np.stack`` of every episode's `clip_arrays` gives."""
+    if count < 1:
+        raise ValueError(f"stack_clips needs at least one episode, got count={count}")
+    stacks: dict[str, np.ndarray] = {}
+    strings: dict[str, list] = {}  # str fields: stacked at the end, as wide as their longest entry
+    K = None
+    for i in range(count):
+        episode = next(episodes, None)
+        if episode is None:
+            raise ValueError(f"stack_clips was asked for {count} episodes and got {i}")
+        arrays = clip_arrays(episode)
+        if K is None:
+            K = episode.K.astype(np.float32)
+            stacks = {k: np.empty((count, *a.shape), a.dtype) for k, a in arrays.items() if a.dtype.kind != "U"}
+            strings = {k: [] for k, a in arrays.items() if a.dtype.kind == "U"}
+        for name, value in arrays.items():
+            if name in strings:
+                strings[name].append(value)
+            else:
+                stacks[name][i] = value
+    return Clips(K=K, **stacks, **{name: np.stack(values) for name, values in strings.items()})
 
 
 def load_clips(cache_dir: str | Path, split: str, static: bool = False, count: int | None = None,
@@ -130,8 +155,8 @@ def load_clips(cache_dir: str | Path, split: str, static: bool = False, count: i
     if cache.exists():
         data = np.load(cache, allow_pickle=False)
         return Clips(**{name: data[name] for name in data.files})
-    episodes = [dataset[i] for i in tqdm(range(len(files)), desc=f"reading {dataset.root.name}", disable=not progress)]
-    clips = clips_from_episodes(episodes)
+    reading = (dataset[i] for i in tqdm(range(len(files)), desc=f"reading {dataset.root.name}", disable=not progress))
+    clips = stack_clips(reading, len(files))
     tmp = cache.with_name(cache.name + ".tmp.npz")
     np.savez(tmp, **vars(clips))
     tmp.replace(cache)

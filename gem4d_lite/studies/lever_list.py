@@ -50,6 +50,10 @@ LEVERS: dict[str, dict] = {
     # (aside more than short): weight the gripper's pixels too (not the arm's, as "every moving part")
     "gripper and block weight, instruction tokens, 5x the compute, EMA 0.999, 4x the data": {
         "weight_parts": "gripper", "instruction_tokens": True, "compute": 5.0, "ema_decay": 0.999, "data": 4.0},
+    # 8x on 4x the episodes: the held-out loss flat from step 18500 on while the training loss falls (gap +0.100),
+    # so the 6144 episodes are the limit there, not the steps: four times as many again, at the same compute
+    "instruction tokens, 8x the compute, EMA 0.999, 16x the data": {"instruction_tokens": True, "compute": 8.0,
+                                                                    "ema_decay": 0.999, "data": 16.0},
     # on validation every model ends the gripper where the task usually ends, not where the scene asks (grounding
     # near 0; near 1 on its training clips): mirrored clips double the layouts it sees, at the 3x seeds' compute
     "mirrored clips, instruction tokens, 3x the compute, EMA 0.999": {
