@@ -164,6 +164,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("eval: --guidance-sweep with --guidance", ["eval", "--guidance-sweep", "1", "2", "--guidance", "2", "--cache",
                                                 "{new}", "--out", "{new}"],
      E + "argument --guidance: not with --guidance-sweep, which sets the scale of each pass"),
+    ("eval: --pair-sweeps of a missing file", ["eval", "--pair-sweeps", "{new}/a.json", "{new}/b.json"],
+     E + "argument --pair-sweeps: {new}/a.json is not a file"),
     ("eval: --guidance-sweep nan", ["eval", "--guidance-sweep", "1", "nan", "--cache", "{new}", "--out", "{new}"],
      E + "argument --guidance-sweep: must be a finite number, got nan"),
     ("results-status: --results is not a folder", ["results-status", "--results", "{new}"],

@@ -3,6 +3,7 @@ which of the results files are graded on checkpoints replaced since; `regrade`: 
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -24,6 +25,8 @@ def check_grading(args) -> None:
 
 
 def cmd_eval(args) -> int:
+    if args.pair_sweeps:
+        return _eval_pair_sweeps(*args.pair_sweeps)
     check_grading(args)
     if args.guidance_sweep:
         return _eval_guidance_sweep(args)
@@ -197,6 +200,26 @@ def _eval_guidance_sweep(args) -> int:
     return 0
 
 
+def _eval_pair_sweeps(path_a: str, path_b: str) -> int:
+    """`eval --pair-sweeps A B`: two guidance sweeps' closed loops, clip by clip (eval.guidance_choice.pair_sweeps)."""
+    from gem4d_lite.eval.guidance_choice import pair_sweeps, pairs_markdown
+
+    results = []
+    for path in (path_a, path_b):
+        if not Path(path).is_file():
+            raise CLIError(f"argument --pair-sweeps: {path} is not a file")
+        try:
+            results.append(json.loads(Path(path).read_text()))
+        except ValueError as err:
+            raise CLIError(f"argument --pair-sweeps: {path} is not JSON: {err}") from err
+    try:
+        pairs = pair_sweeps(*results)
+    except (KeyError, ValueError) as err:
+        raise CLIError(f"argument --pair-sweeps: {err}") from err
+    print(pairs_markdown(pairs, results[0]["checkpoints"], results[1]["checkpoints"]), end="")
+    return 0
+
+
 def _eval_table2(args) -> int:
     from gem4d_lite.eval.task_success import TABLE2_VARIANTS, SuccessConfig, run_table2, table2_name
 
@@ -273,6 +296,9 @@ def add_parsers(sub) -> None:
                    help="instead of a table: the closed loop on validation episodes at each of these guidance scales "
                         "(every seed of --variants, default none,dynamic), and the scale to ship "
                         "(results/guidance_choice.md and .json)")
+    p.add_argument("--pair-sweeps", nargs=2, metavar=("A", "B"),
+                   help="instead: print sweep A's success minus sweep B's at every scale and row both have, and at "
+                        "their chosen scales, clip by clip (two --guidance-sweep results' .json), and exit")
     p.add_argument("--split", choices=("test", "val"), default="test",
                    help="--table 2: held-out test episodes (the table), or validation episodes to make choices on "
                         "(the guidance scale, the recipe, the best variant; writes table2_val.md and .json)")

@@ -150,5 +150,44 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["ALL", "RESULT_NAME", "SweepMismatch", "chosen_scale", "kept_scales", "markdown", "sweep_guidance",
-           "sweep_stems"]
+SAME_ROLLOUTS = ("episodes_per_task", "k", "steps", "seed", "split")  # config fields two paired sweeps share
+
+
+def pair_sweeps(a: dict, b: dict) -> list[dict]:
+    """Sweep result ``a`` minus sweep result ``b`` (two `sweep_guidance` results, e.g. a rebuild's and the shipped
+    set's), at every scale and for every variant both have (all variants pooled where both pool the same), and at
+    each sweep's chosen scale: the success over all rollouts of a's seeds and of b's, and a - b with its paired
+    95 % interval (`paired_success`: the episodes shared, each side's seeds resampled). ValueError where the two
+    were not rolled out on the same episodes with the same noise, sampler and generations."""
+    if [a["config"][f] for f in SAME_ROLLOUTS] != [b["config"][f] for f in SAME_ROLLOUTS] or a["episodes"] != b[
+            "episodes"]:
+        raise ValueError("the two sweeps rolled out other episodes or settings ("
+                         + ", ".join(f"{f} {a['config'][f]} / {b['config'][f]}" for f in SAME_ROLLOUTS)
+                         + "); only sweeps of the same episodes pair clip by clip")
+    # the pooled row pairs only where both pool the same variants
+    names = set(a["variants"]) & set(b["variants"]) | ({ALL} if set(a["variants"]) == set(b["variants"]) else set())
+    rows_a, rows_b = ({(r["scale"], r["row"]): np.array(r["success"], dtype=bool) for r in x["rows"]
+                       if r["row"] in names} for x in (a, b))
+    keys = [(w, name, w, name) for w, name in rows_a if (w, name) in rows_b]
+    if a["chosen"] != b["chosen"]:
+        keys += [(a["chosen"], name, b["chosen"], name) for w, name in rows_a
+                 if w == a["chosen"] and (b["chosen"], name) in rows_b]
+    if not keys:
+        raise ValueError("the two sweeps share no scale and row")
+    return [{"scale_a": wa, "scale_b": wb, "row": name, "success_a": float(rows_a[wa, name].mean()),
+             "success_b": float(rows_b[wb, name].mean()), **paired_success(rows_a[wa, name], rows_b[wb, name])}
+            for wa, name, wb, _ in keys]
+
+
+def pairs_markdown(pairs: list[dict], name_a: str, name_b: str) -> str:
+    """The table of `pair_sweeps`: one line per scale (or pair of chosen scales) and row."""
+    lines = [f"| w | row | {name_a} | {name_b} | difference (paired, 95 %) |", "|---|---|---|---|---|"]
+    for p in pairs:
+        w = f"{p['scale_a']:g}" if p["scale_a"] == p["scale_b"] else f"{p['scale_a']:g} / {p['scale_b']:g} (chosen)"
+        lines.append(f"| {w} | {p['row']} | {p['success_a']:.0%} | {p['success_b']:.0%} | "
+                     f"{100 * p['difference']:+.1f} points [{100 * p['ci95'][0]:+.1f}, {100 * p['ci95'][1]:+.1f}] |")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["ALL", "RESULT_NAME", "SweepMismatch", "chosen_scale", "kept_scales", "markdown", "pair_sweeps",
+           "pairs_markdown", "sweep_guidance", "sweep_stems"]

@@ -13,7 +13,7 @@ from gem4d_lite.checkpoints import io
 from gem4d_lite.checkpoints.io import save_checkpoint
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.data.vocabulary import world_vocabulary
-from gem4d_lite.eval.guidance_choice import ALL, chosen_scale, sweep_stems
+from gem4d_lite.eval.guidance_choice import ALL, chosen_scale, pair_sweeps, pairs_markdown, sweep_stems
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.recipes import link_checkpoints
 
@@ -81,3 +81,25 @@ def test_add_keeps_the_earlier_scales_and_chooses_among_all(tmp_path, monkeypatc
 
     assert cli.main([*base[:-3], "--steps", "3", "--out", str(tmp_path / "out"), "--guidance-sweep", "4", "--add",
                      "--no-progress"]) == 2  # other settings: refused before any work
+
+
+def _sweep(variants, success, chosen, episodes=4):
+    """A sweep's result as `sweep_guidance` writes it: success[(w, row)] = (S, K, N) bools."""
+    config = {"episodes_per_task": 1, "k": 1, "steps": 20, "seed": 0, "guidance": chosen, "split": "val"}
+    rows = [{"scale": w, "row": row, "success": np.asarray(value).tolist()} for (w, row), value in success.items()]
+    return {"config": config, "variants": variants, "chosen": chosen, "rows": rows,
+            "episodes": [{"task": "reach_target", "seed": s} for s in range(episodes)]}
+
+
+def test_two_sweeps_pair_clip_by_clip_per_shared_variant_and_at_their_chosen_scales():
+    ones, zeros, half = np.ones((1, 1, 4), bool), np.zeros((3, 1, 4), bool), np.array([[[1, 1, 0, 0]]], bool)
+    a = _sweep(["none"], {(1.0, "none"): ones, (2.0, "none"): half, (2.0, ALL): half}, chosen=1.0)
+    b = _sweep(["none", "dynamic"], {(1.0, "none"): zeros, (2.0, "none"): zeros, (2.0, ALL): zeros}, chosen=2.0)
+    pairs = pair_sweeps(a, b)
+    scales = [(p["scale_a"], p["scale_b"], p["row"]) for p in pairs]  # no pooled row: b pools other variants
+    assert scales == [(1.0, 1.0, "none"), (2.0, 2.0, "none"), (1.0, 2.0, "none")]
+    assert pairs[0]["difference"] == 1.0 and pairs[0]["ci95"] == [1.0, 1.0]  # every episode won, whatever the draw
+    assert pairs[1]["difference"] == 0.5 and pairs[1]["ci95"][0] < 0.5 < pairs[1]["ci95"][1]
+    assert "| 1 / 2 (chosen) | none | 100% | 0% | +100.0 points [+100.0, +100.0] |" in pairs_markdown(pairs, "a", "b")
+    with pytest.raises(ValueError, match="other episodes"):
+        pair_sweeps(a, _sweep(["none"], {(1.0, "none"): zeros[..., :3]}, chosen=1.0, episodes=3))
