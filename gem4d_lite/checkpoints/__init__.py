@@ -5,6 +5,7 @@
 - :mod:`.quantization`: float16 and per-row int8 storage (``quantize_rows`` / ``dequantize_rows``);
 - :mod:`.loaders`: ``load_vae``, ``load_teacher``, ``load_depth_estimator``, ``load_video_encoder``,
   ``load_world_model``: ready-to-use modules in eval mode, built from the configs in :mod:`gem4d_lite.models`;
+- :mod:`.links`: ``link_checkpoints``, the shipped checkpoints linked into a study's or a rebuild's folder;
 - :mod:`.provenance`: the record of the checkpoints a result was graded on (``stamp``) and whether they have been
   replaced since (``result_status``).
 

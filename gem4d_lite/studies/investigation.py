@@ -21,6 +21,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.links import link_checkpoints
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_depth_estimator, load_vae, load_video_encoder
 from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import load_clips
@@ -30,7 +31,7 @@ from gem4d_lite.eval.protocol import (Graders, ProtocolConfig, Row, model_row, p
 from gem4d_lite.eval.tables import COLUMNS, difference_cell, runs_cell, shipped_stems, summary_cell
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.recipes import (QUICK_STEPS, WORLD_DATA, WORLD_SETTINGS, WORLD_SNAPSHOT_EVERY, WORLD_STEPS,
-                                        episode_count, link_checkpoints, train_world_model)
+                                        episode_count, train_world_model)
 from gem4d_lite.world.dataset import build_dataset
 
 STUDIES: dict[str, dict] = {

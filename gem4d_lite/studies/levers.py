@@ -32,6 +32,7 @@ import torch
 from tqdm.auto import tqdm
 
 from gem4d_lite.checkpoints.io import read_header
+from gem4d_lite.checkpoints.links import link_checkpoints
 from gem4d_lite.checkpoints.loaders import checkpoint_dir, load_vae, load_world_model
 from gem4d_lite.checkpoints.provenance import stamp
 from gem4d_lite.data.clips import Clips, clips_from_episodes
@@ -48,8 +49,8 @@ from gem4d_lite.studies.lever_list import (BASE_EMA_DECAY, BASE_STEPS, CEILING_R
                                            SAMPLER_TITLE, SAMPLING_TITLES, TEMPERATURE_OF, TEMPERATURE_TITLE,
                                            TEMPERATURES, architecture, base_settings, lever_name)
 from gem4d_lite.studies.lever_tables import levers_markdown
-from gem4d_lite.studies.recipes import (QUICK_SAMPLER_STEPS, QUICK_STEPS, ensure_data, link_checkpoints,
-                                       train_world_model, world_train_episodes)
+from gem4d_lite.studies.recipes import (QUICK_SAMPLER_STEPS, QUICK_STEPS, ensure_data, train_world_model,
+                                       world_train_episodes)
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
 from gem4d_lite.train.world_model_job import TEACHER_DIM, JointObjective, random_batch
 from gem4d_lite.world.dataset import build_dataset, open_dataset

@@ -19,11 +19,12 @@ import json
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from gem4d_lite.checkpoints.links import link_checkpoints
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.levers import interleaved_step_costs
-from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, link_checkpoints, rebuild_all, world_train_episodes
+from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, rebuild_all, world_train_episodes
 from gem4d_lite.studies.ship_rebuild import NAMES
 
 SHARED = ("vae", "teacher_dynamic", "teacher_static", "depth_estimator", "video_encoder")  # read, not retrained

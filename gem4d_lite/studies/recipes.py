@@ -252,19 +252,6 @@ WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in th
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
 
-def link_checkpoints(checkpoints: Path, out: Path, names: tuple[str, ...]) -> None:
-    """Symlink the checkpoints ``names`` (stems under ``checkpoints``) into ``out``, where a recipe reads them
-    beside its own output (a study trains against the shipped VAE and teachers); existing links are kept, and
-    links left dangling (their checkout moved or was removed) are made again."""
-    for name in names:
-        for suffix in (".json", ".safetensors"):
-            link = out / f"{name}{suffix}"
-            if link.is_symlink() and not link.exists():
-                link.unlink()
-            if not link.exists():
-                link.symlink_to((checkpoints / f"{name}{suffix}").resolve())
-
-
 def world_train_episodes(data: float = WORLD_DATA, quick: bool = False) -> int | None:
     """``train_episodes`` of a world model trained on ``data`` times the recipe's training episodes: None (all the
     recipe's, the default of `train_world_model`) for 1."""

@@ -11,11 +11,11 @@ import pytest
 from gem4d_lite import cli
 from gem4d_lite.checkpoints import io
 from gem4d_lite.checkpoints.io import save_checkpoint
+from gem4d_lite.checkpoints.links import link_checkpoints
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.data.vocabulary import world_vocabulary
 from gem4d_lite.eval.guidance_choice import ALL, chosen_scale, pair_sweeps, pairs_markdown, sweep_stems
 from gem4d_lite.models.world_model_config import WorldModelConfig
-from gem4d_lite.studies.recipes import link_checkpoints
 
 
 def _world_models(folder, dropout: float = 0.1) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gem4d_lite.studies.recipes import link_checkpoints
+from gem4d_lite.checkpoints.links import link_checkpoints
 
 
 def test_links_are_made_kept_and_remade_when_they_dangle(tmp_path):
