@@ -61,7 +61,6 @@ def random_clips():
     return make
 
 
-
 @pytest.fixture(scope="session")
 def tiny_vae():
     """A factory of the tests' smallest VAE (4 latent channels, widths 8, 8, 8), initialized under
@@ -75,6 +74,7 @@ def tiny_vae():
         return TinyVAE(latent_channels=4, widths=(8, 8, 8)).eval()
 
     return make
+
 
 # The AIDS results that tests of eval/aids_study, eval/aids_readout and the viz draw: a held-out pick, extracted
 # once per session at the default thresholds (`clean`) and with a tight jump threshold that makes fallback frames

@@ -125,13 +125,12 @@ def stack_clips(episodes: Iterator[Episode], count: int) -> Clips:
         raise ValueError(f"stack_clips needs at least one episode, got count={count}")
     stacks: dict[str, np.ndarray] = {}
     strings: dict[str, list] = {}  # str fields: stacked at the end, as wide as their longest entry
-    K = None
     for i in range(count):
         episode = next(episodes, None)
         if episode is None:
             raise ValueError(f"stack_clips was asked for {count} episodes and got {i}")
         arrays = clip_arrays(episode)
-        if K is None:
+        if i == 0:
             K = episode.K.astype(np.float32)
             stacks = {k: np.empty((count, *a.shape), a.dtype) for k, a in arrays.items() if a.dtype.kind != "U"}
             strings = {k: [] for k, a in arrays.items() if a.dtype.kind == "U"}

@@ -50,7 +50,7 @@ from gem4d_lite.studies.lever_list import (BASE_EMA_DECAY, BASE_STEPS, CEILING_R
                                            TEMPERATURES, architecture, base_settings, lever_name)
 from gem4d_lite.studies.lever_tables import levers_markdown
 from gem4d_lite.studies.recipes import (QUICK_SAMPLER_STEPS, QUICK_STEPS, ensure_data, train_world_model,
-                                       world_train_episodes)
+                                       world_data_settings)
 from gem4d_lite.train.trainer import LoopConfig, make_optimizer
 from gem4d_lite.train.world_model_job import TEACHER_DIM, JointObjective, random_batch
 from gem4d_lite.world.dataset import build_dataset, open_dataset
@@ -120,8 +120,7 @@ def train_levers(cache: str | Path, checkpoints: Path, titles: list[str], budget
         compute = budget_steps * LEVERS[title].get("compute", 1.0)
         steps = QUICK_STEPS if quick else max(1, round(compute * costs["reference"] / costs[title]))
         name = lever_name(title)
-        if "data" in LEVERS[title]:  # more (or fewer) training episodes than the recipe's
-            loop["train_episodes"] = world_train_episodes(LEVERS[title]["data"], quick)
+        loop.update(world_data_settings(LEVERS[title].get("data", 1.0), quick))  # more (or fewer) episodes
         if not (out / f"{name}.safetensors").exists():
             train_world_model(cache, out, "none", seed=LEVERS[title].get("seed", 0), steps=steps, name=name,
                               quick=quick, progress=progress, val_clips=4 if quick else 32, device=device,

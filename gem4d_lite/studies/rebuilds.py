@@ -24,7 +24,7 @@ from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.data.vocabulary import MAX_WORDS, world_vocabulary
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.levers import interleaved_step_costs
-from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, rebuild_all, world_train_episodes
+from gem4d_lite.studies.recipes import EQUAL_COMPUTE_NAME, rebuild_all, world_data_settings
 from gem4d_lite.studies.ship_rebuild import NAMES
 
 SHARED = ("vae", "teacher_dynamic", "teacher_static", "depth_estimator", "video_encoder")  # read, not retrained
@@ -43,8 +43,7 @@ class Rebuild:
     def world_settings(self, quick: bool = False) -> dict:
         """The ``train_world_model`` keywords of every world model: ``settings``, and ``train_episodes`` where
         ``data`` asks for other than the recipe's episodes."""
-        episodes = world_train_episodes(self.data, quick)
-        return {**self.settings, **({"train_episodes": episodes} if episodes else {})}
+        return {**self.settings, **world_data_settings(self.data, quick)}
 
 
 REBUILDS: dict[str, Rebuild] = {

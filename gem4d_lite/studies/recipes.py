@@ -252,10 +252,10 @@ WORLD_SNAPSHOT_EVERY = 500  # world-model runs keep a snapshot this often (in th
 WORLD_PRECISION = "int8"  # stored weights of the shipped world models: 3.1 MB each instead of 6.0 in float16
 
 
-def world_train_episodes(data: float = WORLD_DATA, quick: bool = False) -> int | None:
-    """``train_episodes`` of a world model trained on ``data`` times the recipe's training episodes: None (all the
-    recipe's, the default of `train_world_model`) for 1."""
-    return None if data == 1.0 else max(1, round(episode_count("train", quick=quick) * data))
+def world_data_settings(data: float = WORLD_DATA, quick: bool = False) -> dict:
+    """The `train_world_model` keyword of a world model trained on ``data`` times the recipe's training episodes:
+    ``{"train_episodes": N}``, or none for 1 (all the recipe's, its default)."""
+    return {} if data == 1.0 else {"train_episodes": max(1, round(episode_count("train", quick=quick) * data))}
 
 
 def train_world_model(cache: str | Path, out: str | Path, variant: str = "none", seed: int = 0,
@@ -349,8 +349,7 @@ def rebuild_all(cache: str | Path, out: str | Path, world_steps: int = WORLD_STE
     def steps(full: int) -> int:
         return QUICK_STEPS if quick else full
 
-    episodes = world_train_episodes(quick=quick)  # the shipped recipe's data, unless world_settings names other
-    world_settings = {**({"train_episodes": episodes} if episodes else {}), **(world_settings or {})}
+    world_settings = {**world_data_settings(quick=quick), **(world_settings or {})}  # the recipe's data, or theirs
 
     jobs: list[tuple[str, object]] = [
         ("vae", lambda: train_vae(cache, out, device=device, steps=steps(2000), quick=quick, progress=progress)),

@@ -9,7 +9,7 @@ from gem4d_lite.checkpoints.io import read_header
 from gem4d_lite.checkpoints.loaders import checkpoint_dir
 from gem4d_lite.models.world_model_config import WorldModelConfig
 from gem4d_lite.studies.recipes import (EQUAL_COMPUTE_NAME, WORLD_EMA_DECAY, WORLD_SETTINGS, WORLD_STEPS,
-                                       world_train_episodes)
+                                       world_data_settings)
 from gem4d_lite.studies.ship_rebuild import NAMES
 
 
@@ -22,7 +22,7 @@ def test_the_shipped_world_model_was_trained_by_the_recipe_of_train_all(name):
     else:
         assert loop["steps"] == WORLD_STEPS
     assert loop["ema_decay"] == WORLD_EMA_DECAY
-    assert header["meta"].get("train_episodes") == world_train_episodes()  # absent: the recipe's 1536
+    assert header["meta"].get("train_episodes") == world_data_settings().get("train_episodes")  # absent: the recipe's 1536
     defaults = WorldModelConfig(variant=config.variant)
     for field in ("instruction_tokens", "instruction_dropout", "object_weight", "hidden", "depth", "patch"):
         expected = WORLD_SETTINGS.get(field, getattr(defaults, field))
